@@ -1,0 +1,176 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Post-stow IoU metrics, size and difficulty buckets, linear regression (section 4.1, app. D)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from forest_model.errors import InvalidInputError
+
+__all__ = [
+    'DIFFICULTY_BUCKETS',
+    'DIFFICULTY_THRESHOLDS',
+    'LinearFit',
+    'MODE_NAMES',
+    'SIZE_BUCKETS',
+    'difficulty_bucket',
+    'iou',
+    'linear_fit',
+    'n_iou',
+    'o_iou',
+    'post_iou_table',
+    'size_buckets',
+    'size_ratio',
+]
+
+MODE_NAMES = ('direct_insert', 'sweep_insert')
+SIZE_BUCKETS = ('small', 'medium', 'large')
+DIFFICULTY_BUCKETS = ('surprise', 'non_obvious', 'obvious')
+#: Copy-paste N-IoU below the first is a surprise, above the second obvious (appendix D).
+DIFFICULTY_THRESHOLDS = (0.05, 0.60)
+
+
+def iou(pred: np.ndarray, gt: np.ndarray) -> float:
+    """Intersection over union of two boolean masks; 1.0 when both are empty."""
+    pred = np.asarray(pred, dtype=bool)
+    gt = np.asarray(gt, dtype=bool)
+    if pred.shape != gt.shape:
+        raise InvalidInputError(f'iou: shapes differ, {pred.shape} vs {gt.shape}')
+    union = np.count_nonzero(pred | gt)
+    if union == 0:
+        return 1.0
+    return float(np.count_nonzero(pred & gt) / union)
+
+
+def _check_slots(pred: np.ndarray, gt: np.ndarray) -> None:
+    if pred.ndim != 3 or pred.shape != gt.shape:
+        raise InvalidInputError(f'slots: expected equal (S, R, R), got {pred.shape} vs {gt.shape}')
+
+
+def n_iou(pred_slots: np.ndarray, gt_slots: np.ndarray) -> float:
+    """N-IoU: IoU of the new item (slot 0)."""
+    _check_slots(pred_slots, gt_slots)
+    return iou(pred_slots[0], gt_slots[0])
+
+
+def o_iou(pred_slots: np.ndarray, gt_slots: np.ndarray) -> float:
+    """O-IoU: mean IoU over the pre-existing items (slots 1..S-1); NaN when there are none."""
+    _check_slots(pred_slots, gt_slots)
+    if pred_slots.shape[0] < 2:
+        return float('nan')
+    return float(np.mean([iou(p, g) for p, g in zip(pred_slots[1:], gt_slots[1:])]))
+
+
+def size_ratio(new_item_mask: np.ndarray) -> float:
+    """Normalized new-item size: mask area / bin area (the R x R grid covers the bin opening)."""
+    mask = np.asarray(new_item_mask, dtype=bool)
+    return float(np.count_nonzero(mask) / mask.size)
+
+
+def size_buckets(sizes: Sequence[float]) -> tuple[list[str], tuple[float, float]]:
+    """Label sizes small / medium / large by their 1/3 and 2/3 quantiles.
+
+    small: size < q1; large: size > q2; medium otherwise (q1 <= size <= q2). Call once per mode.
+
+    :returns: (labels, (q1, q2)).
+    """
+    values = np.asarray(sizes, dtype=np.float64)
+    if values.size == 0:
+        return [], (float('nan'), float('nan'))
+    q1, q2 = (float(q) for q in np.quantile(values, [1 / 3, 2 / 3]))
+    labels = ['small' if v < q1 else 'large' if v > q2 else 'medium' for v in values]
+    return labels, (q1, q2)
+
+
+def difficulty_bucket(copy_paste_n_iou: float) -> str:
+    """Difficulty from the copy-paste N-IoU: < 0.05 surprise, 0.05-0.60 non-obvious, > 0.60."""
+    lo, hi = DIFFICULTY_THRESHOLDS
+    if copy_paste_n_iou < lo:
+        return 'surprise'
+    if copy_paste_n_iou > hi:
+        return 'obvious'
+    return 'non_obvious'
+
+
+@dataclass(frozen=True)
+class LinearFit:
+    """Least-squares line y = intercept + slope * x and its R^2 (section 4.1)."""
+
+    slope: float
+    intercept: float
+    r2: float
+    n: int
+
+    def as_dict(self) -> dict[str, float]:
+        return {'slope': self.slope, 'intercept': self.intercept, 'r2': self.r2, 'n': self.n}
+
+
+def linear_fit(x: Sequence[float], y: Sequence[float]) -> LinearFit:
+    """Fit y = a + b x by least squares; R^2 = 1 - SS_res / SS_tot of y (NaN if degenerate)."""
+    xs = np.asarray(x, dtype=np.float64)
+    ys = np.asarray(y, dtype=np.float64)
+    if xs.shape != ys.shape or xs.ndim != 1:
+        raise InvalidInputError(
+            f'linear_fit: x and y must be equal 1-D, got {xs.shape}, {ys.shape}')
+    nan = float('nan')
+    if xs.size < 2 or np.ptp(xs) == 0:
+        return LinearFit(nan, nan, nan, int(xs.size))
+    slope, intercept = np.polyfit(xs, ys, 1)
+    residual = ys - (intercept + slope * xs)
+    ss_tot = float(np.sum((ys - ys.mean()) ** 2))
+    r2 = 1.0 - float(np.sum(residual ** 2)) / ss_tot if ss_tot > 0 else nan
+    return LinearFit(float(slope), float(intercept), r2, int(xs.size))
+
+
+def _mean(values: Sequence[float]) -> float:
+    finite = [v for v in values if np.isfinite(v)]
+    return float(np.mean(finite)) if finite else float('nan')
+
+
+def post_iou_table(modes: Sequence[int], sizes: Sequence[float],
+                   scores: Mapping[str, Mapping[str, Sequence[float]]],
+                   reference: str = 'copy_paste') -> dict:
+    """The post-stow IoU table (paper Table 1) from per-event scores.
+
+    :param modes: per event 0 (direct insert) or 1 (sweep insert).
+    :param sizes: per event normalized new-item size (``size_ratio``).
+    :param scores: method -> {'n_iou': [...], 'o_iou': [...]} per event, aligned with modes.
+    :param reference: the method whose N-IoU defines difficulty (copy-paste, appendix D).
+    :returns: {mode name: {'count', 'size_quantiles', 'bucket_counts', 'methods':
+        {method: {'n_iou', 'o_iou', 'size': {bucket: n_iou}, 'difficulty': {bucket: n_iou}}}}}
+    """
+    if reference not in scores:
+        raise InvalidInputError(f'post_iou_table: reference method {reference!r} not scored')
+    modes_arr = np.asarray(modes, dtype=int)
+    table: dict = {}
+    for mode, name in enumerate(MODE_NAMES):
+        idx = np.nonzero(modes_arr == mode)[0]
+        if idx.size == 0:
+            continue
+        size_lab, quant = size_buckets([sizes[i] for i in idx])
+        diff_lab = [difficulty_bucket(scores[reference]['n_iou'][i]) for i in idx]
+        entry = {
+            'count': int(idx.size),
+            'size_quantiles': list(quant),
+            'bucket_counts': {
+                'size': {b: size_lab.count(b) for b in SIZE_BUCKETS},
+                'difficulty': {b: diff_lab.count(b) for b in DIFFICULTY_BUCKETS},
+            },
+            'methods': {},
+        }
+        for method, per in scores.items():
+            n = [per['n_iou'][i] for i in idx]
+            o = [per['o_iou'][i] for i in idx]
+            entry['methods'][method] = {
+                'n_iou': _mean(n),
+                'o_iou': _mean(o),
+                'size': {b: _mean([v for v, lab in zip(n, size_lab) if lab == b])
+                         for b in SIZE_BUCKETS},
+                'difficulty': {b: _mean([v for v, lab in zip(n, diff_lab) if lab == b])
+                               for b in DIFFICULTY_BUCKETS},
+            }
+        table[name] = entry
+    return table
