@@ -1,0 +1,22 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""ARMBench-as-bag IO: rosbags MCAP writer and streaming readers of stow events."""
+
+from forest_model.bag.reader import BagInfo, bag_info, iter_events, iter_raw, mcap_file
+from forest_model.bag.recover import recover
+from forest_model.bag.schema import STOW_DURATION_NS, TOPICS
+from forest_model.bag.typestore import find_msg_dir, forest_typestore
+from forest_model.bag.writer import BagWriter
+
+__all__ = [
+    'BagInfo',
+    'BagWriter',
+    'STOW_DURATION_NS',
+    'TOPICS',
+    'bag_info',
+    'find_msg_dir',
+    'forest_typestore',
+    'iter_events',
+    'iter_raw',
+    'mcap_file',
+    'recover',
+]

@@ -1,0 +1,169 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Streaming bag readers: raw messages, stow events, a summary; crash-truncated bags too."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+import os
+from pathlib import Path
+
+from mcap.exceptions import McapError
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
+from rosbags.rosbag2 import Reader
+from rosbags.rosbag2.errors import ReaderError
+
+from forest_model.bag.schema import TOPICS, event_from_messages, stamp_of
+from forest_model.bag.typestore import forest_typestore
+from forest_model.errors import BagFormatError
+from forest_model.types import StowEvent
+
+__all__ = ['BagInfo', 'RawMessage', 'bag_info', 'iter_events', 'iter_raw', 'mcap_file']
+
+RawMessage = tuple[str, str, bytes, int]  # topic, msgtype, cdr bytes, log time ns
+_SCHEMA_TOPICS = frozenset(t.name for t in TOPICS.values())
+
+
+def mcap_file(path: str | os.PathLike) -> Path:
+    """Return the .mcap file of a bag directory (or the path itself when it is a file)."""
+    path = Path(path)
+    if path.is_file():
+        return path
+    if not path.is_dir():
+        raise BagFormatError(f'bag {path}: no such file or directory')
+    files = sorted(path.glob('*.mcap'))
+    if len(files) != 1:
+        raise BagFormatError(f'bag {path}: expected one .mcap file, found {len(files)}')
+    return files[0]
+
+
+def _rosbags_reader(path: Path) -> Reader | None:
+    """Open with rosbags, or return None when it cannot (no metadata.yaml, no footer)."""
+    target = path if (path.is_dir() and (path / 'metadata.yaml').exists()) else mcap_file(path)
+    try:
+        reader = Reader(target)
+        reader.open()
+    except ReaderError:
+        return None
+    return reader
+
+
+def _stream_raw(path: Path, topics: set[str]) -> Iterator[RawMessage]:
+    """Read complete records in file order with the mcap library; stop at a truncated tail."""
+    channels: dict[int, tuple[str, str]] = {}
+    schemas: dict[int, str] = {}
+    with mcap_file(path).open('rb') as fh:
+        records = StreamReader(fh, skip_magic=False).records
+        while True:
+            try:
+                rec = next(records)
+            except StopIteration:
+                return
+            except (McapError, EOFError, ValueError, OSError):
+                return  # truncated by a crash: everything before is intact
+            if isinstance(rec, Schema):
+                schemas[rec.id] = rec.name
+            elif isinstance(rec, Channel):
+                topics.add(rec.topic)
+                channels[rec.id] = (rec.topic, schemas.get(rec.schema_id, ''))
+            elif isinstance(rec, Message) and rec.channel_id in channels:
+                topic, msgtype = channels[rec.channel_id]
+                yield topic, msgtype, bytes(rec.data), int(rec.log_time)
+
+
+def _raw(path: Path, topics: set[str]) -> tuple[Iterator[RawMessage], bool]:
+    """Return (messages, topics_final); topics is filled with the bag's topics."""
+    reader = _rosbags_reader(path)
+    if reader is None:
+        return _stream_raw(path, topics), False
+    topics.update(c.topic for c in reader.connections)
+
+    def gen() -> Iterator[RawMessage]:
+        try:
+            for conn, log_time, data in reader.messages():
+                yield conn.topic, conn.msgtype, bytes(data), int(log_time)
+        finally:
+            reader.close()
+    return gen(), True
+
+
+def iter_raw(path: str | os.PathLike) -> Iterator[RawMessage]:
+    """Yield (topic, msgtype, cdr_bytes, log_time_ns) of every message in log-time order.
+
+    A bag whose writer was killed (no metadata.yaml, no MCAP summary) is read with the mcap
+    streaming reader up to its last complete chunk, in file (= write) order.
+    """
+    messages, _ = _raw(Path(path), set())
+    yield from messages
+
+
+def iter_events(path: str | os.PathLike) -> Iterator[StowEvent]:
+    """Stream the stow events of a bag, buffering by header.stamp.
+
+    An event is yielded as soon as it has a message on every schema topic present in the bag;
+    events still incomplete at the end (e.g. no post phase) are yielded last, in stamp
+    order, with their missing fields None.
+    """
+    store = forest_typestore()
+    topics: set[str] = set()
+    messages, final = _raw(Path(path), topics)
+    pending: dict[int, dict] = {}
+
+    def complete(msgs: dict) -> bool:
+        return (_SCHEMA_TOPICS & topics) <= msgs.keys()
+
+    for topic, msgtype, data, _ in messages:
+        if topic not in _SCHEMA_TOPICS:
+            continue
+        try:
+            msg = store.deserialize_cdr(data, msgtype)
+        except Exception as exc:  # noqa: BLE001 - rosbags raises several types
+            raise BagFormatError(f'{path}: cannot decode {topic} ({msgtype}): {exc}') from exc
+        stamp = stamp_of(msg)
+        pending.setdefault(stamp, {})[topic] = msg
+        # With the topic set still growing (recovered bag), wait for a newer stamp first.
+        ready = [s for s, m in pending.items() if (final or s != stamp) and complete(m)]
+        for s in sorted(ready):
+            yield event_from_messages(pending.pop(s))
+    for s in sorted(pending):
+        if TOPICS['context'].name in pending[s]:
+            yield event_from_messages(pending[s])
+
+
+@dataclass(frozen=True)
+class BagInfo:
+    """Summary of a bag."""
+
+    path: str
+    message_count: int
+    events: int
+    topics: dict[str, tuple[str, int]]  # topic -> (msgtype, count)
+    start_ns: int
+    end_ns: int
+    recovered: bool  # read without metadata.yaml / MCAP summary
+
+
+def bag_info(path: str | os.PathLike) -> BagInfo:
+    """Count messages per topic and events (messages on /stow/context) of a bag."""
+    path = Path(path)
+    reader = _rosbags_reader(path)
+    counts: dict[str, list] = {}
+    if reader is not None:
+        try:
+            for c in reader.connections:
+                entry = counts.setdefault(c.topic, [c.msgtype, 0])
+                entry[1] += c.msgcount
+            start, end = (reader.start_time, reader.end_time) if reader.message_count else (0, 0)
+        finally:
+            reader.close()
+    else:
+        start, end = 2**63 - 1, 0
+        for topic, msgtype, _, log_time in _stream_raw(path, set()):
+            counts.setdefault(topic, [msgtype, 0])[1] += 1
+            start, end = min(start, log_time), max(end, log_time + 1)
+        start = 0 if end == 0 else start
+    topics = {k: (v[0], int(v[1])) for k, v in sorted(counts.items())}
+    return BagInfo(str(path), sum(v[1] for v in topics.values()),
+                   topics.get(TOPICS['context'].name, ('', 0))[1], topics, int(start), int(end),
+                   reader is None)

@@ -1,0 +1,183 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""The ARMBench-as-bag schema: topics, types and StowEvent <-> message conversion."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from forest_model.errors import BagFormatError
+from forest_model.types import PROPERTY_NAMES, GroundTruth, ItemProps, StowEvent, StowIntent
+
+__all__ = [
+    'BIN_FRAME',
+    'INDUCT_FRAME',
+    'POST_PHASE_TOPICS',
+    'PRE_PHASE_TOPICS',
+    'STOW_DURATION_NS',
+    'TOPICS',
+    'Topic',
+    'event_from_messages',
+    'event_to_messages',
+    'image_from_msg',
+    'image_to_msg',
+    'stamp_of',
+]
+
+#: Default log-time offset of the post-phase messages after the event stamp.
+STOW_DURATION_NS = 10_000_000_000
+BIN_FRAME = 'bin_camera'
+INDUCT_FRAME = 'induct_camera'
+
+_IMAGE = 'sensor_msgs/msg/Image'
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One topic of the schema."""
+
+    name: str
+    msgtype: str
+    post_phase: bool
+
+
+#: The contract (bags/README.md): key -> topic.
+TOPICS: dict[str, Topic] = {
+    'context': Topic('/stow/context', 'forest_interfaces/msg/StowContext', False),
+    'pre_image': Topic('/stow/pre/image', _IMAGE, False),
+    'pre_masks': Topic('/stow/pre/masks', _IMAGE, False),
+    'induct_image': Topic('/stow/induct/image', _IMAGE, False),
+    'post_image': Topic('/stow/post/image', _IMAGE, True),
+    'post_masks': Topic('/stow/post/masks', _IMAGE, True),
+    'outcome': Topic('/stow/outcome', 'forest_interfaces/msg/StowOutcome', True),
+    'ground_truth': Topic('/stow/ground_truth', 'forest_interfaces/msg/StowGroundTruth', True),
+}
+PRE_PHASE_TOPICS = tuple(t.name for t in TOPICS.values() if not t.post_phase)
+POST_PHASE_TOPICS = tuple(t.name for t in TOPICS.values() if t.post_phase)
+_KEY_OF = {t.name: k for k, t in TOPICS.items()}
+
+
+def _header(store, stamp_ns: int, frame_id: str):
+    t = store.types
+    stamp = t['builtin_interfaces/msg/Time'](sec=stamp_ns // 1_000_000_000,
+                                             nanosec=stamp_ns % 1_000_000_000)
+    return t['std_msgs/msg/Header'](stamp=stamp, frame_id=frame_id)
+
+
+def stamp_of(msg) -> int:
+    """Return header.stamp of a message in nanoseconds."""
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+def image_to_msg(store, image: np.ndarray, stamp_ns: int, frame_id: str):
+    """HxWx3 uint8 -> rgb8 Image, HxW uint16 -> mono16 Image (little endian)."""
+    if image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3:
+        encoding, channels, itemsize = 'rgb8', 3, 1
+    elif image.dtype == np.uint16 and image.ndim == 2:
+        encoding, channels, itemsize = 'mono16', 1, 2
+    else:
+        raise BagFormatError(f'image: unsupported dtype/shape {image.dtype} {image.shape}')
+    h, w = image.shape[:2]
+    data = np.ascontiguousarray(image, dtype=image.dtype.newbyteorder('<')).view(np.uint8)
+    return store.types[_IMAGE](
+        header=_header(store, stamp_ns, frame_id), height=h, width=w, encoding=encoding,
+        is_bigendian=0, step=w * channels * itemsize, data=data.reshape(-1))
+
+
+def image_from_msg(msg, topic: str = 'image') -> np.ndarray:
+    """Inverse of image_to_msg (also accepts mono8 and bgr8)."""
+    h, w, enc, step = int(msg.height), int(msg.width), msg.encoding, int(msg.step)
+    layouts = {'rgb8': (3, np.uint8), 'bgr8': (3, np.uint8), 'mono8': (1, np.uint8),
+               'mono16': (1, np.dtype('>u2') if msg.is_bigendian else np.dtype('<u2'))}
+    if enc not in layouts:
+        raise BagFormatError(f'{topic}: unsupported encoding {enc!r}')
+    channels, dtype = layouts[enc]
+    row = w * channels * np.dtype(dtype).itemsize
+    data = np.asarray(msg.data, dtype=np.uint8)
+    if step < row or data.size < step * h:
+        raise BagFormatError(f'{topic}: data size {data.size} too small for {h}x{w} {enc} '
+                             f'step {step}')
+    rows = data[:step * h].reshape(h, step)[:, :row]
+    arr = np.ascontiguousarray(rows).view(dtype).reshape(h, w, channels)
+    if enc == 'bgr8':
+        arr = arr[..., ::-1]
+    if channels == 1:
+        arr = arr[..., 0]
+    return np.ascontiguousarray(arr.astype(np.uint16 if enc == 'mono16' else np.uint8))
+
+
+def event_to_messages(store, event: StowEvent, *,
+                      duration_ns: int = STOW_DURATION_NS) -> list[tuple[str, str, Any, int]]:
+    """Return (topic, msgtype, message, log_time_ns) for every message of one event."""
+    t = store.types
+    stamp = int(event.stamp_ns)
+    hdr = _header(store, stamp, BIN_FRAME)
+    intent = t['forest_interfaces/msg/StowIntent'](
+        mode=int(event.intent.mode),
+        placement_box=np.asarray(event.intent.placement_box, dtype=np.float32),
+        sweep_box=np.asarray(event.intent.sweep_box or (0, 0, 0, 0), dtype=np.float32))
+    item = t['forest_interfaces/msg/ItemProperties'](
+        **{n: bool(getattr(event.props, n)) for n in PROPERTY_NAMES})
+    out: list[tuple[str, Any, int]] = [
+        ('context', t['forest_interfaces/msg/StowContext'](
+            header=hdr, stow_id=event.stow_id, bin_id=event.bin_id, intent=intent, item=item,
+            bin_width_m=float(event.bin_width_m), bin_height_m=float(event.bin_height_m)),
+         stamp),
+        ('pre_image', image_to_msg(store, event.pre_rgb, stamp, BIN_FRAME), stamp)]
+    if event.pre_labels is not None:
+        out.append(('pre_masks', image_to_msg(store, event.pre_labels, stamp, BIN_FRAME), stamp))
+    out.append(('induct_image', image_to_msg(store, event.induct_rgb, stamp, INDUCT_FRAME),
+                stamp))
+    post = stamp + duration_ns
+    if event.post_rgb is not None:
+        out.append(('post_image', image_to_msg(store, event.post_rgb, stamp, BIN_FRAME), post))
+        if event.post_labels is not None:
+            out.append(('post_masks', image_to_msg(store, event.post_labels, stamp, BIN_FRAME),
+                        post))
+        out.append(('outcome', t['forest_interfaces/msg/StowOutcome'](
+            header=hdr, stow_id=event.stow_id, bin_id=event.bin_id, success=bool(event.success),
+            lo_before_m=float(event.lo_before_m), lo_after_m=float(event.lo_after_m)), post))
+        gt = event.ground_truth
+        if gt is not None:
+            out.append(('ground_truth', t['forest_interfaces/msg/StowGroundTruth'](
+                header=hdr, stow_id=event.stow_id,
+                post_label_of_pre=np.asarray(gt.post_label_of_pre, dtype=np.uint16),
+                new_item_post_label=int(gt.new_item_post_label)), post))
+    return [(TOPICS[k].name, TOPICS[k].msgtype, m, lt) for k, m, lt in out]
+
+
+def event_from_messages(msgs: dict[str, Any]) -> StowEvent:
+    """Build a StowEvent from topic -> deserialized message of one stamp.
+
+    Requires context, pre image and induct image; post-phase fields are None when missing.
+    """
+    by_key = {_KEY_OF[k]: v for k, v in msgs.items() if k in _KEY_OF}
+    for key in ('context', 'pre_image', 'induct_image'):
+        if key not in by_key:
+            stamp = stamp_of(next(iter(msgs.values()))) if msgs else -1
+            raise BagFormatError(f'event at stamp {stamp}: missing {TOPICS[key].name}')
+    ctx = by_key['context']
+    intent = StowIntent.from_vector(
+        [ctx.intent.mode, *[float(v) for v in ctx.intent.placement_box],
+         *[float(v) for v in ctx.intent.sweep_box]])
+    props = ItemProps(**{n: bool(getattr(ctx.item, n)) for n in PROPERTY_NAMES})
+
+    def img(key):
+        return image_from_msg(by_key[key], TOPICS[key].name) if key in by_key else None
+
+    outcome = by_key.get('outcome')
+    gt_msg = by_key.get('ground_truth')
+    gt = None if gt_msg is None else GroundTruth(
+        post_label_of_pre=np.asarray(gt_msg.post_label_of_pre, dtype=np.uint16).copy(),
+        new_item_post_label=int(gt_msg.new_item_post_label))
+    return StowEvent(
+        stow_id=ctx.stow_id, bin_id=ctx.bin_id, stamp_ns=stamp_of(ctx), intent=intent,
+        props=props, bin_width_m=float(ctx.bin_width_m), bin_height_m=float(ctx.bin_height_m),
+        pre_rgb=img('pre_image'), post_rgb=img('post_image'), induct_rgb=img('induct_image'),
+        pre_labels=img('pre_masks'), post_labels=img('post_masks'),
+        success=bool(outcome.success) if outcome is not None else True,
+        lo_before_m=float(outcome.lo_before_m) if outcome is not None else float('nan'),
+        lo_after_m=float(outcome.lo_after_m) if outcome is not None else float('nan'),
+        ground_truth=gt)
