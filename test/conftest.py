@@ -2,11 +2,32 @@
 """Test session set-up: DDS on loopback only, a random ROS domain per session."""
 
 import os
+from pathlib import Path
 import random
 import tempfile
 
-# Must be set before rclpy initializes anywhere in this process (and is inherited by every
-# node process a test starts).
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+# Set before rclpy initializes anywhere in this process; inherited by every node process a test
+# starts.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 101)))
+os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 101))
 os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='forest-ros-log-'))
+os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE',
+                      str(REPO / 'config' / 'fastdds_discovery.xml'))
+
+
+@pytest.fixture
+def ros_context():
+    """An initialized rclpy context of this test alone, shut down afterwards."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)

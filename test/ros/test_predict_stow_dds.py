@@ -1,0 +1,50 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""A PredictStow call crosses real DDS between two processes (loopback, random domain)."""
+
+from pathlib import Path
+import subprocess
+import sys
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+from forest_interfaces.msg import StowIntent
+from forest_interfaces.srv import PredictStow
+
+
+def test_predict_stow_service_in_another_process(ros_context):
+    server = subprocess.Popen(
+        [sys.executable, str(Path(__file__).with_name('echo_predict_server.py'))],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        node = rclpy.create_node('predict_stow_test_client', context=ros_context)
+        executor = SingleThreadedExecutor(context=ros_context)
+        executor.add_node(node)
+        client = node.create_client(PredictStow, 'predict_stow')
+        assert client.wait_for_service(timeout_sec=30.0), 'PredictStow service never appeared'
+
+        request = PredictStow.Request(stow_id='dds-1')
+        request.pre_image.height, request.pre_image.width = 48, 64
+        request.candidates = [
+            StowIntent(mode=StowIntent.MODE_DIRECT_INSERT, placement_box=[0.1, 0.2, 0.3, 1.0]),
+            StowIntent(mode=StowIntent.MODE_SWEEP_INSERT, placement_box=[0.5, 0.2, 0.7, 1.0],
+                       sweep_box=[0.5, 0.0, 0.9, 1.0]),
+        ]
+        future = client.call_async(request)
+        executor.spin_until_future_complete(future, timeout_sec=30.0)
+        response = future.result()
+        assert response is not None, 'no answer over DDS within 30 s'
+        assert response.success, response.message
+        assert [r.intent.mode for r in response.results] == [0, 1]
+        assert all(r.stow_id == 'dds-1' for r in response.results)
+        assert response.results[1].label_image.width == 64
+
+        empty = client.call_async(PredictStow.Request(stow_id='dds-2'))
+        executor.spin_until_future_complete(empty, timeout_sec=30.0)
+        assert empty.result() is not None and not empty.result().success
+        assert 'K = 0' in empty.result().message
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        server.terminate()
+        server.wait(timeout=20)
