@@ -1,12 +1,11 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
 """forest_interfaces messages survive a CDR round trip through rclpy's serializer."""
 
+from forest_interfaces.msg import ForesightResult, StowContext, StowIntent
+from forest_interfaces.srv import PredictStow
 import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Image
-
-from forest_interfaces.msg import ForesightResult, StowContext, StowIntent
-from forest_interfaces.srv import PredictStow
 
 
 def _image(height, width, encoding, channels, itemsize):

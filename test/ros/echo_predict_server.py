@@ -3,12 +3,11 @@
 
 import sys
 
+from forest_interfaces.msg import ForesightResult
+from forest_interfaces.srv import PredictStow
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-
-from forest_interfaces.msg import ForesightResult
-from forest_interfaces.srv import PredictStow
 
 
 class EchoPredictServer(Node):

@@ -5,11 +5,10 @@ from pathlib import Path
 import subprocess
 import sys
 
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-
 from forest_interfaces.msg import StowIntent
 from forest_interfaces.srv import PredictStow
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
 
 
 def test_predict_stow_service_in_another_process(ros_context):
