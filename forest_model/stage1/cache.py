@@ -1,0 +1,193 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""The sharded sample cache: packed .npz shards, links.npz (chains) and an index.json manifest."""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Iterator
+from dataclasses import dataclass
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from forest_model.errors import BagFormatError
+from forest_model.stage1.sample import Sample
+
+__all__ = [
+    'CACHE_VERSION',
+    'INDEX_NAME',
+    'LINKS_NAME',
+    'SampleCache',
+    'chain_links',
+    'pack_samples',
+    'unpack_sample',
+    'write_shard',
+]
+
+CACHE_VERSION = 1
+INDEX_NAME = 'index.json'
+LINKS_NAME = 'links.npz'
+
+
+def pack_samples(samples: list[Sample]) -> dict[str, np.ndarray]:
+    """Pack samples of one resolution into flat arrays (slot masks bit-packed)."""
+    r = samples[0].pre_rgb.shape[0]
+    counts = np.array([s.n_slots for s in samples], dtype=np.int64)
+
+    def bits(arrays: list[np.ndarray]) -> np.ndarray:
+        flat = np.concatenate([a.reshape(a.shape[0], r * r) for a in arrays])  # (sum S, R*R)
+        return np.packbits(flat, axis=1)
+
+    def col(name: str, dtype) -> np.ndarray:
+        return np.array([getattr(s, name) for s in samples], dtype=dtype)
+
+    return {
+        'resolution': np.array(r), 'slot_counts': counts,
+        'stow_id': col('stow_id', str), 'bin_id': col('bin_id', str),
+        'stamp_ns': col('stamp_ns', np.int64), 'success': col('success', bool),
+        'intent': np.stack([s.intent for s in samples]).astype(np.float32),
+        'props': np.stack([s.props for s in samples]).astype(np.float32),
+        'pre_slots': bits([s.pre_slots for s in samples]),
+        'post_slots': bits([s.post_slots for s in samples]),
+        'item': bits([s.item[None] for s in samples]),
+        'pre_rgb': np.stack([s.pre_rgb for s in samples]).astype(np.uint8),
+        'induct_rgb': np.stack([s.induct_rgb for s in samples]).astype(np.uint8),
+        'bin_size_m': np.array([[s.bin_width_m, s.bin_height_m] for s in samples], np.float64),
+        'lo_m': np.array([[s.lo_before_m, s.lo_after_m] for s in samples], np.float64),
+    }
+
+
+def write_shard(path: str | os.PathLike, samples: list[Sample]) -> None:
+    """Write samples as one compressed shard (atomic rename)."""
+    path = Path(path)
+    tmp = path.with_suffix('.tmp.npz')
+    np.savez_compressed(tmp, **pack_samples(samples))
+    os.replace(tmp, path)
+
+
+def unpack_sample(arrays: dict[str, np.ndarray], offsets: np.ndarray, i: int,
+                  chain_prev: str = '', chain_step: int = 0) -> Sample:
+    """Sample i of a loaded shard; offsets = cumulative slot counts with a leading 0."""
+    r = int(arrays['resolution'])
+    a, b = int(offsets[i]), int(offsets[i + 1])
+
+    def unbits(key: str, lo: int, hi: int) -> np.ndarray:
+        flat = np.unpackbits(arrays[key][lo:hi], axis=1, count=r * r)
+        return flat.reshape(hi - lo, r, r).astype(bool)
+
+    return Sample(
+        stow_id=str(arrays['stow_id'][i]), bin_id=str(arrays['bin_id'][i]),
+        stamp_ns=int(arrays['stamp_ns'][i]), chain_prev=chain_prev, chain_step=chain_step,
+        intent=arrays['intent'][i].copy(), props=arrays['props'][i].copy(),
+        pre_slots=unbits('pre_slots', a, b), post_slots=unbits('post_slots', a, b),
+        pre_rgb=arrays['pre_rgb'][i].copy(), item=unbits('item', i, i + 1)[0],
+        induct_rgb=arrays['induct_rgb'][i].copy(),
+        bin_width_m=float(arrays['bin_size_m'][i, 0]),
+        bin_height_m=float(arrays['bin_size_m'][i, 1]),
+        lo_before_m=float(arrays['lo_m'][i, 0]), lo_after_m=float(arrays['lo_m'][i, 1]),
+        success=bool(arrays['success'][i]))
+
+
+def chain_links(events: list[tuple[str, str, int, bool]]) -> dict[str, tuple[str, int]]:
+    """Chain links of kept events from (stow_id, bin_id, stamp_ns, kept) of every event.
+
+    Events of one bin in stamp order form a chain; a chain restarts (chain_prev '', step 0)
+    after a rejected event, so consecutive cache samples are always physically consecutive.
+    """
+    out: dict[str, tuple[str, int]] = {}
+    prev: dict[str, tuple[str, int] | None] = {}
+    for stow_id, bin_id, _, kept in sorted(events, key=lambda e: (e[1], e[2], e[0])):
+        last = prev.get(bin_id)
+        if not kept:
+            prev[bin_id] = None
+            continue
+        link = (last[0], last[1] + 1) if last is not None else ('', 0)
+        out[stow_id] = link
+        prev[bin_id] = (stow_id, link[1])
+    return out
+
+
+@dataclass(frozen=True)
+class _ShardRef:
+    file: str
+    count: int
+    start: int
+
+
+class SampleCache:
+    """Read a cache written by ``forest build-dataset``; shards are loaded lazily.
+
+    :param mode: keep only samples of this mode (0 direct insert, 1 sweep insert).
+    """
+
+    def __init__(self, path: str | os.PathLike, *, mode: int | None = None,
+                 max_loaded_shards: int = 2):
+        self.path = Path(path)
+        index_path = self.path / INDEX_NAME
+        if not index_path.is_file():
+            raise BagFormatError(f'{self.path}: not a sample cache (no {INDEX_NAME})')
+        self.index = json.loads(index_path.read_text())
+        if self.index.get('version') != CACHE_VERSION:
+            raise BagFormatError(f'{index_path}: cache version {self.index.get("version")} '
+                                 f'!= {CACHE_VERSION}; rebuild it')
+        self._shards: list[_ShardRef] = []
+        modes: list[int] = []
+        start = 0
+        for entry in self.index['shards']:
+            self._shards.append(_ShardRef(entry['file'], int(entry['count']), start))
+            modes.extend(int(m) for m in entry['modes'])
+            start += int(entry['count'])
+        links = np.load(self.path / LINKS_NAME)
+        self._chain_prev = links['chain_prev']
+        self._chain_step = links['chain_step']
+        self.all_modes = np.asarray(modes, dtype=np.int64)
+        self.mode = mode
+        keep = np.arange(start) if mode is None else np.flatnonzero(self.all_modes == int(mode))
+        self._rows = keep
+        self._starts = np.array([s.start for s in self._shards], dtype=np.int64)
+        self._loaded: OrderedDict[int, tuple[dict, np.ndarray]] = OrderedDict()
+        self._max_loaded = max(1, int(max_loaded_shards))
+
+    @property
+    def config(self) -> dict:
+        """The Stage1Config (as a dict) the cache was built with."""
+        return self.index['config']
+
+    @property
+    def resolution(self) -> int:
+        return int(self.index['config']['resolution'])
+
+    def filter(self, mode: int) -> SampleCache:
+        """The same cache restricted to one mode."""
+        return SampleCache(self.path, mode=mode, max_loaded_shards=self._max_loaded)
+
+    def __len__(self) -> int:
+        return int(self._rows.shape[0])
+
+    def _shard(self, k: int) -> tuple[dict, np.ndarray]:
+        if k in self._loaded:
+            self._loaded.move_to_end(k)
+            return self._loaded[k]
+        with np.load(self.path / self._shards[k].file) as data:
+            arrays = {name: data[name] for name in data.files}
+        offsets = np.concatenate([[0], np.cumsum(arrays['slot_counts'])])
+        self._loaded[k] = (arrays, offsets)
+        while len(self._loaded) > self._max_loaded:
+            self._loaded.popitem(last=False)
+        return arrays, offsets
+
+    def __getitem__(self, i: int) -> Sample:
+        n = len(self)
+        if not -n <= i < n:
+            raise IndexError(f'sample index {i} out of range for {n} samples')
+        row = int(self._rows[i % n])
+        k = int(np.searchsorted(self._starts, row, side='right') - 1)
+        arrays, offsets = self._shard(k)
+        return unpack_sample(arrays, offsets, row - self._shards[k].start,
+                             str(self._chain_prev[row]), int(self._chain_step[row]))
+
+    def __iter__(self) -> Iterator[Sample]:
+        for i in range(len(self)):
+            yield self[i]

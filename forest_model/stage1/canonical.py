@@ -1,0 +1,163 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Slot-aligned states and the canonical new-item mask (centred, principal axis upright)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from forest_model.errors import InvalidInputError
+
+__all__ = [
+    'canonical_affine',
+    'canonicalize_item',
+    'canonicalize_rgb',
+    'item_from_induct',
+    'item_mask_from_induct',
+    'segment_induct',
+    'slot_states',
+]
+
+#: Below this eigenvalue ratio the principal axis is ill-defined (disc, square); the
+#: minimum-area rectangle then fixes the orientation.
+_ISOTROPY = 1.08
+
+
+def slot_states(pre_masks: np.ndarray, post_masks: np.ndarray, post_of_pre: np.ndarray,
+                new_post: int) -> tuple[np.ndarray, np.ndarray]:
+    """Slot-aligned (S, R, R) pre and post states, S = N_pre + 1.
+
+    Slot 0 is the new item (all False before), slot k >= 1 is pre item k - 1 (pre-stow label
+    order) before and its matched post instance after.
+    """
+    n_pre, r = pre_masks.shape[0], pre_masks.shape[-1]
+    pre_slots = np.zeros((n_pre + 1, r, r), dtype=bool)
+    pre_slots[1:] = pre_masks
+    order = np.concatenate([[new_post], np.asarray(post_of_pre, dtype=np.int64)])
+    return pre_slots, post_masks[order].astype(bool)
+
+
+def _angle_and_sign(xs: np.ndarray, ys: np.ndarray) -> tuple[float, float, float]:
+    """Centroid and rotation (radians) that bring the principal axis upright."""
+    cx, cy = xs.mean(), ys.mean()
+    dx, dy = xs - cx, ys - cy
+    cov = np.array([[np.mean(dx * dx), np.mean(dx * dy)], [np.mean(dx * dy), np.mean(dy * dy)]])
+    evals, evecs = np.linalg.eigh(cov)  # ascending
+    if evals[1] > _ISOTROPY * max(evals[0], 1e-9):
+        major = evecs[:, 1]
+        theta = np.arctan2(major[1], major[0])  # axis angle in image coords (y down)
+    else:
+        pts = np.stack([xs, ys], axis=1).astype(np.float32)
+        (_, _), (w, h), deg = cv2.minAreaRect(pts)
+        theta = np.deg2rad(deg) + (np.pi / 2 if h >= w else 0.0)
+    rot = np.pi / 2 - theta  # rotate the axis onto +y
+    c, s = np.cos(rot), np.sin(rot)
+    # Resolve the 180 degree ambiguity: the heavier tail (third moment) goes down, then right.
+    u = c * dx - s * dy
+    v = s * dx + c * dy
+    skew_v, skew_u = np.mean(v ** 3), np.mean(u ** 3)
+    flip = skew_v < 0 if abs(skew_v) > 1e-3 * np.mean(v * v) ** 1.5 else skew_u < 0
+    if flip:
+        rot += np.pi
+    return float(cx), float(cy), float(rot)
+
+
+def canonical_affine(mask: np.ndarray, resolution: int) -> np.ndarray:
+    """2x3 affine from mask pixel coords to an R x R canvas: centroid -> centre, axis upright.
+
+    No scaling: one input pixel stays one canvas pixel.
+    """
+    ys, xs = np.nonzero(mask)
+    if ys.size == 0:
+        raise InvalidInputError('item mask: empty, cannot canonicalize')
+    cx, cy, rot = _angle_and_sign(xs + 0.5, ys + 0.5)
+    c, s = np.cos(rot), np.sin(rot)
+    centre = resolution / 2.0
+    # p' = Rot @ (p - centroid) + centre, in pixel-edge coordinates (cv2 uses pixel centres).
+    rmat = np.array([[c, -s], [s, c]])
+    shift = np.array([centre, centre]) - rmat @ np.array([cx, cy])
+    shift = shift + rmat @ np.array([0.5, 0.5]) - 0.5
+    return np.concatenate([rmat, shift[:, None]], axis=1).astype(np.float64)
+
+
+def canonicalize_item(mask: np.ndarray, resolution: int | None = None) -> np.ndarray:
+    """Canonical (R, R) bool item mask: centred on the canvas, principal axis upright.
+
+    :param resolution: canvas side R; default the mask's own height (model grid masks).
+    """
+    mask = np.asarray(mask, dtype=bool)
+    r = int(resolution or mask.shape[0])
+    affine = canonical_affine(mask, r)
+    warped = cv2.warpAffine(mask.astype(np.float32), affine, (r, r), flags=cv2.INTER_LINEAR,
+                            borderValue=0.0)  # (R, R)
+    return warped >= 0.5
+
+
+def canonicalize_rgb(rgb: np.ndarray, mask: np.ndarray, resolution: int | None = None
+                     ) -> np.ndarray:
+    """The item's pixels moved by the same transform as canonicalize_item (zeros elsewhere)."""
+    r = int(resolution or mask.shape[0])
+    affine = canonical_affine(mask, r)
+    warped = cv2.warpAffine(np.where(mask[..., None], rgb, 0).astype(np.uint8), affine, (r, r),
+                            flags=cv2.INTER_LINEAR, borderValue=0)  # (R, R, 3)
+    keep = canonicalize_item(mask, r)
+    return np.where(keep[..., None], warped, 0).astype(np.uint8)
+
+
+def segment_induct(induct_rgb: np.ndarray, threshold: float = 40.0) -> np.ndarray:
+    """Segment the item from an induct image on a plain uniform tray: (H, W) bool.
+
+    The tray colour is the median of the border pixels; the item is the largest connected
+    region whose colour differs from it by more than ``threshold`` (Lab units).
+    """
+    if induct_rgb.ndim != 3 or induct_rgb.shape[2] != 3:
+        raise InvalidInputError(f'induct_rgb: expected (H, W, 3), got {induct_rgb.shape}')
+    lab = cv2.cvtColor(induct_rgb, cv2.COLOR_RGB2LAB).astype(np.float32)  # (H, W, 3)
+    border = np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]])
+    dist = np.linalg.norm(lab - np.median(border, axis=0), axis=2)  # (H, W)
+    fg = (dist > threshold).astype(np.uint8)
+    fg = cv2.morphologyEx(fg, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    n, comp, stats, _ = cv2.connectedComponentsWithStats(fg, connectivity=8)
+    if n <= 1:
+        raise InvalidInputError('induct_rgb: no item found on the tray background')
+    best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    item = (comp == best).astype(np.uint8)
+    # Fill holes (item pixels that match the tray colour).
+    contours, _ = cv2.findContours(item, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    cv2.drawContours(item, contours, -1, 1, thickness=cv2.FILLED)
+    return item.astype(bool)
+
+
+def item_from_induct(induct_rgb: np.ndarray, *, induct_px_per_m: float, bin_width_m: float,
+                     bin_height_m: float, resolution: int) -> tuple[np.ndarray, np.ndarray]:
+    """Canonical (R, R) bool mask and (R, R, 3) uint8 RGB of the item in an induct image.
+
+    The induct image (``induct_px_per_m`` pixels per metre) is rescaled to the bin's model
+    grid (R cells across ``bin_width_m``, R down ``bin_height_m``) and then canonicalized.
+    """
+    for name, value in (('induct_px_per_m', induct_px_per_m), ('bin_width_m', bin_width_m),
+                        ('bin_height_m', bin_height_m)):
+        if not (np.isfinite(value) and value > 0):
+            raise InvalidInputError(f'{name}: must be a positive number, got {value}')
+    mask = segment_induct(induct_rgb)
+    h, w = mask.shape
+    sx = resolution / (bin_width_m * induct_px_per_m)
+    sy = resolution / (bin_height_m * induct_px_per_m)
+    size = (max(1, int(round(w * sx))), max(1, int(round(h * sy))))
+    small = cv2.resize(mask.astype(np.float32), size, interpolation=cv2.INTER_AREA) >= 0.5
+    if not small.any():
+        small = cv2.resize(mask.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST) > 0
+    if not small.any():
+        raise InvalidInputError('induct_rgb: item smaller than one model cell')
+    rgb = cv2.resize(induct_rgb, size, interpolation=cv2.INTER_AREA)
+    return canonicalize_item(small, resolution), canonicalize_rgb(rgb, small, resolution)
+
+
+def item_mask_from_induct(induct_rgb: np.ndarray, *, induct_px_per_m: float,
+                          bin_width_m: float, bin_height_m: float, resolution: int
+                          ) -> np.ndarray:
+    """Canonical (R, R) bool new-item mask from the induct image (online, no post mask)."""
+    mask, _ = item_from_induct(induct_rgb, induct_px_per_m=induct_px_per_m,
+                               bin_width_m=bin_width_m, bin_height_m=bin_height_m,
+                               resolution=resolution)
+    return mask

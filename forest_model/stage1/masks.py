@@ -1,0 +1,104 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Instance masks: from label maps, from a pluggable segmenter, and resized to the model grid."""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import cv2
+import numpy as np
+
+from forest_model.errors import InvalidInputError
+
+__all__ = [
+    'MaskSource',
+    'label_ids',
+    'mask_boxes',
+    'masks_from_labels',
+    'resize_masks',
+    'resolve_labels',
+]
+
+
+@runtime_checkable
+class MaskSource(Protocol):
+    """A segmenter: RGB image -> instance label map.
+
+    Any callable with this signature works, for example::
+
+        class MaskDinoSegmenter:
+            def __call__(self, rgb: np.ndarray) -> np.ndarray:
+                # rgb: (H, W, 3) uint8 -> (H, W) uint16, 0 = background, 1..N = instances
+                ...
+    """
+
+    def __call__(self, rgb: np.ndarray) -> np.ndarray: ...
+
+
+def label_ids(labels: np.ndarray) -> np.ndarray:
+    """Return the sorted non-zero label ids present in a label map, int64 (N,)."""
+    ids = np.unique(labels)
+    return ids[ids != 0].astype(np.int64)
+
+
+def masks_from_labels(labels: np.ndarray) -> np.ndarray:
+    """Split an (H, W) label map into (N, H, W) bool masks, in sorted label-id order."""
+    labels = np.asarray(labels)
+    if labels.ndim != 2:
+        raise InvalidInputError(f'labels: expected an (H, W) label map, got shape {labels.shape}')
+    ids = label_ids(labels)
+    return labels[None, :, :] == ids[:, None, None]  # (N, H, W)
+
+
+def resolve_labels(rgb: np.ndarray, labels: np.ndarray | None, segmenter: MaskSource | None,
+                   field: str) -> np.ndarray:
+    """Return the label map for an image: the given one, else the segmenter's.
+
+    :param field: name used in the error message ('pre_labels', 'post_labels').
+    :raises InvalidInputError: when there is neither a label map nor a segmenter.
+    """
+    if labels is not None:
+        return np.asarray(labels)
+    if segmenter is None:
+        raise InvalidInputError(
+            f'{field}: the event has no instance masks and no segmenter is configured '
+            '(record mask topics in the bag or pass a MaskSource)')
+    out = np.asarray(segmenter(rgb))
+    if out.shape != rgb.shape[:2]:
+        raise InvalidInputError(
+            f'{field}: segmenter returned shape {out.shape}, expected {rgb.shape[:2]}')
+    return out
+
+
+def resize_masks(masks: np.ndarray, resolution: int) -> np.ndarray:
+    """Resize (N, H, W) bool masks to (N, R, R) bool on the grid covering the same extent.
+
+    Area interpolation thresholded at 0.5, so small items keep their coverage; an item that
+    would vanish keeps its single most-covered cell.
+    """
+    n = masks.shape[0]
+    out = np.zeros((n, resolution, resolution), dtype=bool)
+    for k in range(n):
+        frac = cv2.resize(masks[k].astype(np.float32), (resolution, resolution),
+                          interpolation=cv2.INTER_AREA)  # (R, R) coverage in [0, 1]
+        cell = frac >= 0.5
+        if not cell.any() and frac.max() > 0:
+            cell.flat[int(np.argmax(frac))] = True
+        out[k] = cell
+    return out
+
+
+def mask_boxes(masks: np.ndarray) -> np.ndarray:
+    """Bounding boxes of (N, H, W) masks in normalized image coords, (N, 4) float64.
+
+    Rows are [x1, y1, x2, y2] with pixel edges mapped to [0, 1]; an empty mask gives NaNs.
+    """
+    n, h, w = masks.shape
+    out = np.full((n, 4), np.nan)
+    rows = masks.any(axis=2)  # (N, H)
+    cols = masks.any(axis=1)  # (N, W)
+    for k in range(n):
+        ys, xs = np.flatnonzero(rows[k]), np.flatnonzero(cols[k])
+        if ys.size:
+            out[k] = (xs[0] / w, ys[0] / h, (xs[-1] + 1) / w, (ys[-1] + 1) / h)
+    return out
