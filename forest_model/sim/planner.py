@@ -1,0 +1,56 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""The simulated workcell planner: a direct insert where there is room, a sweep otherwise.
+
+Sweep convention (bags/README.md): the plank enters at the sweep-box edge on the placement
+box's side and travels to the opposite edge, pushing items away; the placement box lies at
+the start side of the sweep box, in the space the plank clears.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from forest_model.sim.catalogue import ItemSpec
+from forest_model.sim.world import CM, StowWorld
+from forest_model.types import StowIntent, StowMode
+
+__all__ = ['plan_intent']
+
+
+def _norm_box(x0: float, y0: float, x1: float, y1: float) -> tuple[float, ...]:
+    box = np.clip(np.array([x0, y0, x1, y1], dtype=np.float64), 0.0, 1.0).astype(np.float32)
+    return tuple(float(v) for v in box)
+
+
+def plan_intent(world: StowWorld, spec: ItemSpec, rng: np.random.Generator, *,
+                p_sweep_anyway: float = 0.15) -> StowIntent:
+    """Choose an intent as the planner would, from the current free gaps."""
+    W, H = world.W, world.H
+    need = spec.width_m * CM + 1.0
+    h = spec.height_m * CM
+    top = 1.0 - min(1.0, (h + rng.uniform(1.0, 5.0)) / H)
+    gaps = world.free_gaps()
+    fits = [g for g in gaps if g[1] - g[0] >= need]
+    if fits and rng.random() >= p_sweep_anyway:
+        widths = np.array([g[1] - g[0] for g in fits])
+        g0, g1 = fits[int(rng.choice(len(fits), p=widths / widths.sum()))]
+        bw = min(g1 - g0, need * rng.uniform(1.1, 2.2))
+        x0 = g0 + rng.random() * max(0.0, g1 - g0 - bw)
+        return StowIntent(StowMode.DIRECT_INSERT, _norm_box(x0 / W, top, (x0 + bw) / W, 1.0))
+    # Sweep: enter at a wall or at the widest gap, push towards the side with more room.
+    starts = [0.5, W - 0.5]
+    if gaps:
+        widest = max(gaps, key=lambda g: g[1] - g[0])
+        starts.append(0.5 * (widest[0] + widest[1]))
+    xs = float(starts[int(rng.integers(len(starts)))])
+    free_right = sum(max(0.0, b - max(a, xs)) for a, b in gaps)
+    free_left = sum(max(0.0, min(b, xs) - a) for a, b in gaps)
+    direction = 1.0 if (xs < 1.0 or (xs < W - 1.0 and free_right >= free_left)) else -1.0
+    dist = need * rng.uniform(1.0, 1.4) + 1.0
+    xe = float(np.clip(xs + direction * dist, 0.0, W))
+    pw = min(abs(xe - xs), need * rng.uniform(1.0, 1.3))
+    plank_top = 1.0 - rng.uniform(0.5, 0.9)
+    px0, px1 = sorted((xs, xs + direction * pw))
+    sx0, sx1 = sorted((xs, xe))
+    return StowIntent(StowMode.SWEEP_INSERT, _norm_box(px0 / W, top, px1 / W, 1.0),
+                      _norm_box(sx0 / W, plank_top, sx1 / W, 1.0))
