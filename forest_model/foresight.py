@@ -1,0 +1,258 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Online foresight: one stow query in image space -> predicted masks, DLO, self-score.
+
+What the foresight node does between decoding a message and publishing one, as plain numpy
+and torch code that needs no ROS: prepares the stage-1 inputs from the pre-stow image and
+label map, runs the world model for K candidate intents in one batch, brings the slot masks
+back to the image size, applies the DLO predictor, and, when the real post-stow state
+arrives, matches it to the pre-stow items and scores the prediction and the copy-paste +
+gravity baseline.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+import time
+
+import cv2
+import numpy as np
+
+from forest_model.errors import InvalidInputError
+from forest_model.evaluation.baselines import copy_paste_gravity
+from forest_model.evaluation.metrics import n_iou, o_iou
+from forest_model.lo import lo_from_masks
+from forest_model.stage1.build import (
+    Stage1Config,
+    induct_px_per_m,
+    match_post_to_pre,
+    prepare_pre_state,
+)
+from forest_model.stage1.canonical import item_from_mask, item_mask_from_induct
+from forest_model.stage1.filtering import Rejection
+from forest_model.types import ItemProps, StowIntent
+
+__all__ = ['Foresight', 'ForesightEngine', 'SelfScore', 'StowQuery']
+
+#: Colours (RGB) of the overlay: new item, then pre-existing items cycling.
+_NEW_COLOUR = (0, 255, 0)
+_PALETTE = np.array([(230, 25, 75), (255, 225, 25), (0, 130, 200), (245, 130, 48),
+                     (145, 30, 180), (70, 240, 240), (240, 50, 230), (210, 245, 60),
+                     (250, 190, 212), (0, 128, 128), (220, 190, 255), (170, 110, 40)],
+                    dtype=np.uint8)
+
+
+@dataclass
+class StowQuery:
+    """What is known before a stow, in image space.
+
+    :param pre_labels: (H, W) label map of the pre-stow items (0 = background); slot k >= 1
+        of every prediction is the item with the k-th smallest label id.
+    :param item_mask: optional (h, w) bool silhouette of the item at the induct image scale;
+        when None the item is segmented from ``induct_rgb``.
+    """
+
+    stow_id: str
+    pre_rgb: np.ndarray
+    pre_labels: np.ndarray
+    induct_rgb: np.ndarray | None
+    props: ItemProps
+    bin_width_m: float
+    bin_height_m: float
+    item_mask: np.ndarray | None = None
+
+
+@dataclass
+class Foresight:
+    """The prediction for one candidate intent, at the pre-stow image size (H, W)."""
+
+    intent: StowIntent
+    slot_masks: np.ndarray            # (S, H, W) bool, slot 0 the new item
+    label_image: np.ndarray           # (H, W) uint16: 0 background, 1 new item, k + 1 slot k
+    new_item_probability: np.ndarray  # (H, W) float32
+    slots_model: np.ndarray           # (S, R, R) bool at model resolution (used for scoring)
+    dlo_m: float
+    dlo_geometric_m: float
+    confidence: float
+    latency_ms: float
+    steps: int
+    samples: int
+
+
+@dataclass(frozen=True)
+class SelfScore:
+    """Online score of one prediction against the observed post-stow state."""
+
+    n_iou: float
+    o_iou: float
+    baseline_n_iou: float
+
+
+@dataclass
+class _Prepared:
+    pre_slots: np.ndarray   # (S, R, R) bool
+    pre_rgb: np.ndarray     # (R, R, 3) uint8
+    item: np.ndarray        # (R, R) bool canonical item
+
+
+class ForesightEngine:
+    """World model + DLO predictor + stage 1, for one query at a time (not thread-safe)."""
+
+    def __init__(self, model, dlo=None, *, stage1: Stage1Config | None = None,
+                 device: str = 'cpu'):
+        self.model = model
+        self.dlo = dlo
+        self.device = device
+        self.stage1 = stage1 or Stage1Config(resolution=model.resolution)
+        if self.stage1.resolution != model.resolution:
+            raise InvalidInputError(f'stage 1 resolution {self.stage1.resolution} != model '
+                                    f'resolution {model.resolution}')
+
+    @classmethod
+    def load(cls, model_path, *, dlo_path=None, device: str = 'cpu') -> ForesightEngine:
+        """Load the world model (and the DLO predictor when dlo_path names a file)."""
+        from forest_model.evaluation.dlo import DloPredictor
+        from forest_model.world.model import WorldModel
+
+        model = WorldModel.load(model_path, device=device)
+        dlo = DloPredictor.load(dlo_path, device=device) if dlo_path else None
+        return cls(model, dlo, device=device)
+
+    @property
+    def name(self) -> str:
+        return str(self.model.name)
+
+    def describe(self) -> str:
+        dlo = 'learned DLO predictor' if self.dlo is not None else 'geometric DLO only'
+        return (f'{self.name} (R={self.model.resolution}, max {self.model.max_slots - 1} '
+                f'items, {dlo}) on {self.device}')
+
+    # -- inputs ----------------------------------------------------------------------------
+    def prepare(self, query: StowQuery) -> _Prepared:
+        """Validate a query and build the model inputs; InvalidInputError names the field."""
+        for name in ('bin_width_m', 'bin_height_m'):
+            value = getattr(query, name)
+            if not (np.isfinite(value) and 0.01 < value < 10.0):
+                raise InvalidInputError(f'{name}: expected meters in (0.01, 10), got {value}')
+        rgb = np.asarray(query.pre_rgb)
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+            raise InvalidInputError(f'pre_image: expected (H, W, 3) uint8, got {rgb.shape} '
+                                    f'{rgb.dtype}')
+        labels = np.asarray(query.pre_labels)
+        if labels.shape != rgb.shape[:2]:
+            raise InvalidInputError(f'pre_masks: size {labels.shape[::-1]} differs from '
+                                    f'pre_image {rgb.shape[1::-1]}')
+        r = self.model.resolution
+        pre_slots, pre_rgb = prepare_pre_state(rgb, labels.astype(np.uint16), r)
+        if pre_slots.shape[0] > self.model.max_slots:
+            raise InvalidInputError(f'pre_masks: {pre_slots.shape[0] - 1} items, the model '
+                                    f'holds at most {self.model.max_slots - 1}')
+        px_per_m = induct_px_per_m(self.stage1)
+        size = dict(induct_px_per_m=px_per_m, bin_width_m=query.bin_width_m,
+                    bin_height_m=query.bin_height_m, resolution=r)
+        if query.item_mask is not None:
+            item = item_from_mask(np.asarray(query.item_mask, dtype=bool), **size)
+        elif query.induct_rgb is not None:
+            induct = np.asarray(query.induct_rgb)
+            if induct.ndim != 3 or induct.shape[2] != 3:
+                raise InvalidInputError(f'induct_image: expected (H, W, 3), got {induct.shape}')
+            item = item_mask_from_induct(induct, **size)
+        else:
+            raise InvalidInputError('induct_image: neither an induct image nor an item mask')
+        return _Prepared(pre_slots, pre_rgb, item)
+
+    # -- prediction --------------------------------------------------------------------------
+    def predict(self, query: StowQuery, intents, *, steps: int = 50, samples: int = 1,
+                seed: int = 0) -> list[Foresight]:
+        """Predict every intent of the query in one batched world-model call."""
+        start = time.perf_counter()
+        intents = list(intents)
+        if not intents:
+            raise InvalidInputError('intents: none given')
+        prep = self.prepare(query)
+        predictions = self.model.predict(prep.pre_slots, prep.pre_rgb, prep.item,
+                                         query.props.as_array(), intents, steps=steps,
+                                         samples=samples, seed=seed)
+        posts = [np.asarray(p.slots, dtype=bool) for p in predictions]
+        lo_pre = lo_from_masks(prep.pre_slots, query.bin_width_m)
+        geometric = [lo_from_masks(post, query.bin_width_m) - lo_pre for post in posts]
+        if self.dlo is not None:
+            learned = self.dlo.predict_batch([prep.pre_rgb] * len(posts),
+                                             [prep.pre_slots] * len(posts), posts,
+                                             query.bin_width_m)
+        else:
+            learned = geometric
+        height, width = query.pre_rgb.shape[:2]
+        latency_ms = (time.perf_counter() - start) * 1e3
+        results = []
+        for intent, pred, post, dlo, geo in zip(intents, predictions, posts, learned, geometric):
+            labels, slot_masks, new_prob = _to_image(np.asarray(pred.prob, np.float32),
+                                                     height, width)
+            results.append(Foresight(
+                intent=intent, slot_masks=slot_masks, label_image=labels,
+                new_item_probability=new_prob, slots_model=post, dlo_m=float(dlo),
+                dlo_geometric_m=float(geo), confidence=float(pred.confidence),
+                latency_ms=latency_ms, steps=int(steps), samples=int(samples)))
+        return results
+
+    # -- self-scoring ------------------------------------------------------------------------
+    def score(self, query: StowQuery, intent: StowIntent, foresight: Foresight,
+              post_rgb: np.ndarray, post_labels: np.ndarray) -> SelfScore:
+        """Match the observed post-stow state to the pre-stow items and score the prediction.
+
+        :raises InvalidInputError: when stage 1 rejects the pair (the reason is named).
+        """
+        match = match_post_to_pre(query.pre_rgb, query.pre_labels, post_rgb,
+                                  np.asarray(post_labels).astype(np.uint16), intent,
+                                  self.stage1)
+        if isinstance(match, Rejection):
+            raise InvalidInputError(f'post-stow state not usable: {match.reason.value}: '
+                                    f'{match.detail}')
+        prep = self.prepare(query)
+        baseline = copy_paste_gravity(prep.pre_slots, prep.item, intent.as_vector())
+        return SelfScore(n_iou=n_iou(foresight.slots_model, match.post_slots),
+                         o_iou=o_iou(foresight.slots_model, match.post_slots),
+                         baseline_n_iou=n_iou(baseline, match.post_slots))
+
+    # -- viewing ----------------------------------------------------------------------------
+    def overlay(self, query: StowQuery, foresight: Foresight) -> np.ndarray:
+        """Colourized (H, W, 3) uint8 overlay of the prediction on the pre-stow image."""
+        return render_overlay(query.pre_rgb, foresight.label_image, foresight.intent)
+
+    @staticmethod
+    def save_overlay(path, overlay: np.ndarray) -> None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(path), cv2.cvtColor(overlay, cv2.COLOR_RGB2BGR))
+
+
+def _to_image(prob: np.ndarray, height: int, width: int):
+    """(S, R, R) occupancy probabilities -> label image, slot masks, new-item probability."""
+    up = np.stack([cv2.resize(p, (width, height), interpolation=cv2.INTER_LINEAR)
+                   for p in prob])                                   # (S, H, W)
+    best = up.argmax(axis=0)                                         # (H, W)
+    labels = np.where(up.max(axis=0) >= 0.5, best + 1, 0).astype(np.uint16)
+    slot_masks = labels[None] == np.arange(1, prob.shape[0] + 1)[:, None, None]
+    return labels, slot_masks, up[0].astype(np.float32)
+
+
+def render_overlay(rgb: np.ndarray, labels: np.ndarray, intent: StowIntent) -> np.ndarray:
+    """Blend instance colours onto rgb, outline the new item, draw the intent boxes."""
+    out = rgb.astype(np.float32).copy()
+    colours = np.zeros_like(out)
+    for k in range(2, int(labels.max()) + 1):
+        colours[labels == k] = _PALETTE[(k - 2) % len(_PALETTE)]
+    colours[labels == 1] = _NEW_COLOUR
+    fg = labels > 0
+    out[fg] = 0.45 * out[fg] + 0.55 * colours[fg]
+    out = out.astype(np.uint8)
+    new = (labels == 1).astype(np.uint8)
+    contours, _ = cv2.findContours(new, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    cv2.drawContours(out, contours, -1, (255, 255, 255), 1)
+    h, w = labels.shape
+    boxes = [(intent.placement_box, (0, 255, 0))]
+    if intent.sweep_box is not None:
+        boxes.append((intent.sweep_box, (0, 120, 255)))
+    for (x1, y1, x2, y2), colour in boxes:
+        cv2.rectangle(out, (int(x1 * (w - 1)), int(y1 * (h - 1))),
+                      (int(x2 * (w - 1)), int(y2 * (h - 1))), colour, 1)
+    return out

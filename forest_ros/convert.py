@@ -1,0 +1,137 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Pure conversions between ROS messages and forest_model records (numpy arrays, intents)."""
+
+from __future__ import annotations
+
+from builtin_interfaces.msg import Time
+from forest_interfaces.msg import ItemProperties
+from forest_interfaces.msg import StowIntent as StowIntentMsg
+import numpy as np
+from sensor_msgs.msg import Image
+from std_msgs.msg import Header
+
+from forest_model.errors import InvalidInputError
+from forest_model.types import PROPERTY_NAMES, ItemProps, StowIntent, StowMode
+
+__all__ = [
+    'image_to_array',
+    'array_to_image',
+    'intent_from_msg',
+    'intent_to_msg',
+    'props_from_msg',
+    'props_to_msg',
+    'stamp_to_ns',
+    'ns_to_stamp',
+    'MAX_IMAGE_PIXELS',
+]
+
+#: Largest image accepted (pixels): bounds memory per message.
+MAX_IMAGE_PIXELS = 4096 * 4096
+
+_ENCODINGS = {
+    # encoding: (numpy dtype, channels)
+    'rgb8': (np.uint8, 3),
+    'bgr8': (np.uint8, 3),
+    'mono8': (np.uint8, 1),
+    'mono16': (np.uint16, 1),
+    '32FC1': (np.float32, 1),
+}
+
+
+def stamp_to_ns(stamp) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    """Integer nanoseconds -> builtin_interfaces/Time."""
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def image_to_array(msg: Image, *, field: str, encodings: tuple[str, ...]) -> np.ndarray:
+    """Decode a sensor_msgs/Image into an array (HxW or HxWx3; bgr8 is converted to RGB).
+
+    :param field: the name used in error messages (e.g. 'pre_image').
+    :param encodings: the encodings accepted for this field.
+    :raises InvalidInputError: wrong encoding, zero or inconsistent sizes, short data.
+    """
+    if msg.encoding not in encodings:
+        raise InvalidInputError(
+            f'{field}: encoding {msg.encoding!r} not accepted (expected one of {encodings})')
+    height, width = int(msg.height), int(msg.width)
+    if height <= 0 or width <= 0:
+        raise InvalidInputError(f'{field}: empty image ({width}x{height})')
+    if height * width > MAX_IMAGE_PIXELS:
+        raise InvalidInputError(f'{field}: image too large ({width}x{height})')
+    dtype, channels = _ENCODINGS[msg.encoding]
+    itemsize = np.dtype(dtype).itemsize
+    row = width * channels * itemsize
+    step = int(msg.step)
+    if step < row:
+        raise InvalidInputError(f'{field}: step {step} < width*channels*bytes = {row}')
+    data = bytes(msg.data) if not isinstance(msg.data, bytes) else msg.data
+    if len(data) < step * height:
+        raise InvalidInputError(
+            f'{field}: {len(data)} data bytes for {height} rows of step {step} '
+            f'(need {step * height})')
+    rows = np.frombuffer(data, dtype=np.uint8, count=step * height).reshape(height, step)
+    pixels = rows[:, :row].copy().view(dtype)
+    big_endian = bool(msg.is_bigendian)
+    if itemsize > 1 and big_endian != (np.little_endian is False):
+        pixels = pixels.byteswap()
+    array = pixels.reshape(height, width, channels) if channels > 1 else pixels.reshape(
+        height, width)
+    if msg.encoding == 'bgr8':
+        array = array[:, :, ::-1].copy()
+    if array.dtype == np.float32 and not np.all(np.isfinite(array)):
+        raise InvalidInputError(f'{field}: non-finite pixel values')
+    return array
+
+
+def array_to_image(array: np.ndarray, encoding: str, header: Header | None = None) -> Image:
+    """Encode an array as a sensor_msgs/Image (little endian, tightly packed)."""
+    dtype, channels = _ENCODINGS[encoding]
+    array = np.ascontiguousarray(array, dtype=dtype)
+    if encoding == 'bgr8':
+        array = np.ascontiguousarray(array[:, :, ::-1])
+    expected_ndim = 3 if channels > 1 else 2
+    if array.ndim != expected_ndim:
+        raise InvalidInputError(f'{encoding}: expected {expected_ndim}-D array, got {array.shape}')
+    msg = Image()
+    if header is not None:
+        msg.header = header
+    msg.height, msg.width = int(array.shape[0]), int(array.shape[1])
+    msg.encoding = encoding
+    msg.is_bigendian = 0
+    msg.step = int(array.shape[1] * channels * array.dtype.itemsize)
+    msg.data = array.tobytes()
+    return msg
+
+
+def intent_from_msg(msg: StowIntentMsg, *, field: str = 'intent') -> StowIntent:
+    """forest_interfaces/StowIntent -> StowIntent (validated)."""
+    try:
+        mode = StowMode(int(msg.mode))
+    except ValueError as exc:
+        raise InvalidInputError(f'{field}.mode: unknown mode {msg.mode}') from exc
+    try:
+        sweep = list(msg.sweep_box) if mode == StowMode.SWEEP_INSERT else None
+        return StowIntent(mode, tuple(msg.placement_box), sweep)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f'{field}.{exc}') from exc
+
+
+def intent_to_msg(intent: StowIntent) -> StowIntentMsg:
+    """StowIntent -> forest_interfaces/StowIntent."""
+    msg = StowIntentMsg(mode=int(intent.mode), placement_box=list(intent.placement_box))
+    if intent.sweep_box is not None:
+        msg.sweep_box = list(intent.sweep_box)
+    return msg
+
+
+def props_from_msg(msg: ItemProperties) -> ItemProps:
+    return ItemProps(**{name: bool(getattr(msg, name)) for name in PROPERTY_NAMES})
+
+
+def props_to_msg(props: ItemProps) -> ItemProperties:
+    return ItemProperties(**{name: bool(getattr(props, name)) for name in PROPERTY_NAMES})

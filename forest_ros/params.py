@@ -1,0 +1,127 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Declared ROS parameters of the nodes: defaults, descriptions and validation in one table."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+import os
+from typing import Any
+
+from rcl_interfaces.msg import ParameterDescriptor
+
+from forest_model.checkpoints import default_dlo_path, default_world_model_path
+
+__all__ = ['PARAMETERS', 'Spec', 'declare_parameters', 'validate_parameter']
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One parameter: default, description, a check returning an error text or None."""
+
+    default: Any
+    description: str
+    check: Callable[[Any], str | None] = lambda value: None
+    read_only: bool = False
+
+
+def _int_range(lo, hi):
+    return lambda v: None if isinstance(v, int) and lo <= v <= hi else f'must be {lo}..{hi}'
+
+
+def _positive(v):
+    return None if isinstance(v, (int, float)) and v > 0 else 'must be > 0'
+
+
+def _one_of(*choices):
+    return lambda v: None if v in choices else f'must be one of {choices}'
+
+
+def _existing_file(v):
+    return None if v and os.path.isfile(v) else f'no such file: {v!r}'
+
+
+def _optional_file(v):
+    return None if not v or os.path.isfile(v) else f'no such file: {v!r}'
+
+
+PARAMETERS: dict[str, dict[str, Spec]] = {
+    'foresight': {
+        'model_path': Spec(str(default_world_model_path()),
+                           'world-model checkpoint (.pt); default: the shipped cpu FOREST-J',
+                           _existing_file, read_only=True),
+        'dlo_model_path': Spec(str(default_dlo_path()),
+                               "DLO predictor checkpoint; '' = geometric DLO only",
+                               _optional_file, read_only=True),
+        'device': Spec('cpu', "torch device: 'cpu' or 'cuda'", _one_of('cpu', 'cuda'),
+                       read_only=True),
+        'steps': Spec(50, 'diffusion sampling steps (DDIM) for topic-driven predictions',
+                      _int_range(1, 1000)),
+        'samples': Spec(1, 'samples per prediction (more: occupancy probability, confidence)',
+                        _int_range(1, 16)),
+        'seed': Spec(0, 'sampling seed', _int_range(0, 2**31 - 1)),
+        'max_candidates': Spec(16, 'largest K accepted by PredictStow', _int_range(1, 64)),
+        'sync_timeout_s': Spec(5.0, 'drop a stow whose parts are incomplete after this long',
+                               _positive),
+        'max_pending': Spec(32, 'most incomplete stows buffered at once', _int_range(1, 10000)),
+        'queue_depth': Spec(10, 'subscription and publisher queue depth', _int_range(1, 1000),
+                            read_only=True),
+        'image_qos': Spec('reliable', "QoS of image topics: 'reliable' or 'sensor_data'",
+                          _one_of('reliable', 'sensor_data'), read_only=True),
+        'service_name': Spec('forest/predict_stow', 'name of the PredictStow service',
+                             read_only=True),
+        'record_path': Spec('', "record every observed stow and prediction to this MCAP bag "
+                            "directory ('' = off)", read_only=True),
+        'overlay_dir': Spec('', "also write each overlay as PNG into this folder ('' = off)"),
+        'status_period_s': Spec(2.0, 'period of the /diagnostics status', _positive,
+                                read_only=True),
+        'default_bin_width_m': Spec(0.45, 'bin width used when a request gives 0', _positive),
+        'default_bin_height_m': Spec(0.32, 'bin height used when a request gives 0', _positive),
+    },
+    'planner': {
+        'service_name': Spec('forest/predict_stow', 'PredictStow service to call',
+                             read_only=True),
+        'positions': Spec(5, 'direct-insert candidate positions per stow', _int_range(1, 16)),
+        'sweeps': Spec(3, 'sweep-insert candidates per stow', _int_range(0, 16)),
+        'steps': Spec(10, 'diffusion steps per planning call', _int_range(1, 1000)),
+        'samples': Spec(1, 'samples per candidate', _int_range(1, 16)),
+        'confidence_weight': Spec(0.02, 'meters of DLO traded for a confidence of 1',
+                                  lambda v: None if isinstance(v, float) and v >= 0
+                                  else 'must be >= 0'),
+        'timeout_s': Spec(10.0, 'PredictStow call timeout', _positive),
+        'sync_timeout_s': Spec(5.0, 'drop a stow whose parts are incomplete after this long',
+                               _positive),
+    },
+    'replay': {
+        'bag': Spec('', 'ARMBench-as-bag directory or .mcap file to replay', read_only=True),
+        'rate': Spec(2.0, 'stow events per second', _positive),
+        'wait_for_subscribers': Spec(1, 'wait until each stow topic has this many subscribers',
+                                     _int_range(0, 100), read_only=True),
+        'wait_timeout_s': Spec(30.0, 'give up waiting for subscribers after this long',
+                               _positive, read_only=True),
+        'max_events': Spec(0, 'stop after this many events (0 = all)', _int_range(0, 10**9)),
+        'include_post': Spec(True, 'also publish the post-stow topics'),
+    },
+}
+
+
+def declare_parameters(node, table: str) -> None:
+    """Declare every parameter of the table on node; raise ValueError on invalid values."""
+    for name, spec in PARAMETERS[table].items():
+        node.declare_parameter(name, spec.default, ParameterDescriptor(
+            description=spec.description, read_only=spec.read_only))
+        error = validate_parameter(table, name, node.get_parameter(name).value)
+        if error:
+            raise ValueError(f'parameter {name}: {error}')
+
+
+def validate_parameter(table: str, name: str, value) -> str | None:
+    """Return an error text naming the parameter, or None when value is acceptable."""
+    spec = PARAMETERS[table].get(name)
+    if spec is None:
+        return None
+    if type(value) is not type(spec.default) and not (
+            isinstance(spec.default, float) and isinstance(value, int)):
+        return f'{name}: expected {type(spec.default).__name__}, got {value!r}'
+    error = spec.check(value)
+    return f'{name}: {error}' if error else None

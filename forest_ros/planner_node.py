@@ -1,0 +1,161 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""planner_node: a reference stow planner that asks foresight_node before every stow.
+
+For each incoming stow (context, pre-stow image and masks, induct image) it proposes
+candidate intents (direct inserts in free gaps, sweeps), calls PredictStow once with all of
+them, picks the best by predicted DLO and confidence, and publishes its choice with a reason.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from forest_interfaces.msg import PlannerChoice, StowContext
+from forest_interfaces.srv import PredictStow
+import rclpy
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
+
+from forest_model.bag.schema import TOPICS
+from forest_model.errors import ForestError
+from forest_model.planning import choose, propose_candidates
+from forest_model.stage1.build import Stage1Config, induct_px_per_m, prepare_pre_state
+from forest_model.stage1.canonical import item_mask_from_induct
+from forest_model.sync import EventSynchronizer
+from forest_ros import convert
+from forest_ros.params import declare_parameters
+
+PARTS = ('context', 'pre_image', 'pre_masks', 'induct_image')
+_RESOLUTION = 64   # grid on which candidates are laid out (boxes are normalized)
+
+
+class PlannerNode(Node):
+    """Proposes candidates, calls PredictStow once per stow, publishes the choice."""
+
+    def __init__(self, **kwargs):
+        super().__init__('planner_node', **kwargs)
+        declare_parameters(self, 'planner')
+        self.group = ReentrantCallbackGroup()
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.sync = EventSynchronizer(PARTS, timeout_s=self._p('sync_timeout_s'),
+                                      max_pending=32)
+        for part in PARTS:
+            cls = StowContext if part == 'context' else Image
+            self.create_subscription(cls, TOPICS[part].name.lstrip('/'),
+                                     lambda msg, part=part: self.part_callback(part, msg), qos,
+                                     callback_group=self.group)
+        self.client = self.create_client(PredictStow, self._p('service_name'),
+                                         callback_group=self.group)
+        self.choice_pub = self.create_publisher(PlannerChoice, 'planner/choice', qos)
+        self.create_timer(0.5, self.expire_callback, callback_group=self.group)
+        self.px_per_m = induct_px_per_m(Stage1Config())
+        self.planned = 0
+
+    def _p(self, name):
+        return self.get_parameter(name).value
+
+    def part_callback(self, part: str, msg) -> None:
+        complete, dropped = self.sync.add(convert.stamp_to_ns(msg.header.stamp), part, msg,
+                                          time.monotonic())
+        for d in dropped:
+            self.get_logger().warning(f'dropped stow at stamp {d.key}: {d.reason}')
+        if complete is not None:
+            self.plan(complete)
+
+    def expire_callback(self) -> None:
+        for d in self.sync.expire(time.monotonic()):
+            self.get_logger().warning(f'dropped stow at stamp {d.key}: missing {list(d.missing)}')
+
+    def plan(self, parts: dict) -> None:
+        context: StowContext = parts['context']
+        try:
+            pre_rgb = convert.image_to_array(parts['pre_image'], field='pre_image',
+                                             encodings=('rgb8', 'bgr8'))
+            labels = convert.image_to_array(parts['pre_masks'], field='pre_masks',
+                                            encodings=('mono16', 'mono8'))
+            induct = convert.image_to_array(parts['induct_image'], field='induct_image',
+                                            encodings=('rgb8', 'bgr8'))
+            pre_slots, _ = prepare_pre_state(pre_rgb, labels, _RESOLUTION)
+            item = item_mask_from_induct(induct, induct_px_per_m=self.px_per_m,
+                                         bin_width_m=context.bin_width_m,
+                                         bin_height_m=context.bin_height_m,
+                                         resolution=_RESOLUTION)
+            intents = propose_candidates(pre_slots, item, positions=self._p('positions'),
+                                         sweeps=self._p('sweeps'))
+        except ForestError as exc:
+            self._publish_failure(context, f'cannot plan: {exc}')
+            return
+        request = PredictStow.Request(header=context.header, stow_id=context.stow_id,
+                                      pre_image=parts['pre_image'],
+                                      pre_masks=parts['pre_masks'],
+                                      induct_image=parts['induct_image'], item=context.item,
+                                      bin_width_m=context.bin_width_m,
+                                      bin_height_m=context.bin_height_m,
+                                      steps=self._p('steps'), samples=self._p('samples'),
+                                      seed=0)
+        request.candidates = [convert.intent_to_msg(i) for i in intents]
+        if not self.client.wait_for_service(timeout_sec=self._p('timeout_s')):
+            self._publish_failure(context, 'PredictStow service not available')
+            return
+        start = time.perf_counter()
+        future = self.client.call_async(request)
+        future.add_done_callback(
+            lambda f: self.answer_callback(f, context, intents, start))
+
+    def answer_callback(self, future, context, intents, start) -> None:
+        response = future.result()
+        if response is None or not response.success:
+            why = 'no answer' if response is None else response.message
+            self._publish_failure(context, f'PredictStow failed: {why}')
+            return
+        dlo = [r.dlo_m for r in response.results]
+        conf = [r.confidence for r in response.results]
+        try:
+            choice = choose(intents, dlo, conf,
+                            confidence_weight=self._p('confidence_weight'))
+        except ForestError as exc:
+            self._publish_failure(context, str(exc))
+            return
+        msg = PlannerChoice(header=context.header, stow_id=context.stow_id, success=True,
+                            chosen_index=choice.index,
+                            chosen=response.results[choice.index].intent,
+                            candidates=[r.intent for r in response.results],
+                            candidate_dlo_m=dlo, candidate_confidence=conf,
+                            reason=choice.reason)
+        msg.message = f'round trip {(time.perf_counter() - start) * 1e3:.0f} ms'
+        self.choice_pub.publish(msg)
+        self.planned += 1
+        self.get_logger().info(f'{context.stow_id}: {choice.reason}')
+
+    def _publish_failure(self, context, message: str) -> None:
+        self.get_logger().warning(f'{context.stow_id}: {message}')
+        self.choice_pub.publish(PlannerChoice(header=context.header, stow_id=context.stow_id,
+                                              success=False, message=message))
+
+
+def main(argv=None) -> int:
+    rclpy.init(args=argv if argv is not None else sys.argv)
+    node = None
+    try:
+        node = PlannerNode()
+        executor = MultiThreadedExecutor(num_threads=2)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ForestError, ValueError) as exc:
+        print(f'planner_node: error: {exc}', file=sys.stderr)
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
