@@ -48,7 +48,7 @@ __all__ = [
 class Stage1Config:
     """Everything that decides a Sample; stored in the cache manifest.
 
-    :param induct_px_per_m: induct image scale; None: the simulator's constant.
+    :param induct_px_per_m: induct image scale; None: the simulator's INDUCT_PX_PER_M.
     """
 
     resolution: int = 64
@@ -89,10 +89,10 @@ def induct_px_per_m(config: Stage1Config) -> float:
     if config.induct_px_per_m is not None:
         return float(config.induct_px_per_m)
     try:
-        from forest_model.sim import INDUCT_PX_PER_M
+        from forest_model.sim.render import INDUCT_PX_PER_M
     except ImportError as exc:
-        raise ConfigError('induct_px_per_m: not configured and forest_model.sim does not '
-                          'provide INDUCT_PX_PER_M') from exc
+        raise ConfigError('induct_px_per_m: not configured and forest_model.sim.render '
+                          'does not provide INDUCT_PX_PER_M') from exc
     return float(INDUCT_PX_PER_M)
 
 
@@ -154,8 +154,8 @@ def match_post_to_pre(pre_rgb: np.ndarray, pre_labels: np.ndarray, post_rgb: np.
     pre_boxes, post_boxes = mask_boxes(pre_masks), mask_boxes(post_masks)  # (N, 4)
     match = match_items(embedder.embed(pre_rgb, pre_masks), embedder.embed(post_rgb, post_masks),
                         box_centres(pre_boxes), box_centres(post_boxes), intent, config.match)
-    pre_area = pre_masks.reshape(pre_masks.shape[0], -1).mean(axis=1)
-    post_area = post_masks.reshape(post_masks.shape[0], -1).mean(axis=1)
+    pre_area = pre_masks.mean(axis=(1, 2))
+    post_area = post_masks.mean(axis=(1, 2))
     bad = check_consistency(pre_boxes, post_boxes, pre_area, post_area, match.post_of_pre,
                             match.new_post, intent, config.filter)
     if bad is not None:
