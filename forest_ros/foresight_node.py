@@ -35,7 +35,7 @@ from forest_model.errors import ForestError, InvalidInputError
 from forest_model.foresight import ForesightEngine, StowQuery
 from forest_model.sync import EventSynchronizer, LatencyStats
 from forest_ros import convert
-from forest_ros.params import declare_parameters, validate_parameter
+from forest_ros.params import declare_parameters, model_paths, validate_parameter
 
 PRE_PARTS = ('context', 'pre_image', 'pre_masks', 'induct_image')
 POST_PARTS = ('post_image', 'post_masks')
@@ -53,8 +53,8 @@ class ForesightNode(Node):
         super().__init__('foresight_node', **kwargs)
         declare_parameters(self, 'foresight')
         p = self._param
-        self.engine = ForesightEngine.load(p('model_path'), dlo_path=p('dlo_model_path'),
-                                           device=p('device'))
+        model_path, dlo_path = model_paths(self)
+        self.engine = ForesightEngine.load(model_path, dlo_path=dlo_path, device=p('device'))
         self.get_logger().info(f'loaded {self.engine.describe()}')
 
         self.io_group = ReentrantCallbackGroup()

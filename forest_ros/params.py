@@ -12,7 +12,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 
 from forest_model.checkpoints import default_dlo_path, default_world_model_path
 
-__all__ = ['PARAMETERS', 'Spec', 'declare_parameters', 'validate_parameter']
+__all__ = ['PARAMETERS', 'Spec', 'declare_parameters', 'model_paths', 'validate_parameter']
 
 
 @dataclass(frozen=True)
@@ -37,8 +37,8 @@ def _one_of(*choices):
     return lambda v: None if v in choices else f'must be one of {choices}'
 
 
-def _existing_file(v):
-    return None if v and os.path.isfile(v) else f'no such file: {v!r}'
+def _dlo_file(v):
+    return None if v == 'off' else _optional_file(v)
 
 
 def _optional_file(v):
@@ -47,12 +47,10 @@ def _optional_file(v):
 
 PARAMETERS: dict[str, dict[str, Spec]] = {
     'foresight': {
-        'model_path': Spec(str(default_world_model_path()),
-                           'world-model checkpoint (.pt); default: the shipped cpu FOREST-J',
-                           _existing_file, read_only=True),
-        'dlo_model_path': Spec(str(default_dlo_path()),
-                               "DLO predictor checkpoint; '' = geometric DLO only",
-                               _optional_file, read_only=True),
+        'model_path': Spec('', "world-model checkpoint (.pt); '' = the shipped cpu FOREST-J",
+                           _optional_file, read_only=True),
+        'dlo_model_path': Spec('', "DLO predictor checkpoint; '' = the shipped one, 'off' = "
+                               'geometric DLO only', _dlo_file, read_only=True),
         'device': Spec('cpu', "torch device: 'cpu' or 'cuda'", _one_of('cpu', 'cuda'),
                        read_only=True),
         'steps': Spec(50, 'diffusion sampling steps (DDIM) for topic-driven predictions',
@@ -125,3 +123,14 @@ def validate_parameter(table: str, name: str, value) -> str | None:
         return f'{name}: expected {type(spec.default).__name__}, got {value!r}'
     error = spec.check(value)
     return f'{name}: {error}' if error else None
+
+
+def model_paths(node) -> tuple[str, str | None]:
+    """The world-model and DLO checkpoint paths of a foresight node ('' = shipped)."""
+    model = node.get_parameter('model_path').value or str(default_world_model_path())
+    dlo = node.get_parameter('dlo_model_path').value
+    if dlo == 'off':
+        return model, None
+    if not dlo:
+        dlo = str(default_dlo_path()) if default_dlo_path().is_file() else None
+    return model, dlo

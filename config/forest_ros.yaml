@@ -1,0 +1,40 @@
+# Parameters of the forest_ros nodes, with their defaults. Generated from
+# forest_ros/params.py by `python -m forest_ros.write_config`; edit a copy and
+# pass it with `ros2 run forest_ros foresight_node --ros-args --params-file F`.
+foresight_node:
+  ros__parameters:
+    model_path: ''
+    dlo_model_path: ''
+    device: cpu
+    steps: 50
+    samples: 1
+    seed: 0
+    max_candidates: 16
+    sync_timeout_s: 5.0
+    max_pending: 32
+    queue_depth: 10
+    image_qos: reliable
+    service_name: forest/predict_stow
+    record_path: ''
+    overlay_dir: ''
+    status_period_s: 2.0
+    default_bin_width_m: 0.45
+    default_bin_height_m: 0.32
+planner_node:
+  ros__parameters:
+    service_name: forest/predict_stow
+    positions: 5
+    sweeps: 3
+    steps: 10
+    samples: 1
+    confidence_weight: 0.02
+    timeout_s: 10.0
+    sync_timeout_s: 5.0
+bag_replay:
+  ros__parameters:
+    bag: ''
+    rate: 2.0
+    wait_for_subscribers: 1
+    wait_timeout_s: 30.0
+    max_events: 0
+    include_post: true
