@@ -13,6 +13,7 @@ __all__ = [
     'canonicalize_item',
     'canonicalize_rgb',
     'item_from_induct',
+    'item_from_mask',
     'item_mask_from_induct',
     'segment_induct',
     'slot_states',
@@ -128,18 +129,15 @@ def segment_induct(induct_rgb: np.ndarray, threshold: float = 40.0) -> np.ndarra
     return item.astype(bool)
 
 
-def item_from_induct(induct_rgb: np.ndarray, *, induct_px_per_m: float, bin_width_m: float,
-                     bin_height_m: float, resolution: int) -> tuple[np.ndarray, np.ndarray]:
-    """Canonical (R, R) bool mask and (R, R, 3) uint8 RGB of the item in an induct image.
-
-    The induct image (``induct_px_per_m`` pixels per metre) is rescaled to the bin's model
-    grid (R cells across ``bin_width_m``, R down ``bin_height_m``) and then canonicalized.
-    """
+def _scaled_item(mask: np.ndarray, *, induct_px_per_m: float, bin_width_m: float,
+                 bin_height_m: float, resolution: int) -> tuple[np.ndarray, tuple[int, int]]:
+    """An induct-scale silhouette resized onto the bin's model grid: ((h, w) bool, (w, h))."""
     for name, value in (('induct_px_per_m', induct_px_per_m), ('bin_width_m', bin_width_m),
                         ('bin_height_m', bin_height_m)):
         if not (np.isfinite(value) and value > 0):
             raise InvalidInputError(f'{name}: must be a positive number, got {value}')
-    mask = segment_induct(induct_rgb)
+    if mask.ndim != 2 or not mask.any():
+        raise InvalidInputError(f'item mask: expected a non-empty (H, W) mask, got {mask.shape}')
     h, w = mask.shape
     sx = resolution / (bin_width_m * induct_px_per_m)
     sy = resolution / (bin_height_m * induct_px_per_m)
@@ -148,7 +146,29 @@ def item_from_induct(induct_rgb: np.ndarray, *, induct_px_per_m: float, bin_widt
     if not small.any():
         small = cv2.resize(mask.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST) > 0
     if not small.any():
-        raise InvalidInputError('induct_rgb: item smaller than one model cell')
+        raise InvalidInputError('item mask: item smaller than one model cell')
+    return small, size
+
+
+def item_from_mask(mask: np.ndarray, *, induct_px_per_m: float, bin_width_m: float,
+                   bin_height_m: float, resolution: int) -> np.ndarray:
+    """Canonical (R, R) bool mask of an item silhouette given at the induct image scale."""
+    small, _ = _scaled_item(np.asarray(mask, dtype=bool), induct_px_per_m=induct_px_per_m,
+                            bin_width_m=bin_width_m, bin_height_m=bin_height_m,
+                            resolution=resolution)
+    return canonicalize_item(small, resolution)
+
+
+def item_from_induct(induct_rgb: np.ndarray, *, induct_px_per_m: float, bin_width_m: float,
+                     bin_height_m: float, resolution: int) -> tuple[np.ndarray, np.ndarray]:
+    """Canonical (R, R) bool mask and (R, R, 3) uint8 RGB of the item in an induct image.
+
+    The induct image (``induct_px_per_m`` pixels per metre) is rescaled to the bin's model
+    grid (R cells across ``bin_width_m``, R down ``bin_height_m``) and then canonicalized.
+    """
+    small, size = _scaled_item(segment_induct(induct_rgb), induct_px_per_m=induct_px_per_m,
+                               bin_width_m=bin_width_m, bin_height_m=bin_height_m,
+                               resolution=resolution)
     rgb = cv2.resize(induct_rgb, size, interpolation=cv2.INTER_AREA)
     return canonicalize_item(small, resolution), canonicalize_rgb(rgb, small, resolution)
 
