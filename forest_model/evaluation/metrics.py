@@ -18,6 +18,7 @@ __all__ = [
     'SIZE_BUCKETS',
     'difficulty_bucket',
     'iou',
+    'iou_matrix',
     'linear_fit',
     'n_iou',
     'o_iou',
@@ -43,6 +44,15 @@ def iou(pred: np.ndarray, gt: np.ndarray) -> float:
     if union == 0:
         return 1.0
     return float(np.count_nonzero(pred & gt) / union)
+
+
+def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Pairwise IoU of (N, R, R) and (M, R, R) masks -> (N, M); 1.0 where both are empty."""
+    fa = np.asarray(a, dtype=bool).reshape(len(a), -1).astype(np.float32)  # (N, P)
+    fb = np.asarray(b, dtype=bool).reshape(len(b), -1).astype(np.float32)  # (M, P)
+    inter = fa @ fb.T  # (N, M)
+    union = fa.sum(1)[:, None] + fb.sum(1)[None, :] - inter
+    return np.where(union > 0, inter / np.maximum(union, 1), 1.0)
 
 
 def _check_slots(pred: np.ndarray, gt: np.ndarray) -> None:

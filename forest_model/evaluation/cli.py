@@ -1,0 +1,156 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""`forest eval`: stage 1 on bags, baselines (+ a checkpoint), DLO, multi-stow, report, plots."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+import sys
+import time
+
+from forest_model.errors import InvalidInputError
+
+__all__ = ['add_arguments', 'evaluate', 'run']
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.description = (
+        'Score the copy-paste and copy-paste+gravity baselines, and a FOREST checkpoint when '
+        'given, on stow bags as paper section 4 does. Writes DIR/report.md (post-stow IoU by '
+        'mode, size and difficulty; DLO MAE; multi-stow), DIR/metrics.json and PNG plots.')
+    parser.add_argument('--bags', nargs='+', required=True, metavar='BAG',
+                        help='test bags (MCAP files or rosbag2 directories)')
+    parser.add_argument('--out', required=True, metavar='DIR', help='output directory')
+    parser.add_argument('--checkpoint', metavar='CKPT',
+                        help='FOREST world-model checkpoint (omit: baselines only)')
+    parser.add_argument('--cache', metavar='DIR',
+                        help='stage-1 sample cache to build or reuse (default DIR/cache)')
+    parser.add_argument('--steps', type=int, default=50, metavar='N',
+                        help='denoising steps of the world model (default 50)')
+    parser.add_argument('--samples', type=int, default=1, metavar='N',
+                        help='samples per prediction (default 1)')
+    parser.add_argument('--seed', type=int, default=0, help='sampling seed (default 0)')
+    parser.add_argument('--max-events', type=int, metavar='N',
+                        help='score only the first N stage-1 samples')
+    parser.add_argument('--dlo', metavar='DLO.pt',
+                        help='DLO predictor (default: the shipped one, when present)')
+    parser.add_argument('--no-dlo', action='store_true', help='skip the DLO rows')
+    parser.add_argument('--qualitative', type=int, default=6, metavar='N',
+                        help='rows per qualitative grid (default 6)')
+    parser.add_argument('--json', action='store_true', help='print metrics.json to stdout')
+
+
+def _dlo_path(args: argparse.Namespace) -> Path | None:
+    if args.no_dlo:
+        return None
+    if args.dlo:
+        return Path(args.dlo)
+    from forest_model.checkpoints import default_dlo_path
+    path = default_dlo_path()
+    return path if path.is_file() else None
+
+
+def evaluate(args: argparse.Namespace) -> dict:
+    """Run the whole evaluation; returns the metrics dict (also written to DIR)."""
+    import torch
+
+    from forest_model.evaluation.dlo import DloPredictor
+    from forest_model.evaluation.multistow import MODES, build_chains, run_multistow
+    from forest_model.evaluation.predictors import baseline_predictors, forest_predictor
+    from forest_model.evaluation.report import write_plots, write_report
+    from forest_model.evaluation.runner import dlo_table, per_event_records, score_events
+    from forest_model.stage1.build import Stage1Config
+    from forest_model.stage1.cache import SampleCache
+    from forest_model.stage1.dataset import build_dataset
+
+    t0 = time.perf_counter()
+    torch.set_num_threads(min(2, torch.get_num_threads()))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    predictors = baseline_predictors()
+    model = None
+    if args.checkpoint:
+        from forest_model.world.model import WorldModel
+        model = WorldModel.load(args.checkpoint)
+        predictors['forest'] = forest_predictor(model, steps=args.steps, samples=args.samples,
+                                                seed=args.seed)
+    resolution = model.resolution if model is not None else 64
+    cache_dir = Path(args.cache) if args.cache else out / 'cache'
+    summary = build_dataset(args.bags, cache_dir, Stage1Config(resolution=resolution))
+    samples = list(SampleCache(cache_dir))
+    if args.max_events is not None:
+        samples = samples[:max(0, args.max_events)]
+    skipped = 0
+    if model is not None:
+        kept = [s for s in samples if s.n_slots <= model.max_slots]
+        skipped, samples = len(samples) - len(kept), kept
+    if not samples:
+        raise InvalidInputError(f'--bags: stage 1 kept no samples from {args.bags}')
+
+    scored = score_events(samples, predictors)
+    methods = list(predictors)
+    metrics: dict = {
+        'inputs': {
+            'bags': [str(b) for b in args.bags], 'cache': str(cache_dir),
+            'stage1_events': summary.events, 'stage1_kept': summary.kept,
+            'events': len(scored.samples),
+            'direct_insert': sum(s.mode == 0 for s in scored.samples),
+            'sweep_insert': sum(s.mode == 1 for s in scored.samples),
+            'skipped_too_many_slots': skipped,
+            'checkpoint': args.checkpoint, 'model': model.name if model else None,
+            'steps': args.steps, 'samples': args.samples, 'seed': args.seed,
+        },
+        'methods': methods,
+        'post_iou': scored.table(),
+    }
+    swapped = [m for m in methods if m != 'copy_paste']
+    dlo_path = _dlo_path(args)
+    metrics['dlo'] = None
+    if dlo_path is not None:
+        dlo = DloPredictor.load(dlo_path)
+        if dlo.resolution != resolution:
+            raise InvalidInputError(f'--dlo: predictor resolution {dlo.resolution} != model '
+                                    f'resolution {resolution}')
+        metrics['dlo'] = dlo_table(dlo, scored, swapped)
+    metrics['inputs']['dlo'] = str(dlo_path) if dlo_path else None
+
+    chains = build_chains(scored.samples, min_length=2)
+    modes = {m: (MODES if m == 'forest' else ('teacher', 'rollout')) for m in swapped}
+    metrics['multistow'] = run_multistow(chains, {m: predictors[m] for m in swapped},
+                                         modes=modes, teacher=scored.preds)
+    metrics['per_event'] = per_event_records(scored)
+    metrics['inputs']['seconds'] = time.perf_counter() - t0
+    plots = write_plots(out, metrics, scored.samples, scored.preds,
+                        qualitative_rows=args.qualitative)
+    metrics['inputs']['seconds'] = time.perf_counter() - t0
+    metrics['plots'] = plots
+    (out / 'metrics.json').write_text(json.dumps(_finite(metrics), indent=1))
+    write_report(out, metrics, plots)
+    return metrics
+
+
+def _finite(obj):
+    """NaN/inf -> None so that metrics.json is strict JSON."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def run(args: argparse.Namespace) -> int:
+    metrics = evaluate(args)
+    out = Path(args.out)
+    if args.json:
+        sys.stdout.write((out / 'metrics.json').read_text() + '\n')
+        return 0
+    for mode, entry in metrics['post_iou'].items():
+        cells = ', '.join(f'{m} {v["n_iou"]:.3f}' for m, v in entry['methods'].items())
+        print(f'{mode} ({entry["count"]} events) N-IoU: {cells}')
+    print(f'wrote {out / "report.md"}, {out / "metrics.json"} and '
+          f'{len(metrics["plots"])} plots ({metrics["inputs"]["seconds"]:.1f} s)')
+    return 0

@@ -1,0 +1,148 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Train the DLO predictor on ground-truth post masks (`forest train --stage dlo`)."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from dataclasses import dataclass
+import math
+from pathlib import Path
+import time
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from forest_model.errors import InvalidInputError
+from forest_model.evaluation.dlo import (
+    DloConfig,
+    DloInputs,
+    DloNet,
+    DloPredictor,
+    MaskEncoder,
+    PoolMaskEncoder,
+    collate,
+    encode_inputs,
+    load_vae_encoder,
+)
+from forest_model.stage1.sample import Sample
+
+__all__ = ['TrainResult', 'encode_samples', 'run', 'train_dlo']
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """A trained predictor and its held-out figures."""
+
+    predictor: DloPredictor
+    train_mae_m: float
+    val_mae_m: float
+    n_train: int
+    n_val: int
+    seconds: float
+
+
+def encode_samples(samples: Sequence[Sample], encoder: MaskEncoder, cfg: DloConfig,
+                   post: Sequence[np.ndarray] | None = None, *,
+                   progress: bool = False) -> list[DloInputs]:
+    """Frozen-encode samples; ``post`` replaces their ground-truth post slots when given."""
+    posts = [s.post_slots for s in samples] if post is None else post
+    it = zip(samples, posts)
+    if progress:
+        it = tqdm(it, total=len(samples), desc='dlo encode', unit='ev', leave=False)
+    return [encode_inputs(encoder, cfg, s.pre_rgb, s.pre_slots, p) for s, p in it]
+
+
+def _mae(pred_frac: np.ndarray, samples: Sequence[Sample]) -> float:
+    if not samples:
+        return float('nan')
+    width = np.array([s.bin_width_m for s in samples])
+    truth = np.array([s.dlo_m for s in samples])
+    return float(np.mean(np.abs(pred_frac * width - truth)))
+
+
+def train_dlo(samples: Sequence[Sample], encoder: MaskEncoder, encoder_state: dict, *,
+              cfg: DloConfig | None = None, iters: int = 3000, batch_size: int = 64,
+              lr: float = 1e-3, val_fraction: float = 0.1, seed: int = 0,
+              device: str = 'cpu', progress: bool = True) -> TrainResult:
+    """Train on (pre RGB, pre masks, ground-truth post masks) -> DLO / bin width, L1 loss.
+
+    :param samples: Samples with ground-truth post slots and finite LO before/after.
+    :param encoder: the frozen mask backbone; ``encoder_state`` is stored to rebuild it.
+    """
+    usable = [s for s in samples if s.post_slots.shape[0] == s.n_slots
+              and math.isfinite(s.dlo_m) and s.bin_width_m > 0]
+    if len(usable) < 2:
+        raise InvalidInputError(f'samples: need >= 2 with post masks and LO, got {len(usable)}')
+    if cfg is None:
+        cfg = DloConfig(resolution=int(usable[0].pre_slots.shape[1]),
+                        feature_dim=encoder.feature_dim, encoder=encoder.kind)
+    start = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(len(usable))
+    n_val = max(1, int(round(val_fraction * len(usable)))) if len(usable) >= 10 else 0
+    val = [usable[i] for i in order[:n_val]]
+    train = [usable[i] for i in order[n_val:]]
+    inputs = encode_samples(train, encoder, cfg, progress=progress)
+    targets = torch.tensor([s.dlo_m / s.bin_width_m for s in train], dtype=torch.float32)
+
+    torch.manual_seed(seed)
+    net = DloNet(cfg).to(device)
+    opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=max(iters, 1),
+                                                pct_start=0.1)
+    gen = torch.Generator().manual_seed(seed)
+    bar = tqdm(range(iters), desc='dlo train', unit='it', disable=not progress)
+    for _ in bar:
+        idx = torch.randint(len(inputs), (min(batch_size, len(inputs)),), generator=gen)
+        batch = {k: v.to(device) for k, v in collate([inputs[i] for i in idx]).items()}
+        loss = torch.nn.functional.smooth_l1_loss(net(batch), targets[idx].to(device),
+                                                  beta=0.01)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        bar.set_postfix(loss=f'{loss.item():.4f}')
+    width = float(np.mean([s.bin_width_m for s in train]))
+    predictor = DloPredictor(net.cpu(), encoder, bin_width_m=width,
+                             meta={'iters': iters, 'seed': seed, 'n_train': len(train)})
+    train_mae = _mae(predictor.predict_fraction(inputs), train)
+    val_mae = _mae(predictor.predict_fraction(encode_samples(val, encoder, cfg)), val)
+    return TrainResult(predictor, train_mae, val_mae, len(train), len(val),
+                       time.perf_counter() - start)
+
+
+def _encoder(args: argparse.Namespace, resolution: int) -> tuple[MaskEncoder, dict]:
+    vae_path = getattr(args, 'vae', None)
+    if vae_path:
+        return load_vae_encoder(vae_path, resolution)
+    encoder = PoolMaskEncoder(resolution)
+    return encoder, {'grid': encoder.grid}
+
+
+def run(args: argparse.Namespace) -> int:
+    """`forest train --stage dlo`: args.cache, args.out, args.vae, args.iters, args.seed,
+    args.batch_size, args.device."""
+    from forest_model.stage1.cache import SampleCache
+
+    torch.set_num_threads(min(2, torch.get_num_threads()))
+    cache = SampleCache(args.cache)
+    samples = list(tqdm(cache, total=len(cache), desc='load cache', unit='ev', leave=False))
+    if not samples:
+        raise InvalidInputError(f'--cache: no samples in {args.cache}')
+    encoder, state = _encoder(args, int(samples[0].pre_slots.shape[1]))
+    iters = getattr(args, 'iters', None) or 3000
+    batch = getattr(args, 'batch_size', None) or 64
+    result = train_dlo(samples, encoder, state, iters=int(iters), batch_size=int(batch),
+                       seed=int(getattr(args, 'seed', 0) or 0),
+                       device=getattr(args, 'device', None) or 'cpu')
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(result.predictor.checkpoint(state, train_mae_m=result.train_mae_m,
+                                           val_mae_m=result.val_mae_m), out)
+    size_kb = out.stat().st_size / 1024
+    print(f'dlo: {result.n_train} train / {result.n_val} held-out events, '
+          f'MAE train {result.train_mae_m:.4f} m, held-out {result.val_mae_m:.4f} m, '
+          f'{result.seconds:.0f} s; wrote {out} ({size_kb:.0f} KiB)')
+    return 0

@@ -1,0 +1,41 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""One calling convention for every post-state predictor the evaluation scores."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from forest_model.evaluation.baselines import copy_paste, copy_paste_gravity
+from forest_model.stage1.sample import Sample
+from forest_model.types import StowIntent
+
+__all__ = ['Predictor', 'Request', 'baseline_predictors', 'forest_predictor']
+
+#: (pre_slots (S, R, R) bool, pre_rgb (R, R, 3) uint8, the event's Sample for its item,
+#: properties and intent).
+Request = tuple[np.ndarray, np.ndarray, Sample]
+#: A batch of requests -> predicted post slots, (S, R, R) bool each.
+Predictor = Callable[[Sequence[Request]], list[np.ndarray]]
+
+
+def baseline_predictors() -> dict[str, Predictor]:
+    """copy_paste and cp_gravity (they ignore the RGB)."""
+    return {
+        'copy_paste': lambda reqs: [copy_paste(p, s.item, s.intent) for p, _, s in reqs],
+        'cp_gravity': lambda reqs: [copy_paste_gravity(p, s.item, s.intent)
+                                    for p, _, s in reqs],
+    }
+
+
+def forest_predictor(model, *, steps: int = 50, samples: int = 1, seed: int = 0,
+                     chunk: int = 16) -> Predictor:
+    """Wrap forest_model.world.model.WorldModel.predict_many (packed batches of stows)."""
+    def predict(reqs: Sequence[Request]) -> list[np.ndarray]:
+        batch = [(np.asarray(p, dtype=bool), rgb, s.item, s.props,
+                  StowIntent.from_vector(s.intent)) for p, rgb, s in reqs]
+        preds = model.predict_many(batch, steps=steps, samples=samples, seed=seed,
+                                   chunk=chunk)
+        return [np.asarray(pred.slots, dtype=bool) for pred in preds]
+    return predict

@@ -1,0 +1,369 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""report.md (the paper's three tables, ours next to the paper's) and the PNG plots."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+import math
+from pathlib import Path
+
+import numpy as np
+
+from forest_model.evaluation.metrics import DIFFICULTY_BUCKETS, MODE_NAMES, SIZE_BUCKETS
+from forest_model.stage1.sample import Sample
+
+__all__ = ['PAPER', 'colorize_slots', 'write_plots', 'write_report']
+
+#: Numbers from the paper (forest_paper.tex): Table 1 (FOREST = FOREST-J), Table 2, Fig. 4
+#: R^2 quoted in section 4.3, Table 4 (multi-stow, FOREST-J).
+PAPER = {
+    'post_iou': {
+        'direct_insert': {
+            'copy_paste': dict(n_iou=0.2846, o_iou=0.8563, small=0.1076, medium=0.2920,
+                               large=0.4544, surprise=0.0079, non_obvious=0.3138,
+                               obvious=0.6996),
+            'cp_gravity': dict(n_iou=0.3632, o_iou=0.8563, small=0.2284, medium=0.3766,
+                               large=0.4849, surprise=0.1034, non_obvious=0.3980,
+                               obvious=0.7069),
+            'forest': dict(n_iou=0.7021, o_iou=0.8536, small=0.5745, medium=0.7311,
+                           large=0.8010, surprise=0.5569, non_obvious=0.7379, obvious=0.7920),
+        },
+        'sweep_insert': {
+            'copy_paste': dict(n_iou=0.1214, o_iou=0.5287, small=0.0457, medium=0.1212,
+                               large=0.1974, surprise=0.0065, non_obvious=0.2181,
+                               obvious=0.6922),
+            'cp_gravity': dict(n_iou=0.2167, o_iou=0.5287, small=0.1502, medium=0.2270,
+                               large=0.2732, surprise=0.0857, non_obvious=0.3332,
+                               obvious=0.7201),
+            'forest': dict(n_iou=0.6422, o_iou=0.6906, small=0.5108, medium=0.6521,
+                           large=0.7641, surprise=0.6117, non_obvious=0.6737, obvious=0.6561),
+        },
+    },
+    'dlo': {
+        'direct_insert': {'mae': {'gt': 0.0168, 'cp_gravity': 0.0225, 'forest': 0.0184},
+                          'r2': {'forest': 0.83}},
+        'sweep_insert': {'mae': {'gt': 0.0255, 'cp_gravity': 0.0353, 'forest': 0.0280},
+                         'r2': {'cp_gravity': 0.37, 'forest': 0.68}},
+    },
+    'multistow': [  # step, count, CP+G, FOREST-J rollout, FOREST-J teacher forcing
+        (1, 1581, 0.2868, 0.6992, 0.6993),
+        (2, 1581, 0.2353, 0.6211, 0.6606),
+        (3, 189, 0.2, 0.4980, 0.5810),
+        (4, 16, 0.1393, 0.3871, 0.5471),
+    ],
+}
+
+LABELS = {'copy_paste': 'Copy-Paste', 'cp_gravity': 'CP+G', 'forest': 'FOREST', 'gt': 'GT'}
+MODE_TITLES = {'direct_insert': 'Direct insert', 'sweep_insert': 'Sweep insert'}
+
+
+def _f(v, digits: int = 4) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return '-'
+    return f'{v:.{digits}f}'
+
+
+def _post_iou_md(table: Mapping, methods: Sequence[str]) -> list[str]:
+    lines = ['## Post-stow IoU (paper Table 1)', '',
+             'Each cell: ours / paper. FOREST paper column = FOREST-J. Buckets within each '
+             'mode: size by the 1/3, 2/3 quantiles of new-item area / bin area; difficulty by '
+             'the copy-paste N-IoU (< 0.05 surprise, 0.05-0.60 non-obvious, > 0.60 obvious).',
+             '']
+    for mode, entry in table.items():
+        paper = PAPER['post_iou'][mode]
+        q1, q2 = entry['size_quantiles']
+        lines += [f'### {MODE_TITLES[mode]} ({entry["count"]} events; size quantiles '
+                  f'{_f(q1, 3)}, {_f(q2, 3)})', '',
+                  '| Metric | n | ' + ' | '.join(LABELS.get(m, m) for m in methods) + ' |',
+                  '|---|---|' + '---|' * len(methods)]
+        rows = [('N-IoU', 'n_iou', entry['count'], lambda r: r['n_iou']),
+                ('O-IoU', 'o_iou', entry['count'], lambda r: r['o_iou'])]
+        rows += [(b.capitalize(), b, entry['bucket_counts']['size'][b],
+                  lambda r, b=b: r['size'][b]) for b in SIZE_BUCKETS]
+        rows += [(b.replace('_', '-').capitalize(), b, entry['bucket_counts']['difficulty'][b],
+                  lambda r, b=b: r['difficulty'][b]) for b in DIFFICULTY_BUCKETS]
+        for title, key, count, get in rows:
+            cells = [f'{_f(get(entry["methods"][m]))} / {_f(paper.get(m, {}).get(key))}'
+                     for m in methods]
+            lines.append(f'| {title} | {count} | ' + ' | '.join(cells) + ' |')
+        lines.append('')
+    return lines
+
+
+def _dlo_md(dlo: Mapping | None, methods: Sequence[str]) -> list[str]:
+    lines = ['## DLO prediction (paper Table 2, Figure 4)', '']
+    if not dlo:
+        return lines + ['No DLO predictor given or shipped: rows omitted.', '']
+    lines += ['MAE in meters between predicted and simulator DLO, ours / paper; regression '
+              'y = a + b x of DLO predicted with swapped post masks (y) on DLO predicted with '
+              'ground-truth post masks (x).', '']
+    posts = ['gt', *methods]
+    for mode, entry in dlo.items():
+        paper = PAPER['dlo'][mode]
+        lines += [f'### {MODE_TITLES[mode]} ({entry["count"]} events)', '',
+                  '| Post mask | ' + ' | '.join(LABELS.get(p, p) for p in posts) + ' |',
+                  '|---|' + '---|' * len(posts)]
+        lines.append('| DLO MAE | ' + ' | '.join(
+            f'{_f(entry["mae"][p])} / {_f(paper["mae"].get(p))}' for p in posts) + ' |')
+        lines.append('| - GT | - | ' + ' | '.join(
+            f'{_f(entry["increase_over_gt"][m])} / '
+            f'{_f(_sub(paper["mae"].get(m), paper["mae"]["gt"]))}' for m in methods) + ' |')
+        for key, title in (('slope', 'slope b'), ('intercept', 'intercept a'), ('r2', 'R^2')):
+            cells = []
+            for m in methods:
+                ref = paper['r2'].get(m) if key == 'r2' else None
+                cells.append(f'{_f(entry["fit"][m][key], 3)} / {_f(ref, 2)}')
+            lines.append(f'| {title} | - | ' + ' | '.join(cells) + ' |')
+        lines.append('')
+    return lines
+
+
+def _sub(a, b):
+    return None if a is None or b is None else a - b
+
+
+def _multistow_md(ms: Mapping | None, methods: Sequence[str]) -> list[str]:
+    lines = ['## Multi-stow reasoning (paper Table 4, Figure 5)', '']
+    if not ms or not ms['steps']:
+        return lines + ['No chains of two or more stows in the evaluated set.', '']
+    lines += [f'{ms["chains"]} chains; N-IoU per step, ours (paper FOREST-J where it exists). '
+              'TF = teacher forcing, RO = rollout (predicted masks + synthesized RGB), '
+              'RO-real = rollout with real RGB.', '']
+    heads = ['Step', 'Count (paper)']
+    for m in methods:
+        heads += [f'{LABELS.get(m, m)} TF', f'{LABELS.get(m, m)} RO']
+        if m == 'forest':
+            heads.append('FOREST RO-real')
+    lines += ['| ' + ' | '.join(heads) + ' |', '|' + '---|' * len(heads)]
+    paper = {row[0]: row for row in PAPER['multistow']}
+    for row in ms['steps']:
+        p = paper.get(row['step'])
+        cells = [str(row['step']), f'{row["count"]} ({p[1] if p else "-"})']
+        for m in methods:
+            r = row[m]
+            ref_tf = ref_ro = None
+            if p and m == 'forest':
+                ref_ro, ref_tf = p[3], p[4]
+            if p and m == 'cp_gravity':
+                ref_ro = p[2]
+            cells += [f'{_f(r.get("teacher"))}' + (f' ({_f(ref_tf)})' if ref_tf else ''),
+                      f'{_f(r.get("rollout"))}' + (f' ({_f(ref_ro)})' if ref_ro else '')]
+            if m == 'forest':
+                cells.append(_f(r.get('rollout_real_rgb')))
+        lines.append('| ' + ' | '.join(cells) + ' |')
+    return lines + ['']
+
+
+def write_report(out_dir: str | Path, metrics: Mapping, plots: Sequence[str] = ()) -> Path:
+    """Write out_dir/report.md from a metrics dict (see forest_model.evaluation.cli)."""
+    out = Path(out_dir)
+    methods = list(metrics['methods'])
+    info = metrics['inputs']
+    lines = ['# FOREST evaluation', '',
+             f'- bags: {", ".join(info["bags"])}',
+             f'- events: {info["events"]} scored ({info["direct_insert"]} direct insert, '
+             f'{info["sweep_insert"]} sweep insert)',
+             f'- checkpoint: {info.get("checkpoint") or "none (baselines only)"}'
+             + (f', {info["steps"]} steps, {info["samples"]} sample(s)'
+                if info.get('checkpoint') else ''),
+             f'- DLO predictor: {info.get("dlo") or "none"}',
+             f'- wall time: {info["seconds"]:.1f} s', '']
+    lines += _post_iou_md(metrics['post_iou'], methods)
+    lines += _dlo_md(metrics.get('dlo'), [m for m in methods if m != 'copy_paste'])
+    lines += _multistow_md(metrics.get('multistow'),
+                           [m for m in methods if m != 'copy_paste'])
+    if plots:
+        lines += ['## Plots', ''] + [f'![{Path(p).stem}]({Path(p).name})' for p in plots] + ['']
+    path = out / 'report.md'
+    path.write_text('\n'.join(lines))
+    return path
+
+
+# --- plots ---------------------------------------------------------------------------------
+
+
+_PALETTE = np.array([[230, 40, 40], [40, 170, 80], [60, 110, 220], [240, 180, 30],
+                     [160, 70, 200], [30, 190, 190], [250, 120, 170], [130, 130, 40],
+                     [120, 200, 120], [90, 60, 30], [200, 120, 60], [100, 100, 180]],
+                    dtype=np.uint8)
+
+
+def colorize_slots(slots: np.ndarray) -> np.ndarray:
+    """(S, R, R) bool -> (R, R, 3) uint8: new item (slot 0) red on top, others by slot."""
+    r = slots.shape[-1]
+    img = np.full((r, r, 3), 20, dtype=np.uint8)
+    for k in range(slots.shape[0] - 1, -1, -1):
+        img[slots[k]] = _PALETTE[k % len(_PALETTE)]
+    return img
+
+
+def _plot_buckets(plt, table: Mapping, methods: Sequence[str], path: Path) -> None:
+    modes = list(table)
+    fig, axes = plt.subplots(len(modes), 2, figsize=(11, 3.6 * len(modes)), squeeze=False)
+    width = 0.8 / len(methods)
+    for row, mode in enumerate(modes):
+        entry = table[mode]
+        for col, (kind, buckets) in enumerate((('size', SIZE_BUCKETS),
+                                                ('difficulty', DIFFICULTY_BUCKETS))):
+            ax = axes[row][col]
+            x = np.arange(len(buckets))
+            for i, m in enumerate(methods):
+                vals = [entry['methods'][m][kind][b] for b in buckets]
+                ax.bar(x + (i - (len(methods) - 1) / 2) * width, np.nan_to_num(vals), width,
+                       label=LABELS.get(m, m))
+            counts = entry['bucket_counts'][kind]
+            ax.set_xticks(x, [f'{b.replace("_", "-")}\n(n={counts[b]})' for b in buckets])
+            ax.set_ylim(0, 1)
+            ax.set_ylabel('N-IoU')
+            ax.set_title(f'{MODE_TITLES[mode]}: N-IoU by {kind}')
+            ax.grid(axis='y', alpha=0.3)
+    axes[0][0].legend(loc='upper left')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_dlo(plt, dlo: Mapping, methods: Sequence[str], path: Path) -> None:
+    modes = list(dlo)
+    fig, axes = plt.subplots(len(modes), len(methods), figsize=(4.6 * len(methods),
+                                                                4.2 * len(modes)),
+                             squeeze=False)
+    for row, mode in enumerate(modes):
+        pts = dlo[mode]['points']
+        x = np.asarray(pts['gt'])
+        for col, m in enumerate(methods):
+            ax = axes[row][col]
+            y = np.asarray(pts[m])
+            fit = dlo[mode]['fit'][m]
+            ax.scatter(x, y, s=10, alpha=0.6)
+            lo, hi = float(min(x.min(), y.min())), float(max(x.max(), y.max()))
+            grid = np.linspace(lo, hi, 10)
+            ax.plot(grid, grid, 'k--', lw=1, label='y = x')
+            if math.isfinite(fit['slope']):
+                ax.plot(grid, fit['intercept'] + fit['slope'] * grid, 'r-', lw=1.5,
+                        label=f'fit: b={fit["slope"]:.2f}, a={fit["intercept"]:.3f}, '
+                              f'R2={fit["r2"]:.2f}')
+            ax.set_xlabel('DLO pred. with GT post masks (m)')
+            ax.set_ylabel(f'DLO pred. with {LABELS.get(m, m)} masks (m)')
+            ax.set_title(MODE_TITLES[mode])
+            ax.legend(fontsize=8, loc='upper left')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_multistow(plt, ms: Mapping, methods: Sequence[str], path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    steps = [r['step'] for r in ms['steps']]
+    styles = {'teacher': '--', 'rollout': '-', 'rollout_real_rgb': ':'}
+    for m in methods:
+        for mode, ls in styles.items():
+            if mode not in ms['steps'][0][m]:
+                continue
+            if m != 'forest' and mode == 'rollout_real_rgb':
+                continue
+            ax.plot(steps, [r[m][mode] for r in ms['steps']], ls, marker='o',
+                    label=f'{LABELS.get(m, m)} {mode.replace("_", " ")}')
+    paper = PAPER['multistow']
+    ax.plot([p[0] for p in paper], [p[3] for p in paper], '-', color='grey', alpha=0.5,
+            marker='x', label='paper FOREST-J rollout')
+    ax.plot([p[0] for p in paper], [p[2] for p in paper], '-', color='black', alpha=0.4,
+            marker='x', label='paper CP+G')
+    ax.set_xticks(steps, [f'{s}\n(n={r["count"]})' for s, r in zip(steps, ms['steps'])])
+    ax.set_xlabel('step in chain')
+    ax.set_ylabel('N-IoU')
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _representatives(rows: Sequence[Mapping], mode: str, limit: int) -> list[int]:
+    picked: list[int] = []
+    for key, buckets in (('size_bucket', SIZE_BUCKETS), ('difficulty', DIFFICULTY_BUCKETS)):
+        for b in buckets:
+            for i, r in enumerate(rows):
+                if r['mode'] == mode and r[key] == b and i not in picked:
+                    picked.append(i)
+                    break
+    return picked[:limit]
+
+
+def _plot_qualitative(plt, samples: Sequence[Sample], rows: Sequence[Mapping],
+                      preds: Mapping[str, Mapping[str, np.ndarray]], mode: str,
+                      path: Path, limit: int) -> bool:
+    from matplotlib.patches import Rectangle
+
+    idx = _representatives(rows, mode, limit)
+    if not idx:
+        return False
+    cols = ['pre RGB', 'pre masks + intent', 'new item', 'ground truth'] + \
+        [LABELS.get(m, m) for m in ('cp_gravity', 'forest') if m in preds]
+    fig, axes = plt.subplots(len(idx), len(cols), figsize=(2.1 * len(cols), 2.2 * len(idx)),
+                             squeeze=False)
+    for r, i in enumerate(idx):
+        s = samples[i]
+        res = s.pre_rgb.shape[0]
+        images = [s.pre_rgb, colorize_slots(s.pre_slots), colorize_slots(s.item[None]),
+                  colorize_slots(s.post_slots)]
+        images += [colorize_slots(preds[m][s.stow_id]) for m in ('cp_gravity', 'forest')
+                   if m in preds]
+        for c, img in enumerate(images):
+            ax = axes[r][c]
+            ax.imshow(img, interpolation='nearest')
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if r == 0:
+                ax.set_title(cols[c], fontsize=9)
+        boxes = [(s.intent[1:5], 'yellow')]
+        if s.mode == 1:
+            boxes.append((s.intent[5:9], 'cyan'))
+        for (x1, y1, x2, y2), colour in boxes:
+            axes[r][1].add_patch(Rectangle((x1 * res - 0.5, y1 * res - 0.5),
+                                           (x2 - x1) * res, (y2 - y1) * res, fill=False,
+                                           edgecolor=colour, lw=1.5))
+        row = rows[i]
+        scores = ', '.join(f'{LABELS.get(m, m)} {v:.2f}' for m, v in row['n_iou'].items()
+                           if m != 'copy_paste')
+        axes[r][0].set_ylabel(f'{row["size_bucket"]}, {row["difficulty"].replace("_", "-")}'
+                              f'\nN-IoU {scores}', fontsize=7)
+    fig.suptitle(f'{MODE_TITLES[mode]}: yellow = placement box, cyan = sweep box, '
+                 'red = new item', fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def write_plots(out_dir: str | Path, metrics: Mapping, samples: Sequence[Sample],
+                preds: Mapping[str, Mapping[str, np.ndarray]], *,
+                qualitative_rows: int = 6) -> list[str]:
+    """Write the PNG plots into out_dir; returns their paths."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    methods = list(metrics['methods'])
+    written = []
+    path = out / 'niou_by_bucket.png'
+    _plot_buckets(plt, metrics['post_iou'], methods, path)
+    written.append(str(path))
+    swapped = [m for m in methods if m != 'copy_paste']
+    if metrics.get('dlo'):
+        path = out / 'dlo_regression.png'
+        _plot_dlo(plt, metrics['dlo'], swapped, path)
+        written.append(str(path))
+    ms = metrics.get('multistow')
+    if ms and ms['steps']:
+        path = out / 'multistow.png'
+        _plot_multistow(plt, ms, swapped, path)
+        written.append(str(path))
+    for mode in MODE_NAMES:
+        path = out / f'qualitative_{mode}.png'
+        if _plot_qualitative(plt, samples, metrics['per_event'], preds, mode, path,
+                             qualitative_rows):
+            written.append(str(path))
+    return written

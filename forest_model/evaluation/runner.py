@@ -1,0 +1,127 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Score predictors on samples: post-stow IoU per event, the DLO swap test, metrics dicts."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from tqdm import tqdm
+
+from forest_model.evaluation.dlo import DloPredictor
+from forest_model.evaluation.dlo_train import encode_samples
+from forest_model.evaluation.metrics import (
+    MODE_NAMES,
+    difficulty_bucket,
+    linear_fit,
+    n_iou,
+    o_iou,
+    post_iou_table,
+    size_buckets,
+    size_ratio,
+)
+from forest_model.evaluation.predictors import Predictor
+from forest_model.stage1.sample import Sample
+
+__all__ = ['Scored', 'dlo_table', 'per_event_records', 'score_events']
+
+
+@dataclass
+class Scored:
+    """Single-step predictions and scores of every method on the same samples."""
+
+    samples: list[Sample]
+    #: method -> stow_id -> predicted post slots (S, R, R) bool.
+    preds: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    #: method -> {'n_iou': [...], 'o_iou': [...]} aligned with samples.
+    scores: dict[str, dict[str, list[float]]] = field(default_factory=dict)
+
+    @property
+    def modes(self) -> list[int]:
+        return [s.mode for s in self.samples]
+
+    @property
+    def sizes(self) -> list[float]:
+        return [size_ratio(s.post_slots[0]) for s in self.samples]
+
+    def table(self) -> dict:
+        """Paper Table 1 (see metrics.post_iou_table)."""
+        return post_iou_table(self.modes, self.sizes, self.scores, reference='copy_paste')
+
+
+def score_events(samples: Sequence[Sample], predictors: Mapping[str, Predictor], *,
+                 chunk: int = 16, progress: bool = True) -> Scored:
+    """Run every predictor on every sample from its ground-truth pre state, chunk at a time."""
+    usable = [s for s in samples if s.post_slots.shape == s.pre_slots.shape]
+    scored = Scored(list(usable))
+    for name in predictors:
+        scored.preds[name] = {}
+        scored.scores[name] = {'n_iou': [], 'o_iou': []}
+    bar = tqdm(total=len(usable), desc='eval events', unit='ev', disable=not progress)
+    for start in range(0, len(usable), chunk):
+        part = usable[start:start + chunk]
+        for name, predict in predictors.items():
+            preds = predict([(s.pre_slots, s.pre_rgb, s) for s in part])
+            for s, pred in zip(part, preds):
+                scored.preds[name][s.stow_id] = pred
+                scored.scores[name]['n_iou'].append(n_iou(pred, s.post_slots))
+                scored.scores[name]['o_iou'].append(o_iou(pred, s.post_slots))
+        bar.update(len(part))
+    bar.close()
+    return scored
+
+
+def per_event_records(scored: Scored) -> list[dict]:
+    """One JSON-ready row per event: id, mode, size bucket, difficulty, IoUs per method."""
+    rows = []
+    size_lab: dict[str, str] = {}
+    for mode in (0, 1):
+        idx = [i for i, s in enumerate(scored.samples) if s.mode == mode]
+        labels, _ = size_buckets([scored.sizes[i] for i in idx])
+        size_lab.update({scored.samples[i].stow_id: lab for i, lab in zip(idx, labels)})
+    sizes = scored.sizes
+    for i, s in enumerate(scored.samples):
+        rows.append({
+            'stow_id': s.stow_id, 'bin_id': s.bin_id, 'mode': MODE_NAMES[s.mode],
+            'chain_step': s.chain_step, 'size': sizes[i], 'size_bucket': size_lab[s.stow_id],
+            'difficulty': difficulty_bucket(scored.scores['copy_paste']['n_iou'][i]),
+            'n_iou': {m: v['n_iou'][i] for m, v in scored.scores.items()},
+            'o_iou': {m: v['o_iou'][i] for m, v in scored.scores.items()},
+            'dlo_m': s.dlo_m,
+        })
+    return rows
+
+
+def dlo_table(dlo: DloPredictor, scored: Scored, methods: Sequence[str], *,
+              progress: bool = True) -> dict:
+    """Paper Table 2 and Figure 4: DLO MAE with GT vs swapped post masks, regressions.
+
+    :returns: {mode: {'count', 'mae': {post: m}, 'increase_over_gt': {method: m},
+        'fit': {method: LinearFit dict}, 'points': {'truth', 'gt', method...: [...]}}}
+    """
+    samples = scored.samples
+    widths = np.array([s.bin_width_m for s in samples])
+    truth = np.array([s.dlo_m for s in samples])
+    preds = {'gt': dlo.predict_fraction(encode_samples(samples, dlo.encoder, dlo.cfg,
+                                                       progress=progress)) * widths}
+    for m in methods:
+        posts = [scored.preds[m][s.stow_id] for s in samples]
+        preds[m] = dlo.predict_fraction(encode_samples(samples, dlo.encoder, dlo.cfg, posts,
+                                                       progress=progress)) * widths
+    modes = np.array([s.mode for s in samples])
+    out: dict = {}
+    for mode, name in enumerate(MODE_NAMES):
+        idx = np.flatnonzero((modes == mode) & np.isfinite(truth))
+        if idx.size == 0:
+            continue
+        mae = {k: float(np.mean(np.abs(v[idx] - truth[idx]))) for k, v in preds.items()}
+        out[name] = {
+            'count': int(idx.size),
+            'mae': mae,
+            'increase_over_gt': {m: mae[m] - mae['gt'] for m in methods},
+            'fit': {m: linear_fit(preds['gt'][idx], preds[m][idx]).as_dict() for m in methods},
+            'points': {'truth': truth[idx].tolist(),
+                       **{k: v[idx].tolist() for k, v in preds.items()}},
+        }
+    return out
