@@ -58,7 +58,7 @@ def world_pieces(world: StowWorld) -> list[tuple[int, object, list]]:
 
 def _fill(world: StowWorld, rng: np.random.Generator) -> None:
     """Pre-existing items: dropped into free gaps until the target fill fraction."""
-    target = rng.uniform(0.1, 0.8) * world.W
+    target = rng.uniform(0.05, 0.65) * world.W
     for _ in range(14):
         occupied = sum(b - a for a, b in world.occupied_intervals())
         if occupied >= target:
@@ -71,7 +71,10 @@ def _fill(world: StowWorld, rng: np.random.Generator) -> None:
         if not fits:
             continue
         g0, g1 = fits[int(rng.integers(len(fits)))]
-        x = rng.uniform(g0 + w / 2, g1 - w / 2)
+        # Workers push items against a wall or a neighbour most of the time.
+        side = rng.random()
+        x = (g0 + w / 2 if side < 0.35 else g1 - w / 2 if side < 0.7
+             else rng.uniform(g0 + w / 2, g1 - w / 2))
         item = world.add_item(spec, x / CM, (spec.height_m * CM / 2 + 0.3) / CM,
                               float(np.radians(rng.normal(0, 2))))
         world.settle()

@@ -23,7 +23,7 @@ def _norm_box(x0: float, y0: float, x1: float, y1: float) -> tuple[float, ...]:
 
 
 def plan_intent(world: StowWorld, spec: ItemSpec, rng: np.random.Generator, *,
-                p_sweep_anyway: float = 0.15) -> StowIntent:
+                p_sweep_anyway: float = 0.1) -> StowIntent:
     """Choose an intent as the planner would, from the current free gaps."""
     W, H = world.W, world.H
     need = spec.width_m * CM + 1.0

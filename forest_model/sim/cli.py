@@ -1,0 +1,74 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""`forest sim`: generate simulated stow events into an MCAP bag (and an ARMBench folder)."""
+
+from __future__ import annotations
+
+import argparse
+from collections import Counter
+from pathlib import Path
+
+from forest_model.errors import InvalidInputError
+
+__all__ = ['add_arguments', 'run']
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of `forest sim`."""
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.description = (
+        'Generate simulated stow events (pymunk stow world) into a rosbag2 MCAP bag.\n'
+        'Deterministic per --seed whatever --workers is (each bin has its own seed).\n'
+        'With --armbench-dir also writes our ASSUMED ARMBench-style layout\n'
+        '(Stows/<stow-id>/{PreStowRGB.jpg, PostStowRGB.jpg, InductRGB.jpg, annotation.json,\n'
+        'PreStowMasks.png, PostStowMasks.png}); Amazon has not published the real one,\n'
+        'see bags/README.md and `forest armbench2bag --help`.')
+    parser.add_argument('--events', type=int, required=True, help='number of stow events')
+    parser.add_argument('--out', type=Path, required=True,
+                        help='bag directory to create (metadata.yaml + <name>.mcap)')
+    parser.add_argument('--seed', type=int, default=0, help='generation seed (default 0)')
+    parser.add_argument('--workers', type=int, default=1, help='worker processes (default 1)')
+    parser.add_argument('--chain-min', type=int, default=1,
+                        help='shortest multi-stow chain per bin (default 1)')
+    parser.add_argument('--chain-max', type=int, default=5,
+                        help='longest multi-stow chain per bin (default 5)')
+    parser.add_argument('--height', type=int, default=256, help='bin image height in px')
+    parser.add_argument('--armbench-dir', type=Path, default=None,
+                        help='also write the ARMBench-style directory here')
+    parser.add_argument('--no-progress', action='store_true', help='no progress bar')
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of `forest sim`."""
+    from forest_model.armbench import write_stow_dir
+    from forest_model.bag import BagWriter
+    from forest_model.sim.generate import SimConfig, generate_events, phenomenon_rates
+
+    if args.events < 1:
+        raise InvalidInputError(f'--events: must be >= 1, got {args.events}')
+    if not 1 <= args.chain_min <= args.chain_max:
+        raise InvalidInputError(f'--chain-min/--chain-max: need 1 <= min <= max, got '
+                                f'{args.chain_min}, {args.chain_max}')
+    if args.height < 16:
+        raise InvalidInputError(f'--height: must be >= 16, got {args.height}')
+    if args.workers < 1:
+        raise InvalidInputError(f'--workers: must be >= 1, got {args.workers}')
+    if args.out.exists():
+        raise InvalidInputError(f'--out: {args.out} exists already')
+    config = SimConfig(height_px=args.height, chain_min=args.chain_min,
+                       chain_max=args.chain_max)
+    summary = []
+    with BagWriter(args.out) as writer:
+        for ev in generate_events(args.events, args.seed, config=config, workers=args.workers,
+                                  progress=not args.no_progress):
+            writer.write_event(ev)
+            if args.armbench_dir is not None:
+                write_stow_dir(ev, args.armbench_dir)
+            ev.pre_rgb = ev.post_rgb = ev.induct_rgb = None  # keep only the flags in memory
+            ev.pre_labels = ev.post_labels = None
+            summary.append(ev)
+    rates = phenomenon_rates(summary)
+    modes = Counter(int(e.intent.mode) for e in summary)
+    print(f'wrote {len(summary)} events ({modes[0]} direct, {modes[1]} sweep) in '
+          f'{len({e.bin_id for e in summary})} bins -> {args.out}')
+    print('phenomena: ' + ', '.join(f'{k} {v:.1%}' for k, v in rates.items()))
+    return 0
