@@ -23,7 +23,7 @@ def _norm_box(x0: float, y0: float, x1: float, y1: float) -> tuple[float, ...]:
 
 
 def plan_intent(world: StowWorld, spec: ItemSpec, rng: np.random.Generator, *,
-                p_sweep_anyway: float = 0.1) -> StowIntent:
+                p_sweep_anyway: float = 0.05) -> StowIntent:
     """Choose an intent as the planner would, from the current free gaps."""
     W, H = world.W, world.H
     need = spec.width_m * CM + 1.0
@@ -34,7 +34,7 @@ def plan_intent(world: StowWorld, spec: ItemSpec, rng: np.random.Generator, *,
     if fits and rng.random() >= p_sweep_anyway:
         widths = np.array([g[1] - g[0] for g in fits])
         g0, g1 = fits[int(rng.choice(len(fits), p=widths / widths.sum()))]
-        bw = min(g1 - g0, need * rng.uniform(1.1, 2.2))
+        bw = min(g1 - g0, need * rng.uniform(1.3, 3.0))
         x0 = g0 + rng.random() * max(0.0, g1 - g0 - bw)
         return StowIntent(StowMode.DIRECT_INSERT, _norm_box(x0 / W, top, (x0 + bw) / W, 1.0))
     # Sweep: enter at a wall or at the widest gap, push towards the side with more room.

@@ -62,7 +62,7 @@ def _fabric(bin_spec: BinSpec, h: int, w: int, rng: np.random.Generator) -> np.n
     period = frng.uniform(3, 6)
     weave = 0.5 + 0.25 * (np.sin(xx * 2 * math.pi / period) + np.sin(yy * 2 * math.pi / period))
     img = np.array(bin_spec.color, np.float32)[None, None] * (0.8 + 0.3 * weave[..., None])
-    img += frng.normal(0, 4, (h, w, 1)).astype(np.float32)
+    img += frng.normal(0, 2, (h, w, 1)).astype(np.float32)
     return img
 
 
@@ -120,7 +120,7 @@ def render_bin(bin_spec: BinSpec, pieces: list[tuple[int, ItemSpec, list]], heig
             owner[wmask] = uid
     # Light: global gain, a horizontal gradient, sensor noise.
     gain = rng.uniform(0.85, 1.15) * (1 + rng.uniform(-0.12, 0.12) * np.linspace(-1, 1, w))
-    img = img * gain[None, :, None] + rng.normal(0, 3.0, img.shape)
+    img = img * gain[None, :, None] + rng.normal(0, 1.5, img.shape)
     rgb = np.clip(img, 0, 255).astype(np.uint8)
     uids, counts = np.unique(owner[owner > 0], return_counts=True)
     visible = [int(u) for u, c in zip(uids, counts) if c >= _MIN_VISIBLE_PX]
@@ -147,5 +147,5 @@ def render_induct(spec: ItemSpec, rng: np.random.Generator) -> np.ndarray:
         roi[mask > 0] = tex[mask > 0]
     else:
         roi[:] = tex
-    noisy = img.astype(np.float32) + rng.normal(0, 2.0, img.shape)
+    noisy = img.astype(np.float32) + rng.normal(0, 1.0, img.shape)
     return np.clip(noisy, 0, 255).astype(np.uint8)

@@ -35,8 +35,8 @@ class WorldConfig:
     rest_energy: float = 20.0  # kinetic energy threshold, kg cm^2 / s^2 (2e-3 J)
     plank_speed: float = 30.0  # cm/s
     plank_force: float = 4.0e4  # kg cm / s^2 (400 N): the plank stalls on a jammed bin
-    place_sigma: float = 0.25  # release-x error, fraction of the free width around the box
-    angle_sigma_deg: float = 4.0
+    place_sigma: float = 0.6  # release-x error, fraction of the free width around the box
+    angle_sigma_deg: float = 6.0
     fail_tolerance: float = 1.0  # cm outside the opening still counted as inside
 
 
