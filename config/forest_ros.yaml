@@ -30,6 +30,7 @@ planner_node:
     confidence_weight: 0.02
     timeout_s: 10.0
     sync_timeout_s: 5.0
+    choices_path: ''
 bag_replay:
   ros__parameters:
     bag: ''

@@ -89,6 +89,8 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
         'timeout_s': Spec(10.0, 'PredictStow call timeout', _positive),
         'sync_timeout_s': Spec(5.0, 'drop a stow whose parts are incomplete after this long',
                                _positive),
+        'choices_path': Spec('', "append every choice as one JSON line to this file ('' = off)",
+                             read_only=True),
     },
     'replay': {
         'bag': Spec('', 'ARMBench-as-bag directory or .mcap file to replay', read_only=True),

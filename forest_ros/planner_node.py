@@ -8,7 +8,9 @@ them, picks the best by predicted DLO and confidence, and publishes its choice w
 
 from __future__ import annotations
 
+import json
 import sys
+import threading
 import time
 
 from forest_interfaces.msg import PlannerChoice, StowContext
@@ -54,6 +56,10 @@ class PlannerNode(Node):
         self.create_timer(0.5, self.expire_callback, callback_group=self.group)
         self.px_per_m = induct_px_per_m(Stage1Config())
         self.planned = 0
+        self._choices = None
+        if self._p('choices_path'):
+            self._choices = open(self._p('choices_path'), 'a', encoding='utf-8')  # noqa: SIM115
+            self._choices_lock = threading.Lock()
 
     def _p(self, name):
         return self.get_parameter(name).value
@@ -126,13 +132,32 @@ class PlannerNode(Node):
                             candidates=[r.intent for r in response.results],
                             candidate_dlo_m=dlo, candidate_confidence=conf,
                             reason=choice.reason)
-        msg.message = f'round trip {(time.perf_counter() - start) * 1e3:.0f} ms'
+        round_trip_ms = (time.perf_counter() - start) * 1e3
+        msg.message = f'round trip {round_trip_ms:.0f} ms'
         self.choice_pub.publish(msg)
+        self._log_choice({'stow_id': context.stow_id, 'success': True,
+                          'chosen_index': choice.index, 'candidates': len(intents),
+                          'modes': [int(i.mode) for i in intents],
+                          'dlo_m': [float(v) for v in dlo],
+                          'confidence': [float(v) for v in conf],
+                          'round_trip_ms': round_trip_ms, 'reason': choice.reason})
         self.planned += 1
         self.get_logger().info(f'{context.stow_id}: {choice.reason}')
 
+    def _log_choice(self, record: dict) -> None:
+        if self._choices is not None:
+            with self._choices_lock:
+                self._choices.write(json.dumps(record) + '\n')
+                self._choices.flush()
+
+    def close(self) -> None:
+        if self._choices is not None:
+            self._choices.close()
+            self._choices = None
+
     def _publish_failure(self, context, message: str) -> None:
         self.get_logger().warning(f'{context.stow_id}: {message}')
+        self._log_choice({'stow_id': context.stow_id, 'success': False, 'reason': message})
         self.choice_pub.publish(PlannerChoice(header=context.header, stow_id=context.stow_id,
                                               success=False, message=message))
 
@@ -152,6 +177,7 @@ def main(argv=None) -> int:
         return 1
     finally:
         if node is not None:
+            node.close()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
