@@ -3,10 +3,15 @@
 
 from __future__ import annotations
 
+from functools import partial
 import os
 from pathlib import Path
 from types import TracebackType
 
+try:
+    from compression import zstd  # Python >= 3.14
+except ImportError:  # pragma: no cover - rosbags depends on the backport before 3.14
+    from backports import zstd
 from rosbags.interfaces import Connection
 from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
@@ -40,6 +45,11 @@ class BagWriter:
             self._writer.open()
         except WriterError as exc:
             raise BagFormatError(f'bag {self.path}: {exc}') from exc
+        storage = self._writer.storage
+        if compression and getattr(storage, 'compression', '') == 'zstd':
+            # rosbags compresses chunks at zstd's default level 3; level 1 is ~3x faster on
+            # camera images for a few percent more bytes (bench/bench_bag.py).
+            storage.compressor = partial(zstd.compress, level=1)
         self._connections: dict[str, Connection] = {}
         self._closed = False
         self.events_written = 0

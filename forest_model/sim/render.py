@@ -81,7 +81,10 @@ def render_bin(bin_spec: BinSpec, pieces: list[tuple[int, ItemSpec, list]], heig
     h = int(height_px)
     s = h / H_cm  # px per cm
     w = max(int(round(W_cm * s)), 1)
-    img = _fabric(bin_spec, h, w, rng)
+    fkey = ('fabric', h)
+    if fkey not in textures:
+        textures[fkey] = _fabric(bin_spec, h, w, rng)
+    img = textures[fkey].copy()
     owner = np.zeros((h, w), np.int32)
     for uid, spec, plist in pieces:
         key = (uid, h)
@@ -114,10 +117,19 @@ def render_bin(bin_spec: BinSpec, pieces: list[tuple[int, ItemSpec, list]], heig
                             (sub.shape[1] // 2, sub.shape[0] // 2), 0, 0, 360, 255, -1)
             m_sub = m.copy()
             m_sub[:, 2] += m[:, :2] @ np.array([u0, v0], float)
-            warped = cv2.warpAffine(sub, m_sub, (w, h), flags=cv2.INTER_LINEAR)
-            wmask = cv2.warpAffine(mask, m_sub, (w, h), flags=cv2.INTER_NEAREST) > 127
-            img[wmask] = warped[wmask]
-            owner[wmask] = uid
+            corners = np.array([[0, 0], [sub.shape[1], 0], [0, sub.shape[0]],
+                                [sub.shape[1], sub.shape[0]]], float) @ m_sub[:, :2].T
+            corners += m_sub[:, 2]
+            c0, r0 = np.maximum(np.floor(corners.min(axis=0)).astype(int) - 1, 0)
+            c1, r1 = np.minimum(np.ceil(corners.max(axis=0)).astype(int) + 2, (w, h))
+            if c1 <= c0 or r1 <= r0:
+                continue
+            m_sub[:, 2] -= (c0, r0)  # warp into the piece's bounding box only
+            size = (int(c1 - c0), int(r1 - r0))
+            warped = cv2.warpAffine(sub, m_sub, size, flags=cv2.INTER_LINEAR)
+            wmask = cv2.warpAffine(mask, m_sub, size, flags=cv2.INTER_NEAREST) > 127
+            img[r0:r1, c0:c1][wmask] = warped[wmask]
+            owner[r0:r1, c0:c1][wmask] = uid
     # Light: global gain, a horizontal gradient, sensor noise.
     gain = rng.uniform(0.85, 1.15) * (1 + rng.uniform(-0.12, 0.12) * np.linspace(-1, 1, w))
     img = img * gain[None, :, None] + rng.normal(0, 1.5, img.shape)

@@ -1,0 +1,118 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Bag IO: round trip, mcap interop, raw copy, crash (SIGKILL) recovery."""
+
+import os
+import signal
+import subprocess
+import sys
+
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+import numpy as np
+import pytest
+
+from forest_model.bag import TOPICS, BagWriter, bag_info, iter_events, iter_raw, mcap_file, recover
+from forest_model.sim import SimConfig, generate_events
+
+
+@pytest.fixture(scope='module')
+def events():
+    return list(generate_events(6, 42, config=SimConfig(height_px=48), progress=False))
+
+
+def _same(a, b):
+    for f in ('stow_id', 'bin_id', 'stamp_ns', 'intent', 'props', 'bin_width_m',
+              'bin_height_m', 'success', 'lo_before_m', 'lo_after_m'):
+        assert getattr(a, f) == getattr(b, f), f
+    for f in ('pre_rgb', 'post_rgb', 'induct_rgb', 'pre_labels', 'post_labels'):
+        x, y = getattr(a, f), getattr(b, f)
+        assert x.dtype == y.dtype and np.array_equal(x, y), f
+    assert np.array_equal(a.ground_truth.post_label_of_pre, b.ground_truth.post_label_of_pre)
+    assert a.ground_truth.new_item_post_label == b.ground_truth.new_item_post_label
+
+
+def test_round_trip(events, tmp_path):
+    with BagWriter(tmp_path / 'b') as w:
+        for e in events:
+            w.write_event(e)
+    back = list(iter_events(tmp_path / 'b'))
+    assert len(back) == len(events)
+    for a, b in zip(events, back):
+        _same(a, b)
+    info = bag_info(tmp_path / 'b')
+    assert info.events == len(events) and not info.recovered
+    assert set(info.topics) == {t.name for t in TOPICS.values()}
+    times = [t for *_, t in iter_raw(tmp_path / 'b')]
+    assert times == sorted(times)
+
+
+def test_mcap_interop(events, tmp_path):
+    with BagWriter(tmp_path / 'b') as w:
+        for e in events:
+            w.write_event(e)
+    seen = {}
+    with open(mcap_file(tmp_path / 'b'), 'rb') as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for _, channel, message, msg in reader.iter_decoded_messages():
+            seen.setdefault(channel.topic, []).append((message.log_time, msg))
+    ctx = [m for _, m in seen['/stow/context']]
+    assert [c.stow_id for c in ctx] == [e.stow_id for e in events]
+    for e, c, (_, img), (t_out, out) in zip(events, ctx, seen['/stow/post/masks'],
+                                            seen['/stow/outcome']):
+        assert list(np.float32(c.intent.placement_box)) == list(np.float32(
+            e.intent.placement_box))
+        assert c.header.stamp.sec * 10**9 + c.header.stamp.nanosec == e.stamp_ns
+        lab = np.frombuffer(bytes(img.data), '<u2').reshape(img.height, img.width)
+        assert img.encoding == 'mono16' and np.array_equal(lab, e.post_labels)
+        assert out.success == e.success and np.float32(out.lo_after_m) == e.lo_after_m
+        assert t_out > e.stamp_ns
+
+
+def test_write_raw_and_partial_events(events, tmp_path):
+    with BagWriter(tmp_path / 'a') as w:
+        for e in events:
+            w.write_event(e)
+    with BagWriter(tmp_path / 'c') as w:
+        for topic, msgtype, data, t in iter_raw(tmp_path / 'a'):
+            if not (topic in ('/stow/post/image', '/stow/outcome') and t > events[-1].stamp_ns):
+                w.write_raw(topic, msgtype, data, t)
+    back = list(iter_events(tmp_path / 'c'))
+    assert len(back) == len(events)
+    assert back[-1].post_rgb is None and back[-1].stow_id == events[-1].stow_id
+    _same(back[0], events[0])
+
+
+_WRITER = """
+import sys, time
+from forest_model.bag import BagWriter
+from forest_model.sim import generate_events, SimConfig
+evs = list(generate_events(4, 42, config=SimConfig(height_px=48), progress=False))
+w = BagWriter(sys.argv[1])
+for e in evs[:3]:
+    w.write_event(e)
+w.flush()
+w.write_event(evs[3])  # not flushed: may be lost
+print('flushed', flush=True)
+time.sleep(60)
+"""
+
+
+def test_sigkill_recovery(events, tmp_path):
+    bag = tmp_path / 'k'
+    proc = subprocess.Popen([sys.executable, '-c', _WRITER, str(bag)], stdout=subprocess.PIPE,
+                            text=True)
+    try:
+        assert proc.stdout.readline().strip() == 'flushed'
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+    assert not (bag / 'metadata.yaml').exists()
+    back = list(iter_events(bag))
+    assert len(back) >= 3
+    for a, b in zip(events[:3], back[:3]):
+        _same(a, b)
+    assert bag_info(bag).recovered
+    n = recover(bag, tmp_path / 'fixed')
+    assert n == bag_info(tmp_path / 'fixed').message_count
+    assert [e.stow_id for e in iter_events(tmp_path / 'fixed')][:3] == [
+        e.stow_id for e in events[:3]]
