@@ -125,6 +125,7 @@ def _reusable(out: Path, manifest: dict) -> bool:
         old = json.loads(index.read_text())
     except ValueError:
         return False
+    manifest = json.loads(json.dumps(manifest))  # tuples -> lists, as stored
     same = all(old.get(k) == manifest[k] for k in ('version', 'config', 'inputs'))
     return same and all((out / s['file']).is_file() for s in old.get('shards', []))
 

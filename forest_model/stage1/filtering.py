@@ -57,19 +57,28 @@ class Rejection:
 
 @dataclass(frozen=True)
 class FilterConfig:
-    """Thresholds of the consistency check (normalized bin units, area ratios)."""
+    """Thresholds of the consistency check, per mode (direct insert, sweep insert).
 
-    #: Largest centre displacement of a matched pre/post pair.
-    max_displacement: float = 0.45
+    Distances are normalized bin units; the defaults sit above the largest value of a true
+    match on the simulator's training seeds (bench/bench_matching.py --audit).
+    """
+
+    #: Largest centre displacement of a matched pre/post pair (sweeps push items far).
+    max_displacement: tuple[float, float] = (0.45, 1.1)
     #: Visible-area ratio post/pre of a matched pair must lie in [1/max, max].
-    max_area_ratio: float = 4.0
+    max_area_ratio: tuple[float, float] = (2.0, 8.0)
     #: Largest gap between the new item's box and the nearer intent box.
-    max_new_item_gap: float = 0.25
+    max_new_item_gap: float = 0.45
     #: Smallest instance at full resolution, pixels.
     min_area_px: int = 4
 
     def __post_init__(self):
-        if not (self.max_displacement > 0 and self.max_area_ratio >= 1
+        for name in ('max_displacement', 'max_area_ratio'):
+            value = tuple(float(v) for v in getattr(self, name))
+            object.__setattr__(self, name, value)
+            if len(value) != 2:
+                raise ConfigError(f'FilterConfig.{name}: expected (direct, sweep), got {value}')
+        if not (min(self.max_displacement) > 0 and min(self.max_area_ratio) >= 1
                 and self.max_new_item_gap >= 0 and self.min_area_px >= 1):
             raise ConfigError(f'FilterConfig: out of range: {self}')
 
@@ -148,20 +157,21 @@ def check_consistency(pre_boxes: np.ndarray, post_boxes: np.ndarray, pre_area: n
                       intent: StowIntent, config: FilterConfig) -> Rejection | None:
     """The automatic audit of one matching (boxes normalized, areas in any common unit)."""
     matched = post_boxes[post_of_pre]  # (N_pre, 4)
+    mode = int(intent.mode)
+    max_shift, max_ratio = config.max_displacement[mode], config.max_area_ratio[mode]
     if pre_boxes.shape[0]:
         shift = np.linalg.norm(box_centres(matched) - box_centres(pre_boxes), axis=1)
         worst = int(np.argmax(shift))
-        if shift[worst] > config.max_displacement:
+        if shift[worst] > max_shift:
             return Rejection(RejectReason.LARGE_DISPLACEMENT,
-                             f'pre item {worst} moved {shift[worst]:.3f} > '
-                             f'{config.max_displacement}')
+                             f'pre item {worst} moved {shift[worst]:.3f} > {max_shift}')
         ratio = post_area[post_of_pre] / np.maximum(pre_area, 1e-12)
         log_ratio = np.abs(np.log(np.maximum(ratio, 1e-12)))
         worst = int(np.argmax(log_ratio))
-        if log_ratio[worst] > np.log(config.max_area_ratio):
+        if log_ratio[worst] > np.log(max_ratio):
             return Rejection(RejectReason.AREA_CHANGE,
                              f'pre item {worst} visible area x{ratio[worst]:.2f} outside '
-                             f'[1/{config.max_area_ratio}, {config.max_area_ratio}]')
+                             f'[1/{max_ratio}, {max_ratio}]')
     targets = [intent.placement_box] + ([intent.sweep_box] if intent.sweep_box else [])
     gap = min(box_gap(post_boxes[new_post], np.asarray(t)) for t in targets)
     if gap > config.max_new_item_gap:

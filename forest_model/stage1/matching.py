@@ -28,10 +28,12 @@ class MatchConfig:
     """Weights of C = (1 - cos) + lambda_pos * Phi_pos + lambda_ord * Phi_ord.
 
     :param sigma_pos: spatial decay of Phi_pos = exp(-d / sigma), normalized bin units.
+
+    Defaults: grid search on the simulator's training seeds (bench/bench_matching.py --tune).
     """
 
-    lambda_pos: float = 1.0
-    lambda_ord: float = 0.5
+    lambda_pos: float = 0.2
+    lambda_ord: float = 0.05
     sigma_pos: float = 0.1
 
     def __post_init__(self):

@@ -91,7 +91,7 @@ def test_consistency_area_change():
 
 
 def test_consistency_new_item_far_from_intent():
-    event = make_event(PRE, POST, placement=(0.85, 0.0, 1.0, 0.1))
+    event = make_event(PRE, POST, placement=(0.9, 0.0, 1.0, 0.05))
     assert reason(event) is RejectReason.NEW_ITEM_OFF_INTENT
 
 
