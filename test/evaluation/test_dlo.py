@@ -30,7 +30,7 @@ def samples():
 def trained(samples):
     torch.manual_seed(0)
     enc = PoolMaskEncoder(R, grid=8)
-    return train_dlo(samples, enc, {'grid': 8}, iters=300, batch_size=32, seed=0,
+    return train_dlo(samples, enc, {'grid': 8}, iters=200, batch_size=32, seed=0,
                      progress=False)
 
 

@@ -1,0 +1,83 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Report and plots from in-code samples, and `forest eval` on the sample test bag."""
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from forest_model.cli import main
+from forest_model.evaluation.dlo import PoolMaskEncoder
+from forest_model.evaluation.dlo_train import train_dlo
+from forest_model.evaluation.multistow import build_chains, run_multistow
+from forest_model.evaluation.predictors import baseline_predictors
+from forest_model.evaluation.report import write_plots, write_report
+from forest_model.evaluation.runner import dlo_table, per_event_records, score_events
+
+from .scenes import make_chain
+
+REPO = Path(__file__).resolve().parents[2]
+SAMPLE_TEST = REPO / 'bags' / 'sample_test'
+
+
+def _png_ok(path) -> bool:
+    img = cv2.imread(str(path))
+    return img is not None and img.shape[0] > 100 and img.std() > 1
+
+
+def test_report_and_plots_from_samples(tmp_path):
+    rng = np.random.default_rng(7)
+    samples = []
+    for b in range(10):
+        samples += make_chain(rng, r=32, length=3, n0=1, bin_id=f'b{b}', mode=b % 2)
+    preds = baseline_predictors()
+    scored = score_events(samples, preds, progress=False)
+    dlo = train_dlo(samples, PoolMaskEncoder(32, grid=8), {'grid': 8}, iters=20,
+                    batch_size=16, progress=False).predictor
+    metrics = {
+        'inputs': {'bags': ['in-code'], 'events': len(samples), 'direct_insert': 15,
+                   'sweep_insert': 15, 'checkpoint': None, 'dlo': 'tiny', 'seconds': 1.0},
+        'methods': list(preds),
+        'post_iou': scored.table(),
+        'dlo': dlo_table(dlo, scored, ['cp_gravity'], progress=False),
+        'multistow': run_multistow(build_chains(samples, 2), {'cp_gravity': preds['cp_gravity']},
+                                   modes=('teacher', 'rollout'), progress=False),
+        'per_event': per_event_records(scored),
+    }
+    plots = write_plots(tmp_path, metrics, scored.samples, scored.preds, qualitative_rows=3)
+    names = sorted(Path(p).name for p in plots)
+    assert names == ['dlo_regression.png', 'multistow.png', 'niou_by_bucket.png',
+                     'qualitative_direct_insert.png', 'qualitative_sweep_insert.png']
+    assert all(_png_ok(p) for p in plots)
+    report = write_report(tmp_path, metrics, plots).read_text()
+    di = metrics['post_iou']['direct_insert']['methods']['cp_gravity']['n_iou']
+    assert f'{di:.4f} / 0.3632' in report  # ours next to the paper's CP+G direct insert
+    assert '| DLO MAE |' in report and '| 3 | 10 (189) |' in report
+    fit = metrics['dlo']['direct_insert']['fit']['cp_gravity']
+    assert set(fit) == {'slope', 'intercept', 'r2', 'n'} and fit['n'] == 15
+
+
+def test_forest_eval_on_the_sample_test_bag(tmp_path, capsys):
+    assert SAMPLE_TEST.is_dir(), f'{SAMPLE_TEST} missing: the sample bags are part of the repo'
+    out = tmp_path / 'eval'
+    rc = main(['eval', '--bags', str(SAMPLE_TEST), '--out', str(out), '--max-events', '40',
+               '--no-dlo', '--json'])
+    assert rc == 0
+    printed = json.loads(capsys.readouterr().out)
+    on_disk = json.loads((out / 'metrics.json').read_text())
+    assert printed == on_disk
+    assert on_disk['methods'] == ['copy_paste', 'cp_gravity'] and on_disk['dlo'] is None
+    assert on_disk['inputs']['events'] == 40 == len(on_disk['per_event'])
+    for mode, entry in on_disk['post_iou'].items():
+        assert 0 <= entry['methods']['cp_gravity']['n_iou'] <= 1, mode
+        assert sum(entry['bucket_counts']['size'].values()) == entry['count']
+    report = (out / 'report.md').read_text()
+    assert 'Post-stow IoU (paper Table 1)' in report and 'rows omitted' in report
+    assert all(_png_ok(p) for p in on_disk['plots']) and len(on_disk['plots']) >= 3
+
+
+def test_forest_eval_reports_a_bad_bag(tmp_path, capsys):
+    rc = main(['eval', '--bags', str(tmp_path / 'nope'), '--out', str(tmp_path / 'o')])
+    assert rc == 1
+    assert 'forest eval: error' in capsys.readouterr().err
