@@ -52,9 +52,12 @@ class BagReplay(Node):
     def wait_for_subscribers(self) -> bool:
         need = self.get_parameter('wait_for_subscribers').value
         deadline = time.monotonic() + self.get_parameter('wait_timeout_s').value
-        watched = [p for name, p in self.pubs.items() if name != TOPICS['ground_truth'].name]
+        # Pre-stow topics need `need` subscribers (foresight node, planner, ...); the
+        # post-stow topics one (the foresight node scores itself on them).
+        wanted = {p: (min(need, 1) if name in POST_PHASE_TOPICS else need)
+                  for name, p in self.pubs.items() if name != TOPICS['ground_truth'].name}
         while need and time.monotonic() < deadline:
-            if all(p.get_subscription_count() >= need for p in watched):
+            if all(p.get_subscription_count() >= n for p, n in wanted.items()):
                 return True
             time.sleep(0.05)
         return not need

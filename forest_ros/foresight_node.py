@@ -122,14 +122,14 @@ class ForesightNode(Node):
         try:
             msg = deserialize_message(data, _MSG_CLASSES[topic.msgtype])
             key = convert.stamp_to_ns(msg.header.stamp)
+            if part == 'outcome':
+                self._remember(self._outcomes, key, msg)
+                return
             value = self._decode(part, msg)
         except (InvalidInputError, ValueError) as exc:
             self._error(f'{topic.name}: {exc}')
             return
         now = time.monotonic()
-        if part == 'outcome':
-            self._remember(self._outcomes, key, msg)
-            return
         sync = self.pre_sync if part in PRE_PARTS else self.post_sync
         complete, dropped = sync.add(key, part, value, now)
         self._report_dropped(dropped)
@@ -340,7 +340,8 @@ class ForesightNode(Node):
     def _record(self, topic: str, msgtype: str, data: bytes, time_ns: int) -> None:
         if self.writer is not None:
             with self._writer_lock:
-                self.writer.write_raw(topic, msgtype, data, time_ns)
+                if self.writer is not None:   # closed meanwhile by shutdown
+                    self.writer.write_raw(topic, msgtype, data, time_ns)
 
     def _record_msg(self, topic: str, msgtype: str, msg) -> None:
         if self.writer is not None:
@@ -349,7 +350,8 @@ class ForesightNode(Node):
     def _flush(self) -> None:
         if self.writer is not None:
             with self._writer_lock:
-                self.writer.flush()
+                if self.writer is not None:
+                    self.writer.flush()
 
     def close(self) -> None:
         if self.writer is not None:

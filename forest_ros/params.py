@@ -95,7 +95,8 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
     'replay': {
         'bag': Spec('', 'ARMBench-as-bag directory or .mcap file to replay', read_only=True),
         'rate': Spec(2.0, 'stow events per second', _positive),
-        'wait_for_subscribers': Spec(1, 'wait until each stow topic has this many subscribers',
+        'wait_for_subscribers': Spec(1, 'wait until each pre-stow topic has this many '
+                                     'subscribers (post-stow topics: one)',
                                      _int_range(0, 100), read_only=True),
         'wait_timeout_s': Spec(30.0, 'give up waiting for subscribers after this long',
                                _positive, read_only=True),

@@ -31,3 +31,20 @@ def ros_context():
         yield context
     finally:
         rclpy.try_shutdown(context=context)
+
+
+@pytest.fixture(scope='session')
+def world_checkpoint():
+    """The shipped world-model checkpoint (FOREST_TEST_CHECKPOINT overrides, for development)."""
+    from forest_model.checkpoints import default_world_model_path
+
+    path = Path(os.environ.get('FOREST_TEST_CHECKPOINT') or default_world_model_path())
+    assert path.is_file(), f'shipped checkpoint missing: {path}'
+    return path
+
+
+@pytest.fixture(scope='session')
+def sample_test_bag():
+    path = REPO / 'bags' / 'sample_test'
+    assert path.exists(), f'sample bag missing: {path}'
+    return path
