@@ -10,10 +10,11 @@ string message
 StowIntent intent
 
 # Slot-aligned predicted instance masks, mono8 (0 or 255), at the pre-stow image size.
-# slot_masks[0] is the new item; slot_masks[i] (i >= 1) is the item with pre-stow label i.
+# slot_masks[0] is the new item; slot_masks[k] (k >= 1) is the pre-stow item with the k-th
+# smallest label id (the item with label k when labels are 1..N).
 sensor_msgs/Image[] slot_masks
 # The same prediction as one label image, mono16: 0 = background, 1 = new item,
-# i + 1 = the item with pre-stow label i. Overlaps are resolved.
+# k + 1 = slot k. Overlaps are resolved.
 sensor_msgs/Image label_image
 # Per-pixel probability that the new item occupies the pixel over all samples, 32FC1.
 sensor_msgs/Image new_item_probability

@@ -13,6 +13,7 @@ uint8 mode
 # Planned placement region of the new item.
 float32[4] placement_box
 
-# Sweep region: the plank starts at the sweep box's edge away from the placement and
-# pushes existing items across it. Meaningful only when mode == MODE_SWEEP_INSERT.
+# Sweep region: the plank enters at the sweep box's edge on the placement box's side and
+# travels to the opposite edge, pushing existing items away; the item is then inserted in
+# the cleared space. Meaningful only when mode == MODE_SWEEP_INSERT.
 float32[4] sweep_box
