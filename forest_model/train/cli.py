@@ -1,0 +1,188 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""`forest train`: the mask VAE, the world model (FOREST-J/DI/SI) or the DLO predictor.
+
+Recipe of the shipped checkpoint (forest_model/checkpoints/forest_cpu_j.pt), also in
+forest_model/train/make_checkpoint.sh:
+
+  forest sim --events 2500 --seed 101 --height 64 --out BAG101   (and seed 102 -> BAG102)
+  forest build-dataset BAG101 BAG102 --out CACHE --workers 2
+  forest train --stage vae   --cache CACHE --out vae.pt
+  forest train --stage world --cache CACHE --vae vae.pt --out world.pt \\
+      --export forest_model/checkpoints/forest_cpu_j.pt
+
+Multi-process (DDP) training: torchrun --nproc-per-node N -m forest_model.cli train ...
+(gloo on CPU, nccl with --device cuda); --batch-size is per process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+import time
+
+import torch
+
+from forest_model.errors import ConfigError, InvalidInputError
+
+__all__ = ['add_arguments', 'run']
+
+_DEFAULT_ITERS = {'vae': 1500, 'world': 3000}
+_DEFAULT_BATCH = {'vae': 64, 'world': 32}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.epilog = __doc__.split('\n', 2)[2]
+    parser.add_argument('--stage', required=True, choices=('vae', 'world', 'dlo'),
+                        help='vae: mask autoencoder; world: the diffusion world model; '
+                             'dlo: the DLO predictor (forest_model.evaluation.dlo_train)')
+    parser.add_argument('--cache', required=True, help='sample cache of forest build-dataset')
+    parser.add_argument('--out', required=True, help='checkpoint to write (.pt)')
+    parser.add_argument('--preset', default='cpu', choices=('cpu', 'paper'),
+                        help='model size: cpu (default, 2-core CPU) or paper (~50M, GPU)')
+    parser.add_argument('--vae', help='mask VAE checkpoint (required for --stage world/dlo)')
+    parser.add_argument('--iters', type=int, help='optimizer steps (default: vae 1500, '
+                        'world 3000; dlo: its own)')
+    parser.add_argument('--batch-size', type=int, help='masks (vae) or stows (world) per '
+                        'step and process (default: vae 64, world 32)')
+    parser.add_argument('--lr', type=float, help='peak learning rate (default: vae 2e-3, '
+                        'world 5e-4); warm-up then cosine decay')
+    parser.add_argument('--variant', default='J', choices=('J', 'DI', 'SI'),
+                        help='FOREST-J trains on both modes, DI on direct, SI on sweep '
+                             'inserts (default J)')
+    parser.add_argument('--no-rgb', action='store_true', help='ablation: no pre-stow RGB tokens')
+    parser.add_argument('--no-props', action='store_true', help='ablation: no property token')
+    parser.add_argument('--resume', action='store_true',
+                        help='continue from --out if it exists (same config and --iters)')
+    parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    parser.add_argument('--eval-every', type=int, default=500,
+                        help='steps between held-out evaluations and checkpoints (default '
+                             '500; world only)')
+    parser.add_argument('--holdout', type=int, default=48,
+                        help='held-out samples for the periodic evaluation (default 48)')
+    parser.add_argument('--export', help='world only: also write the slim shipped file '
+                        '(EMA weights fp16 + VAE) here')
+    parser.add_argument('--device', default='cpu', choices=('cpu', 'cuda'))
+    parser.add_argument('--threads', type=int, default=2,
+                        help='torch CPU threads per process (default 2)')
+    parser.add_argument('--no-progress', action='store_true', help='no progress bar')
+
+
+def _config(args):
+    from forest_model.world.config import preset
+    return preset(args.preset, variant=args.variant, use_rgb=not args.no_rgb,
+                  use_props=not args.no_props)
+
+
+def _load_samples(args, config):
+    from forest_model.stage1.cache import SampleCache
+    from forest_model.train.data import select_samples
+    if not Path(args.cache).is_dir():
+        raise InvalidInputError(f'--cache: no such directory {args.cache!r}')
+    samples = select_samples(SampleCache(args.cache), resolution=config.resolution,
+                             max_slots=config.max_slots, modes=config.modes)
+    if len(samples) < 20:
+        raise InvalidInputError(f'--cache: only {len(samples)} usable samples in '
+                                f'{args.cache!r} for variant {config.variant}')
+    return samples
+
+
+def _run_vae(args) -> int:
+    from forest_model.train.data import slot_masks, split_holdout
+    from forest_model.train.vae_train import train_vae
+    from forest_model.world.checkpoint import FORMAT_VAE, VERSION, save_checkpoint
+
+    config = _config(args).with_(variant='J')
+    samples = _load_samples(args, config)
+    train, held = split_holdout(samples, max(args.holdout, len(samples) // 10), args.seed)
+    res = train_vae(slot_masks(train), slot_masks(held), config,
+                    iters=args.iters or _DEFAULT_ITERS['vae'],
+                    batch_size=args.batch_size or _DEFAULT_BATCH['vae'],
+                    lr=args.lr or 2e-3, seed=args.seed, device=args.device,
+                    progress=not args.no_progress)
+    save_checkpoint({'format': FORMAT_VAE, 'version': VERSION, 'config': config.to_dict(),
+                     'vae': res.vae.state_dict(), 'iou': res.iou, 'iou_small': res.iou_small,
+                     'history': [list(h) for h in res.history], 'seconds': res.seconds},
+                    args.out)
+    print(json.dumps({'stage': 'vae', 'out': args.out, 'iou': round(res.iou, 4),
+                      'iou_small': round(res.iou_small, 4), 'seconds': round(res.seconds, 1)}))
+    return 0
+
+
+def _load_vae(path, config):
+    from forest_model.world.checkpoint import FORMAT_VAE, load_checkpoint
+    from forest_model.world.config import WorldConfig
+    from forest_model.world.vae import MaskVAE
+
+    if not path:
+        raise InvalidInputError('--vae: required for --stage world')
+    data = load_checkpoint(path, FORMAT_VAE, required=('vae',))
+    vae_cfg = WorldConfig.from_dict(data['config'])
+    keys = ('resolution', 'latent_channels', 'vae_widths')
+    if any(getattr(vae_cfg, k) != getattr(config, k) for k in keys):
+        raise ConfigError(f'--vae: {path} was trained for '
+                          f'{ {k: getattr(vae_cfg, k) for k in keys} }, the preset needs '
+                          f'{ {k: getattr(config, k) for k in keys} }')
+    vae = MaskVAE(config)
+    vae.load_state_dict(data['vae'])
+    return vae.eval()
+
+
+def _run_world(args) -> int:
+    from forest_model.train import distributed
+    from forest_model.train.data import encode_stows, split_holdout
+    from forest_model.train.world_train import export_checkpoint, train_world
+    from forest_model.world.checkpoint import FORMAT_WORLD, load_checkpoint
+    from forest_model.world.config import WorldConfig
+
+    info = distributed.setup(args.device)
+    try:
+        config = _config(args)
+        vae = _load_vae(args.vae, config)
+        samples = _load_samples(args, config)
+        train, held = split_holdout(samples, args.holdout, args.seed)
+        t0 = time.perf_counter()
+        stows = encode_stows(vae, train)
+        if info.is_main:
+            print(f'{config.model_name}: {len(train)} train / {len(held)} held-out stows '
+                  f'encoded in {time.perf_counter() - t0:.1f} s')
+        resume = None
+        if args.resume and Path(args.out).is_file():
+            resume = load_checkpoint(args.out, FORMAT_WORLD, required=('model', 'optimizer'))
+            if WorldConfig.from_dict(resume['config']) != config:
+                raise ConfigError(f'--resume: {args.out} was trained with another config')
+        res = train_world(stows, held, config, vae, iters=args.iters or _DEFAULT_ITERS['world'],
+                          batch_size=args.batch_size or _DEFAULT_BATCH['world'],
+                          lr=args.lr or 5e-4, seed=args.seed, device=args.device,
+                          eval_every=args.eval_every, out=args.out if info.is_main else None,
+                          resume=resume, dist=info, progress=not args.no_progress)
+        if info.is_main:
+            if args.export:
+                full = load_checkpoint(args.out, FORMAT_WORLD, required=('ema',))
+                export_checkpoint(full, args.export)
+            last = res.eval_history[-1] if res.eval_history else (res.step, None, None)
+            print(json.dumps({'stage': 'world', 'model': config.model_name, 'out': args.out,
+                              'steps': res.step, 'samples_per_s': round(res.samples_per_s, 1),
+                              'seconds': round(res.seconds, 1), 'held_out_n_iou': last[1],
+                              'held_out_o_iou': last[2],
+                              'cp_gravity_n_iou': res.baseline_n_iou}))
+    finally:
+        distributed.cleanup(info)
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    torch.set_num_threads(max(1, args.threads))
+    for name in ('iters', 'batch_size', 'eval_every'):
+        value = getattr(args, name)
+        if value is not None and value < (0 if name == 'eval_every' else 1):
+            raise InvalidInputError(f'--{name.replace("_", "-")}: must be positive, got {value}')
+    if args.device == 'cuda' and not torch.cuda.is_available():
+        raise InvalidInputError('--device: cuda requested but no CUDA device is available')
+    if args.stage == 'vae':
+        return _run_vae(args)
+    if args.stage == 'world':
+        return _run_world(args)
+    from forest_model.evaluation import dlo_train
+    return int(dlo_train.run(args) or 0)

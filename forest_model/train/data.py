@@ -1,0 +1,71 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Training data: samples from a stage-1 cache, held-out split, masks, latent stows."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+import torch
+
+from forest_model.errors import InvalidInputError
+from forest_model.stage1.sample import Sample
+from forest_model.world.batch import LatentStow
+from forest_model.world.vae import MaskVAE
+
+__all__ = ['encode_stows', 'select_samples', 'slot_masks', 'split_holdout']
+
+
+def select_samples(samples: Iterable[Sample], *, resolution: int, max_slots: int,
+                   modes: Sequence[int] = (0, 1)) -> list[Sample]:
+    """Successful samples of the given modes with known post state and <= max_slots slots."""
+    out = []
+    for s in samples:
+        if s.pre_rgb.shape[0] != resolution:
+            raise InvalidInputError(f'cache: resolution {s.pre_rgb.shape[0]} != model '
+                                    f'resolution {resolution} (stow {s.stow_id})')
+        if (s.success and s.mode in modes and s.post_slots.shape[0] == s.n_slots
+                and s.n_slots <= max_slots):
+            out.append(s)
+    return out
+
+
+def split_holdout(samples: list[Sample], n_holdout: int, seed: int
+                  ) -> tuple[list[Sample], list[Sample]]:
+    """(train, held-out) with n_holdout random samples held out (at most 10 %)."""
+    n_holdout = min(n_holdout, len(samples) // 10)
+    perm = np.random.default_rng(seed).permutation(len(samples))
+    held = set(perm[:n_holdout].tolist())
+    return ([s for i, s in enumerate(samples) if i not in held],
+            [s for i, s in enumerate(samples) if i in held])
+
+
+def slot_masks(samples: Iterable[Sample]) -> np.ndarray:
+    """Every non-empty slot mask and canonical item mask -> (N, R, R) bool."""
+    masks = []
+    for s in samples:
+        masks.extend(m for m in s.pre_slots[1:] if m.any())
+        masks.extend(m for m in s.post_slots if m.any())
+        masks.append(s.item)
+    return np.stack(masks)
+
+
+@torch.no_grad()
+def encode_stows(vae: MaskVAE, samples: Sequence[Sample], *, with_post: bool = True,
+                 chunk: int = 64) -> list[LatentStow]:
+    """Encode every mask of every sample once (the VAE is frozen while the DiT trains)."""
+    vae.eval()
+    out: list[LatentStow] = []
+    for start in range(0, len(samples), chunk):
+        part = samples[start:start + chunk]
+        masks = np.concatenate([np.concatenate([s.pre_slots[1:], s.item[None], s.post_slots])
+                                for s in part]).astype(np.float32)
+        z = vae.encode(torch.from_numpy(masks)).numpy()            # (sum, c, h, w)
+        k = 0
+        for s in part:
+            n = s.n_slots
+            pre, item, post = z[k:k + n - 1], z[k + n - 1], z[k + n:k + 2 * n]
+            k += 2 * n
+            out.append(LatentStow(pre, item, s.pre_rgb, s.props.astype(np.float32),
+                                  s.intent.astype(np.float32), post if with_post else None))
+    return out

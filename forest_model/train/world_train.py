@@ -1,0 +1,193 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Train the FOREST world model: epsilon-prediction MSE on packed slot latents, EMA, DDP."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+import math
+import time
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+import torch.nn.functional as F
+from torch.nn.parallel import DistributedDataParallel
+from tqdm import tqdm
+
+from forest_model.evaluation.baselines import copy_paste_gravity
+from forest_model.evaluation.metrics import n_iou, o_iou
+from forest_model.stage1.sample import Sample
+from forest_model.train.distributed import DistInfo
+from forest_model.types import StowIntent
+from forest_model.world.batch import LatentStow, StowBatch, collate
+from forest_model.world.checkpoint import FORMAT_WORLD, VERSION, half_state, save_checkpoint
+from forest_model.world.config import WorldConfig
+from forest_model.world.diffusion import DiffusionSchedule
+from forest_model.world.dit import ForestDiT
+from forest_model.world.model import WorldModel
+from forest_model.world.vae import MaskVAE
+
+__all__ = ['DenoiseLoss', 'WorldResult', 'evaluate_world', 'export_checkpoint', 'train_world']
+
+
+class DenoiseLoss(nn.Module):
+    """L = E ||eps_theta(x_t, t | context) - eps||^2 over every post-stow slot latent."""
+
+    def __init__(self, dit: ForestDiT, schedule: DiffusionSchedule, attention: str = 'grouped'):
+        super().__init__()
+        self.dit = dit
+        self.schedule = schedule
+        self.attention = attention
+
+    def forward(self, batch: StowBatch, t: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+        counts = torch.tensor(batch.n_slots, device=t.device)
+        t_slot = t.repeat_interleave(counts)                              # (sum S,)
+        x_t = self.schedule.add_noise(batch.post, noise, t_slot)          # (sum S, c, h, w)
+        ctx = self.dit.context(batch, self.attention)
+        return F.mse_loss(self.dit(x_t, t, ctx), noise)
+
+
+@dataclass
+class WorldResult:
+    ema: ForestDiT
+    step: int
+    #: (step, loss)
+    loss_history: list[tuple[int, float]] = field(default_factory=list)
+    #: (step, held-out N-IoU, O-IoU)
+    eval_history: list[tuple[int, float, float]] = field(default_factory=list)
+    samples_per_s: float = 0.0
+    seconds: float = 0.0
+    baseline_n_iou: float = float('nan')
+
+
+def _requests(samples: list[Sample]):
+    return [(s.pre_slots, s.pre_rgb, s.item, s.props, StowIntent.from_vector(s.intent))
+            for s in samples]
+
+
+def evaluate_world(model: WorldModel, held: list[Sample], steps: int = 25,
+                   seed: int = 0) -> tuple[float, float]:
+    """Mean N-IoU and O-IoU of model predictions on held-out samples."""
+    preds = model.predict_many(_requests(held), steps=steps, seed=seed, chunk=32)
+    n = [n_iou(p.slots, s.post_slots) for p, s in zip(preds, held)]
+    o = [o_iou(p.slots, s.post_slots) for p, s in zip(preds, held)]
+    return float(np.mean(n)), float(np.nanmean(o)) if np.isfinite(o).any() else float('nan')
+
+
+def baseline_n_iou(held: list[Sample]) -> float:
+    return float(np.mean([n_iou(copy_paste_gravity(s.pre_slots, s.item, s.intent),
+                                s.post_slots) for s in held]))
+
+
+def _lr_lambda(warmup: int, iters: int):
+    def f(step: int) -> float:
+        cos = 0.5 * (1 + math.cos(math.pi * min(step, iters) / max(iters, 1)))
+        return min(1.0, (step + 1) / warmup) * (0.1 + 0.9 * cos)
+    return f
+
+
+def checkpoint_dict(config: WorldConfig, model: ForestDiT, ema: ForestDiT, vae: MaskVAE,
+                    step: int, optimizer=None, result: WorldResult | None = None
+                    ) -> dict[str, Any]:
+    data = {'format': FORMAT_WORLD, 'version': VERSION, 'config': config.to_dict(),
+            'model': model.state_dict(), 'ema': ema.state_dict(), 'vae': vae.state_dict(),
+            'step': int(step)}
+    if optimizer is not None:
+        data['optimizer'] = optimizer.state_dict()
+    if result is not None:
+        data['history'] = {'loss': [list(x) for x in result.loss_history],
+                           'eval': [list(x) for x in result.eval_history],
+                           'samples_per_s': result.samples_per_s,
+                           'seconds': result.seconds,
+                           'baseline_n_iou': result.baseline_n_iou}
+    return data
+
+
+def export_checkpoint(full: dict[str, Any], path) -> None:
+    """The shipped file: EMA weights in float16, the VAE in float32, config and history."""
+    slim = {k: v for k, v in full.items() if k not in ('model', 'optimizer', 'ema')}
+    slim['ema'] = half_state(full['ema'])
+    save_checkpoint(slim, path)
+
+
+def train_world(train: list[LatentStow], held: list[Sample], config: WorldConfig,
+                vae: MaskVAE, *, iters: int, batch_size: int = 32, lr: float = 5e-4,
+                seed: int = 0, device: str = 'cpu', eval_every: int = 500,
+                eval_steps: int = 25, out=None, resume: dict[str, Any] | None = None,
+                dist: DistInfo | None = None, ema_decay: float = 0.999,
+                progress: bool = True) -> WorldResult:
+    """Train ForestDiT on latent stows; rank 0 evaluates on held and writes out.
+
+    :param batch_size: stows per process and step.
+    :param resume: a checkpoint dict of a previous run to continue from.
+    """
+    dist = dist or DistInfo()
+    torch.manual_seed(seed)
+    model = ForestDiT(config).to(device)
+    ema = copy.deepcopy(model).eval().requires_grad_(False)
+    schedule = DiffusionSchedule(config.diffusion_steps, config.schedule)
+    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=0.0)
+    start = 0
+    result = WorldResult(ema, 0)
+    if resume is not None:
+        model.load_state_dict(resume['model'])
+        ema.load_state_dict(resume['ema'])
+        opt.load_state_dict(resume['optimizer'])
+        start = int(resume['step'])
+        hist = resume.get('history', {})
+        result.loss_history = [tuple(x) for x in hist.get('loss', [])]
+        result.eval_history = [tuple(x) for x in hist.get('eval', [])]
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, _lr_lambda(100, iters), last_epoch=-1)
+    for _ in range(start):
+        sched.step()
+    loss_fn: nn.Module = DenoiseLoss(model, schedule)
+    if dist.enabled:
+        loss_fn = DistributedDataParallel(loss_fn)
+    gen = torch.Generator().manual_seed(seed * 1000 + dist.rank + 7919 * start)
+    if dist.is_main and held:
+        result.baseline_n_iou = baseline_n_iou(held)
+    t0 = time.perf_counter()
+    seen = 0
+    bar = tqdm(range(start, iters), desc='world', disable=not (progress and dist.is_main),
+               dynamic_ncols=True, initial=start, total=iters)
+    for step in bar:
+        model.train()
+        idx = torch.randint(0, len(train), (batch_size,), generator=gen).tolist()
+        batch = collate([train[i] for i in idx], max_slots=config.max_slots,
+                        generator=gen).to(device)
+        t = schedule.sample_timesteps(batch.size, gen).to(device)
+        noise = torch.randn(batch.post.shape, generator=gen).to(device)
+        loss = loss_fn(batch, t, noise)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        sched.step()
+        decay = min(ema_decay, (1 + step) / (10 + step))
+        with torch.no_grad():
+            for pe, pm in zip(ema.parameters(), model.parameters()):
+                pe.lerp_(pm, 1 - decay)
+        seen += batch.size * dist.world_size
+        if step % 10 == 0 or step == iters - 1:
+            value = float(loss.detach())
+            result.loss_history.append((step, value))
+            result.samples_per_s = seen / (time.perf_counter() - t0)
+            bar.set_postfix(loss=f'{value:.4f}', samples_s=f'{result.samples_per_s:.1f}')
+        last = step == iters - 1
+        if dist.is_main and ((eval_every and (step + 1) % eval_every == 0) or last):
+            if held:
+                wm = WorldModel(config, copy.deepcopy(ema).cpu(), vae)
+                niou, oiou = evaluate_world(wm, held, steps=eval_steps)
+                result.eval_history.append((step + 1, niou, oiou))
+                tqdm.write(f'step {step + 1}: held-out N-IoU {niou:.3f} O-IoU {oiou:.3f} '
+                           f'(cp+gravity N-IoU {result.baseline_n_iou:.3f})')
+            result.step = step + 1
+            result.seconds = time.perf_counter() - t0
+            if out is not None:
+                save_checkpoint(checkpoint_dict(config, model, ema, vae, step + 1, opt,
+                                                result), out)
+    result.step = iters
+    result.seconds = time.perf_counter() - t0
+    return result

@@ -1,0 +1,98 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""StowBatch: a packed mini-batch of stows in latent space, and its collate from arrays."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+import torch
+
+__all__ = ['LatentStow', 'StowBatch', 'collate']
+
+
+@dataclass
+class LatentStow:
+    """One stow with its masks already encoded by the mask VAE (normalized latents).
+
+    S slots; slot 0 is the new item. ``post`` is None at inference.
+    """
+
+    pre: np.ndarray            # (S - 1, c, h, w) float32: pre-existing slots 1..S-1
+    item: np.ndarray           # (c, h, w) float32: canonical new-item mask
+    rgb: np.ndarray            # (R, R, 3) uint8
+    props: np.ndarray          # (6,) float32
+    intent: np.ndarray         # (9,) float32, StowIntent.as_vector()
+    post: np.ndarray | None = None   # (S, c, h, w) float32
+
+    @property
+    def n_slots(self) -> int:
+        return int(self.pre.shape[0]) + 1
+
+
+@dataclass
+class StowBatch:
+    """B stows packed slot-major: the slots of stow 0, then those of stow 1, ...
+
+    ``n_slots`` is sorted ascending by ``collate`` so equal-length stows are adjacent.
+    """
+
+    n_slots: tuple[int, ...]
+    pre: torch.Tensor          # (sum(S) - B, c, h, w)
+    item: torch.Tensor         # (B, c, h, w)
+    rgb: torch.Tensor          # (B, 3, R, R) float in [0, 1]
+    props: torch.Tensor        # (B, 6)
+    intent: torch.Tensor       # (B, 9)
+    post_ids: torch.Tensor     # (sum(S),) instance-embedding index of each post slot
+    pre_ids: torch.Tensor      # (sum(S) - B,) the same indexes for the pre slots
+    post: torch.Tensor | None = None   # (sum(S), c, h, w)
+    #: order[j] = index, in the stows given to collate, of the batch's stow j.
+    order: tuple[int, ...] = ()
+
+    @property
+    def size(self) -> int:
+        return len(self.n_slots)
+
+    def to(self, device) -> StowBatch:
+        moved = {k: (v.to(device) if isinstance(v, torch.Tensor) else v)
+                 for k, v in self.__dict__.items()}
+        return replace(self, **moved)
+
+
+def collate(stows: Sequence[LatentStow], *, max_slots: int,
+            generator: torch.Generator | None = None) -> StowBatch:
+    """Pack stows (sorted by slot count) into one StowBatch.
+
+    With a generator (training), the instance embeddings of the pre-existing slots are a
+    random draw without replacement from 1..max_slots-1, the same draw for pre and post:
+    this is the paper's slot shuffling. Without one (inference), slot k gets embedding k.
+    """
+    order = sorted(range(len(stows)), key=lambda i: stows[i].n_slots)
+    stows = [stows[i] for i in order]
+    post_ids, pre_ids = [], []
+    for s in stows:
+        if s.n_slots > max_slots:
+            raise ValueError(f'n_slots: {s.n_slots} exceeds max_slots={max_slots}')
+        if generator is None:
+            ids = torch.arange(1, s.n_slots)
+        else:
+            ids = torch.randperm(max_slots - 1, generator=generator)[:s.n_slots - 1] + 1
+        pre_ids.append(ids)
+        post_ids.append(torch.cat([torch.zeros(1, dtype=torch.long), ids]))
+    has_post = all(s.post is not None for s in stows)
+    c_shape = stows[0].item.shape
+    pre = [s.pre for s in stows if len(s.pre)]
+    return StowBatch(
+        n_slots=tuple(s.n_slots for s in stows),
+        pre=torch.from_numpy(np.concatenate(pre)) if pre else torch.zeros((0, *c_shape)),
+        item=torch.from_numpy(np.stack([s.item for s in stows])),
+        rgb=torch.from_numpy(np.stack([s.rgb for s in stows])).permute(0, 3, 1, 2).float()
+        / 255.0,
+        props=torch.from_numpy(np.stack([s.props for s in stows]).astype(np.float32)),
+        intent=torch.from_numpy(np.stack([s.intent for s in stows]).astype(np.float32)),
+        post_ids=torch.cat(post_ids),
+        pre_ids=torch.cat(pre_ids),
+        post=torch.from_numpy(np.concatenate([s.post for s in stows])) if has_post else None,
+        order=tuple(order),
+    )

@@ -1,0 +1,133 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""One frozen configuration for the mask VAE and the world model, with named presets."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+from forest_model.errors import ConfigError
+
+__all__ = ['PRESETS', 'VARIANTS', 'WorldConfig', 'preset']
+
+#: FOREST-DI trains on direct inserts, FOREST-SI on sweep inserts, FOREST-J on both.
+VARIANTS = {'DI': (0,), 'SI': (1,), 'J': (0, 1)}
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Sizes of the mask VAE (stage 2) and the DiT world model (stage 3).
+
+    Token counts per stow: S * (latent/patch)^2 noisy tokens; condition tokens are
+    (S - 1) pre-stow slots * the same, (R/rgb_patch)^2 RGB tokens, the new-item tokens and
+    one property token.
+    """
+
+    name: str = 'cpu'
+    #: model resolution R (masks are R x R).
+    resolution: int = 64
+    #: VAE latent channels c; the latent is c x R/8 x R/8.
+    latent_channels: int = 4
+    #: VAE conv widths at R/2, R/4, R/8.
+    vae_widths: tuple[int, int, int] = (16, 32, 64)
+    #: weight of the KL term of the VAE loss (BCE + Dice + kl_weight * KL).
+    kl_weight: float = 1e-5
+    #: patch size p on the latent grid.
+    patch: int = 4
+    #: side of one RGB patch in pixels (the conv patch encoder's total stride).
+    rgb_patch: int = 16
+    width: int = 128
+    depth: int = 4
+    heads: int = 4
+    mlp_ratio: float = 4.0
+    #: most slots (new item + pre-existing items) a stow may have.
+    max_slots: int = 16
+    #: diffusion steps T of the training schedule.
+    diffusion_steps: int = 1000
+    #: 'cosine' or 'linear' beta schedule.
+    schedule: str = 'cosine'
+    #: J, DI or SI (see VARIANTS).
+    variant: str = 'J'
+    use_rgb: bool = True
+    use_props: bool = True
+
+    def __post_init__(self):
+        if self.resolution % 8:
+            raise ConfigError(f'resolution: must be a multiple of 8, got {self.resolution}')
+        if (self.resolution // 8) % self.patch:
+            raise ConfigError(f'patch: {self.patch} does not divide the latent side '
+                              f'{self.resolution // 8}')
+        if self.resolution % self.rgb_patch or self.rgb_patch not in (4, 8, 16, 32):
+            raise ConfigError(f'rgb_patch: must be 4, 8, 16 or 32 and divide R, got '
+                              f'{self.rgb_patch}')
+        if self.width % self.heads or self.width % 4:
+            raise ConfigError(f'width: {self.width} must divide by heads={self.heads} and 4')
+        if self.variant not in VARIANTS:
+            raise ConfigError(f'variant: expected one of {sorted(VARIANTS)}, got '
+                              f'{self.variant!r}')
+        if self.schedule not in ('cosine', 'linear'):
+            raise ConfigError(f'schedule: expected cosine or linear, got {self.schedule!r}')
+        if not 2 <= self.max_slots <= 64:
+            raise ConfigError(f'max_slots: expected 2..64, got {self.max_slots}')
+
+    @property
+    def latent_size(self) -> int:
+        """Side of the latent grid, R / 8."""
+        return self.resolution // 8
+
+    @property
+    def tokens_per_slot(self) -> int:
+        return (self.latent_size // self.patch) ** 2
+
+    @property
+    def patch_dim(self) -> int:
+        """Length of one patchified latent token, c * p * p."""
+        return self.latent_channels * self.patch * self.patch
+
+    @property
+    def modes(self) -> tuple[int, ...]:
+        """Stow modes this variant trains on."""
+        return VARIANTS[self.variant]
+
+    @property
+    def model_name(self) -> str:
+        ablations = ''.join(s for s, on in (('-noRGB', self.use_rgb), ('-noProp', self.use_props))
+                            if not on)
+        return f'FOREST-{self.variant}{ablations} ({self.name})'
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict of builtins (for weights_only checkpoints)."""
+        out = asdict(self)
+        out['vae_widths'] = list(self.vae_widths)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> WorldConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ConfigError(f'config: unknown fields {unknown}')
+        data = dict(data)
+        if 'vae_widths' in data:
+            data['vae_widths'] = tuple(int(w) for w in data['vae_widths'])
+        return cls(**data)
+
+    def with_(self, **changes) -> WorldConfig:
+        return replace(self, **changes)
+
+
+PRESETS: dict[str, WorldConfig] = {
+    # Trains on a 2-core CPU in about half an hour; answers 50 steps in well under a second.
+    'cpu': WorldConfig(),
+    # The paper's size: ~50M parameters at R = 128 (GPU).
+    'paper': WorldConfig(name='paper', resolution=128, vae_widths=(32, 64, 128), patch=2,
+                         rgb_patch=16, width=512, depth=8, heads=8, max_slots=16,
+                         schedule='linear'),
+}
+
+
+def preset(name: str, **changes) -> WorldConfig:
+    """Return the named preset with changes applied."""
+    if name not in PRESETS:
+        raise ConfigError(f'preset: expected one of {sorted(PRESETS)}, got {name!r}')
+    return replace(PRESETS[name], **changes)

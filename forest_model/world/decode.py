@@ -1,0 +1,30 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""From sampled slot latents to slot masks, a label image, occupancy and a confidence."""
+
+from __future__ import annotations
+
+import torch
+
+__all__ = ['confidence', 'resolve_labels']
+
+
+def resolve_labels(prob: torch.Tensor, threshold: float = 0.5) -> torch.Tensor:
+    """(..., S, R, R) slot probabilities -> (..., R, R) labels: 0 background, k + 1 slot k.
+
+    Overlaps go to the most probable slot (argmax over the slot logits); a pixel is occupied
+    when that slot's probability reaches threshold.
+    """
+    best, idx = prob.max(dim=-3)                                   # (..., R, R)
+    return torch.where(best >= threshold, idx + 1, torch.zeros_like(idx))
+
+
+def confidence(prob_new: torch.Tensor, mask_new: torch.Tensor) -> torch.Tensor:
+    """Soft IoU of the new item's mean occupancy (over samples) to its final mask.
+
+    Samples that disagree, or a decoder unsure of the boundary, pull it below 1; 0 when no
+    new item is predicted. (..., R, R) -> (...).
+    """
+    m = mask_new.float()
+    inter = (prob_new * m).flatten(-2).sum(-1)
+    union = (m + prob_new * (1 - m)).flatten(-2).sum(-1)
+    return torch.where(union > 0, inter / union.clamp_min(1e-6), torch.zeros_like(union))

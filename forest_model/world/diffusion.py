@@ -1,0 +1,112 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Gaussian diffusion (paper appendix B): one schedule, epsilon-prediction, DDPM and DDIM.
+
+The schedule (betas, alpha-bar) is precomputed once in float64. Sampling follows the
+diffusers scheduler API (``set_timesteps``, ``step``, ``add_noise``): both samplers walk a
+respaced subset of the training timesteps; DDIM is the deterministic update (eta = 0) and
+DDPM the ancestral one (eta = 1, which on the full 1000 steps is exactly the DDPM posterior).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+import torch
+
+__all__ = ['DiffusionSchedule', 'Sampler', 'SamplerOutput', 'SAMPLERS']
+
+SAMPLERS = {'ddim': 0.0, 'ddpm': 1.0}
+
+
+def _betas(kind: str, steps: int) -> np.ndarray:
+    if kind == 'linear':   # DDPM / DiT: 1e-4 .. 0.02 at T = 1000, rescaled for other T
+        scale = 1000.0 / steps
+        return np.linspace(scale * 1e-4, scale * 0.02, steps, dtype=np.float64)
+    # cosine (Nichol & Dhariwal 2021)
+    s = 0.008
+    f = np.cos((np.arange(steps + 1, dtype=np.float64) / steps + s) / (1 + s) * math.pi / 2) ** 2
+    return np.clip(1 - f[1:] / f[:-1], 0.0, 0.999)
+
+
+class DiffusionSchedule:
+    """Variance-preserving forward process x_t = sqrt(abar_t) x_0 + sqrt(1 - abar_t) eps."""
+
+    def __init__(self, steps: int = 1000, kind: str = 'cosine'):
+        self.num_train_timesteps = steps
+        self.kind = kind
+        self.betas = _betas(kind, steps)                       # (T,) float64, beta_t
+        self.alphas_cumprod = np.cumprod(1.0 - self.betas)     # (T,) float64, abar_t
+
+    def _gather(self, values: np.ndarray, t: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+        """values[t] as a (N, 1, 1, 1) tensor of like's dtype and device."""
+        out = torch.from_numpy(values).to(like.device)[t.long()].to(like.dtype)
+        return out.view(-1, *([1] * (like.dim() - 1)))
+
+    def add_noise(self, x0: torch.Tensor, noise: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        """q(x_t | x_0); t holds one timestep per row of x0."""
+        a = self._gather(np.sqrt(self.alphas_cumprod), t, x0)
+        s = self._gather(np.sqrt(1.0 - self.alphas_cumprod), t, x0)
+        return a * x0 + s * noise
+
+    def sample_timesteps(self, n: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        """Uniform training timesteps (n,)."""
+        return torch.randint(0, self.num_train_timesteps, (n,), generator=generator)
+
+
+@dataclass
+class SamplerOutput:
+    """Result of one reverse step."""
+
+    #: x_{t_prev}
+    prev_sample: torch.Tensor
+    #: the model's current estimate of x_0
+    pred_original_sample: torch.Tensor
+
+
+class Sampler:
+    """DDIM (eta = 0) or DDPM (eta = 1) on a respacing of one DiffusionSchedule."""
+
+    def __init__(self, schedule: DiffusionSchedule, kind: str = 'ddim',
+                 clip_sample: float | None = None):
+        if kind not in SAMPLERS:
+            raise ValueError(f'sampler: expected one of {sorted(SAMPLERS)}, got {kind!r}')
+        self.schedule = schedule
+        self.eta = SAMPLERS[kind]
+        self.clip_sample = clip_sample
+        self.timesteps: list[int] = []
+
+    def set_timesteps(self, num_inference_steps: int) -> None:
+        """Evenly spaced timesteps from T-1 down to 0 (num_inference_steps of them)."""
+        big_t = self.schedule.num_train_timesteps
+        if not 1 <= num_inference_steps <= big_t:
+            raise ValueError(f'steps: expected 1..{big_t}, got {num_inference_steps}')
+        ts = np.linspace(0, big_t - 1, num_inference_steps).round().astype(np.int64)
+        self.timesteps = [int(t) for t in ts[::-1]]
+
+    def _coefficients(self, i: int) -> tuple[float, float, float]:
+        """sqrt(abar_t), sqrt(abar_prev), sigma for the i-th step (float64 math)."""
+        abar = self.schedule.alphas_cumprod
+        t = self.timesteps[i]
+        a_t = abar[t]
+        a_prev = abar[self.timesteps[i + 1]] if i + 1 < len(self.timesteps) else 1.0
+        sigma = self.eta * math.sqrt((1 - a_prev) / (1 - a_t) * (1 - a_t / a_prev))
+        return a_t, a_prev, sigma
+
+    def step(self, model_output: torch.Tensor, i: int, sample: torch.Tensor,
+             generator: torch.Generator | None = None) -> SamplerOutput:
+        """One reverse step from timesteps[i] given the predicted epsilon (model_output)."""
+        a_t, a_prev, sigma = self._coefficients(i)
+        x0 = (sample - math.sqrt(1 - a_t) * model_output) / math.sqrt(a_t)
+        eps = model_output
+        if self.clip_sample is not None:
+            x0 = x0.clamp(-self.clip_sample, self.clip_sample)
+            eps = (sample - math.sqrt(a_t) * x0) / math.sqrt(1 - a_t)
+        prev = math.sqrt(a_prev) * x0 + math.sqrt(max(1 - a_prev - sigma ** 2, 0.0)) * eps
+        if sigma > 0:
+            where = generator.device if generator is not None else sample.device
+            noise = torch.randn(sample.shape, generator=generator, dtype=sample.dtype,
+                                device=where).to(sample.device)
+            prev = prev + sigma * noise
+        return SamplerOutput(prev, x0)

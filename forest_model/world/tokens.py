@@ -1,0 +1,121 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Stow-context tokens (paper section 3.3): bin state, RGB, new item and property tokens.
+
+Every slot latent (c x h x w) is patchified (patch p) into (h/p)(w/p) tokens carrying a 2D
+sine-cosine position embedding and the learned instance embedding of its slot. Condition
+tokens also carry a condition-type embedding (bin state, RGB, new item, property). The new
+item's tokens carry the instance embedding of slot 0, the slot they will occupy after the
+stow. The pre-stow RGB is embedded by a conv patch encoder trained end to end with the DiT
+(our documented alternative to a second KL autoencoder).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from forest_model.world.attention import PackedLayout
+from forest_model.world.batch import StowBatch
+from forest_model.world.config import WorldConfig
+from forest_model.world.embeddings import PropertyEmbedder, sincos_2d
+
+__all__ = ['BIN_STATE', 'CONDITION_TYPES', 'ITEM', 'PROPERTY', 'RGB', 'RGBPatchEncoder',
+           'StowTokenizer', 'patchify', 'unpatchify']
+
+#: condition-type embedding indexes
+BIN_STATE, RGB, ITEM, PROPERTY = range(4)
+CONDITION_TYPES = ('bin_state', 'rgb', 'new_item', 'property')
+
+
+def patchify(x: torch.Tensor, p: int) -> torch.Tensor:
+    """(N, c, h, w) latents -> (N, (h/p)(w/p), c*p*p) tokens."""
+    n, c, h, w = x.shape
+    x = x.reshape(n, c, h // p, p, w // p, p).permute(0, 2, 4, 1, 3, 5)
+    return x.reshape(n, (h // p) * (w // p), c * p * p)
+
+
+def unpatchify(tokens: torch.Tensor, p: int, c: int) -> torch.Tensor:
+    """Inverse of patchify: (N, T, c*p*p) -> (N, c, h, w) with h = w = p * sqrt(T)."""
+    n, t, _ = tokens.shape
+    g = int(round(t ** 0.5))
+    x = tokens.reshape(n, g, g, c, p, p).permute(0, 3, 1, 4, 2, 5)
+    return x.reshape(n, c, g * p, g * p)
+
+
+class RGBPatchEncoder(nn.Module):
+    """(B, 3, R, R) RGB in [0, 1] -> (B, (R/P)^2, d) tokens with a conv of total stride P."""
+
+    def __init__(self, d: int, patch: int):
+        super().__init__()
+        rest = patch // 4
+        self.net = nn.Sequential(nn.Conv2d(3, 32, 4, 4), nn.SiLU(),
+                                 nn.Conv2d(32, d, rest, rest))
+
+    def forward(self, rgb: torch.Tensor) -> torch.Tensor:
+        return self.net(rgb * 2 - 1).flatten(2).transpose(1, 2)     # (B, T_rgb, d)
+
+
+class StowTokenizer(nn.Module):
+    """Builds the noisy post-stow tokens and the packed condition tokens of a StowBatch."""
+
+    def __init__(self, config: WorldConfig):
+        super().__init__()
+        self.config = config
+        d = config.width
+        self.noisy_embed = nn.Linear(config.patch_dim, d)
+        self.latent_embed = nn.Linear(config.patch_dim, d)   # pre-stow slots and new item
+        grid = config.latent_size // config.patch
+        self.register_buffer('pos', sincos_2d(d, grid), persistent=False)      # (T, d)
+        rgb_grid = config.resolution // config.rgb_patch
+        self.register_buffer('rgb_pos', sincos_2d(d, rgb_grid), persistent=False)
+        self.instance = nn.Embedding(config.max_slots, d)
+        self.condition_type = nn.Embedding(len(CONDITION_TYPES), d)
+        self.rgb = RGBPatchEncoder(d, config.rgb_patch) if config.use_rgb else None
+        self.props = PropertyEmbedder(d) if config.use_props else None
+        self.norm = nn.LayerNorm(d)
+        for emb in (self.instance, self.condition_type):
+            nn.init.normal_(emb.weight, std=0.02)
+
+    def noisy_tokens(self, x_t: torch.Tensor, post_ids: torch.Tensor) -> torch.Tensor:
+        """(sum S, c, h, w) noisy post latents -> (sum S * T, d) tokens."""
+        tok = self.noisy_embed(patchify(x_t, self.config.patch))          # (sum S, T, d)
+        tok = tok + self.pos + self.instance(post_ids)[:, None, :]
+        return tok.flatten(0, 1)
+
+    def condition_tokens(self, batch: StowBatch) -> tuple[torch.Tensor, list[int]]:
+        """Condition tokens packed stow by stow -> ((Nk, d), tokens per stow)."""
+        cfg = self.config
+        b = batch.size
+        t = cfg.tokens_per_slot
+        dev = batch.item.device
+        stow = torch.arange(b, device=dev)
+        pieces, segs = [], []
+        ctype = self.condition_type.weight                                 # (4, d)
+        # bin state: pre-existing slots 1..S-1
+        pre_counts = torch.tensor([s - 1 for s in batch.n_slots], device=dev)
+        if batch.pre.shape[0]:
+            pre = self.latent_embed(patchify(batch.pre, cfg.patch))      # (Np, T, d)
+            pre = pre + self.pos + self.instance(batch.pre_ids)[:, None] + ctype[BIN_STATE]
+            pieces.append(pre.flatten(0, 1))
+            segs.append(torch.repeat_interleave(stow, pre_counts * t))
+        if self.rgb is not None:
+            rgb = self.rgb(batch.rgb) + self.rgb_pos + ctype[RGB]          # (B, T_rgb, d)
+            pieces.append(rgb.flatten(0, 1))
+            segs.append(stow.repeat_interleave(rgb.shape[1]))
+        item = self.latent_embed(patchify(batch.item, cfg.patch))        # (B, T, d)
+        item = item + self.pos + self.instance.weight[0] + ctype[ITEM]
+        pieces.append(item.flatten(0, 1))
+        segs.append(stow.repeat_interleave(t))
+        if self.props is not None:
+            pieces.append(self.props(batch.props) + ctype[PROPERTY])        # (B, d)
+            segs.append(stow)
+        tokens = torch.cat(pieces)                                         # (Nk, d) unordered
+        seg = torch.cat(segs)
+        order = torch.argsort(seg, stable=True)                            # stow-major
+        per_stow = torch.bincount(seg, minlength=b).tolist()
+        return self.norm(tokens[order]), per_stow
+
+    def layout(self, n_slots, kv_lens, mode: str = 'grouped') -> PackedLayout:
+        t = self.config.tokens_per_slot
+        return PackedLayout.build([s * t for s in n_slots], kv_lens, mode,
+                                  device=self.pos.device)
