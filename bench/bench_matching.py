@@ -23,7 +23,7 @@ from forest_model.stage1.build import Stage1Config, match_post_to_pre
 from forest_model.stage1.embed import DinoV2Embedder, OpenCVDescriptor
 from forest_model.stage1.filtering import Rejection
 from forest_model.stage1.masks import label_ids, mask_boxes, masks_from_labels
-from forest_model.stage1.matching import box_centres, match_items, MatchConfig
+from forest_model.stage1.matching import MatchConfig, box_centres, match_items
 
 TRAIN_SEEDS = (101, 102, 103)
 TEST_SEEDS = (201, 202, 203)

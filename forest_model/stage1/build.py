@@ -24,6 +24,7 @@ from forest_model.stage1.filtering import (
 )
 from forest_model.stage1.masks import (
     MaskSource,
+    label_ids,
     mask_boxes,
     masks_from_labels,
     resize_masks,
@@ -140,11 +141,9 @@ def match_post_to_pre(pre_rgb: np.ndarray, pre_labels: np.ndarray, post_rgb: np.
         bad = check_image_pair(rgb, labels, name)
         if bad is not None:
             return bad
-    pre_ids = np.unique(pre_labels)
-    post_ids = np.unique(post_labels)
-    pre_ids, post_ids = pre_ids[pre_ids != 0], post_ids[post_ids != 0]
-    pre_masks = masks_from_labels(pre_labels)  # (N_pre, H, W)
-    post_masks = masks_from_labels(post_labels)  # (N_post, H', W')
+    pre_ids, post_ids = label_ids(pre_labels), label_ids(post_labels)
+    pre_masks = masks_from_labels(pre_labels, pre_ids)  # (N_pre, H, W)
+    post_masks = masks_from_labels(post_labels, post_ids)  # (N_post, H', W')
     bad = (check_masks(pre_masks, 'pre_labels', config.filter, allow_none=True)
            or check_masks(post_masks, 'post_labels', config.filter, allow_none=False)
            or check_count(pre_masks.shape[0], post_masks.shape[0]))
@@ -166,8 +165,7 @@ def match_post_to_pre(pre_rgb: np.ndarray, pre_labels: np.ndarray, post_rgb: np.
     pre_slots, post_slots = slot_states(pre_small, post_small, match.post_of_pre, match.new_post)
     return SlotMatch(pre_slots=pre_slots, post_slots=post_slots,
                      item=canonicalize_item(post_slots[0]), pre_rgb=resize_rgb(pre_rgb, r),
-                     match=match, pre_ids=pre_ids.astype(np.int64),
-                     post_ids=post_ids.astype(np.int64))
+                     match=match, pre_ids=pre_ids, post_ids=post_ids)
 
 
 def build_sample(event: StowEvent, config: Stage1Config = Stage1Config(), *,

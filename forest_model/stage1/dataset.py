@@ -60,11 +60,9 @@ _progress: mp.Queue | None = None
 def _init_worker(progress) -> None:
     global _progress
     _progress = progress
-    try:
-        import torch
-        torch.set_num_threads(1)
-    except ImportError:
-        pass
+    import cv2
+
+    cv2.setNumThreads(1)  # one process per core: no nested thread pools
 
 
 def _process_bag(task: tuple[int, str, str, dict, int]) -> dict:
@@ -162,10 +160,16 @@ def build_dataset(bags: Sequence[str | os.PathLike], out: str | os.PathLike,
                disable=not progress)
     results: list[dict] = []
     if workers == 1:
+        import cv2
+
+        threads = cv2.getNumThreads()
         _init_worker(None)
-        for task in tasks:
-            results.append(_process_bag(task))
-            bar.update(len(results[-1]['events']))
+        try:
+            for task in tasks:
+                results.append(_process_bag(task))
+                bar.update(len(results[-1]['events']))
+        finally:
+            cv2.setNumThreads(threads)
     else:
         ctx = mp.get_context('spawn')
         progress_q = ctx.Queue()

@@ -68,6 +68,9 @@ class OpenCVDescriptor:
     colour_weight: float = 1.0
     chroma_weight: float = 0.7
     texture_weight: float = 0.6
+    #: Images are subsampled by an integer step so that their longer side is at most this
+    #: (colour and texture statistics barely change; unless an item would vanish).
+    max_side: int = 160
 
     @property
     def dim(self) -> int:
@@ -75,47 +78,66 @@ class OpenCVDescriptor:
                 + self.mag_bins)
 
     def embed(self, rgb: np.ndarray, masks: np.ndarray) -> np.ndarray:
-        out = np.zeros((masks.shape[0], self.dim), dtype=np.float32)
-        if masks.shape[0] == 0:
-            return out
-        for k, mask in enumerate(masks):
-            box = _crop(mask)
-            if box is None:
-                continue
-            out[k] = self._one(rgb[box], mask[box])
-        return _l2(out)
-
-    def _one(self, crop: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        m8 = mask.astype(np.uint8)
-        hsv = cv2.cvtColor(crop, cv2.COLOR_RGB2HSV)  # (h, w, 3); H in [0, 180)
-        hs = cv2.calcHist([hsv], [0, 1], m8, [self.hue_bins, self.sat_bins],
-                          [0, 180, 0, 256]).ravel()
-        rgbf = crop.astype(np.float32)
-        total = rgbf.sum(axis=2) + 1.0  # (h, w)
-        r, g = rgbf[..., 0] / total, rgbf[..., 1] / total
-        chroma, _, _ = np.histogram2d(r[mask], g[mask], bins=self.chroma_bins,
-                                      range=[[0, 1], [0, 1]])
-        gray = cv2.cvtColor(crop, cv2.COLOR_RGB2GRAY).astype(np.float32)
+        n = masks.shape[0]
+        if n == 0:
+            return np.zeros((0, self.dim), dtype=np.float32)
+        # All instances at once: one label image, per-pixel bin indices, one bincount per block.
+        lab = np.zeros(masks.shape[1:], dtype=np.int64)  # (H, W), 0 = background
+        for k in range(n):
+            lab[masks[k]] = k + 1
+        step = -(-max(lab.shape) // self.max_side)
+        if step > 1:
+            small = lab[::step, ::step]
+            if np.count_nonzero(np.bincount(small.ravel(), minlength=n + 1)[1:]) == n:
+                lab, rgb = small, np.ascontiguousarray(rgb[::step, ::step])
+        hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)  # (H, W, 3); H in [0, 180)
+        hue = np.minimum(hsv[..., 0].astype(np.int64) * self.hue_bins // 180, self.hue_bins - 1)
+        hs_idx = hue * self.sat_bins + hsv[..., 1].astype(np.int64) * self.sat_bins // 256
+        rgbf = rgb.astype(np.float32)
+        total = rgbf.sum(axis=2) + 1.0  # (H, W)
+        cb = self.chroma_bins
+        r_bin = np.minimum((rgbf[..., 0] / total * cb).astype(np.int64), cb - 1)
+        g_bin = np.minimum((rgbf[..., 1] / total * cb).astype(np.int64), cb - 1)
+        gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float32)
         gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3)
         gy = cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3)
-        inner = cv2.erode(m8, np.ones((3, 3), np.uint8)).astype(bool)
-        if not inner.any():
-            inner = mask
-        mag = np.hypot(gx, gy)[inner]
-        ang = (np.arctan2(gy, gx)[inner] % np.pi) / np.pi  # orientation in [0, 1)
-        orient = np.bincount(np.minimum((ang * self.orient_bins).astype(int),
-                                        self.orient_bins - 1),
-                             weights=mag, minlength=self.orient_bins)
-        orient = np.roll(orient, -int(np.argmax(orient)))
-        rel = mag / (gray[inner].mean() + 8.0)  # brightness-relative gradient strength
-        mags, _ = np.histogram(np.minimum(rel, 1.999), bins=self.mag_bins, range=(0, 2))
-        blocks = [(hs, self.colour_weight), (chroma.ravel(), self.chroma_weight),
-                  (orient, self.texture_weight * 0.5), (mags, self.texture_weight * 0.5)]
+        mag = np.hypot(gx, gy)  # (H, W)
+        # Texture only from pixels whose 4 neighbours belong to the same item (no outline).
+        inner = lab.copy()
+        inner[1:, :][lab[1:, :] != lab[:-1, :]] = 0
+        inner[:-1, :][lab[:-1, :] != lab[1:, :]] = 0
+        inner[:, 1:][lab[:, 1:] != lab[:, :-1]] = 0
+        inner[:, :-1][lab[:, :-1] != lab[:, 1:]] = 0
+        inner[0, :] = inner[-1, :] = 0
+        inner[:, 0] = inner[:, -1] = 0
+        ang = (np.arctan2(gy, gx) % np.pi) / np.pi  # orientation in [0, 1)
+        o_idx = np.minimum((ang * self.orient_bins).astype(np.int64), self.orient_bins - 1)
+        area_inner = np.bincount(inner.ravel(), minlength=n + 1)
+        mean_gray = np.bincount(inner.ravel(), weights=gray.ravel(), minlength=n + 1) / \
+            np.maximum(area_inner, 1)
+        rel = mag / (mean_gray[inner] + 8.0)  # brightness-relative gradient strength
+        m_idx = np.minimum((rel * self.mag_bins / 2.0).astype(np.int64), self.mag_bins - 1)
+
+        def per_item(labels, idx, bins, weights=None):
+            flat = labels.ravel() * bins + idx.ravel()
+            w = None if weights is None else weights.ravel()
+            return np.bincount(flat, weights=w, minlength=(n + 1) * bins).reshape(n + 1, bins)[1:]
+
+        # Items too thin for an interior use their outline pixels for texture.
+        tex_lab = np.where(np.isin(lab, np.flatnonzero(area_inner[1:] == 0) + 1), lab, inner)
+        orient = per_item(tex_lab, o_idx, self.orient_bins, mag)  # (N, orient_bins)
+        shift = np.argmax(orient, axis=1)
+        cols = (np.arange(self.orient_bins)[None, :] + shift[:, None]) % self.orient_bins
+        orient = np.take_along_axis(orient, cols, axis=1)  # dominant orientation first
+        blocks = [(per_item(lab, hs_idx, self.hue_bins * self.sat_bins), self.colour_weight),
+                  (per_item(lab, r_bin * cb + g_bin, cb * cb), self.chroma_weight),
+                  (orient, self.texture_weight * 0.5),
+                  (per_item(tex_lab, m_idx, self.mag_bins), self.texture_weight * 0.5)]
         parts = []
         for hist, weight in blocks:
-            h = np.sqrt(np.asarray(hist, dtype=np.float64) / max(float(np.sum(hist)), 1e-12))
-            parts.append(weight * h / max(float(np.linalg.norm(h)), 1e-12))
-        return np.concatenate(parts).astype(np.float32)
+            h = np.sqrt(hist / np.maximum(hist.sum(axis=1, keepdims=True), 1e-12))
+            parts.append(weight * h / np.maximum(np.linalg.norm(h, axis=1, keepdims=True), 1e-12))
+        return _l2(np.concatenate(parts, axis=1))
 
 
 def default_dinov2_path() -> Path:

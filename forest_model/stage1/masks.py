@@ -37,16 +37,20 @@ class MaskSource(Protocol):
 
 def label_ids(labels: np.ndarray) -> np.ndarray:
     """Return the sorted non-zero label ids present in a label map, int64 (N,)."""
-    ids = np.unique(labels)
-    return ids[ids != 0].astype(np.int64)
+    counts = np.bincount(np.asarray(labels).ravel())
+    counts[:1] = 0
+    return np.flatnonzero(counts).astype(np.int64)
 
 
-def masks_from_labels(labels: np.ndarray) -> np.ndarray:
-    """Split an (H, W) label map into (N, H, W) bool masks, in sorted label-id order."""
+def masks_from_labels(labels: np.ndarray, ids: np.ndarray | None = None) -> np.ndarray:
+    """Split an (H, W) label map into (N, H, W) bool masks, in sorted label-id order.
+
+    :param ids: label_ids(labels) when already known.
+    """
     labels = np.asarray(labels)
     if labels.ndim != 2:
         raise InvalidInputError(f'labels: expected an (H, W) label map, got shape {labels.shape}')
-    ids = label_ids(labels)
+    ids = label_ids(labels) if ids is None else ids
     return labels[None, :, :] == ids[:, None, None]  # (N, H, W)
 
 
@@ -77,14 +81,17 @@ def resize_masks(masks: np.ndarray, resolution: int) -> np.ndarray:
     would vanish keeps its single most-covered cell.
     """
     n = masks.shape[0]
-    out = np.zeros((n, resolution, resolution), dtype=bool)
-    for k in range(n):
-        frac = cv2.resize(masks[k].astype(np.float32), (resolution, resolution),
-                          interpolation=cv2.INTER_AREA)  # (R, R) coverage in [0, 1]
-        cell = frac >= 0.5
-        if not cell.any() and frac.max() > 0:
-            cell.flat[int(np.argmax(frac))] = True
-        out[k] = cell
+    if n == 0:
+        return np.zeros((0, resolution, resolution), dtype=bool)
+    frac = np.empty((n, resolution, resolution), dtype=np.float32)
+    for k0 in range(0, n, 4):  # cv2 area resize takes up to 4 channels at once
+        chans = np.moveaxis(masks[k0:k0 + 4], 0, -1).astype(np.float32)  # (H, W, <=4)
+        small = cv2.resize(chans, (resolution, resolution), interpolation=cv2.INTER_AREA)
+        frac[k0:k0 + 4] = np.moveaxis(small.reshape(resolution, resolution, -1), -1, 0)
+    out = frac >= 0.5  # (N, R, R) coverage threshold
+    for k in np.flatnonzero(~out.reshape(n, -1).any(axis=1)):
+        if frac[k].max() > 0:
+            out[k].flat[int(np.argmax(frac[k]))] = True
     return out
 
 
