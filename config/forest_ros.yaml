@@ -12,7 +12,7 @@ foresight_node:
     max_candidates: 16
     sync_timeout_s: 5.0
     max_pending: 32
-    queue_depth: 10
+    queue_depth: 100
     image_qos: reliable
     service_name: forest/predict_stow
     record_path: ''

@@ -62,7 +62,8 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
         'sync_timeout_s': Spec(5.0, 'drop a stow whose parts are incomplete after this long',
                                _positive),
         'max_pending': Spec(32, 'most incomplete stows buffered at once', _int_range(1, 10000)),
-        'queue_depth': Spec(10, 'subscription and publisher queue depth', _int_range(1, 1000),
+        'queue_depth': Spec(100, 'subscription and publisher queue depth (a burst of this many '
+                            'messages per topic is absorbed)', _int_range(1, 10000),
                             read_only=True),
         'image_qos': Spec('reliable', "QoS of image topics: 'reliable' or 'sensor_data'",
                           _one_of('reliable', 'sensor_data'), read_only=True),
