@@ -1,0 +1,166 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""PredictStow round-trip latency over DDS (K = 1, 8; 50 and 10 steps) and a soak with RSS.
+
+foresight_node runs in its own process (loopback DDS, random domain); this process is the
+planner. Latency: median and p95 of --calls round trips per setting, measured side by side in
+one run. Soak: stows published onto the /stow topics at --soak-rate per second for
+--soak-minutes (predict + self-score each), the node's RSS sampled every 10 s.
+
+Usage: python bench/bench_ros.py [--calls 20] [--soak-minutes 10] [--soak-rate 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from forest_model.bag import iter_events
+from forest_model.checkpoints import default_world_model_path
+from forest_model.launch import NodeProcess, local_ros_env
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def rss_mb(pid: int) -> float:
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1]) / 1024.0
+    return float('nan')
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--checkpoint', default=str(default_world_model_path()))
+    p.add_argument('--bag', default=str(REPO / 'bags' / 'sample_test'))
+    p.add_argument('--calls', type=int, default=20, help='round trips per setting')
+    p.add_argument('--soak-minutes', type=float, default=0.0, help='0 = no soak')
+    p.add_argument('--soak-rate', type=float, default=2.0, help='stows per second')
+    p.add_argument('--soak-steps', type=int, default=10, help='steps of the soak predictions')
+    args = p.parse_args(argv)
+
+    env = local_ros_env(log_dir=tempfile.mkdtemp(prefix='forest-bench-ros-'))
+    os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID',
+                                           'ROS_LOG_DIR', 'FASTRTPS_DEFAULT_PROFILES_FILE')
+                       if k in env})
+    from forest_interfaces.msg import ForesightScore, StowContext
+    from forest_interfaces.srv import PredictStow
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Image
+
+    from forest_ros import convert
+
+    events = [e for _, e in zip(range(40), iter_events(args.bag))]
+    log = Path(env['ROS_LOG_DIR']) / 'foresight_node.log'
+    node = NodeProcess('foresight_node', {'model_path': args.checkpoint,
+                                          'steps': args.soak_steps, 'max_pending': 64},
+                       env=env, log_path=log)
+    rclpy.init()
+    client_node = rclpy.create_node('bench_ros_client')
+    try:
+        if not node.wait_for_log('ready', timeout=180):
+            print(node.output(), file=sys.stderr)
+            return 1
+        client = client_node.create_client(PredictStow, 'forest/predict_stow')
+        assert client.wait_for_service(timeout_sec=60)
+
+        def request(event, k, steps):
+            req = PredictStow.Request(stow_id=event.stow_id)
+            req.pre_image = convert.array_to_image(event.pre_rgb, 'rgb8')
+            req.pre_masks = convert.array_to_image(event.pre_labels, 'mono16')
+            req.induct_image = convert.array_to_image(event.induct_rgb, 'rgb8')
+            req.item = convert.props_to_msg(event.props)
+            req.bin_width_m, req.bin_height_m = event.bin_width_m, event.bin_height_m
+            req.candidates = [convert.intent_to_msg(event.intent)] * k
+            req.steps, req.samples, req.seed = steps, 1, 0
+            return req
+
+        def call(req):
+            t0 = time.perf_counter()
+            future = client.call_async(req)
+            rclpy.spin_until_future_complete(client_node, future, timeout_sec=120)
+            resp = future.result()
+            assert resp is not None and resp.success, resp and resp.message
+            return (time.perf_counter() - t0) * 1e3, resp.latency_ms
+
+        call(request(events[0], 1, 10))   # warm-up
+        settings = [(1, 50), (8, 50), (1, 10), (8, 10)]
+        rows = {s: [] for s in settings}
+        for i in range(args.calls):       # interleaved: settings share the machine's noise
+            for k, steps in settings:
+                rows[(k, steps)].append(call(request(events[i % len(events)], k, steps)))
+        h, w = events[0].pre_rgb.shape[:2]
+        print(f'PredictStow over DDS, {args.calls} calls per setting, image {w}x{h}, '
+              f'checkpoint {Path(args.checkpoint).name}')
+        print('| K | steps | round trip median (ms) | p95 (ms) | in-node median (ms) |')
+        print('|---|---|---|---|---|')
+        for (k, steps), values in rows.items():
+            rt = np.array([v[0] for v in values])
+            inside = np.array([v[1] for v in values])
+            print(f'| {k} | {steps} | {np.median(rt):.0f} | {np.percentile(rt, 95):.0f} | '
+                  f'{np.median(inside):.0f} |')
+
+        if args.soak_minutes > 0:
+            qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+            pubs = {t: client_node.create_publisher(c, t, qos) for t, c in (
+                ('stow/context', StowContext), ('stow/pre/image', Image),
+                ('stow/pre/masks', Image), ('stow/induct/image', Image),
+                ('stow/post/image', Image), ('stow/post/masks', Image))}
+            scores = []
+            client_node.create_subscription(ForesightScore, 'forest/score', scores.append, qos)
+            time.sleep(2.0)
+            start, sent, samples = time.monotonic(), 0, [(0.0, rss_mb(node.proc.pid))]
+            end = start + args.soak_minutes * 60
+            next_rss = start + 10
+            while time.monotonic() < end:
+                e = events[sent % len(events)]
+                header = convert.ns_to_stamp(time.time_ns())
+                from std_msgs.msg import Header
+                hdr = Header(stamp=header, frame_id='bin_camera')
+                ctx = StowContext(header=hdr, stow_id=f'soak-{sent}', bin_id=e.bin_id,
+                                  intent=convert.intent_to_msg(e.intent),
+                                  item=convert.props_to_msg(e.props),
+                                  bin_width_m=e.bin_width_m, bin_height_m=e.bin_height_m)
+                pubs['stow/context'].publish(ctx)
+                pubs['stow/pre/image'].publish(convert.array_to_image(e.pre_rgb, 'rgb8', hdr))
+                pubs['stow/pre/masks'].publish(convert.array_to_image(e.pre_labels, 'mono16',
+                                                                      hdr))
+                pubs['stow/induct/image'].publish(convert.array_to_image(e.induct_rgb, 'rgb8',
+                                                                         hdr))
+                pubs['stow/post/image'].publish(convert.array_to_image(e.post_rgb, 'rgb8', hdr))
+                pubs['stow/post/masks'].publish(convert.array_to_image(e.post_labels, 'mono16',
+                                                                       hdr))
+                sent += 1
+                due = start + sent / args.soak_rate
+                while time.monotonic() < due:
+                    rclpy.spin_once(client_node, timeout_sec=max(0.0, due - time.monotonic()))
+                if time.monotonic() >= next_rss:
+                    samples.append((time.monotonic() - start, rss_mb(node.proc.pid)))
+                    next_rss += 10
+            deadline = time.monotonic() + 30
+            while len(scores) < sent and time.monotonic() < deadline:
+                rclpy.spin_once(client_node, timeout_sec=0.2)
+            rss = np.array([s[1] for s in samples])
+            first_minute = rss[[i for i, s in enumerate(samples) if s[0] <= 60]].max()
+            print(f'\nsoak: {sent} stows in {args.soak_minutes:g} min at {args.soak_rate:g}/s, '
+                  f'{len(scores)} scored, node RSS {rss[0]:.0f} MB at start, '
+                  f'{first_minute:.0f} MB max in minute 1, {rss[-1]:.0f} MB at the end, '
+                  f'max {rss.max():.0f} MB; growth after minute 1: '
+                  f'{rss[-1] - first_minute:+.1f} MB')
+            print('node alive after soak:', node.running())
+    finally:
+        client_node.destroy_node()
+        rclpy.try_shutdown()
+        node.stop()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
