@@ -79,7 +79,9 @@ def evaluate(args: argparse.Namespace) -> dict:
     resolution = model.resolution if model is not None else 64
     cache_dir = Path(args.cache) if args.cache else out / 'cache'
     summary = build_dataset(args.bags, cache_dir, Stage1Config(resolution=resolution))
-    samples = list(SampleCache(cache_dir))
+    cached = list(SampleCache(cache_dir))
+    samples = [s for s in cached if s.success]  # the paper keeps successful stows only
+    failed = len(cached) - len(samples)
     if args.max_events is not None:
         samples = samples[:max(0, args.max_events)]
     skipped = 0
@@ -98,7 +100,7 @@ def evaluate(args: argparse.Namespace) -> dict:
             'events': len(scored.samples),
             'direct_insert': sum(s.mode == 0 for s in scored.samples),
             'sweep_insert': sum(s.mode == 1 for s in scored.samples),
-            'skipped_too_many_slots': skipped,
+            'skipped_failed_stows': failed, 'skipped_too_many_slots': skipped,
             'checkpoint': args.checkpoint, 'model': model.name if model else None,
             'steps': args.steps, 'samples': args.samples, 'seed': args.seed,
         },

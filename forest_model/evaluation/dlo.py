@@ -10,9 +10,9 @@ MLP head on the class token. Where the paper used frozen DINOv2 for all three st
   item mask plus one token for the union of the stream's masks), or, when no VAE is given,
   a parameter-free frozen area-pooling encoder (each mask averaged to a 16 x 16 grid);
 - pre-stow RGB: a parameter-free frozen encoder, the per-channel mean and standard deviation
-  of each cell of an (R/8) x (R/8) grid (one token per cell, with a learned position
-  embedding). The world model's RGB path is trained jointly with its denoiser and is not a
-  stand-alone backbone, so we do not borrow it.
+  of each 16 x 16-pixel cell (one token per cell, with a learned position embedding). The
+  world model's RGB path is trained jointly with its denoiser and is not a stand-alone
+  backbone, so we do not borrow it.
 
 Masks cover the bin opening in normalized coordinates, so the network predicts DLO as a
 fraction of the bin width; ``predict`` multiplies by ``bin_width_m`` (the mean training bin
@@ -62,10 +62,12 @@ class DloConfig:
     depth: int = 2
     mlp_ratio: int = 2
     encoder: str = 'pool'  # 'pool' or 'vae'
+    #: side in pixels of one RGB cell (one token per cell).
+    rgb_cell: int = 16
 
     @property
     def rgb_grid(self) -> int:
-        return self.resolution // 8
+        return self.resolution // self.rgb_cell
 
 
 # --- frozen backbones ----------------------------------------------------------------------

@@ -63,15 +63,16 @@ def _mae(pred_frac: np.ndarray, samples: Sequence[Sample]) -> float:
 
 
 def train_dlo(samples: Sequence[Sample], encoder: MaskEncoder, encoder_state: dict, *,
-              cfg: DloConfig | None = None, iters: int = 3000, batch_size: int = 64,
+              cfg: DloConfig | None = None, iters: int = 2000, batch_size: int = 64,
               lr: float = 1e-3, val_fraction: float = 0.1, seed: int = 0,
               device: str = 'cpu', progress: bool = True) -> TrainResult:
     """Train on (pre RGB, pre masks, ground-truth post masks) -> DLO / bin width, L1 loss.
 
-    :param samples: Samples with ground-truth post slots and finite LO before/after.
+    :param samples: Samples; successful stows with ground-truth post slots and finite LO
+        before/after are used (the paper keeps successful stows only).
     :param encoder: the frozen mask backbone; ``encoder_state`` is stored to rebuild it.
     """
-    usable = [s for s in samples if s.post_slots.shape[0] == s.n_slots
+    usable = [s for s in samples if s.success and s.post_slots.shape[0] == s.n_slots
               and math.isfinite(s.dlo_m) and s.bin_width_m > 0]
     if len(usable) < 2:
         raise InvalidInputError(f'samples: need >= 2 with post masks and LO, got {len(usable)}')
@@ -126,13 +127,14 @@ def run(args: argparse.Namespace) -> int:
     args.batch_size, args.device."""
     from forest_model.stage1.cache import SampleCache
 
-    torch.set_num_threads(min(2, torch.get_num_threads()))
+    # One thread: the net is small and the 2 shared cores are oversubscribed otherwise.
+    torch.set_num_threads(1)
     cache = SampleCache(args.cache)
     samples = list(tqdm(cache, total=len(cache), desc='load cache', unit='ev', leave=False))
     if not samples:
         raise InvalidInputError(f'--cache: no samples in {args.cache}')
     encoder, state = _encoder(args, int(samples[0].pre_slots.shape[1]))
-    iters = getattr(args, 'iters', None) or 3000
+    iters = getattr(args, 'iters', None) or 2000
     batch = getattr(args, 'batch_size', None) or 64
     result = train_dlo(samples, encoder, state, iters=int(iters), batch_size=int(batch),
                        seed=int(getattr(args, 'seed', 0) or 0),

@@ -162,7 +162,8 @@ def write_report(out_dir: str | Path, metrics: Mapping, plots: Sequence[str] = (
     lines = ['# FOREST evaluation', '',
              f'- bags: {", ".join(info["bags"])}',
              f'- events: {info["events"]} scored ({info["direct_insert"]} direct insert, '
-             f'{info["sweep_insert"]} sweep insert)',
+             f'{info["sweep_insert"]} sweep insert; successful stows only, '
+             f'{info.get("skipped_failed_stows", 0)} failed stows left out)',
              f'- checkpoint: {info.get("checkpoint") or "none (baselines only)"}'
              + (f', {info["steps"]} steps, {info["samples"]} sample(s)'
                 if info.get('checkpoint') else ''),
