@@ -64,6 +64,7 @@ class DloConfig:
     encoder: str = 'pool'  # 'pool' or 'vae'
     #: side in pixels of one RGB cell (one token per cell).
     rgb_cell: int = 16
+    dropout: float = 0.1
 
     @property
     def rgb_grid(self) -> int:
@@ -252,6 +253,7 @@ class Block(nn.Module):
         self.norm2 = nn.LayerNorm(d)
         self.mlp = nn.Sequential(nn.Linear(d, cfg.mlp_ratio * d), nn.GELU(),
                                  nn.Linear(cfg.mlp_ratio * d, d))
+        self.drop = nn.Dropout(cfg.dropout)
 
     def forward(self, x: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
         b, n, d = x.shape
@@ -259,8 +261,8 @@ class Block(nn.Module):
             .permute(2, 0, 3, 1, 4)  # each (B, H, N, d/H)
         mask = valid[:, None, None, :]  # (B, 1, 1, N): attend to real tokens only
         att = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)  # (B, H, N, d/H)
-        x = x + self.proj(att.transpose(1, 2).reshape(b, n, d))
-        return x + self.mlp(self.norm2(x))
+        x = x + self.drop(self.proj(att.transpose(1, 2).reshape(b, n, d)))
+        return x + self.drop(self.mlp(self.norm2(x)))
 
 
 class DloNet(nn.Module):

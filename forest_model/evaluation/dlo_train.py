@@ -64,13 +64,15 @@ def _mae(pred_frac: np.ndarray, samples: Sequence[Sample]) -> float:
 
 def train_dlo(samples: Sequence[Sample], encoder: MaskEncoder, encoder_state: dict, *,
               cfg: DloConfig | None = None, iters: int = 2000, batch_size: int = 64,
-              lr: float = 1e-3, val_fraction: float = 0.1, seed: int = 0,
-              device: str = 'cpu', progress: bool = True) -> TrainResult:
+              lr: float = 1e-3, weight_decay: float = 0.05, val_fraction: float = 0.1,
+              seed: int = 0, device: str = 'cpu', flip: bool = True,
+              progress: bool = True) -> TrainResult:
     """Train on (pre RGB, pre masks, ground-truth post masks) -> DLO / bin width, L1 loss.
 
     :param samples: Samples; successful stows with ground-truth post slots and finite LO
         before/after are used (the paper keeps successful stows only).
     :param encoder: the frozen mask backbone; ``encoder_state`` is stored to rebuild it.
+    :param flip: also train on every event mirrored left-right (LO, hence DLO, is unchanged).
     """
     usable = [s for s in samples if s.success and s.post_slots.shape[0] == s.n_slots
               and math.isfinite(s.dlo_m) and s.bin_width_m > 0]
@@ -87,10 +89,14 @@ def train_dlo(samples: Sequence[Sample], encoder: MaskEncoder, encoder_state: di
     train = [usable[i] for i in order[n_val:]]
     inputs = encode_samples(train, encoder, cfg, progress=progress)
     targets = torch.tensor([s.dlo_m / s.bin_width_m for s in train], dtype=torch.float32)
+    if flip:
+        inputs = inputs + [encode_inputs(encoder, cfg, s.pre_rgb[:, ::-1], s.pre_slots[:, :, ::-1],
+                                         s.post_slots[:, :, ::-1]) for s in train]
+        targets = torch.cat([targets, targets])
 
     torch.manual_seed(seed)
     net = DloNet(cfg).to(device)
-    opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
+    opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=weight_decay)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=max(iters, 1),
                                                 pct_start=0.1)
     gen = torch.Generator().manual_seed(seed)
@@ -108,7 +114,7 @@ def train_dlo(samples: Sequence[Sample], encoder: MaskEncoder, encoder_state: di
     width = float(np.mean([s.bin_width_m for s in train]))
     predictor = DloPredictor(net.cpu(), encoder, bin_width_m=width,
                              meta={'iters': iters, 'seed': seed, 'n_train': len(train)})
-    train_mae = _mae(predictor.predict_fraction(inputs), train)
+    train_mae = _mae(predictor.predict_fraction(inputs[:len(train)]), train)
     val_mae = _mae(predictor.predict_fraction(encode_samples(val, encoder, cfg)), val)
     return TrainResult(predictor, train_mae, val_mae, len(train), len(val),
                        time.perf_counter() - start)
