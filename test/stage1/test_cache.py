@@ -5,7 +5,6 @@ import json
 
 import numpy as np
 import pytest
-from stage1_scenes import BLUE, GREEN, POST, PRE, RED, make_event
 
 from forest_model.bag import BagWriter
 from forest_model.cli import main
@@ -13,6 +12,8 @@ from forest_model.errors import BagFormatError
 from forest_model.stage1 import SampleCache, Stage1Config, build_sample
 from forest_model.stage1.cache import chain_links
 from forest_model.stage1.dataset import build_dataset
+
+from .stage1_scenes import BLUE, GREEN, POST, PRE, RED, make_event
 
 CONFIG = Stage1Config(resolution=32, induct_px_per_m=400.0)
 SWEEP_POST = [(125, 50, 40, 70, GREEN), (50, 40, 30, 80, BLUE), (20, 60, 30, 60, RED)]

@@ -3,13 +3,14 @@
 
 import numpy as np
 import pytest
-from stage1_scenes import BLUE, GREEN, YELLOW, render
 import torch
 
 from forest_model.errors import CheckpointError, ConfigError
 from forest_model.stage1 import DinoV2Embedder, OpenCVDescriptor, make_embedder, masks_from_labels
 from forest_model.stage1.dinov2 import vit_small_14
 from forest_model.stage1.embed import DINOV2_ENV
+
+from .stage1_scenes import BLUE, GREEN, YELLOW, render
 
 
 def test_opencv_descriptor_is_normalized_and_light_robust():

@@ -3,7 +3,6 @@
 
 import numpy as np
 import pytest
-from stage1_scenes import BLUE, GREEN, POST, PRE, RED, make_event
 
 from forest_model.errors import InvalidInputError
 from forest_model.stage1 import (
@@ -15,6 +14,8 @@ from forest_model.stage1 import (
     match_post_to_pre,
 )
 from forest_model.stage1.filtering import RejectionCounter, coerce_intent
+
+from .stage1_scenes import BLUE, GREEN, POST, PRE, RED, make_event
 
 CONFIG = Stage1Config(resolution=32, induct_px_per_m=400.0)
 

@@ -3,12 +3,13 @@
 
 import numpy as np
 import pytest
-from stage1_scenes import BLUE, GREEN, POST, PRE, RED, render
 
 from forest_model.errors import ConfigError, InvalidInputError
 from forest_model.stage1 import MatchConfig, Stage1Config, match_items, match_post_to_pre
 from forest_model.stage1.matching import order_prior, position_prior
 from forest_model.types import StowIntent, StowMode
+
+from .stage1_scenes import BLUE, GREEN, POST, PRE, RED, render
 
 
 def unit(*rows):

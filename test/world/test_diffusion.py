@@ -1,0 +1,65 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""One float64 schedule; DDIM and DDPM samplers on its respacing; seeded sampling."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from forest_model.world.diffusion import DiffusionSchedule, Sampler
+
+
+@pytest.mark.parametrize('kind', ['cosine', 'linear'])
+def test_schedule_float64_monotone(kind):
+    s = DiffusionSchedule(1000, kind)
+    assert s.alphas_cumprod.dtype == np.float64 and s.betas.dtype == np.float64
+    assert np.all(np.diff(s.alphas_cumprod) < 0)
+    assert s.alphas_cumprod[0] > 0.99 and s.alphas_cumprod[-1] < 1e-2
+
+
+def test_add_noise_closed_form():
+    s = DiffusionSchedule(1000)
+    x0, eps = torch.randn(3, 4, 2, 2), torch.randn(3, 4, 2, 2)
+    t = torch.tensor([0, 500, 999])
+    xt = s.add_noise(x0, eps, t)
+    a = s.alphas_cumprod[500]
+    torch.testing.assert_close(xt[1], math.sqrt(a) * x0[1] + math.sqrt(1 - a) * eps[1])
+
+
+def test_set_timesteps_respacing():
+    sampler = Sampler(DiffusionSchedule(1000))
+    sampler.set_timesteps(50)
+    assert len(sampler.timesteps) == 50
+    assert sampler.timesteps[0] == 999 and sampler.timesteps[-1] == 0
+    assert all(a > b for a, b in zip(sampler.timesteps, sampler.timesteps[1:]))
+
+
+@pytest.mark.parametrize('kind,steps', [('ddim', 10), ('ddpm', 1000)])
+def test_oracle_epsilon_recovers_x0(kind, steps):
+    """With the true epsilon as the model output, both samplers land on x0."""
+    s = DiffusionSchedule(1000)
+    x0 = torch.randn(2, 4, 4, 4, dtype=torch.float64)
+    sampler = Sampler(s, kind)
+    sampler.set_timesteps(steps)
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(x0.shape, generator=g, dtype=torch.float64)
+    for i, t in enumerate(sampler.timesteps):
+        a = s.alphas_cumprod[t]
+        eps = (x - math.sqrt(a) * x0) / math.sqrt(1 - a)          # the ideal denoiser
+        x = sampler.step(eps, i, x, generator=g).prev_sample
+    torch.testing.assert_close(x, x0, atol=1e-6, rtol=1e-6)
+
+
+def test_ddpm_seeded():
+    s = DiffusionSchedule(100)
+    outs = []
+    for _ in range(2):
+        sampler = Sampler(s, 'ddpm')
+        sampler.set_timesteps(20)
+        g = torch.Generator().manual_seed(5)
+        x = torch.randn(3, 4, generator=g)
+        for i in range(20):
+            x = sampler.step(torch.zeros_like(x), i, x, generator=g).prev_sample
+        outs.append(x)
+    assert torch.equal(outs[0], outs[1])

@@ -1,0 +1,135 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""WorldModel: predict shapes and errors, checkpoint round trip with weights_only=True."""
+
+import numpy as np
+import pytest
+import torch
+
+from forest_model.errors import CheckpointError, InvalidInputError
+from forest_model.types import StowIntent, StowMode
+from forest_model.world.checkpoint import FORMAT_WORLD, VERSION, half_state, save_checkpoint
+from forest_model.world.decode import resolve_labels
+from forest_model.world.dit import ForestDiT
+from forest_model.world.model import WorldModel
+from forest_model.world.vae import MaskVAE
+
+from .conftest import perturb
+
+R = 32
+INTENTS = [StowIntent(StowMode.DIRECT_INSERT, (0.1, 0.2, 0.4, 1.0)),
+           StowIntent(StowMode.SWEEP_INSERT, (0.5, 0.2, 0.8, 1.0), (0.4, 0.3, 1.0, 1.0))]
+
+
+def _inputs(n_pre=3):
+    pre = np.zeros((n_pre + 1, R, R), bool)
+    for k in range(1, n_pre + 1):
+        pre[k, 12:32, 6 * k:6 * k + 5] = True
+    rgb = np.random.default_rng(0).integers(0, 256, (R, R, 3), dtype=np.uint8)
+    item = np.zeros((R, R), bool)
+    item[8:24, 13:19] = True
+    return pre, rgb, item, np.array([1, 0, 1, 1, 0, 0], np.float32)
+
+
+@pytest.fixture
+def model(tiny_config):
+    torch.manual_seed(0)
+    dit, vae = ForestDiT(tiny_config), MaskVAE(tiny_config)
+    perturb(dit, std=0.02)
+    return WorldModel(tiny_config, dit, vae)
+
+
+def _world_ckpt(model, path, half=False):
+    ema = model.dit.state_dict()
+    save_checkpoint({'format': FORMAT_WORLD, 'version': VERSION,
+                     'config': model.config.to_dict(),
+                     'ema': half_state(ema) if half else ema,
+                     'vae': model.vae.state_dict(), 'step': 1}, path)
+
+
+def test_predict_shapes_and_dtypes(model):
+    pre, rgb, item, props = _inputs()
+    preds = model.predict(pre, rgb, item, props, INTENTS, steps=4, samples=3, seed=1)
+    assert len(preds) == 2
+    for p in preds:
+        assert p.slots.shape == (4, R, R) and p.slots.dtype == bool
+        assert p.prob.shape == (4, R, R) and p.prob.dtype == np.float32
+        assert p.labels.shape == (R, R) and p.labels.dtype == np.uint16
+        assert 0.0 <= p.confidence <= 1.0
+        assert (p.slots.sum(0) <= 1).all()                       # overlaps resolved
+        for k in range(4):
+            assert np.array_equal(p.labels == k + 1, p.slots[k])
+    again = model.predict(pre, rgb, item, props, INTENTS, steps=4, samples=3, seed=1)
+    assert np.array_equal(again[1].prob, preds[1].prob)          # seeded
+    assert model.resolution == R and model.max_slots == 8 and model.name.startswith('FOREST-J')
+
+
+def test_predict_many_matches_order(model):
+    pre, rgb, item, props = _inputs()
+    small = _inputs(1)
+    reqs = [(pre, rgb, item, props, INTENTS[0]), (small[0], rgb, item, props, INTENTS[1])]
+    preds = model.predict_many(reqs, steps=3)
+    assert [p.slots.shape[0] for p in preds] == [4, 2]
+
+
+def test_resolve_labels_argmax():
+    prob = torch.zeros(2, 2, 2)
+    prob[0, 0, 0], prob[1, 0, 0] = 0.6, 0.9      # overlap -> slot 1 (label 2)
+    prob[0, 1, 1] = 0.7
+    assert resolve_labels(prob).tolist() == [[2, 0], [0, 1]]
+
+
+@pytest.mark.parametrize('bad', ['too_many', 'slot0', 'dtype', 'rgb', 'item', 'props',
+                                 'empty', 'steps'])
+def test_invalid_inputs(model, bad):
+    pre, rgb, item, props = _inputs()
+    intents, kw = INTENTS, {}
+    if bad == 'too_many':
+        pre = np.zeros((9, R, R), bool)
+    elif bad == 'slot0':
+        pre[0, 0, 0] = True
+    elif bad == 'dtype':
+        pre = pre.astype(np.uint8)
+    elif bad == 'rgb':
+        rgb = rgb[:, :, :2]
+    elif bad == 'item':
+        item = np.zeros((R, R + 1), bool)
+    elif bad == 'props':
+        props = np.zeros(5)
+    elif bad == 'empty':
+        intents = []
+    elif bad == 'steps':
+        kw = {'steps': 0}
+    with pytest.raises(InvalidInputError):
+        model.predict(pre, rgb, item, props, intents, **kw)
+
+
+@pytest.mark.parametrize('half', [False, True])
+def test_checkpoint_round_trip(model, tmp_path, half):
+    path = tmp_path / 'w.pt'
+    _world_ckpt(model, path, half)
+    raw = torch.load(path, weights_only=True)
+    assert raw['format'] == FORMAT_WORLD
+    loaded = WorldModel.load(path)
+    pre, rgb, item, props = _inputs()
+    a = model.predict(pre, rgb, item, props, INTENTS[:1], steps=3)[0]
+    b = loaded.predict(pre, rgb, item, props, INTENTS[:1], steps=3)[0]
+    if half:
+        assert np.abs(a.prob - b.prob).max() < 0.05
+    else:
+        assert np.array_equal(a.prob, b.prob)
+
+
+def test_checkpoint_errors(model, tmp_path):
+    with pytest.raises(CheckpointError, match='no such file'):
+        WorldModel.load(tmp_path / 'missing.pt')
+    path = tmp_path / 'w.pt'
+    _world_ckpt(model, path)
+    data = path.read_bytes()
+    cut = tmp_path / 'cut.pt'
+    cut.write_bytes(data[:len(data) // 2])
+    with pytest.raises(CheckpointError, match='truncated'):
+        WorldModel.load(cut)
+    other = tmp_path / 'other.pt'
+    torch.save({'format': 'something-else', 'version': 1}, other)
+    with pytest.raises(CheckpointError, match='format'):
+        WorldModel.load(other)
