@@ -1,13 +1,14 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
 """`forest train`: the mask VAE, the world model (FOREST-J/DI/SI) or the DLO predictor.
 
-Recipe of the shipped checkpoint (forest_model/checkpoints/forest_cpu_j.pt), also in
-forest_model/train/make_checkpoint.sh:
+Recipe of the shipped checkpoint (forest_model/checkpoints/forest_cpu_j.pt), one command:
+forest_model/train/make_checkpoint.sh [WORK_DIR], which runs
 
   forest sim --events 2500 --seed 101 --height 64 --out BAG101   (and seed 102 -> BAG102)
   forest build-dataset BAG101 BAG102 --out CACHE --workers 2
-  forest train --stage vae   --cache CACHE --out vae.pt
-  forest train --stage world --cache CACHE --vae vae.pt --out world.pt \\
+  forest train --stage vae   --cache CACHE --out vae.pt --iters 800 --batch-size 48 --lr 3e-3
+  forest train --stage world --cache CACHE --vae vae.pt --out world.pt --iters 4000 \\
+      --batch-size 64 --lr 6e-4 \\
       --export forest_model/checkpoints/forest_cpu_j.pt
 
 Multi-process (DDP) training: torchrun --nproc-per-node N -m forest_model.cli train ...
@@ -64,8 +65,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--export', help='world only: also write the slim shipped file '
                         '(EMA weights fp16 + VAE) here')
     parser.add_argument('--device', default='cpu', choices=('cpu', 'cuda'))
-    parser.add_argument('--threads', type=int, default=2,
-                        help='torch CPU threads per process (default 2)')
+    parser.add_argument('--threads', type=int, default=1,
+                        help='torch CPU threads per process (default 1: on a shared 2-core '
+                             'machine 2 threads spin on each other and ran 4-14x slower)')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
 
 

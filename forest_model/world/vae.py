@@ -38,9 +38,12 @@ class MaskVAE(nn.Module):
             nn.Conv2d(w3, w3, 3, 1, 1), nn.SiLU(),
             nn.ConvTranspose2d(w3, w2, 4, 2, 1), nn.SiLU(),  # R/4
             nn.ConvTranspose2d(w2, w1, 4, 2, 1), nn.SiLU(),  # R/2
-            nn.ConvTranspose2d(w1, w1, 4, 2, 1), nn.SiLU(),  # R
-            nn.Conv2d(w1, 1, 3, 1, 1),
+            nn.ConvTranspose2d(w1, 8, 4, 2, 1), nn.SiLU(),   # R
+            nn.Conv2d(8, 1, 3, 1, 1),
         )
+        # Start with a narrow posterior (std ~0.05) so the decoder is not drowned in noise.
+        with torch.no_grad():
+            self.encoder[-1].bias[c:].fill_(-6.0)
         # Per-channel statistics of the posterior means (set after training).
         self.register_buffer('latent_mean', torch.zeros(c))
         self.register_buffer('latent_std', torch.ones(c))

@@ -1,0 +1,218 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Benchmark the world model on CPU: prediction latency, training samples/s packed vs padded,
+attention variants, achieved FLOP/s during sampling against a measured fp32 matmul peak.
+
+  .venv/bin/python bench/bench_world.py [--checkpoint PT] [--cache CACHE] [--threads N]
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+import statistics
+import time
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch.utils.flop_counter import FlopCounterMode
+
+from forest_model.types import StowIntent, StowMode
+from forest_model.world.batch import LatentStow, StowBatch, collate
+from forest_model.world.config import preset
+from forest_model.world.diffusion import DiffusionSchedule
+from forest_model.world.dit import ForestDiT
+from forest_model.world.model import WorldModel
+from forest_model.world.vae import MaskVAE
+
+#: Slot counts (new item + pre-existing items) of 495 samples (every 10th) of the sim cache
+#: built by forest_model/train/make_checkpoint.sh (seeds 101, 102); --cache recomputes it.
+SIM_SLOT_COUNTS = {2: 78, 3: 131, 4: 95, 5: 86, 6: 59, 7: 31, 8: 7, 9: 5, 10: 1, 12: 2}
+
+
+def median_time(fn, repeats: int, warmup: int = 1) -> float:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def matmul_peak(n: int = 1024, repeats: int = 10) -> float:
+    """Measured fp32 matmul FLOP/s (median)."""
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    return 2 * n ** 3 / median_time(lambda: a @ b, repeats, warmup=3)
+
+
+def _inputs(r: int, n_pre: int):
+    pre = np.zeros((n_pre + 1, r, r), bool)
+    w = r // (n_pre + 2)
+    for k in range(1, n_pre + 1):
+        pre[k, r // 3:, k * w:k * w + w - 2] = True
+    rgb = np.random.default_rng(0).integers(0, 256, (r, r, 3), dtype=np.uint8)
+    item = np.zeros((r, r), bool)
+    item[r // 4:3 * r // 4, r // 2 - 4:r // 2 + 4] = True
+    return pre, rgb, item, np.array([1, 0, 1, 1, 0, 0], np.float32)
+
+
+def _intents(k: int) -> list[StowIntent]:
+    out = []
+    for i in range(k):
+        x = 0.05 + 0.1 * i
+        if i % 2:
+            out.append(StowIntent(StowMode.SWEEP_INSERT, (x, 0.2, x + 0.15, 1.0),
+                                  (x, 0.3, 1.0, 1.0)))
+        else:
+            out.append(StowIntent(StowMode.DIRECT_INSERT, (x, 0.2, x + 0.15, 1.0)))
+    return out
+
+
+def _slot_counts(cache: str | None) -> dict[int, int]:
+    if not cache:
+        return SIM_SLOT_COUNTS
+    from forest_model.stage1.cache import SampleCache
+    c = SampleCache(cache)
+    counts: dict[int, int] = {}
+    for i in range(0, len(c), max(1, len(c) // 500)):
+        n = c[i].n_slots
+        counts[n] = counts.get(n, 0) + 1
+    return counts
+
+
+def _random_stows(cfg, counts: dict[int, int], n: int, seed: int) -> list[LatentStow]:
+    rng = np.random.default_rng(seed)
+    sizes = rng.choice(list(counts), size=n, p=np.array(list(counts.values())) / sum(
+        counts.values()))
+    c, h, r = cfg.latent_channels, cfg.latent_size, cfg.resolution
+    return [LatentStow(rng.standard_normal((s - 1, c, h, h)).astype(np.float32),
+                       rng.standard_normal((c, h, h)).astype(np.float32),
+                       rng.integers(0, 256, (r, r, 3), dtype=np.uint8),
+                       np.zeros(6, np.float32),
+                       np.array([0, .1, .2, .3, 1, 0, 0, 0, 0], np.float32),
+                       rng.standard_normal((s, c, h, h)).astype(np.float32))
+            for s in sizes]
+
+
+def _pad(stows: list[LatentStow]) -> tuple[list[LatentStow], list[int]]:
+    """Every stow padded with empty slots to the longest of the batch."""
+    n_max = max(s.n_slots for s in stows)
+    out = []
+    for s in stows:
+        extra = n_max - s.n_slots
+        z = np.zeros((extra, *s.item.shape), np.float32)
+        out.append(replace(s, pre=np.concatenate([s.pre, z]), post=np.concatenate([s.post, z])))
+    return out, [s.n_slots for s in stows]
+
+
+def padded_loss(dit: ForestDiT, batch: StowBatch, real: list[int], schedule, t, noise):
+    """The baseline: padded sequences, key-padding masks, masked MSE."""
+    cfg = dit.config
+    tps = cfg.tokens_per_slot
+    n_max = batch.n_slots[0]
+    x_t = schedule.add_noise(batch.post, noise, t.repeat_interleave(n_max))
+    ctx = dit.context(batch, 'grouped')
+    real_t = torch.tensor([real[i] for i in batch.order])                 # (B,)
+    q_valid = torch.arange(n_max * tps)[None] < (real_t * tps)[:, None]   # (B, Lq)
+    lk = ctx.layout.kv_lens[0]
+    pos = torch.arange(lk)[None]
+    kv_valid = (pos < ((real_t - 1) * tps)[:, None]) | (pos >= (n_max - 1) * tps)
+    ctx.layout = replace(ctx.layout, q_valid=q_valid, kv_valid=kv_valid)
+    eps = dit(x_t, t, ctx)
+    slot_valid = (torch.arange(n_max)[None] < real_t[:, None]).flatten()   # (B * n_max,)
+    return F.mse_loss(eps[slot_valid], noise[slot_valid])
+
+
+def packed_loss(dit: ForestDiT, batch: StowBatch, schedule, t, noise, mode='grouped'):
+    x_t = schedule.add_noise(batch.post, noise,
+                             t.repeat_interleave(torch.tensor(batch.n_slots)))
+    return F.mse_loss(dit(x_t, t, dit.context(batch, mode)), noise)
+
+
+def bench_training(cfg, counts, batch_size: int, steps: int) -> dict[str, float]:
+    torch.manual_seed(0)
+    dit = ForestDiT(cfg)
+    opt = torch.optim.AdamW(dit.parameters(), lr=1e-4)
+    schedule = DiffusionSchedule(cfg.diffusion_steps, cfg.schedule)
+    pools = [_random_stows(cfg, counts, batch_size, seed) for seed in range(steps)]
+    g = torch.Generator().manual_seed(0)
+    results = {}
+
+    def run(kind):
+        def one(stows):
+            if kind == 'padded':
+                padded, real = _pad(stows)
+                batch = collate(padded, max_slots=cfg.max_slots, generator=g)
+                t = torch.randint(0, cfg.diffusion_steps, (batch.size,), generator=g)
+                noise = torch.randn(batch.post.shape, generator=g)
+                loss = padded_loss(dit, batch, real, schedule, t, noise)
+            else:
+                batch = collate(stows, max_slots=cfg.max_slots, generator=g)
+                t = torch.randint(0, cfg.diffusion_steps, (batch.size,), generator=g)
+                noise = torch.randn(batch.post.shape, generator=g)
+                loss = packed_loss(dit, batch, schedule, t, noise, kind)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        one(pools[0])
+        times = []
+        for stows in pools:
+            t0 = time.perf_counter()
+            one(stows)
+            times.append(time.perf_counter() - t0)
+        return batch_size / statistics.median(times)
+
+    for kind in ('grouped', 'padded', 'mask', 'loop'):
+        results[kind] = run(kind)
+    return results
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--checkpoint', help='world checkpoint (default: random cpu preset; '
+                        'timings do not depend on the weights)')
+    parser.add_argument('--cache', help='sample cache for the slot-count distribution')
+    parser.add_argument('--threads', type=int, default=2)
+    parser.add_argument('--repeats', type=int, default=7)
+    parser.add_argument('--train-steps', type=int, default=6)
+    parser.add_argument('--n-pre', type=int, default=3,
+                        help='pre-existing items in the latency request (default 3, the '
+                             'median of the sim cache)')
+    args = parser.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    if args.checkpoint:
+        model = WorldModel.load(args.checkpoint)
+    else:
+        cfg = preset('cpu')
+        torch.manual_seed(0)
+        model = WorldModel(cfg, ForestDiT(cfg), MaskVAE(cfg))
+    cfg = model.config
+    print(f'# bench_world: {model.name}, threads={args.threads}, '
+          f'DiT {sum(p.numel() for p in model.dit.parameters()) / 1e6:.2f} M params')
+    peak = matmul_peak()
+    print(f'fp32 matmul peak (1024^3, median): {peak / 1e9:.1f} GFLOP/s')
+    pre, rgb, item, props = _inputs(cfg.resolution, args.n_pre)
+    for k in (1, 8):
+        intents = _intents(k)
+        lat = median_time(lambda i=intents: model.predict(pre, rgb, item, props, i, steps=50),
+                          args.repeats)
+        with FlopCounterMode(display=False) as fc:
+            model.predict(pre, rgb, item, props, intents, steps=50)
+        flops = fc.get_total_flops()
+        print(f'predict 50 steps, {k} candidate(s), S={args.n_pre + 1}: median {lat * 1e3:.0f} '
+              f'ms; {flops / 1e9:.2f} GFLOP -> {flops / lat / 1e9:.1f} GFLOP/s = '
+              f'{100 * flops / lat / peak:.0f}% of matmul peak')
+    counts = _slot_counts(args.cache)
+    mean_s = sum(k * v for k, v in counts.items()) / sum(counts.values())
+    res = bench_training(cfg, counts, 32, args.train_steps)
+    print(f'training, batch 32, slot counts of the sim cache (mean {mean_s:.2f}), median '
+          f'samples/s: packed (grouped) {res["grouped"]:.1f}, padded {res["padded"]:.1f} -> '
+          f'{res["grouped"] / res["padded"]:.2f}x; packed with block-diagonal mask '
+          f'{res["mask"]:.1f}, per-stow loop {res["loop"]:.1f}')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+#
+# Reproduce the shipped checkpoint forest_model/checkpoints/forest_cpu_j.pt (FOREST-J, cpu
+# preset) from nothing: simulated stows at fixed seeds -> stage 1 -> mask VAE -> world model.
+#   forest_model/train/make_checkpoint.sh [WORK_DIR]     (default /tmp/forest_ckpt)
+# Environment: ITERS (world steps, default 4000), VAE_ITERS (default 800), THREADS (1).
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
+work="${1:-/tmp/forest_ckpt}"
+forest="$root/.venv/bin/forest"
+mkdir -p "$work"
+for seed in 101 102; do
+  [ -d "$work/bag_$seed" ] || "$forest" sim --events 2500 --seed "$seed" --height 64 \
+      --out "$work/bag_$seed" --no-progress &
+done
+wait
+"$forest" build-dataset "$work/bag_101" "$work/bag_102" --out "$work/cache" --workers 2
+"$forest" train --stage vae --cache "$work/cache" --out "$work/vae.pt" \
+    --iters "${VAE_ITERS:-800}" --batch-size 48 --lr 3e-3 --threads "${THREADS:-1}"
+"$forest" train --stage world --cache "$work/cache" --vae "$work/vae.pt" \
+    --out "$work/world.pt" --iters "${ITERS:-4000}" --batch-size 64 --lr 6e-4 --eval-every 500 \
+    --threads "${THREADS:-1}" --export "$root/forest_model/checkpoints/forest_cpu_j.pt"
