@@ -139,9 +139,8 @@ def train_world(train: list[LatentStow], held: list[Sample], config: WorldConfig
         hist = resume.get('history', {})
         result.loss_history = [tuple(x) for x in hist.get('loss', [])]
         result.eval_history = [tuple(x) for x in hist.get('eval', [])]
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, _lr_lambda(100, iters), last_epoch=-1)
-    for _ in range(start):
-        sched.step()
+    lr_at = _lr_lambda(100, iters)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_at(s + start))
     loss_fn: nn.Module = DenoiseLoss(model, schedule)
     if dist.enabled:
         loss_fn = DistributedDataParallel(loss_fn)

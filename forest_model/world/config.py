@@ -44,12 +44,19 @@ class WorldConfig:
     max_slots: int = 16
     #: diffusion steps T of the training schedule.
     diffusion_steps: int = 1000
-    #: 'cosine' or 'linear' beta schedule.
-    schedule: str = 'cosine'
+    #: 'linear' (DDPM/DiT, default) or 'cosine' beta schedule. The cosine schedule's tail
+    #: (alpha-bar_999 = 2e-9) makes the first DDIM step amplify epsilon errors ~1000x, which
+    #: wrecked our 25/50-step samples; linear's first 50-step jump amplifies them 1.5x.
+    schedule: str = 'linear'
+    #: sampling clips the x_0 estimate to +-clip_sample (normalized latents have std 1 and
+    #: |z| < 4.5 on the sim masks).
+    clip_sample: float = 5.0
     #: J, DI or SI (see VARIANTS).
     variant: str = 'J'
     use_rgb: bool = True
     use_props: bool = True
+    #: give each noisy post-slot token its own slot's pre-stow latent (see tokens.py).
+    slot_prior: bool = True
 
     def __post_init__(self):
         if self.resolution % 8:
@@ -121,8 +128,7 @@ PRESETS: dict[str, WorldConfig] = {
     'cpu': WorldConfig(),
     # The paper's size: ~50M parameters at R = 128 (GPU).
     'paper': WorldConfig(name='paper', resolution=128, vae_widths=(32, 64, 128), patch=2,
-                         rgb_patch=16, width=512, depth=8, heads=8, max_slots=16,
-                         schedule='linear'),
+                         rgb_patch=16, width=512, depth=8, heads=8, max_slots=16),
 }
 
 

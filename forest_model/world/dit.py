@@ -103,7 +103,7 @@ class DiTContext:
     """Everything about a batch that does not change across diffusion steps."""
 
     layout: PackedLayout
-    post_ids: torch.Tensor                                # (sum S,)
+    slot_tokens: torch.Tensor                             # (sum S, T, d)
     psi_intent: torch.Tensor                              # (B, d): Psi_place + Psi_push
     kv: list[tuple[torch.Tensor, torch.Tensor]]           # per block: (Nk, H, dh) x2
 
@@ -146,7 +146,8 @@ class ForestDiT(nn.Module):
         cond, kv_lens = self.tokenizer.condition_tokens(batch)            # (Nk, d)
         layout = self.tokenizer.layout(batch.n_slots, kv_lens, mode)
         kv = [block.cross.keys_values(cond) for block in self.blocks]
-        return DiTContext(layout, batch.post_ids, self.intent_embedder(batch.intent), kv)
+        return DiTContext(layout, self.tokenizer.slot_tokens(batch),
+                          self.intent_embedder(batch.intent), kv)
 
     def modulations(self, t: torch.Tensor, psi_intent: torch.Tensor) -> list[torch.Tensor]:
         """xi = Psi_t + Psi_place + Psi_push -> AdaLN parameters of every block and the final
@@ -170,7 +171,7 @@ class ForestDiT(nn.Module):
         """
         if mods is None:
             mods = self.modulations(t, ctx.psi_intent)                     # [(B, 9d)..]
-        x = self.tokenizer.noisy_tokens(x_t, ctx.post_ids)                # (Nq, d)
+        x = self.tokenizer.noisy_tokens(x_t, ctx.slot_tokens)             # (Nq, d)
         for block, kv, mod in zip(self.blocks, ctx.kv, mods):
             x = block(x, mod, kv, ctx.layout)
         out = self.final_layer(x, mods[-1], ctx.layout)                    # (Nq, c p p)

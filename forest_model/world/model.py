@@ -96,7 +96,7 @@ class WorldModel:
         """Reverse diffusion for a packed batch -> x_0 latents (sum S, c, h, w)."""
         cfg = self.config
         batch = batch.to(self.device)
-        sampler = Sampler(self.schedule, self.sampler_kind)
+        sampler = Sampler(self.schedule, self.sampler_kind, clip_sample=cfg.clip_sample)
         sampler.set_timesteps(steps)
         n = sum(batch.n_slots)
         shape = (n, cfg.latent_channels, cfg.latent_size, cfg.latent_size)

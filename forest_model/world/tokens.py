@@ -5,7 +5,11 @@ Every slot latent (c x h x w) is patchified (patch p) into (h/p)(w/p) tokens car
 sine-cosine position embedding and the learned instance embedding of its slot. Condition
 tokens also carry a condition-type embedding (bin state, RGB, new item, property). The new
 item's tokens carry the instance embedding of slot 0, the slot they will occupy after the
-stow. The pre-stow RGB is embedded by a conv patch encoder trained end to end with the DiT
+stow. With ``slot_prior`` (default) each noisy post-slot token also receives its own slot's
+pre-stow latent (channel conditioning, as in image-conditioned latent diffusion): the paper
+relies on cross-attention and instance embeddings alone, which on our CPU budget had not
+learned to copy undisturbed items after 500 steps (held-out O-IoU 0.07).
+The pre-stow RGB is embedded by a conv patch encoder trained end to end with the DiT
 (our documented alternative to a second KL autoencoder).
 """
 
@@ -63,6 +67,7 @@ class StowTokenizer(nn.Module):
         self.config = config
         d = config.width
         self.noisy_embed = nn.Linear(config.patch_dim, d)
+        self.prior_embed = nn.Linear(config.patch_dim, d) if config.slot_prior else None
         self.latent_embed = nn.Linear(config.patch_dim, d)   # pre-stow slots and new item
         grid = config.latent_size // config.patch
         self.register_buffer('pos', sincos_2d(d, grid), persistent=False)      # (T, d)
@@ -76,11 +81,27 @@ class StowTokenizer(nn.Module):
         for emb in (self.instance, self.condition_type):
             nn.init.normal_(emb.weight, std=0.02)
 
-    def noisy_tokens(self, x_t: torch.Tensor, post_ids: torch.Tensor) -> torch.Tensor:
-        """(sum S, c, h, w) noisy post latents -> (sum S * T, d) tokens."""
+    def slot_tokens(self, batch: StowBatch) -> torch.Tensor:
+        """The step-independent part of the noisy tokens -> (sum S, T, d).
+
+        Position + instance embedding of each post slot and, with config.slot_prior, the
+        embedded pre-stow latent of the same slot (zeros for the new item's slot 0).
+        """
+        tok = self.pos + self.instance(batch.post_ids)[:, None, :]         # (sum S, T, d)
+        if self.prior_embed is not None:
+            counts = torch.tensor(batch.n_slots, device=batch.pre.device)
+            first = torch.cumsum(counts, 0) - counts                      # slot 0 of each stow
+            prior = batch.pre.new_zeros((int(counts.sum()), *batch.pre.shape[1:]))
+            keep = torch.ones(prior.shape[0], dtype=torch.bool, device=prior.device)
+            keep[first] = False
+            prior[keep] = batch.pre                                       # (sum S, c, h, w)
+            tok = tok + self.prior_embed(patchify(prior, self.config.patch))
+        return tok
+
+    def noisy_tokens(self, x_t: torch.Tensor, slot_tokens: torch.Tensor) -> torch.Tensor:
+        """(sum S, c, h, w) noisy post latents + slot_tokens -> (sum S * T, d) tokens."""
         tok = self.noisy_embed(patchify(x_t, self.config.patch))          # (sum S, T, d)
-        tok = tok + self.pos + self.instance(post_ids)[:, None, :]
-        return tok.flatten(0, 1)
+        return (tok + slot_tokens).flatten(0, 1)
 
     def condition_tokens(self, batch: StowBatch) -> tuple[torch.Tensor, list[int]]:
         """Condition tokens packed stow by stow -> ((Nk, d), tokens per stow)."""

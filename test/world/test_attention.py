@@ -7,7 +7,7 @@ import torch
 from forest_model.world.batch import collate
 from forest_model.world.dit import ForestDiT
 
-from .conftest import perturb, random_stows
+from .world_fixtures import perturb, random_stows
 
 
 @pytest.mark.parametrize('mode', ['grouped', 'mask', 'loop'])

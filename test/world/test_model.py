@@ -13,7 +13,7 @@ from forest_model.world.dit import ForestDiT
 from forest_model.world.model import WorldModel
 from forest_model.world.vae import MaskVAE
 
-from .conftest import perturb
+from .world_fixtures import perturb
 
 R = 32
 INTENTS = [StowIntent(StowMode.DIRECT_INSERT, (0.1, 0.2, 0.4, 1.0)),

@@ -8,7 +8,7 @@ from forest_model.world.dit import ForestDiT
 from forest_model.world.embeddings import IntentEmbedder, sincos_2d, sincos_features
 from forest_model.world.tokens import StowTokenizer, patchify, unpatchify
 
-from .conftest import random_stows
+from .world_fixtures import random_stows
 
 
 def test_patchify_round_trip(tiny_config):
@@ -35,7 +35,7 @@ def test_token_streams_shapes_and_segments(tiny_config):
     assert batch.post.shape == (12, 4, 4, 4) and batch.pre.shape == (8, 4, 4, 4)
     tok = StowTokenizer(cfg)
     t = cfg.tokens_per_slot                                    # 4
-    noisy = tok.noisy_tokens(batch.post, batch.post_ids)
+    noisy = tok.noisy_tokens(batch.post, tok.slot_tokens(batch))
     assert noisy.shape == (12 * t, cfg.width)
     cond, per_stow = tok.condition_tokens(batch)
     t_rgb = (cfg.resolution // cfg.rgb_patch) ** 2             # 16
@@ -92,7 +92,7 @@ def test_adaln_zero_blocks_start_as_identity(tiny_config):
     dit = ForestDiT(tiny_config)
     batch = collate(random_stows(tiny_config, [2, 3]), max_slots=8)
     ctx = dit.context(batch)
-    x = dit.tokenizer.noisy_tokens(batch.post, batch.post_ids)
+    x = dit.tokenizer.noisy_tokens(batch.post, ctx.slot_tokens)
     mods = dit.modulations(torch.tensor([5, 50]), ctx.psi_intent)
     for block, kv, mod in zip(dit.blocks, ctx.kv, mods):
         assert torch.equal(block(x, mod, kv, ctx.layout), x)

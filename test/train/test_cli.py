@@ -1,0 +1,49 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""`forest train` end to end on a real (tiny) sim -> stage-1 cache; argument errors."""
+
+import numpy as np
+import torch
+
+from forest_model.cli import main
+from forest_model.types import StowIntent
+from forest_model.world.model import WorldModel
+
+
+def test_forest_train_vae_world_export(tmp_path):
+    bag, cache = tmp_path / 'bag', tmp_path / 'cache'
+    assert main(['sim', '--events', '30', '--seed', '5', '--height', '64', '--out', str(bag),
+                 '--no-progress']) == 0
+    assert main(['build-dataset', str(bag), '--out', str(cache)]) == 0
+    vae, world, ship = tmp_path / 'vae.pt', tmp_path / 'world.pt', tmp_path / 'ship.pt'
+    common = ['--cache', str(cache), '--no-progress', '--threads', '1']
+    assert main(['train', '--stage', 'vae', '--out', str(vae), '--iters', '2',
+                 '--batch-size', '8', *common]) == 0
+    assert main(['train', '--stage', 'world', '--vae', str(vae), '--out', str(world),
+                 '--iters', '2', '--batch-size', '4', '--eval-every', '0', '--holdout', '2',
+                 '--export', str(ship), *common]) == 0
+    full = torch.load(world, weights_only=True)
+    assert full['step'] == 2 and {'model', 'ema', 'optimizer', 'vae', 'config'} <= set(full)
+    # resume continues to a larger --iters from the saved step
+    assert main(['train', '--stage', 'world', '--vae', str(vae), '--out', str(world),
+                 '--iters', '3', '--batch-size', '4', '--eval-every', '0', '--holdout', '2',
+                 '--resume', *common]) == 0
+    assert torch.load(world, weights_only=True)['step'] == 3
+    slim = torch.load(ship, weights_only=True)
+    assert 'model' not in slim and next(iter(slim['ema'].values())).dtype == torch.float16
+    model = WorldModel.load(ship)
+    assert model.name == 'FOREST-J (cpu)' and model.resolution == 64
+    pre = np.zeros((2, 64, 64), bool)
+    pre[1, 30:, 5:20] = True
+    item = np.zeros((64, 64), bool)
+    item[20:40, 28:36] = True
+    pred = model.predict(pre, np.zeros((64, 64, 3), np.uint8), item, np.zeros(6),
+                         [StowIntent(0, (0.4, 0.3, 0.6, 1.0))], steps=2)[0]
+    assert pred.slots.shape == (2, 64, 64)
+
+
+def test_forest_train_errors(tmp_path, capsys):
+    assert main(['train', '--stage', 'world', '--cache', str(tmp_path / 'none'),
+                 '--out', str(tmp_path / 'w.pt'), '--vae', str(tmp_path / 'v.pt')]) == 1
+    assert 'error' in capsys.readouterr().err
+    assert main(['train', '--stage', 'vae', '--cache', str(tmp_path), '--out',
+                 str(tmp_path / 'v.pt'), '--iters', '0']) == 1

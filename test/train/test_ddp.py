@@ -1,0 +1,54 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""DDP on 2 gloo processes makes one synchronized training step."""
+
+import os
+import socket
+
+import torch
+import torch.multiprocessing as mp
+
+from forest_model.train import distributed
+from forest_model.train.data import encode_stows
+from forest_model.train.world_train import train_world
+from forest_model.world.vae import MaskVAE
+
+from .train_fixtures import make_samples
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def _step(config, world_size: int, dist_info, out_path: str) -> None:
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    vae = MaskVAE(config)
+    stows = encode_stows(vae, make_samples(6))
+    res = train_world(stows, [], config, vae, iters=1, batch_size=4, eval_every=0,
+                      progress=False, dist=dist_info)
+    flat = torch.cat([p.detach().flatten() for p in res.ema.parameters()])
+    torch.save(flat, out_path)
+
+
+def _worker(rank: int, world_size: int, port: int, config, tmp: str) -> None:
+    os.environ.update(MASTER_ADDR='127.0.0.1', MASTER_PORT=str(port), RANK=str(rank),
+                      WORLD_SIZE=str(world_size), LOCAL_RANK=str(rank))
+    info = distributed.setup('cpu')
+    try:
+        assert info.world_size == world_size and info.rank == rank
+        _step(config, world_size, info, os.path.join(tmp, f'rank{rank}.pt'))
+    finally:
+        distributed.cleanup(info)
+
+
+def test_ddp_two_gloo_processes_one_synchronized_step(tiny_config, tmp_path):
+    mp.spawn(_worker, args=(2, _free_port(), tiny_config, str(tmp_path)), nprocs=2, join=True)
+    r0 = torch.load(tmp_path / 'rank0.pt', weights_only=True)
+    r1 = torch.load(tmp_path / 'rank1.pt', weights_only=True)
+    assert torch.equal(r0, r1)                       # gradients were all-reduced
+    # a lone process on rank 0's data alone takes a different step
+    _step(tiny_config, 1, distributed.DistInfo(), str(tmp_path / 'alone.pt'))
+    alone = torch.load(tmp_path / 'alone.pt', weights_only=True)
+    assert not torch.equal(alone, r0)
