@@ -39,7 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='vae: mask autoencoder; world: the diffusion world model; '
                              'dlo: the DLO predictor (forest_model.evaluation.dlo_train)')
     parser.add_argument('--cache', required=True, help='sample cache of forest build-dataset')
-    parser.add_argument('--out', required=True, help='checkpoint to write (.pt)')
+    parser.add_argument('--out', required=True, help='checkpoint to write (.pt); training '
+                        'curves go next to it (.png)')
     parser.add_argument('--preset', default='cpu', choices=('cpu', 'paper'),
                         help='model size: cpu (default, 2-core CPU) or paper (~50M, GPU)')
     parser.add_argument('--vae', help='mask VAE checkpoint (required for --stage world/dlo)')
@@ -107,6 +108,9 @@ def _run_vae(args) -> int:
                      'vae': res.vae.state_dict(), 'iou': res.iou, 'iou_small': res.iou_small,
                      'history': [list(h) for h in res.history], 'seconds': res.seconds},
                     args.out)
+    from forest_model.train.curves import save_curves
+    save_curves(Path(args.out).with_suffix('.png'), res.history,
+                title=f'mask VAE: held-out IoU {res.iou:.3f} (small items {res.iou_small:.3f})')
     print(json.dumps({'stage': 'vae', 'out': args.out, 'iou': round(res.iou, 4),
                       'iou_small': round(res.iou_small, 4), 'seconds': round(res.seconds, 1)}))
     return 0
@@ -163,6 +167,10 @@ def _run_world(args) -> int:
             if args.export:
                 full = load_checkpoint(args.out, FORMAT_WORLD, required=('ema',))
                 export_checkpoint(full, args.export)
+            from forest_model.train.curves import save_curves
+            save_curves(Path(args.out).with_suffix('.png'), res.loss_history,
+                        res.eval_history, title=config.model_name,
+                        baseline=res.baseline_n_iou)
             last = res.eval_history[-1] if res.eval_history else (res.step, None, None)
             print(json.dumps({'stage': 'world', 'model': config.model_name, 'out': args.out,
                               'steps': res.step, 'samples_per_s': round(res.samples_per_s, 1),

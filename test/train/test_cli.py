@@ -21,6 +21,7 @@ def test_forest_train_vae_world_export(tmp_path):
     assert main(['train', '--stage', 'world', '--vae', str(vae), '--out', str(world),
                  '--iters', '2', '--batch-size', '4', '--eval-every', '0', '--holdout', '2',
                  '--export', str(ship), *common]) == 0
+    assert (tmp_path / 'vae.png').is_file() and (tmp_path / 'world.png').is_file()
     full = torch.load(world, weights_only=True)
     assert full['step'] == 2 and {'model', 'ema', 'optimizer', 'vae', 'config'} <= set(full)
     # resume continues to a larger --iters from the saved step
