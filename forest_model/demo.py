@@ -175,9 +175,37 @@ def run(args: argparse.Namespace) -> int:
     (out / 'summary.json').write_text(json.dumps(summary, indent=2))
     text = format_summary(summary)
     (out / 'summary.md').write_text(text + '\n')
+    montage = write_montage(out / 'overlays', out / 'overlays.png')
     print(text)
-    print(f'\nrecording: {recording}\noverlays: {out / "overlays"}\nlogs: {out}/*.log')
+    print(f'\nrecording: {recording}\noverlays: {out / "overlays"}'
+          + (f' (first ones side by side: {montage})' if montage else '')
+          + f'\nlogs: {out}/*.log')
     return 0 if summary['predictions'] > 0 else 1
+
+
+def write_montage(folder: Path, path: Path, *, count: int = 12, cols: int = 4,
+                  height: int = 256) -> Path | None:
+    """The first overlays of a run side by side, scaled to a viewable height (PNG)."""
+    import cv2
+
+    files = sorted(folder.glob('*.png'))[:count]
+    if not files:
+        return None
+    tiles = []
+    for f in files:
+        img = cv2.imread(str(f))
+        scale = height / img.shape[0]
+        img = cv2.resize(img, (max(1, round(img.shape[1] * scale)), height),
+                         interpolation=cv2.INTER_NEAREST)
+        cv2.putText(img, f.stem, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1)
+        tiles.append(img)
+    width = max(t.shape[1] for t in tiles)
+    tiles = [cv2.copyMakeBorder(t, 2, 2, 2, 2 + width - t.shape[1], cv2.BORDER_CONSTANT)
+             for t in tiles]
+    tiles += [np.zeros_like(tiles[0])] * (-len(tiles) % cols)
+    rows = [np.hstack(tiles[i:i + cols]) for i in range(0, len(tiles), cols)]
+    cv2.imwrite(str(path), np.vstack(rows))
+    return path
 
 
 def _wait_done(replay: NodeProcess, foresight: NodeProcess, recording: Path, events: int,
