@@ -72,15 +72,8 @@ def main(argv=None) -> int:
         assert client.wait_for_service(timeout_sec=60)
 
         def request(event, k, steps):
-            req = PredictStow.Request(stow_id=event.stow_id)
-            req.pre_image = convert.array_to_image(event.pre_rgb, 'rgb8')
-            req.pre_masks = convert.array_to_image(event.pre_labels, 'mono16')
-            req.induct_image = convert.array_to_image(event.induct_rgb, 'rgb8')
-            req.item = convert.props_to_msg(event.props)
-            req.bin_width_m, req.bin_height_m = event.bin_width_m, event.bin_height_m
-            req.candidates = [convert.intent_to_msg(event.intent)] * k
-            req.steps, req.samples, req.seed = steps, 1, 0
-            return req
+            return convert.predict_request(event, [event.intent] * k, steps=steps, samples=1,
+                                           seed=0)
 
         def call(req):
             t0 = time.perf_counter()

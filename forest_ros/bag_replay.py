@@ -12,14 +12,13 @@ import importlib
 import sys
 import time
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from forest_model.bag import bag_info, iter_raw
 from forest_model.bag.schema import POST_PHASE_TOPICS, TOPICS
 from forest_model.errors import ForestError
+from forest_ros.lifecycle import run_node
 from forest_ros.params import declare_parameters
 
 _CONTEXT = TOPICS['context'].name
@@ -99,21 +98,7 @@ class BagReplay(Node):
 
 
 def main(argv=None) -> int:
-    rclpy.init(args=argv if argv is not None else sys.argv)
-    node = None
-    try:
-        node = BagReplay()
-        node.run()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ForestError, ValueError) as exc:
-        print(f'bag_replay: error: {exc}', file=sys.stderr)
-        return 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('bag_replay', BagReplay, argv, threads=1, spin=False)
 
 
 if __name__ == '__main__':

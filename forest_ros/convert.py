@@ -6,6 +6,7 @@ from __future__ import annotations
 from builtin_interfaces.msg import Time
 from forest_interfaces.msg import ItemProperties
 from forest_interfaces.msg import StowIntent as StowIntentMsg
+from forest_interfaces.srv import PredictStow
 import numpy as np
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
@@ -23,6 +24,7 @@ __all__ = [
     'stamp_to_ns',
     'ns_to_stamp',
     'MAX_IMAGE_PIXELS',
+    'predict_request',
 ]
 
 #: Largest image accepted (pixels): bounds memory per message.
@@ -135,3 +137,17 @@ def props_from_msg(msg: ItemProperties) -> ItemProps:
 
 def props_to_msg(props: ItemProps) -> ItemProperties:
     return ItemProperties(**{name: bool(getattr(props, name)) for name in PROPERTY_NAMES})
+
+
+def predict_request(event, intents, *, steps: int = 0, samples: int = 0,
+                    seed: int = -1) -> PredictStow.Request:
+    """A PredictStow request for the pre-stow state of a StowEvent and candidate intents."""
+    req = PredictStow.Request(stow_id=event.stow_id)
+    req.pre_image = array_to_image(event.pre_rgb, 'rgb8')
+    req.pre_masks = array_to_image(event.pre_labels, 'mono16')
+    req.induct_image = array_to_image(event.induct_rgb, 'rgb8')
+    req.item = props_to_msg(event.props)
+    req.bin_width_m, req.bin_height_m = event.bin_width_m, event.bin_height_m
+    req.candidates = [intent_to_msg(i) for i in intents]
+    req.steps, req.samples, req.seed = int(steps), int(samples), int(seed)
+    return req

@@ -20,9 +20,7 @@ from forest_interfaces.msg import (
 )
 from forest_interfaces.srv import PredictStow
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -35,6 +33,7 @@ from forest_model.errors import ForestError, InvalidInputError
 from forest_model.foresight import ForesightEngine, StowQuery
 from forest_model.sync import EventSynchronizer, LatencyStats
 from forest_ros import convert
+from forest_ros.lifecycle import run_node
 from forest_ros.params import declare_parameters, model_paths, validate_parameter
 
 PRE_PARTS = ('context', 'pre_image', 'pre_masks', 'induct_image')
@@ -361,24 +360,7 @@ class ForesightNode(Node):
 
 
 def main(argv=None) -> int:
-    rclpy.init(args=argv if argv is not None else sys.argv)
-    node = None
-    try:
-        node = ForesightNode()
-        executor = MultiThreadedExecutor(num_threads=4)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ForestError, ValueError) as exc:
-        print(f'foresight_node: error: {exc}', file=sys.stderr)
-        return 1
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('foresight_node', ForesightNode, argv, threads=4)
 
 
 if __name__ == '__main__':

@@ -15,9 +15,7 @@ import time
 
 from forest_interfaces.msg import PlannerChoice, StowContext
 from forest_interfaces.srv import PredictStow
-import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
@@ -29,6 +27,7 @@ from forest_model.stage1.build import Stage1Config, induct_px_per_m, prepare_pre
 from forest_model.stage1.canonical import item_mask_from_induct
 from forest_model.sync import EventSynchronizer
 from forest_ros import convert
+from forest_ros.lifecycle import run_node
 from forest_ros.params import declare_parameters
 
 PARTS = ('context', 'pre_image', 'pre_masks', 'induct_image')
@@ -163,24 +162,7 @@ class PlannerNode(Node):
 
 
 def main(argv=None) -> int:
-    rclpy.init(args=argv if argv is not None else sys.argv)
-    node = None
-    try:
-        node = PlannerNode()
-        executor = MultiThreadedExecutor(num_threads=2)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ForestError, ValueError) as exc:
-        print(f'planner_node: error: {exc}', file=sys.stderr)
-        return 1
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('planner_node', PlannerNode, argv, threads=2)
 
 
 if __name__ == '__main__':

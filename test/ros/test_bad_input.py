@@ -31,15 +31,7 @@ def event(sample_test_bag):
 
 
 def _good_request(event, k=2) -> PredictStow.Request:
-    req = PredictStow.Request(stow_id='good')
-    req.pre_image = convert.array_to_image(event.pre_rgb, 'rgb8')
-    req.pre_masks = convert.array_to_image(event.pre_labels, 'mono16')
-    req.induct_image = convert.array_to_image(event.induct_rgb, 'rgb8')
-    req.item = convert.props_to_msg(event.props)
-    req.bin_width_m, req.bin_height_m = event.bin_width_m, event.bin_height_m
-    req.candidates = [convert.intent_to_msg(event.intent)] * k
-    req.steps, req.samples, req.seed = 2, 1, 0
-    return req
+    return convert.predict_request(event, [event.intent] * k, steps=2, samples=1, seed=0)
 
 
 def _bad_requests(event):

@@ -1,0 +1,47 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""The one way a forest_ros node process starts, runs and shuts down."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+
+from forest_model.errors import ForestError
+
+__all__ = ['run_node']
+
+
+def run_node(name: str, make_node: Callable, argv=None, *, threads: int = 2,
+             spin: bool = True) -> int:
+    """init -> build node -> spin (or node.run()) -> close, destroy, shut down.
+
+    SIGINT and SIGTERM end the spin through rclpy's signal handlers; the node's ``close()``
+    (when it has one) runs in every case, so recordings are closed. A ForestError or
+    ValueError while building (bad parameter, unreadable checkpoint) prints one line and
+    returns 1.
+    """
+    rclpy.init(args=argv if argv is not None else sys.argv)
+    node = None
+    try:
+        node = make_node()
+        if spin:
+            executor = MultiThreadedExecutor(num_threads=threads)
+            executor.add_node(node)
+            executor.spin()
+        else:
+            node.run()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ForestError, ValueError) as exc:
+        print(f'{name}: error: {exc}', file=sys.stderr)
+        return 1
+    finally:
+        if node is not None:
+            if hasattr(node, 'close'):
+                node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
