@@ -11,6 +11,7 @@ import torch
 from forest_model.errors import InvalidInputError
 from forest_model.stage1.sample import Sample
 from forest_model.world.batch import LatentStow
+from forest_model.world.prior import new_item_prior
 from forest_model.world.vae import MaskVAE
 
 __all__ = ['encode_stows', 'select_samples', 'slot_masks', 'split_holdout']
@@ -58,14 +59,17 @@ def encode_stows(vae: MaskVAE, samples: Sequence[Sample], *, with_post: bool = T
     out: list[LatentStow] = []
     for start in range(0, len(samples), chunk):
         part = samples[start:start + chunk]
-        masks = np.concatenate([np.concatenate([s.pre_slots[1:], s.item[None], s.post_slots])
-                                for s in part]).astype(np.float32)
+        masks = np.concatenate([np.concatenate([
+            s.pre_slots[1:], s.item[None], new_item_prior(s.pre_slots, s.item, s.intent)[None],
+            s.post_slots]) for s in part]).astype(np.float32)
         z = vae.encode(torch.from_numpy(masks)).numpy()            # (sum, c, h, w)
         k = 0
         for s in part:
             n = s.n_slots
-            pre, item, post = z[k:k + n - 1], z[k + n - 1], z[k + n:k + 2 * n]
-            k += 2 * n
+            pre, item, prior0 = z[k:k + n - 1], z[k + n - 1], z[k + n]
+            post = z[k + n + 1:k + 2 * n + 1]
+            k += 2 * n + 1
             out.append(LatentStow(pre, item, s.pre_rgb, s.props.astype(np.float32),
-                                  s.intent.astype(np.float32), post if with_post else None))
+                                  s.intent.astype(np.float32), post if with_post else None,
+                                  prior0=prior0))
     return out

@@ -25,6 +25,8 @@ class LatentStow:
     props: np.ndarray          # (6,) float32
     intent: np.ndarray         # (9,) float32, StowIntent.as_vector()
     post: np.ndarray | None = None   # (S, c, h, w) float32
+    #: (c, h, w) float32: latent of the new item's prior placement (world/prior.py).
+    prior0: np.ndarray | None = None
 
     @property
     def n_slots(self) -> int:
@@ -47,6 +49,7 @@ class StowBatch:
     post_ids: torch.Tensor     # (sum(S),) instance-embedding index of each post slot
     pre_ids: torch.Tensor      # (sum(S) - B,) the same indexes for the pre slots
     post: torch.Tensor | None = None   # (sum(S), c, h, w)
+    prior0: torch.Tensor | None = None  # (B, c, h, w)
     #: order[j] = index, in the stows given to collate, of the batch's stow j.
     order: tuple[int, ...] = ()
 
@@ -81,6 +84,7 @@ def collate(stows: Sequence[LatentStow], *, max_slots: int,
         pre_ids.append(ids)
         post_ids.append(torch.cat([torch.zeros(1, dtype=torch.long), ids]))
     has_post = all(s.post is not None for s in stows)
+    has_prior = all(s.prior0 is not None for s in stows)
     c_shape = stows[0].item.shape
     pre = [s.pre for s in stows if len(s.pre)]
     return StowBatch(
@@ -94,5 +98,6 @@ def collate(stows: Sequence[LatentStow], *, max_slots: int,
         post_ids=torch.cat(post_ids),
         pre_ids=torch.cat(pre_ids),
         post=torch.from_numpy(np.concatenate([s.post for s in stows])) if has_post else None,
+        prior0=torch.from_numpy(np.stack([s.prior0 for s in stows])) if has_prior else None,
         order=tuple(order),
     )

@@ -55,7 +55,7 @@ class WorldConfig:
     variant: str = 'J'
     use_rgb: bool = True
     use_props: bool = True
-    #: give each noisy post-slot token its own slot's pre-stow latent (see tokens.py).
+    #: give each noisy post-slot token its slot's prior latent (world/prior.py, tokens.py).
     slot_prior: bool = True
 
     def __post_init__(self):

@@ -18,6 +18,7 @@ from forest_model.world.config import WorldConfig
 from forest_model.world.decode import confidence, resolve_labels
 from forest_model.world.diffusion import DiffusionSchedule, Sampler
 from forest_model.world.dit import ForestDiT
+from forest_model.world.prior import new_item_prior
 from forest_model.world.vae import MaskVAE
 
 __all__ = ['Prediction', 'WorldModel']
@@ -84,11 +85,18 @@ class WorldModel:
 
     # -- building blocks -------------------------------------------------------------------
     @torch.no_grad()
-    def encode(self, pre_slots: np.ndarray, item: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(S, R, R) pre slots and (R, R) item -> latents (S - 1, c, h, w), (c, h, w)."""
-        masks = np.concatenate([pre_slots[1:], item[None]]).astype(np.float32)
+    def encode(self, pre_slots: np.ndarray, pre_rgb: np.ndarray, item: np.ndarray,
+               props: np.ndarray, intents: Sequence[StowIntent]) -> list[LatentStow]:
+        """One LatentStow per intent (VAE latents of the pre slots, item, slot-0 prior)."""
+        vecs = [intent.as_vector() for intent in intents]
+        priors = [new_item_prior(pre_slots, item, v) for v in vecs]
+        masks = np.concatenate([pre_slots[1:], item[None], np.stack(priors)]).astype(np.float32)
         z = self.vae.encode(torch.from_numpy(masks).to(self.device)).cpu().numpy()
-        return z[:-1], z[-1]
+        n = pre_slots.shape[0] - 1
+        use_prior = self.config.slot_prior
+        return [LatentStow(z[:n], z[n], pre_rgb, props, v,
+                           prior0=z[n + 1 + i] if use_prior else None)
+                for i, v in enumerate(vecs)]
 
     @torch.no_grad()
     def sample_latents(self, batch: StowBatch, steps: int,
@@ -150,9 +158,8 @@ class WorldModel:
         """
         pre_slots, pre_rgb, item, props = self._validate(pre_slots, pre_rgb, item, props,
                                                          intents, steps, samples)
-        pre_z, item_z = self.encode(pre_slots, item)
-        stows = [LatentStow(pre_z, item_z, pre_rgb, props, intent.as_vector())
-                 for intent in intents for _ in range(samples)]
+        stows = [s for s in self.encode(pre_slots, pre_rgb, item, props, intents)
+                 for _ in range(samples)]
         return self._predict_batch(stows, len(intents), samples, steps, seed)
 
     def predict_many(self, requests: Sequence[tuple], *, steps: int = 50, samples: int = 1,
@@ -165,9 +172,7 @@ class WorldModel:
         for pre_slots, pre_rgb, item, props, intent in requests:
             pre_slots, pre_rgb, item, props = self._validate(pre_slots, pre_rgb, item, props,
                                                              [intent], steps, samples)
-            pre_z, item_z = self.encode(pre_slots, item)
-            stows += [LatentStow(pre_z, item_z, pre_rgb, props, intent.as_vector())
-                      for _ in range(samples)]
+            stows += self.encode(pre_slots, pre_rgb, item, props, [intent]) * samples
         per_call = max(1, chunk // samples)
         out: list[Prediction] = []
         for start in range(0, len(requests), per_call):

@@ -6,9 +6,9 @@ sine-cosine position embedding and the learned instance embedding of its slot. C
 tokens also carry a condition-type embedding (bin state, RGB, new item, property). The new
 item's tokens carry the instance embedding of slot 0, the slot they will occupy after the
 stow. With ``slot_prior`` (default) each noisy post-slot token also receives its own slot's
-pre-stow latent (channel conditioning, as in image-conditioned latent diffusion): the paper
-relies on cross-attention and instance embeddings alone, which on our CPU budget had not
-learned to copy undisturbed items after 500 steps (held-out O-IoU 0.07).
+prior latent (channel conditioning, as in image-conditioned latent diffusion; see
+world/prior.py): the paper relies on cross-attention and instance embeddings alone, which on
+our CPU budget had not learned to copy undisturbed items after 500 steps (O-IoU 0.07).
 The pre-stow RGB is embedded by a conv patch encoder trained end to end with the DiT
 (our documented alternative to a second KL autoencoder).
 """
@@ -85,7 +85,8 @@ class StowTokenizer(nn.Module):
         """The step-independent part of the noisy tokens -> (sum S, T, d).
 
         Position + instance embedding of each post slot and, with config.slot_prior, the
-        embedded pre-stow latent of the same slot (zeros for the new item's slot 0).
+        embedded prior latent of the slot (world/prior.py): its pre-stow latent, and for the
+        new item's slot 0 the copy-paste+gravity placement (zeros when the batch has none).
         """
         tok = self.pos + self.instance(batch.post_ids)[:, None, :]         # (sum S, T, d)
         if self.prior_embed is not None:
@@ -95,6 +96,8 @@ class StowTokenizer(nn.Module):
             keep = torch.ones(prior.shape[0], dtype=torch.bool, device=prior.device)
             keep[first] = False
             prior[keep] = batch.pre                                       # (sum S, c, h, w)
+            if batch.prior0 is not None:
+                prior[first] = batch.prior0                               # new-item placement
             tok = tok + self.prior_embed(patchify(prior, self.config.patch))
         return tok
 
