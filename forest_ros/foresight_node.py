@@ -169,9 +169,19 @@ class ForesightNode(Node):
             else:
                 self._score_event(key, parts)
         except ForestError as exc:
-            self._error(f'stamp {key}: {exc}')
+            self._failed(kind, key, parts, str(exc))
         except Exception as exc:  # noqa: BLE001 - the node keeps serving whatever happens
-            self._error(f'stamp {key}: unexpected {type(exc).__name__}: {exc}')
+            self._failed(kind, key, parts, f'unexpected {type(exc).__name__}: {exc}')
+
+    def _failed(self, kind: str, key: int, parts: dict, reason: str) -> None:
+        """Warn, and tell subscribers that this stow got no prediction (and why)."""
+        self._error(f'stamp {key}: {reason}')
+        if kind == 'predict':
+            context = parts['context']
+            msg = ForesightResult(header=context.header, stow_id=context.stow_id,
+                                  success=False, message=reason, model=self.engine.name)
+            self.foresight_pub.publish(msg)
+            self._record_msg('/forest/foresight', 'forest_interfaces/msg/ForesightResult', msg)
 
     def _predict_event(self, key: int, parts: dict) -> None:
         context: StowContext = parts['context']
