@@ -58,9 +58,11 @@ def item_texture(spec: ItemSpec, w_px: int, h_px: int) -> np.ndarray:
 
 def _fabric(bin_spec: BinSpec, h: int, w: int, rng: np.random.Generator) -> np.ndarray:
     frng = np.random.default_rng(bin_spec.tex_seed)
-    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
     period = frng.uniform(3, 6)
-    weave = 0.5 + 0.25 * (np.sin(xx * 2 * math.pi / period) + np.sin(yy * 2 * math.pi / period))
+    # Separable weave: the same float32 element-wise ops as on the full (h, w) grid.
+    sx = np.sin(np.arange(w, dtype=np.float32) * 2 * math.pi / period)  # (w,)
+    sy = np.sin(np.arange(h, dtype=np.float32) * 2 * math.pi / period)  # (h,)
+    weave = 0.5 + 0.25 * (sx[None, :] + sy[:, None])  # (h, w)
     img = np.array(bin_spec.color, np.float32)[None, None] * (0.8 + 0.3 * weave[..., None])
     img += frng.normal(0, 2, (h, w, 1)).astype(np.float32)
     return img
@@ -85,7 +87,7 @@ def render_bin(bin_spec: BinSpec, pieces: list[tuple[int, ItemSpec, list]], heig
     if fkey not in textures:
         textures[fkey] = _fabric(bin_spec, h, w, rng)
     img = textures[fkey].copy()
-    owner = np.zeros((h, w), np.int32)
+    owner = np.zeros((h, w), np.intp)  # intp: bincount and take need no conversion
     for uid, spec, plist in pieces:
         key = (uid, h)
         if key not in textures:
@@ -128,20 +130,22 @@ def render_bin(bin_spec: BinSpec, pieces: list[tuple[int, ItemSpec, list]], heig
             size = (int(c1 - c0), int(r1 - r0))
             warped = cv2.warpAffine(sub, m_sub, size, flags=cv2.INTER_LINEAR)
             wmask = cv2.warpAffine(mask, m_sub, size, flags=cv2.INTER_NEAREST) > 127
-            img[r0:r1, c0:c1][wmask] = warped[wmask]
-            owner[r0:r1, c0:c1][wmask] = uid
+            np.copyto(img[r0:r1, c0:c1], warped, where=wmask[..., None])
+            np.copyto(owner[r0:r1, c0:c1], uid, where=wmask)
     # Light: global gain, a horizontal gradient, sensor noise.
     gain = rng.uniform(0.85, 1.15) * (1 + rng.uniform(-0.12, 0.12) * np.linspace(-1, 1, w))
-    img = img * gain[None, :, None] + rng.normal(0, 1.5, img.shape)
-    rgb = np.clip(img, 0, 255).astype(np.uint8)
-    uids, counts = np.unique(owner[owner > 0], return_counts=True)
-    visible = [int(u) for u, c in zip(uids, counts) if c >= _MIN_VISIBLE_PX]
+    lit = img.astype(np.float64)  # (H, W, 3)
+    lit *= gain[None, :, None]
+    lit += rng.normal(0, 1.5, img.shape)
+    rgb = np.clip(lit, 0, 255, out=lit).astype(np.uint8)
+    counts = np.bincount(owner.ravel())  # pixels per uid; index 0 = background
+    visible = [u for u in range(1, len(counts)) if counts[u] >= _MIN_VISIBLE_PX]
     order = rng.permutation(len(visible))
     label_of = {visible[i]: int(k + 1) for k, i in enumerate(order)}
-    lut = np.zeros(int(owner.max()) + 1, np.uint16)
+    lut = np.zeros(len(counts), np.uint16)
     for u, lab in label_of.items():
         lut[u] = lab
-    return rgb, lut[owner], label_of
+    return rgb, np.take(lut, owner), label_of
 
 
 def render_induct(spec: ItemSpec, rng: np.random.Generator) -> np.ndarray:
