@@ -72,12 +72,25 @@ def canonical_affine(mask: np.ndarray, resolution: int) -> np.ndarray:
     if ys.size == 0:
         raise InvalidInputError('item mask: empty, cannot canonicalize')
     cx, cy, rot = _angle_and_sign(xs + 0.5, ys + 0.5)
+    # A nearly axis-aligned item (the residual rotation moves no pixel by half a pixel) is
+    # copied pixel for pixel: exact quarter turn, whole-pixel shift (centroid within half a
+    # pixel of the centre). Resampling it half way between pixels would make the >= 0.5
+    # threshold widen odd sizes by one pixel, or split a thin item into offset pieces.
+    quarter = round(rot / (np.pi / 2))
+    radius = np.sqrt(((xs + 0.5 - cx) ** 2 + (ys + 0.5 - cy) ** 2).max())
+    snap = abs(rot - quarter * np.pi / 2) * radius <= 0.5
+    if snap:
+        rot = quarter * np.pi / 2
     c, s = np.cos(rot), np.sin(rot)
+    if snap:
+        c, s = float(np.round(c)), float(np.round(s))
     centre = resolution / 2.0
     # p' = Rot @ (p - centroid) + centre, in pixel-edge coordinates (cv2 uses pixel centres).
     rmat = np.array([[c, -s], [s, c]])
     shift = np.array([centre, centre]) - rmat @ np.array([cx, cy])
     shift = shift + rmat @ np.array([0.5, 0.5]) - 0.5
+    if snap:
+        shift = np.round(shift)
     return np.concatenate([rmat, shift[:, None]], axis=1).astype(np.float64)
 
 

@@ -95,3 +95,19 @@ def test_induct_item_matches_the_in_bin_canonical_mask():
     with pytest.raises(InvalidInputError, match='bin_width_m'):
         item_mask_from_induct(tray, induct_px_per_m=px_per_m, bin_width_m=float('nan'),
                               bin_height_m=bh, resolution=R)
+
+
+@pytest.mark.parametrize('width, height', [(1, 41), (3, 45), (3, 61), (2, 30), (5, 33)])
+@pytest.mark.parametrize('x0', [20, 21])
+def test_thin_tall_upright_mask_is_copied_exactly(width, height, x0):
+    # An upright thin item keeps its exact pixels (translated): no half-pixel resampling that
+    # would widen it by a column or break it into offset pieces.
+    mask = np.zeros((R, R), bool)
+    y0 = (R - height) // 2 + 1
+    mask[y0:y0 + height, x0:x0 + width] = True
+    canon = canonicalize_item(mask)
+    ys, xs = np.nonzero(canon)
+    assert canon.sum() == mask.sum()
+    assert (np.ptp(xs) + 1, np.ptp(ys) + 1) == (width, height)
+    assert cv2.connectedComponents(canon.astype(np.uint8), connectivity=4)[0] == 2
+    assert abs(xs.mean() + 0.5 - R / 2) <= 0.5 and abs(ys.mean() + 0.5 - R / 2) <= 0.5
