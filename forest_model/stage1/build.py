@@ -153,8 +153,8 @@ def match_post_to_pre(pre_rgb: np.ndarray, pre_labels: np.ndarray, post_rgb: np.
     pre_boxes, post_boxes = mask_boxes(pre_masks), mask_boxes(post_masks)  # (N, 4)
     match = match_items(embedder.embed(pre_rgb, pre_masks), embedder.embed(post_rgb, post_masks),
                         box_centres(pre_boxes), box_centres(post_boxes), intent, config.match)
-    pre_area = pre_masks.mean(axis=(1, 2))
-    post_area = post_masks.mean(axis=(1, 2))
+    pre_area = np.count_nonzero(pre_masks, axis=(1, 2)) / pre_labels.size  # (N_pre,)
+    post_area = np.count_nonzero(post_masks, axis=(1, 2)) / post_labels.size  # (N_post,)
     bad = check_consistency(pre_boxes, post_boxes, pre_area, post_area, match.post_of_pre,
                             match.new_post, intent, config.filter)
     if bad is not None:

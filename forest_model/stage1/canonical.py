@@ -101,7 +101,10 @@ def canonicalize_item(mask: np.ndarray, resolution: int | None = None) -> np.nda
     """
     mask = np.asarray(mask, dtype=bool)
     r = int(resolution or mask.shape[0])
-    affine = canonical_affine(mask, r)
+    return _warp_mask(mask, canonical_affine(mask, r), r)
+
+
+def _warp_mask(mask: np.ndarray, affine: np.ndarray, r: int) -> np.ndarray:
     warped = cv2.warpAffine(mask.astype(np.float32), affine, (r, r), flags=cv2.INTER_LINEAR,
                             borderValue=0.0)  # (R, R)
     return warped >= 0.5
@@ -110,12 +113,17 @@ def canonicalize_item(mask: np.ndarray, resolution: int | None = None) -> np.nda
 def canonicalize_rgb(rgb: np.ndarray, mask: np.ndarray, resolution: int | None = None
                      ) -> np.ndarray:
     """The item's pixels moved by the same transform as canonicalize_item (zeros elsewhere)."""
-    r = int(resolution or mask.shape[0])
+    return _canonical_pair(rgb, mask, int(resolution or mask.shape[0]))[1]
+
+
+def _canonical_pair(rgb: np.ndarray, mask: np.ndarray, r: int) -> tuple[np.ndarray, np.ndarray]:
+    """canonicalize_item and canonicalize_rgb of one mask, with one affine."""
+    mask = np.asarray(mask, dtype=bool)
     affine = canonical_affine(mask, r)
     warped = cv2.warpAffine(np.where(mask[..., None], rgb, 0).astype(np.uint8), affine, (r, r),
                             flags=cv2.INTER_LINEAR, borderValue=0)  # (R, R, 3)
-    keep = canonicalize_item(mask, r)
-    return np.where(keep[..., None], warped, 0).astype(np.uint8)
+    keep = _warp_mask(mask, affine, r)
+    return keep, np.where(keep[..., None], warped, 0).astype(np.uint8)
 
 
 def segment_induct(induct_rgb: np.ndarray, threshold: float = 40.0) -> np.ndarray:
@@ -183,7 +191,7 @@ def item_from_induct(induct_rgb: np.ndarray, *, induct_px_per_m: float, bin_widt
                                bin_width_m=bin_width_m, bin_height_m=bin_height_m,
                                resolution=resolution)
     rgb = cv2.resize(induct_rgb, size, interpolation=cv2.INTER_AREA)
-    return canonicalize_item(small, resolution), canonicalize_rgb(rgb, small, resolution)
+    return _canonical_pair(rgb, small, int(resolution))
 
 
 def item_mask_from_induct(induct_rgb: np.ndarray, *, induct_px_per_m: float,

@@ -49,6 +49,14 @@ def _crop(mask: np.ndarray) -> tuple[slice, slice] | None:
     return slice(ys.min(), ys.max() + 1), slice(xs.min(), xs.max() + 1)
 
 
+def _label_image(masks: np.ndarray) -> np.ndarray:
+    """(N, H, W) bool -> (H, W) int64 label image, 0 = background, later masks on top."""
+    lab = np.zeros(masks.shape[1:], dtype=np.int64)
+    for k in range(masks.shape[0]):
+        lab[masks[k]] = k + 1
+    return lab
+
+
 @dataclass(frozen=True)
 class OpenCVDescriptor:
     """Colour + texture descriptor of each item's crop, robust to brightness changes.
@@ -82,14 +90,13 @@ class OpenCVDescriptor:
         if n == 0:
             return np.zeros((0, self.dim), dtype=np.float32)
         # All instances at once: one label image, per-pixel bin indices, one bincount per block.
-        lab = np.zeros(masks.shape[1:], dtype=np.int64)  # (H, W), 0 = background
-        for k in range(n):
-            lab[masks[k]] = k + 1
-        step = -(-max(lab.shape) // self.max_side)
+        step = -(-max(masks.shape[1:]) // self.max_side)
+        lab = _label_image(masks[:, ::step, ::step])  # (H / step, W / step)
         if step > 1:
-            small = lab[::step, ::step]
-            if np.count_nonzero(np.bincount(small.ravel(), minlength=n + 1)[1:]) == n:
-                lab, rgb = small, np.ascontiguousarray(rgb[::step, ::step])
+            if np.count_nonzero(np.bincount(lab.ravel(), minlength=n + 1)[1:]) == n:
+                rgb = np.ascontiguousarray(rgb[::step, ::step])
+            else:  # an item would vanish: full resolution
+                lab = _label_image(masks)  # (H, W)
         hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)  # (H, W, 3); H in [0, 180)
         hue = np.minimum(hsv[..., 0].astype(np.int64) * self.hue_bins // 180, self.hue_bins - 1)
         hs_idx = hue * self.sat_bins + hsv[..., 1].astype(np.int64) * self.sat_bins // 256

@@ -137,7 +137,7 @@ def check_masks(masks: np.ndarray, field: str, config: FilterConfig,
         if allow_none:
             return None
         return Rejection(RejectReason.EMPTY_MASK, f'{field}: no instances')
-    areas = masks.sum(axis=(1, 2))
+    areas = np.count_nonzero(masks, axis=(1, 2))
     small = int(np.argmin(areas))
     if areas[small] < config.min_area_px:
         return Rejection(RejectReason.EMPTY_MASK, f'{field}: instance {small} has '

@@ -84,8 +84,9 @@ def resize_masks(masks: np.ndarray, resolution: int) -> np.ndarray:
     if n == 0:
         return np.zeros((0, resolution, resolution), dtype=bool)
     frac = np.empty((n, resolution, resolution), dtype=np.float32)
+    planes = masks.astype(np.float32)  # (N, H, W)
     for k0 in range(0, n, 4):  # cv2 area resize takes up to 4 channels at once
-        chans = np.moveaxis(masks[k0:k0 + 4], 0, -1).astype(np.float32)  # (H, W, <=4)
+        chans = cv2.merge(list(planes[k0:k0 + 4]))  # (H, W, <=4), cheaper than a transpose
         small = cv2.resize(chans, (resolution, resolution), interpolation=cv2.INTER_AREA)
         frac[k0:k0 + 4] = np.moveaxis(small.reshape(resolution, resolution, -1), -1, 0)
     out = frac >= 0.5  # (N, R, R) coverage threshold
