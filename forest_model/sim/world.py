@@ -186,10 +186,11 @@ class StowWorld:
 
     def remove_item(self, item: Item) -> None:
         """Remove an item and its joints."""
-        for body in item.bodies:
-            for c in list(body.constraints):
-                if c in self.space.constraints:
-                    self.space.remove(c)
+        # body.constraints is a set (iterated in an order that differs between processes);
+        # remove in the space's own order so the solver sees the same arrays every run.
+        mine = {id(c) for body in item.bodies for c in body.constraints}
+        for c in [c for c in self.space.constraints if id(c) in mine]:
+            self.space.remove(c)
         self.space.remove(*item.bodies, *item.shapes)
         self.items.remove(item)
 
