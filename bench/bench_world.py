@@ -177,6 +177,8 @@ def main(argv=None) -> int:
     parser.add_argument('--threads', type=int, default=2)
     parser.add_argument('--repeats', type=int, default=7)
     parser.add_argument('--train-steps', type=int, default=6)
+    parser.add_argument('--batch-size', type=int, default=64,
+                        help='stows per training step (default 64, as the shipped run)')
     parser.add_argument('--n-pre', type=int, default=3,
                         help='pre-existing items in the latency request (default 3, the '
                              'median of the sim cache)')
@@ -206,11 +208,11 @@ def main(argv=None) -> int:
               f'{100 * flops / lat / peak:.0f}% of matmul peak')
     counts = _slot_counts(args.cache)
     mean_s = sum(k * v for k, v in counts.items()) / sum(counts.values())
-    res = bench_training(cfg, counts, 32, args.train_steps)
-    print(f'training, batch 32, slot counts of the sim cache (mean {mean_s:.2f}), median '
-          f'samples/s: packed (grouped) {res["grouped"]:.1f}, padded {res["padded"]:.1f} -> '
-          f'{res["grouped"] / res["padded"]:.2f}x; packed with block-diagonal mask '
-          f'{res["mask"]:.1f}, per-stow loop {res["loop"]:.1f}')
+    res = bench_training(cfg, counts, args.batch_size, args.train_steps)
+    print(f'training, batch {args.batch_size}, slot counts of the sim cache (mean '
+          f'{mean_s:.2f}), median samples/s: packed (grouped) {res["grouped"]:.1f}, '
+          f'padded {res["padded"]:.1f} -> {res["grouped"] / res["padded"]:.2f}x; packed with '
+          f'block-diagonal mask {res["mask"]:.1f}, per-stow loop {res["loop"]:.1f}')
     return 0
 
 
