@@ -170,8 +170,11 @@ def test_bad_input_gets_clear_errors_and_node_keeps_serving(ros_context, world_c
         collector.spin_until(all_reported, timeout=120)
         missing = {k: (warnings_for(e), n) for k, (n, e) in sent.items() if warnings_for(e) < n}
         assert not missing, f'(warnings, sent) per kind: {missing}\n{node.output()[-3000:]}'
-        failed = [r for r in collector.messages['forest/foresight']
-                  if r.stow_id.startswith('mismatch-')]
+        def failed_results():
+            return [r for r in collector.messages['forest/foresight']
+                    if r.stow_id.startswith('mismatch-')]
+        collector.spin_until(lambda: len(failed_results()) >= ROUNDS, timeout=30)
+        failed = failed_results()
         assert len(failed) == ROUNDS and not any(r.success for r in failed)
         assert all('differs from pre_image' in r.message for r in failed)
         assert node.running(), node.output()[-3000:]
