@@ -3,10 +3,10 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 2249740000000
+    nanoseconds: 2242941000000
   files:
   - duration:
-      nanoseconds: 2249740000000
+      nanoseconds: 2242941000000
     message_count: 840
     path: sample_chains.mcap
     starting_time:

@@ -3,10 +3,10 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 1823504000000
+    nanoseconds: 1818857000000
   files:
   - duration:
-      nanoseconds: 1823504000000
+      nanoseconds: 1818857000000
     message_count: 640
     path: sample_test.mcap
     starting_time:

@@ -3,10 +3,10 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 4510297000000
+    nanoseconds: 4485759000000
   files:
   - duration:
-      nanoseconds: 4510297000000
+      nanoseconds: 4485759000000
     message_count: 1600
     path: sample_train.mcap
     starting_time:

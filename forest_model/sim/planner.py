@@ -46,9 +46,9 @@ def plan_intent(world: StowWorld, spec: ItemSpec, rng: np.random.Generator, *,
     free_right = sum(max(0.0, b - max(a, xs)) for a, b in gaps)
     free_left = sum(max(0.0, min(b, xs) - a) for a, b in gaps)
     direction = 1.0 if (xs < 1.0 or (xs < W - 1.0 and free_right >= free_left)) else -1.0
-    dist = need * rng.uniform(1.0, 1.4) + 1.0
+    dist = need * rng.uniform(1.5, 2.5) + 1.0
     xe = float(np.clip(xs + direction * dist, 0.0, W))
-    pw = min(abs(xe - xs), need * rng.uniform(1.0, 1.3))
+    pw = min(abs(xe - xs), need * rng.uniform(1.4, 2.3))
     plank_top = 1.0 - rng.uniform(0.5, 0.9)
     px0, px1 = sorted((xs, xs + direction * pw))
     sx0, sx1 = sorted((xs, xe))

@@ -35,8 +35,8 @@ class WorldConfig:
     rest_energy: float = 20.0  # kinetic energy threshold, kg cm^2 / s^2 (2e-3 J)
     plank_speed: float = 30.0  # cm/s
     plank_force: float = 4.0e4  # kg cm / s^2 (400 N): the plank stalls on a jammed bin
-    place_sigma: float = 0.6  # release-x error, fraction of the free width around the box
-    angle_sigma_deg: float = 6.0
+    place_sigma: float = 0.12  # release-x error, fraction of the free width in the box
+    angle_sigma_deg: float = 3.0
     fail_tolerance: float = 1.0  # cm outside the opening still counted as inside
 
 
@@ -343,9 +343,11 @@ class StowWorld:
             xa, xb = (sx1, sx2) if rightward else (sx2, sx1)
             self.sweep(xa * self.W, xb * self.W, (1.0 - sy1) * self.H)
         mid_sweep = {it.uid: self.pose(it) for it in self.items}
-        # Release pose: near the box centre, with the robot's error scaled by the free width.
+        # Release pose: the robot packs the item against the side of the placement box that
+        # faces the nearest neighbour or wall (bookshelf packing), with a small error scaled
+        # by the free width of the box.
         w, h = spec.width_m * CM, spec.height_m * CM
-        cx = 0.5 * (px1 + px2) * self.W
+        cx = self._packed_x(px1 * self.W, px2 * self.W, w)
         box_w = (px2 - px1) * self.W
         cx += rng.normal(0.0, cfg.place_sigma * max(box_w - w, 0.5 * w))
         cx = float(np.clip(cx, w / 2 + 0.2, self.W - w / 2 - 0.2)) if w < self.W else self.W / 2
@@ -372,6 +374,20 @@ class StowWorld:
         phen = self._phenomena(item, angle, before, mid_sweep, intent)
         moved = phen.pop('_moved')
         return StowOutcome(not reason, reason, item.uid, lo_before, lo_after, phen, moved), item
+
+    def _packed_x(self, x1: float, x2: float, w: float) -> float:
+        """Centre x (cm) of an item of width w packed inside [x1, x2] towards the nearest
+        obstacle (an item's side or a wall) as seen from the box centre."""
+        centre = 0.5 * (x1 + x2)
+        spans = self.occupied_intervals()
+        left = max([0.0] + [b for a, b in spans if b <= centre])
+        right = min([self.W] + [a for a, b in spans if a >= centre])
+        lo, hi = x1 + w / 2, x2 - w / 2
+        if hi < lo:                       # box narrower than the item: centre it
+            return centre
+        if centre - left <= right - centre:
+            return float(np.clip(left + w / 2 + 0.3, lo, hi))
+        return float(np.clip(right - w / 2 - 0.3, lo, hi))
 
     def _phenomena(self, item: Item, release_angle: float, before: dict, mid: dict,
                    intent: StowIntent) -> dict:
