@@ -14,6 +14,7 @@ import argparse
 import json
 import math
 from pathlib import Path
+import subprocess
 import time
 
 import numpy as np
@@ -230,7 +231,9 @@ def _wait_done(replay: NodeProcess, foresight: NodeProcess, recording: Path, eve
                 if time.monotonic() - idle_since > 30.0:
                     break
             time.sleep(1.0)
-    if replay.running():
+    try:
+        replay.wait(timeout=30)       # it ends by itself once the bag is replayed
+    except subprocess.TimeoutExpired:
         replay.stop()
     if replay.proc.returncode not in (0, None):
         raise ForestError(f'bag_replay failed; see {replay.log_path}:\n{replay.output()[-2000:]}')

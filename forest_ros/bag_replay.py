@@ -76,6 +76,8 @@ class BagReplay(Node):
         start_wall, start_log, sent = time.monotonic(), None, 0
         every = max(1, min(max_events, n_events) // 10)
         for topic, _msgtype, data, log_time in iter_raw(self.bag):
+            if not self.context.ok():     # SIGINT/SIGTERM: stop publishing, exit cleanly
+                break
             pub = self.pubs.get(topic)
             if pub is None:
                 continue
@@ -91,7 +93,12 @@ class BagReplay(Node):
             delay = due - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-            pub.publish(data)
+            try:
+                pub.publish(data)
+            except Exception:  # noqa: BLE001 - publishing fails once shutdown began
+                if self.context.ok():
+                    raise
+                break
         time.sleep(0.5)   # let reliable writers deliver the last samples
         log.info(f'done: {sent} events from {self.bag}')
         return sent

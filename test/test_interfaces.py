@@ -25,9 +25,10 @@ def test_stow_context_round_trip():
     msg.intent.sweep_box = [0.3, 0.1, 0.6, 1.0]
     msg.item.round, msg.item.fragile = True, True
     msg.bin_width_m, msg.bin_height_m = 0.45, 0.3
-    data = serialize_message(msg)
-    back = deserialize_message(data, StowContext)
-    assert serialize_message(back) == data  # float32 fields compare after rounding
+    back = deserialize_message(serialize_message(msg), StowContext)
+    # float32 fields are rounded once; a second round trip is exact. (Bytes are not compared:
+    # CDR padding bytes are not defined.)
+    assert deserialize_message(serialize_message(back), StowContext) == back
     assert back.stow_id == 'stow-000042' and back.header.stamp.nanosec == 123
     assert back.intent.mode == 1 and back.item.round and not back.item.rigid
     np.testing.assert_allclose(back.intent.sweep_box, [0.3, 0.1, 0.6, 1.0], rtol=1e-6)
@@ -40,9 +41,8 @@ def test_foresight_result_with_images_round_trip():
     msg.label_image = _image(8, 12, 'mono16', 1, 2)
     msg.new_item_probability = _image(8, 12, '32FC1', 1, 4)
     msg.dlo_m, msg.dlo_geometric_m, msg.confidence, msg.latency_ms = -0.05, -0.04, 0.8, 120.0
-    data = serialize_message(msg)
-    back = deserialize_message(data, ForesightResult)
-    assert serialize_message(back) == data
+    back = deserialize_message(serialize_message(msg), ForesightResult)
+    assert deserialize_message(serialize_message(back), ForesightResult) == back
     assert abs(back.dlo_m - -0.05) < 1e-7 and back.slot_masks[2].encoding == 'mono8'
     assert len(back.slot_masks) == 3
     assert bytes(back.label_image.data) == bytes(msg.label_image.data)
