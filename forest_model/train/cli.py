@@ -55,6 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'inserts (default J)')
     parser.add_argument('--no-rgb', action='store_true', help='ablation: no pre-stow RGB tokens')
     parser.add_argument('--no-props', action='store_true', help='ablation: no property token')
+    parser.add_argument('--no-residual-prior', action='store_true',
+                        help='ablation: diffuse the post latent itself, as the paper does, '
+                        'instead of its residual to the slot prior')
     parser.add_argument('--resume', action='store_true',
                         help='continue from --out if it exists (same config and --iters)')
     parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
@@ -75,7 +78,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _config(args):
     from forest_model.world.config import preset
     return preset(args.preset, variant=args.variant, use_rgb=not args.no_rgb,
-                  use_props=not args.no_props)
+                  use_props=not args.no_props, residual_prior=not args.no_residual_prior)
 
 
 def _load_samples(args, config):

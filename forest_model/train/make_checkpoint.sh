@@ -4,7 +4,8 @@
 # Reproduce the shipped checkpoint forest_model/checkpoints/forest_cpu_j.pt (FOREST-J, cpu
 # preset) from nothing: simulated stows at fixed seeds -> stage 1 -> mask VAE -> world model.
 #   forest_model/train/make_checkpoint.sh [WORK_DIR]     (default /tmp/forest_ckpt)
-# Environment: ITERS (world steps, default 4000), VAE_ITERS (default 800), THREADS (1).
+# Environment: ITERS (world steps, default 4000), VAE_ITERS (default 800), THREADS (1),
+# WORLD_ARGS (extra `forest train --stage world` flags, e.g. --no-residual-prior).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 work="${1:-/tmp/forest_ckpt}"
@@ -20,4 +21,4 @@ wait
     --iters "${VAE_ITERS:-800}" --batch-size 48 --lr 3e-3 --threads "${THREADS:-1}"
 "$forest" train --stage world --cache "$work/cache" --vae "$work/vae.pt" \
     --out "$work/world.pt" --iters "${ITERS:-4000}" --batch-size 64 --lr 6e-4 --eval-every 500 \
-    --threads "${THREADS:-1}" --export "$root/forest_model/checkpoints/forest_cpu_j.pt"
+    --threads "${THREADS:-1}" ${WORLD_ARGS:-} --export "$root/forest_model/checkpoints/forest_cpu_j.pt"

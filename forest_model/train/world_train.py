@@ -33,7 +33,12 @@ __all__ = ['DenoiseLoss', 'WorldResult', 'evaluate_world', 'export_checkpoint', 
 
 
 class DenoiseLoss(nn.Module):
-    """L = E ||eps_theta(x_t, t | context) - eps||^2 over every post-stow slot latent."""
+    """L = E ||eps_theta(x_t, t | context) - eps||^2 over every post-stow slot latent.
+
+    x_0 is the post latent (the paper) or, with config.residual_prior (our deviation, see
+    world/config.py), the residual post - slot prior: noise is added to what the model
+    must change relative to "nothing moves / copy-paste+gravity".
+    """
 
     def __init__(self, dit: ForestDiT, schedule: DiffusionSchedule, attention: str = 'grouped'):
         super().__init__()
@@ -44,7 +49,10 @@ class DenoiseLoss(nn.Module):
     def forward(self, batch: StowBatch, t: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
         counts = torch.tensor(batch.n_slots, device=t.device)
         t_slot = t.repeat_interleave(counts)                              # (sum S,)
-        x_t = self.schedule.add_noise(batch.post, noise, t_slot)          # (sum S, c, h, w)
+        x0 = batch.post                                                   # (sum S, c, h, w)
+        if self.dit.config.residual_prior:
+            x0 = x0 - batch.slot_prior()
+        x_t = self.schedule.add_noise(x0, noise, t_slot)                  # (sum S, c, h, w)
         ctx = self.dit.context(batch, self.attention)
         return F.mse_loss(self.dit(x_t, t, ctx), noise)
 

@@ -57,6 +57,22 @@ class StowBatch:
     def size(self) -> int:
         return len(self.n_slots)
 
+    def slot_prior(self) -> torch.Tensor:
+        """(sum S, c, h, w) prior latent of every post slot, packed like ``post``.
+
+        Slot k >= 1: its pre-stow latent; slot 0: ``prior0`` (the new item's
+        copy-paste+gravity placement, world/prior.py), zeros when the batch has none.
+        """
+        counts = torch.tensor(self.n_slots, device=self.pre.device)
+        first = torch.cumsum(counts, 0) - counts                          # slot 0 of each stow
+        prior = self.pre.new_zeros((int(counts.sum()), *self.item.shape[1:]))
+        keep = torch.ones(prior.shape[0], dtype=torch.bool, device=prior.device)
+        keep[first] = False
+        prior[keep] = self.pre                                            # (sum S, c, h, w)
+        if self.prior0 is not None:
+            prior[first] = self.prior0                                    # new-item placement
+        return prior
+
     def to(self, device) -> StowBatch:
         moved = {k: (v.to(device) if isinstance(v, torch.Tensor) else v)
                  for k, v in self.__dict__.items()}

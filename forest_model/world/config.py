@@ -57,6 +57,13 @@ class WorldConfig:
     use_props: bool = True
     #: give each noisy post-slot token its slot's prior latent (world/prior.py, tokens.py).
     slot_prior: bool = True
+    #: diffuse the residual x_0 = post latent - slot prior latent (per slot, in the same
+    #: normalized latent space) instead of the post latent, and add the prior back after
+    #: sampling. A deviation from the paper, which diffuses the post latent itself: the model
+    #: starts from "nothing moves / copy-paste+gravity" and learns only the stow's effect
+    #: (our post-latent model scored below its own prior: held-out N-IoU 0.24 vs 0.33).
+    #: Checkpoints written before this field load with False (from_dict).
+    residual_prior: bool = True
 
     def __post_init__(self):
         if self.resolution % 8:
@@ -115,6 +122,7 @@ class WorldConfig:
         if unknown:
             raise ConfigError(f'config: unknown fields {unknown}')
         data = dict(data)
+        data.setdefault('residual_prior', False)      # checkpoints from before the field
         if 'vae_widths' in data:
             data['vae_widths'] = tuple(int(w) for w in data['vae_widths'])
         return cls(**data)

@@ -5,6 +5,10 @@ The schedule (betas, alpha-bar) is precomputed once in float64. Sampling follows
 diffusers scheduler API (``set_timesteps``, ``step``, ``add_noise``): both samplers walk a
 respaced subset of the training timesteps; DDIM is the deterministic update (eta = 0) and
 DDPM the ancestral one (eta = 1, which on the full 1000 steps is exactly the DDPM posterior).
+
+What x_0 is belongs to the caller: the post-stow latent (the paper) or, with
+WorldConfig.residual_prior (our deviation), the residual post - slot prior, which the world
+model adds back after sampling so an untrained residual starts at "nothing moves".
 """
 
 from __future__ import annotations

@@ -93,7 +93,7 @@ class WorldModel:
         masks = np.concatenate([pre_slots[1:], item[None], np.stack(priors)]).astype(np.float32)
         z = self.vae.encode(torch.from_numpy(masks).to(self.device)).cpu().numpy()
         n = pre_slots.shape[0] - 1
-        use_prior = self.config.slot_prior
+        use_prior = self.config.slot_prior or self.config.residual_prior
         return [LatentStow(z[:n], z[n], pre_rgb, props, v,
                            prior0=z[n + 1 + i] if use_prior else None)
                 for i, v in enumerate(vecs)]
@@ -101,7 +101,11 @@ class WorldModel:
     @torch.no_grad()
     def sample_latents(self, batch: StowBatch, steps: int,
                        generator: torch.Generator) -> torch.Tensor:
-        """Reverse diffusion for a packed batch -> x_0 latents (sum S, c, h, w)."""
+        """Reverse diffusion for a packed batch -> post-stow latents (sum S, c, h, w).
+
+        With config.residual_prior the chain denoises the residual post - prior and the
+        slot prior (batch.slot_prior()) is added back before decoding.
+        """
         cfg = self.config
         batch = batch.to(self.device)
         sampler = Sampler(self.schedule, self.sampler_kind, clip_sample=cfg.clip_sample)
@@ -116,6 +120,8 @@ class WorldModel:
         for i in range(len(sampler.timesteps)):
             eps = self.dit(x, t_all[i], ctx, [m[i] for m in mods_all])
             x = sampler.step(eps, i, x, generator=generator).prev_sample
+        if cfg.residual_prior:
+            x = x + batch.slot_prior()
         return x
 
     @torch.no_grad()

@@ -9,6 +9,8 @@ stow. With ``slot_prior`` (default) each noisy post-slot token also receives its
 prior latent (channel conditioning, as in image-conditioned latent diffusion; see
 world/prior.py): the paper relies on cross-attention and instance embeddings alone, which on
 our CPU budget had not learned to copy undisturbed items after 500 steps (O-IoU 0.07).
+These prior tokens stay as conditioning under ``residual_prior``, where the diffusion also
+runs on post - prior (world/diffusion.py, world/config.py).
 The pre-stow RGB is embedded by a conv patch encoder trained end to end with the DiT
 (our documented alternative to a second KL autoencoder).
 """
@@ -90,14 +92,7 @@ class StowTokenizer(nn.Module):
         """
         tok = self.pos + self.instance(batch.post_ids)[:, None, :]         # (sum S, T, d)
         if self.prior_embed is not None:
-            counts = torch.tensor(batch.n_slots, device=batch.pre.device)
-            first = torch.cumsum(counts, 0) - counts                      # slot 0 of each stow
-            prior = batch.pre.new_zeros((int(counts.sum()), *batch.pre.shape[1:]))
-            keep = torch.ones(prior.shape[0], dtype=torch.bool, device=prior.device)
-            keep[first] = False
-            prior[keep] = batch.pre                                       # (sum S, c, h, w)
-            if batch.prior0 is not None:
-                prior[first] = batch.prior0                               # new-item placement
+            prior = batch.slot_prior()                                    # (sum S, c, h, w)
             tok = tok + self.prior_embed(patchify(prior, self.config.patch))
         return tok
 

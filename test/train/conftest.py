@@ -6,8 +6,9 @@ import pytest
 from forest_model.world.config import WorldConfig
 
 
-@pytest.fixture
+@pytest.fixture(scope='session')
 def tiny_config() -> WorldConfig:
+    """Frozen, so one instance serves every test (and module-scoped fixtures)."""
     return WorldConfig(name='tiny', resolution=16, vae_widths=(16, 32, 64), patch=2,
                        rgb_patch=8, width=64, depth=2, heads=2, max_slots=8,
                        diffusion_steps=100)
