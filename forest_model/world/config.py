@@ -64,8 +64,14 @@ class WorldConfig:
     #: (our post-latent model scored below its own prior: held-out N-IoU 0.24 vs 0.33).
     #: Checkpoints written before this field load with False (from_dict).
     residual_prior: bool = True
+    #: sampling strength in (0, 1]: 1 starts the reverse chain from pure noise (the paper);
+    #: s < 1 starts it from the slot prior noised to the timestep at fraction s of the chain
+    #: (SDEdit) and runs only the last s of the steps. Chosen on held-out stows after training.
+    sample_strength: float = 1.0
 
     def __post_init__(self):
+        if not 0.0 < float(self.sample_strength) <= 1.0:
+            raise ConfigError(f'sample_strength: must be in (0, 1], got {self.sample_strength}')
         if self.resolution % 8:
             raise ConfigError(f'resolution: must be a multiple of 8, got {self.resolution}')
         if (self.resolution // 8) % self.patch:

@@ -55,6 +55,8 @@ class WorldModel:
         self.schedule = DiffusionSchedule(config.diffusion_steps, config.schedule)
         self.sampler_kind = sampler
         self.attention = attention
+        #: SDEdit strength used by predict (config.sample_strength; settable for tuning).
+        self.strength = float(config.sample_strength)
 
     @classmethod
     def load(cls, path: str | os.PathLike, device: str | torch.device = 'cpu') -> WorldModel:
@@ -99,8 +101,8 @@ class WorldModel:
                 for i, v in enumerate(vecs)]
 
     @torch.no_grad()
-    def sample_latents(self, batch: StowBatch, steps: int,
-                       generator: torch.Generator) -> torch.Tensor:
+    def sample_latents(self, batch: StowBatch, steps: int, generator: torch.Generator,
+                       strength: float | None = None) -> torch.Tensor:
         """Reverse diffusion for a packed batch -> post-stow latents (sum S, c, h, w).
 
         With config.residual_prior the chain denoises the residual post - prior and the
@@ -113,12 +115,21 @@ class WorldModel:
         n = sum(batch.n_slots)
         shape = (n, cfg.latent_channels, cfg.latent_size, cfg.latent_size)
         x = torch.randn(shape, generator=generator).to(self.device)
+        strength = self.strength if strength is None else float(strength)
+        # SDEdit start (strength < 1): the slot prior (zero residual) noised to timesteps[first].
+        first = min(len(sampler.timesteps) - 1,
+                    int(round(len(sampler.timesteps) * (1.0 - strength))))
+        if first > 0:
+            x0 = (torch.zeros_like(x) if cfg.residual_prior
+                  else batch.slot_prior().to(self.device))
+            t0 = torch.full((n,), sampler.timesteps[first], device=self.device)
+            x = self.schedule.add_noise(x0, x, t0)
         ctx = self.dit.context(batch, self.attention)
         ts = torch.tensor(sampler.timesteps, device=self.device)             # (steps,)
         t_all = ts[:, None].expand(-1, batch.size)                           # (steps, B)
-        mods_all = self.dit.modulations(t_all, ctx.psi_intent[None])         # [(steps, B, .)]
-        for i in range(len(sampler.timesteps)):
-            eps = self.dit(x, t_all[i], ctx, [m[i] for m in mods_all])
+        mods_all = self.dit.modulations(t_all[first:], ctx.psi_intent[None])  # [(n, B, .)]
+        for i in range(first, len(sampler.timesteps)):
+            eps = self.dit(x, t_all[i], ctx, [m[i - first] for m in mods_all])
             x = sampler.step(eps, i, x, generator=generator).prev_sample
         if cfg.residual_prior:
             x = x + batch.slot_prior()
