@@ -137,7 +137,9 @@ def generate_events(n_events: int, seed: int, *, config: SimConfig = SimConfig()
     last stow, so log times increase in yield order.
     """
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 2**31 - 1]))
-    t0 = EPOCH_NS + int(seed) % 100_000 * 86_400 * 1_000_000_000
+    # One day per seed value, modulo 4096 days: builtin_interfaces/Time.sec is int32, so
+    # stamps must stay before 2038 (4096 days after EPOCH leaves ~300 days for the events).
+    t0 = EPOCH_NS + int(seed) % 4096 * 86_400 * 1_000_000_000
     count, next_bin = 0, 0
     fn = partial(simulate_bin, int(seed), config=config)
     pool = mp.get_context('spawn').Pool(workers) if workers > 1 else None

@@ -15,3 +15,11 @@ def test_forest_sim_writes_bag_and_armbench(tmp_path, capsys):
     assert 'phenomena:' in capsys.readouterr().out
     assert main(['sim', '--events', '0', '--out', str(tmp_path / 'c')]) == 1
     assert main(['sim', '--events', '2', '--out', str(tmp_path / 'b')]) == 1
+
+
+def test_large_seeds_give_valid_ros_stamps():
+    """Seeds of the documented large sets (4000, 5000, ...) must give int32 seconds."""
+    from forest_model.sim import SimConfig, generate_events
+    for seed in (4000, 5000, 99_999):
+        event = next(generate_events(1, seed, config=SimConfig(height_px=32), progress=False))
+        assert 0 < event.stamp_ns // 1_000_000_000 < 2**31 - 30 * 86_400
