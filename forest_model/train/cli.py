@@ -55,6 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'inserts (default J)')
     parser.add_argument('--no-rgb', action='store_true', help='ablation: no pre-stow RGB tokens')
     parser.add_argument('--no-props', action='store_true', help='ablation: no property token')
+    parser.add_argument('--sample-strength', type=float, default=1.0,
+                        help='world: sampling strength stored in the checkpoint (1 = from pure '
+                        'noise as in the paper; < 1 = SDEdit from the noised slot prior)')
     parser.add_argument('--no-residual-prior', action='store_true',
                         help='ablation: diffuse the post latent itself, as the paper does, '
                         'instead of its residual to the slot prior')
@@ -78,7 +81,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _config(args):
     from forest_model.world.config import preset
     return preset(args.preset, variant=args.variant, use_rgb=not args.no_rgb,
-                  use_props=not args.no_props, residual_prior=not args.no_residual_prior)
+                  use_props=not args.no_props, residual_prior=not args.no_residual_prior,
+                  sample_strength=args.sample_strength)
 
 
 def _load_samples(args, config):

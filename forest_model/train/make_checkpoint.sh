@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
 #
-# Reproduce the shipped checkpoint forest_model/checkpoints/forest_cpu_j.pt (FOREST-J, cpu
-# preset) from nothing: simulated stows at fixed seeds -> stage 1 -> mask VAE -> world model.
+# Reproduce the shipped checkpoints forest_model/checkpoints/forest_cpu_j.pt (FOREST-J, cpu
+# preset) and dlo_cpu.pt from nothing: simulated stows at fixed seeds -> stage 1 -> mask VAE
+# -> world model -> DLO predictor.
 #   forest_model/train/make_checkpoint.sh [WORK_DIR]     (default /tmp/forest_ckpt)
 # Environment: ITERS (world steps, default 4000), VAE_ITERS (default 800), THREADS (1),
 # WORLD_ARGS (extra `forest train --stage world` flags, e.g. --no-residual-prior).
@@ -22,3 +23,6 @@ wait
 "$forest" train --stage world --cache "$work/cache" --vae "$work/vae.pt" \
     --out "$work/world.pt" --iters "${ITERS:-4000}" --batch-size 64 --lr 6e-4 --eval-every 500 \
     --threads "${THREADS:-1}" ${WORLD_ARGS:-} --export "$root/forest_model/checkpoints/forest_cpu_j.pt"
+# The DLO predictor shipped beside it (frozen mask-VAE encoder, ground-truth post masks only).
+"$forest" train --stage dlo --cache "$work/cache" --vae "$work/vae.pt" \
+    --out "$root/forest_model/checkpoints/dlo_cpu.pt" --iters "${DLO_ITERS:-2000}" --seed 0
