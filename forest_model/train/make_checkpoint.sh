@@ -6,6 +6,7 @@
 # -> world model -> DLO predictor.
 #   forest_model/train/make_checkpoint.sh [WORK_DIR]     (default /tmp/forest_ckpt)
 # Environment: ITERS (world steps, default 4000), VAE_ITERS (default 800), THREADS (1),
+# STRENGTH (sampling strength stored in the checkpoint, 0.3: chosen on validation seed 6000),
 # WORLD_ARGS (extra `forest train --stage world` flags, e.g. --no-residual-prior).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
@@ -22,7 +23,7 @@ wait
     --iters "${VAE_ITERS:-800}" --batch-size 48 --lr 3e-3 --threads "${THREADS:-1}"
 "$forest" train --stage world --cache "$work/cache" --vae "$work/vae.pt" \
     --out "$work/world.pt" --iters "${ITERS:-4000}" --batch-size 64 --lr 6e-4 --eval-every 500 \
-    --threads "${THREADS:-1}" ${WORLD_ARGS:-} --export "$root/forest_model/checkpoints/forest_cpu_j.pt"
+    --threads "${THREADS:-1}" --sample-strength "${STRENGTH:-0.3}" ${WORLD_ARGS:-} --export "$root/forest_model/checkpoints/forest_cpu_j.pt"
 # The DLO predictor shipped beside it (frozen mask-VAE encoder, ground-truth post masks only).
 "$forest" train --stage dlo --cache "$work/cache" --vae "$work/vae.pt" \
     --out "$root/forest_model/checkpoints/dlo_cpu.pt" --iters "${DLO_ITERS:-2000}" --seed 0
