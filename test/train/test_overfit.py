@@ -48,7 +48,7 @@ class ZeroResidualDiT(ForestDiT):
     False,
     pytest.param(True, marks=pytest.mark.xfail(strict=False, reason=(
         'measured 2026-12-13: with residual_prior the O-IoU of this overfit is 0.48-0.93 over '
-        'seeds 0-5 (N-IoU 0.88-0.95) vs 0.86-0.95 without; open question for the lead'))),
+        'seeds 0-5 (N-IoU 0.88-0.95) vs 0.86-0.95 without (cause not found)'))),
 ])
 def test_tiny_model_overfits(trained_vae, residual):
     config, samples, vae_res = trained_vae
