@@ -147,6 +147,10 @@ def main(argv=None) -> int:
                   f'{first_minute:.0f} MB max in minute 1, {rss[-1]:.0f} MB at the end, '
                   f'max {rss.max():.0f} MB; growth after minute 1: '
                   f'{rss[-1] - first_minute:+.1f} MB')
+            trend = ', '.join(f'{t / 60:.0f} min {r:.0f} MB' for t, r in samples
+                              if abs(t / 60 - round(t / 60)) < 0.09 and round(t / 60) in
+                              (0, 1, 2, 3, 5, 7, 10))
+            print(f'node RSS over time: {trend}')
             print('node alive after soak:', node.running())
     finally:
         client_node.destroy_node()
