@@ -71,6 +71,8 @@ class Foresight:
     label_image: np.ndarray           # (H, W) uint16: 0 background, 1 new item, k + 1 slot k
     new_item_probability: np.ndarray  # (H, W) float32
     slots_model: np.ndarray           # (S, R, R) bool at model resolution (used for scoring)
+    pre_slots_model: np.ndarray       # (S, R, R) bool model inputs, kept for self-scoring
+    item_model: np.ndarray            # (R, R) bool canonical item the prediction used
     dlo_m: float
     dlo_geometric_m: float
     confidence: float
@@ -190,7 +192,8 @@ class ForesightEngine:
                                                      height, width)
             results.append(Foresight(
                 intent=intent, slot_masks=slot_masks, label_image=labels,
-                new_item_probability=new_prob, slots_model=post, dlo_m=float(dlo),
+                new_item_probability=new_prob, slots_model=post,
+                pre_slots_model=prep.pre_slots, item_model=prep.item, dlo_m=float(dlo),
                 dlo_geometric_m=float(geo), confidence=float(pred.confidence),
                 latency_ms=latency_ms, steps=int(steps), samples=int(samples)))
         return results
@@ -208,8 +211,8 @@ class ForesightEngine:
         if isinstance(match, Rejection):
             raise InvalidInputError(f'post-stow state not usable: {match.reason.value}: '
                                     f'{match.detail}')
-        prep = self.prepare(query)
-        baseline = copy_paste_gravity(prep.pre_slots, prep.item, intent.as_vector())
+        baseline = copy_paste_gravity(foresight.pre_slots_model, foresight.item_model,
+                                      intent.as_vector())
         return SelfScore(n_iou=n_iou(foresight.slots_model, match.post_slots),
                          o_iou=o_iou(foresight.slots_model, match.post_slots),
                          baseline_n_iou=n_iou(baseline, match.post_slots))
