@@ -18,8 +18,9 @@ def run_node(name: str, make_node: Callable, argv=None, *, threads: int = 2,
              spin: bool = True) -> int:
     """init -> build node -> spin (or node.run()) -> close, destroy, shut down.
 
-    SIGINT and SIGTERM end the spin through rclpy's signal handlers; the node's ``close()``
-    (when it has one) runs in every case, so recordings are closed. A ForestError or
+    SIGINT and SIGTERM end the spin through rclpy's signal handlers, including the race in
+    which the context is shut down while the executor builds its wait set; the node's
+    ``close()`` (when it has one) runs in every case, so recordings are closed. A ForestError or
     ValueError while building (bad parameter, unreadable checkpoint) prints one line and
     returns 1.
     """
@@ -38,6 +39,12 @@ def run_node(name: str, make_node: Callable, argv=None, *, threads: int = 2,
     except (ForestError, ValueError) as exc:
         print(f'{name}: error: {exc}', file=sys.stderr)
         return 1
+    except Exception:
+        # A signal can shut the context down while the executor is between waits; rclpy
+        # then raises RCLError ("context is not valid") instead of ExternalShutdownException.
+        # That is an ordinary shutdown; anything raised while the context is alive is not.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             if hasattr(node, 'close'):
