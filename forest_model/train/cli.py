@@ -61,6 +61,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--no-residual-prior', action='store_true',
                         help='ablation: diffuse the post latent itself, as the paper does, '
                         'instead of its residual to the slot prior')
+    parser.add_argument('--prediction', choices=('epsilon', 'v'),
+                        help="world: what the denoiser predicts (default: the preset's; cpu v, "
+                        'paper epsilon as in the paper)')
+    parser.add_argument('--min-snr-gamma', type=float,
+                        help="world: min-SNR-gamma loss weighting, 0 = uniform MSE (default: "
+                        "the preset's; cpu 5, paper 0)")
     parser.add_argument('--resume', action='store_true',
                         help='continue from --out if it exists (same config and --iters)')
     parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
@@ -80,9 +86,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _config(args):
     from forest_model.world.config import preset
+    changes = {k: v for k, v in (('prediction', args.prediction),
+                                 ('min_snr_gamma', args.min_snr_gamma)) if v is not None}
     return preset(args.preset, variant=args.variant, use_rgb=not args.no_rgb,
                   use_props=not args.no_props, residual_prior=not args.no_residual_prior,
-                  sample_strength=args.sample_strength)
+                  sample_strength=args.sample_strength, **changes)
 
 
 def _load_samples(args, config):

@@ -33,7 +33,10 @@ __all__ = ['DenoiseLoss', 'WorldResult', 'evaluate_world', 'export_checkpoint', 
 
 
 class DenoiseLoss(nn.Module):
-    """L = E ||eps_theta(x_t, t | context) - eps||^2 over every post-stow slot latent.
+    """L = E w(t) ||f_theta(x_t, t | context) - target||^2 over every post-stow slot latent.
+
+    target is eps (the paper) or v (config.prediction); w(t) = 1 (the paper) or the
+    min-SNR-gamma weight (config.min_snr_gamma).
 
     x_0 is the post latent (the paper) or, with config.residual_prior (our deviation, see
     world/config.py), the residual post - slot prior: noise is added to what the model
@@ -54,7 +57,14 @@ class DenoiseLoss(nn.Module):
             x0 = x0 - batch.slot_prior()
         x_t = self.schedule.add_noise(x0, noise, t_slot)                  # (sum S, c, h, w)
         ctx = self.dit.context(batch, self.attention)
-        return F.mse_loss(self.dit(x_t, t, ctx), noise)
+        cfg = self.dit.config
+        target = self.schedule.target(x0, noise, t_slot, cfg.prediction)
+        out = self.dit(x_t, t, ctx)
+        weight = self.schedule.loss_weight(t_slot, cfg.prediction, cfg.min_snr_gamma)
+        if weight is None:
+            return F.mse_loss(out, target)
+        per_slot = (out - target).pow(2).flatten(1).mean(1)               # (sum S,)
+        return (weight * per_slot).mean()
 
 
 @dataclass

@@ -51,6 +51,14 @@ class WorldConfig:
     #: sampling clips the x_0 estimate to +-clip_sample (normalized latents have std 1 and
     #: |z| < 4.5 on the sim masks).
     clip_sample: float = 5.0
+    #: what the denoiser outputs: 'epsilon' (the paper) or 'v' (world/diffusion.py). A
+    #: deviation from the paper for the cpu preset. Measured on the epsilon cpu model at
+    #: 4000 steps: at t = 800 its epsilon-MSE was 0.0019 against 0.0013 for "the residual is
+    #: zero", i.e. its x_0 estimate at high noise was worse than the prior it starts from,
+    #: while train and held-out losses were equal (underfitting, not overfitting).
+    prediction: str = 'epsilon'
+    #: min-SNR-gamma loss weighting (0 = uniform MSE, the paper).
+    min_snr_gamma: float = 0.0
     #: J, DI or SI (see VARIANTS).
     variant: str = 'J'
     use_rgb: bool = True
@@ -85,6 +93,10 @@ class WorldConfig:
         if self.variant not in VARIANTS:
             raise ConfigError(f'variant: expected one of {sorted(VARIANTS)}, got '
                               f'{self.variant!r}')
+        if self.prediction not in ('epsilon', 'v'):
+            raise ConfigError(f'prediction: expected epsilon or v, got {self.prediction!r}')
+        if self.min_snr_gamma < 0:
+            raise ConfigError(f'min_snr_gamma: must be >= 0, got {self.min_snr_gamma}')
         if self.schedule not in ('cosine', 'linear'):
             raise ConfigError(f'schedule: expected cosine or linear, got {self.schedule!r}')
         if not 2 <= self.max_slots <= 64:
@@ -139,7 +151,7 @@ class WorldConfig:
 
 PRESETS: dict[str, WorldConfig] = {
     # Trains on a 2-core CPU in about half an hour; answers 50 steps in well under a second.
-    'cpu': WorldConfig(),
+    'cpu': WorldConfig(prediction='v', min_snr_gamma=5.0),
     # The paper's size: ~50M parameters at R = 128 (GPU).
     'paper': WorldConfig(name='paper', resolution=128, vae_widths=(32, 64, 128), patch=2,
                          rgb_patch=16, width=512, depth=8, heads=8, max_slots=16),

@@ -1,5 +1,5 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""Gaussian diffusion (paper appendix B): one schedule, epsilon-prediction, DDPM and DDIM.
+"""Gaussian diffusion (paper appendix B): one schedule, epsilon- or v-prediction, DDPM and DDIM.
 
 The schedule (betas, alpha-bar) is precomputed once in float64. Sampling follows the
 diffusers scheduler API (``set_timesteps``, ``step``, ``add_noise``): both samplers walk a
@@ -9,6 +9,13 @@ DDPM the ancestral one (eta = 1, which on the full 1000 steps is exactly the DDP
 What x_0 is belongs to the caller: the post-stow latent (the paper) or, with
 WorldConfig.residual_prior (our deviation), the residual post - slot prior, which the world
 model adds back after sampling so an untrained residual starts at "nothing moves".
+
+What the network outputs is WorldConfig.prediction: epsilon (the paper) or
+v = sqrt(abar) eps - sqrt(1 - abar) x_0 (Salimans & Ho 2022). The samplers always step on
+epsilon; ``DiffusionSchedule.epsilon`` converts. Why v: an epsilon network's x_0 estimate
+is (x_t - sqrt(1 - abar) eps) / sqrt(abar), so at the high-noise steps where the stow's
+outcome is decided its error is amplified up to 1/sqrt(abar) (~160x at t = 999) and the
+epsilon-MSE barely penalizes it (world/config.py has the measurement).
 """
 
 from __future__ import annotations
@@ -19,9 +26,11 @@ import math
 import numpy as np
 import torch
 
-__all__ = ['DiffusionSchedule', 'Sampler', 'SamplerOutput', 'SAMPLERS']
+__all__ = ['DiffusionSchedule', 'PREDICTIONS', 'Sampler', 'SamplerOutput', 'SAMPLERS']
 
 SAMPLERS = {'ddim': 0.0, 'ddpm': 1.0}
+#: what the denoiser predicts.
+PREDICTIONS = ('epsilon', 'v')
 
 
 def _betas(kind: str, steps: int) -> np.ndarray:
@@ -54,6 +63,41 @@ class DiffusionSchedule:
         s = self._gather(np.sqrt(1.0 - self.alphas_cumprod), t, x0)
         return a * x0 + s * noise
 
+    def snr(self, t: torch.Tensor) -> torch.Tensor:
+        """Signal-to-noise ratio abar_t / (1 - abar_t) per timestep, float32 (n,)."""
+        abar = torch.from_numpy(self.alphas_cumprod).to(t.device)[t.long()]
+        return (abar / (1.0 - abar)).float()
+
+    def target(self, x0: torch.Tensor, noise: torch.Tensor, t: torch.Tensor,
+               prediction: str) -> torch.Tensor:
+        """What a denoiser of the given prediction type should output at x_t."""
+        if prediction == 'epsilon':
+            return noise
+        a = self._gather(np.sqrt(self.alphas_cumprod), t, x0)
+        s = self._gather(np.sqrt(1.0 - self.alphas_cumprod), t, x0)
+        return a * noise - s * x0
+
+    def loss_weight(self, t: torch.Tensor, prediction: str, min_snr_gamma: float
+                    ) -> torch.Tensor | None:
+        """Min-SNR-gamma weights (Hang et al. 2023) per timestep, or None (uniform).
+
+        In x_0 terms every loss is weighted by w(t) * SNR-dependent factor; min-SNR caps the
+        x_0 weight at gamma: epsilon-MSE gets min(SNR, g) / SNR, v-MSE min(SNR, g) / (SNR + 1).
+        """
+        if not min_snr_gamma:
+            return None
+        snr = self.snr(t)
+        capped = snr.clamp(max=float(min_snr_gamma))
+        return capped / snr if prediction == 'epsilon' else capped / (snr + 1.0)
+
+    @staticmethod
+    def epsilon(output: torch.Tensor, sample: torch.Tensor, abar: float,
+                prediction: str) -> torch.Tensor:
+        """A denoiser's output at x_t = sample (abar = abar_t) as an epsilon estimate."""
+        if prediction == 'epsilon':
+            return output
+        return math.sqrt(abar) * output + math.sqrt(1.0 - abar) * sample
+
     def sample_timesteps(self, n: int, generator: torch.Generator | None = None) -> torch.Tensor:
         """Uniform training timesteps (n,)."""
         return torch.randint(0, self.num_train_timesteps, (n,), generator=generator)
@@ -73,10 +117,13 @@ class Sampler:
     """DDIM (eta = 0) or DDPM (eta = 1) on a respacing of one DiffusionSchedule."""
 
     def __init__(self, schedule: DiffusionSchedule, kind: str = 'ddim',
-                 clip_sample: float | None = None):
+                 clip_sample: float | None = None, prediction: str = 'epsilon'):
         if kind not in SAMPLERS:
             raise ValueError(f'sampler: expected one of {sorted(SAMPLERS)}, got {kind!r}')
+        if prediction not in PREDICTIONS:
+            raise ValueError(f'prediction: expected one of {PREDICTIONS}, got {prediction!r}')
         self.schedule = schedule
+        self.prediction = prediction
         self.eta = SAMPLERS[kind]
         self.clip_sample = clip_sample
         self.timesteps: list[int] = []
@@ -100,10 +147,10 @@ class Sampler:
 
     def step(self, model_output: torch.Tensor, i: int, sample: torch.Tensor,
              generator: torch.Generator | None = None) -> SamplerOutput:
-        """One reverse step from timesteps[i] given the predicted epsilon (model_output)."""
+        """One reverse step from timesteps[i] given the denoiser's output (epsilon or v)."""
         a_t, a_prev, sigma = self._coefficients(i)
-        x0 = (sample - math.sqrt(1 - a_t) * model_output) / math.sqrt(a_t)
-        eps = model_output
+        eps = self.schedule.epsilon(model_output, sample, a_t, self.prediction)
+        x0 = (sample - math.sqrt(1 - a_t) * eps) / math.sqrt(a_t)
         if self.clip_sample is not None:
             x0 = x0.clamp(-self.clip_sample, self.clip_sample)
             eps = (sample - math.sqrt(a_t) * x0) / math.sqrt(1 - a_t)

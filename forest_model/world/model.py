@@ -110,7 +110,8 @@ class WorldModel:
         """
         cfg = self.config
         batch = batch.to(self.device)
-        sampler = Sampler(self.schedule, self.sampler_kind, clip_sample=cfg.clip_sample)
+        sampler = Sampler(self.schedule, self.sampler_kind, clip_sample=cfg.clip_sample,
+                          prediction=cfg.prediction)
         sampler.set_timesteps(steps)
         n = sum(batch.n_slots)
         shape = (n, cfg.latent_channels, cfg.latent_size, cfg.latent_size)
@@ -129,8 +130,8 @@ class WorldModel:
         t_all = ts[:, None].expand(-1, batch.size)                           # (steps, B)
         mods_all = self.dit.modulations(t_all[first:], ctx.psi_intent[None])  # [(n, B, .)]
         for i in range(first, len(sampler.timesteps)):
-            eps = self.dit(x, t_all[i], ctx, [m[i - first] for m in mods_all])
-            x = sampler.step(eps, i, x, generator=generator).prev_sample
+            out = self.dit(x, t_all[i], ctx, [m[i - first] for m in mods_all])
+            x = sampler.step(out, i, x, generator=generator).prev_sample
         if cfg.residual_prior:
             x = x + batch.slot_prior()
         return x

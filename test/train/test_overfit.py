@@ -44,15 +44,17 @@ class ZeroResidualDiT(ForestDiT):
         return x_t / noise_std
 
 
-@pytest.mark.parametrize('residual', [
-    False,
-    pytest.param(True, marks=pytest.mark.xfail(strict=False, reason=(
+@pytest.mark.parametrize('residual,prediction,gamma', [
+    (False, 'epsilon', 0.0),
+    pytest.param(True, 'epsilon', 0.0, marks=pytest.mark.xfail(strict=False, reason=(
         'measured 2026-12-13: with residual_prior the O-IoU of this overfit is 0.48-0.93 over '
         'seeds 0-5 (N-IoU 0.88-0.95) vs 0.86-0.95 without (cause not found)'))),
+    (True, 'v', 5.0),
+    (False, 'v', 5.0),
 ])
-def test_tiny_model_overfits(trained_vae, residual):
+def test_tiny_model_overfits(trained_vae, residual, prediction, gamma):
     config, samples, vae_res = trained_vae
-    config = config.with_(residual_prior=residual)
+    config = config.with_(residual_prior=residual, prediction=prediction, min_snr_gamma=gamma)
     assert vae_res.iou > 0.9
     stows = encode_stows(vae_res.vae, samples)
     res = train_world(stows, [], config, vae_res.vae, iters=500, batch_size=4, lr=3e-3,

@@ -35,20 +35,48 @@ def test_set_timesteps_respacing():
     assert all(a > b for a, b in zip(sampler.timesteps, sampler.timesteps[1:]))
 
 
+@pytest.mark.parametrize('prediction', ['epsilon', 'v'])
 @pytest.mark.parametrize('kind,steps', [('ddim', 10), ('ddpm', 1000)])
-def test_oracle_epsilon_recovers_x0(kind, steps):
-    """With the true epsilon as the model output, both samplers land on x0."""
+def test_oracle_denoiser_recovers_x0(kind, steps, prediction):
+    """With the true epsilon (or v) as the model output, both samplers land on x0."""
     s = DiffusionSchedule(1000)
     x0 = torch.randn(2, 4, 4, 4, dtype=torch.float64)
-    sampler = Sampler(s, kind)
+    sampler = Sampler(s, kind, prediction=prediction)
     sampler.set_timesteps(steps)
     g = torch.Generator().manual_seed(0)
     x = torch.randn(x0.shape, generator=g, dtype=torch.float64)
     for i, t in enumerate(sampler.timesteps):
         a = s.alphas_cumprod[t]
         eps = (x - math.sqrt(a) * x0) / math.sqrt(1 - a)          # the ideal denoiser
-        x = sampler.step(eps, i, x, generator=g).prev_sample
+        out = eps if prediction == 'epsilon' else math.sqrt(a) * eps - math.sqrt(1 - a) * x0
+        x = sampler.step(out, i, x, generator=g).prev_sample
     torch.testing.assert_close(x, x0, atol=1e-6, rtol=1e-6)
+
+
+def test_v_target_round_trips_to_epsilon():
+    s = DiffusionSchedule(1000, 'linear')
+    x0 = torch.randn(3, 4, 2, 2, dtype=torch.float64)
+    eps = torch.randn(3, 4, 2, 2, dtype=torch.float64)
+    t = torch.tensor([0, 400, 999])
+    xt = s.add_noise(x0, eps, t)
+    v = s.target(x0, eps, t, 'v')
+    assert torch.equal(s.target(x0, eps, t, 'epsilon'), eps)
+    for row, tt in enumerate(t.tolist()):
+        back = s.epsilon(v[row], xt[row], float(s.alphas_cumprod[tt]), 'v')
+        torch.testing.assert_close(back, eps[row], atol=1e-9, rtol=1e-9)
+
+
+@pytest.mark.parametrize('prediction', ['epsilon', 'v'])
+def test_min_snr_weights_cap_the_x0_weight(prediction):
+    """w(t) times the x_0 weight of the plain loss (SNR for epsilon, SNR + 1 for v) is
+    min(SNR, gamma); gamma = 0 is the uniform MSE."""
+    s = DiffusionSchedule(1000, 'linear')
+    t = torch.arange(0, 1000, 37)
+    snr = s.snr(t).double()
+    w = s.loss_weight(t, prediction, 5.0).double()
+    plain = snr if prediction == 'epsilon' else snr + 1
+    torch.testing.assert_close(w * plain, snr.clamp(max=5.0), atol=1e-5, rtol=1e-5)
+    assert s.loss_weight(t, prediction, 0.0) is None
 
 
 def test_ddpm_seeded():
