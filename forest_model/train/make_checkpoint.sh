@@ -6,7 +6,9 @@
 # -> world model -> DLO predictor.
 #   forest_model/train/make_checkpoint.sh [WORK_DIR]     (default /tmp/forest_ckpt)
 # Environment: ITERS (world steps, default 4000), VAE_ITERS (default 800), THREADS (1),
-# STRENGTH (sampling strength stored in the checkpoint, 0.3: chosen on validation seed 6000),
+# STRENGTH (sampling strength stored in the checkpoint, 0.3: chosen on validation seed 6000,
+# where 0.3 / 0.45 / 0.6 / 1.0 gave direct N-IoU 0.366 / 0.366 / 0.365 / 0.321 and O-IoU
+# 0.926 / 0.919 / 0.903 / 0.890 for the shipped v-prediction model),
 # WORLD_ARGS (extra `forest train --stage world` flags, e.g. --no-residual-prior).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"

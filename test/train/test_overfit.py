@@ -48,7 +48,8 @@ class ZeroResidualDiT(ForestDiT):
     (False, 'epsilon', 0.0),
     pytest.param(True, 'epsilon', 0.0, marks=pytest.mark.xfail(strict=False, reason=(
         'measured 2026-12-13: with residual_prior the O-IoU of this overfit is 0.48-0.93 over '
-        'seeds 0-5 (N-IoU 0.88-0.95) vs 0.86-0.95 without (cause not found)'))),
+        'seeds 0-5 (N-IoU 0.88-0.95) vs 0.86-0.95 without; the v-prediction residual case '
+        'below passes'))),
     (True, 'v', 5.0),
     (False, 'v', 5.0),
 ])
