@@ -133,3 +133,16 @@ def test_checkpoint_errors(model, tmp_path):
     torch.save({'format': 'something-else', 'version': 1}, other)
     with pytest.raises(CheckpointError, match='format'):
         WorldModel.load(other)
+
+
+def test_config_of_an_older_checkpoint_loads_with_the_paper_defaults(tiny_config):
+    """Checkpoints written before residual_prior / prediction / min_snr_gamma existed were
+    epsilon models on the post latent: from_dict must read them as such."""
+    from forest_model.world.config import WorldConfig, preset
+
+    old = {k: v for k, v in tiny_config.to_dict().items()
+           if k not in ('residual_prior', 'prediction', 'min_snr_gamma')}
+    cfg = WorldConfig.from_dict(old)
+    assert (cfg.residual_prior, cfg.prediction, cfg.min_snr_gamma) == (False, 'epsilon', 0.0)
+    assert WorldConfig.from_dict(preset('cpu').to_dict()) == preset('cpu')
+    assert (preset('cpu').prediction, preset('paper').prediction) == ('v', 'epsilon')
