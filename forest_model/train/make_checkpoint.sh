@@ -6,9 +6,9 @@
 # -> world model -> DLO predictor.
 #   forest_model/train/make_checkpoint.sh [WORK_DIR]     (default /tmp/forest_ckpt)
 # Environment: ITERS (world steps, default 4000), VAE_ITERS (default 800), THREADS (1),
-# STRENGTH (sampling strength stored in the checkpoint, 0.3: chosen on validation seed 6000,
-# where 0.3 / 0.45 / 0.6 / 1.0 gave direct N-IoU 0.366 / 0.366 / 0.365 / 0.321 and O-IoU
-# 0.926 / 0.919 / 0.903 / 0.890 for the shipped v-prediction model),
+# STRENGTH (sampling strength stored in the checkpoint, 0.6: chosen on validation seed 6000,
+# where 0.3 / 0.45 / 0.6 / 0.8 / 1.0 gave N-IoU direct 0.357 / 0.363 / 0.372 / 0.343 / 0.335
+# and sweep 0.159 / 0.172 / 0.197 / 0.237 / 0.240 for the shipped model, CP+G 0.364 / 0.185),
 # WORLD_ARGS (extra `forest train --stage world` flags, e.g. --no-residual-prior).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
@@ -24,8 +24,8 @@ wait
 "$forest" train --stage vae --cache "$work/cache" --out "$work/vae.pt" \
     --iters "${VAE_ITERS:-800}" --batch-size 48 --lr 3e-3 --threads "${THREADS:-1}"
 "$forest" train --stage world --cache "$work/cache" --vae "$work/vae.pt" \
-    --out "$work/world.pt" --iters "${ITERS:-4000}" --batch-size 64 --lr 6e-4 --eval-every 500 \
-    --threads "${THREADS:-1}" --sample-strength "${STRENGTH:-0.3}" ${WORLD_ARGS:-} --export "$root/forest_model/checkpoints/forest_cpu_j.pt"
+    --out "$work/world.pt" --iters "${ITERS:-4000}" --batch-size 64 --lr 2e-3 --eval-every 500 \
+    --threads "${THREADS:-1}" --sample-strength "${STRENGTH:-0.6}" ${WORLD_ARGS:-} --export "$root/forest_model/checkpoints/forest_cpu_j.pt"
 # The DLO predictor shipped beside it (frozen mask-VAE encoder, ground-truth post masks only).
 "$forest" train --stage dlo --cache "$work/cache" --vae "$work/vae.pt" \
     --out "$root/forest_model/checkpoints/dlo_cpu.pt" --iters "${DLO_ITERS:-2000}" --seed 0
