@@ -59,9 +59,13 @@ class DiffusionSchedule:
 
     def add_noise(self, x0: torch.Tensor, noise: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         """q(x_t | x_0); t holds one timestep per row of x0."""
-        a = self._gather(np.sqrt(self.alphas_cumprod), t, x0)
-        s = self._gather(np.sqrt(1.0 - self.alphas_cumprod), t, x0)
+        a, s = self._scales(t, x0)
         return a * x0 + s * noise
+
+    def _scales(self, t: torch.Tensor, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """sqrt(abar_t), sqrt(1 - abar_t) per row, shaped to broadcast against like."""
+        return (self._gather(np.sqrt(self.alphas_cumprod), t, like),
+                self._gather(np.sqrt(1.0 - self.alphas_cumprod), t, like))
 
     def snr(self, t: torch.Tensor) -> torch.Tensor:
         """Signal-to-noise ratio abar_t / (1 - abar_t) per timestep, float32 (n,)."""
@@ -73,8 +77,7 @@ class DiffusionSchedule:
         """What a denoiser of the given prediction type should output at x_t."""
         if prediction == 'epsilon':
             return noise
-        a = self._gather(np.sqrt(self.alphas_cumprod), t, x0)
-        s = self._gather(np.sqrt(1.0 - self.alphas_cumprod), t, x0)
+        a, s = self._scales(t, x0)
         return a * noise - s * x0
 
     def loss_weight(self, t: torch.Tensor, prediction: str, min_snr_gamma: float
