@@ -58,6 +58,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--sample-strength', type=float, default=1.0,
                         help='world: sampling strength stored in the checkpoint (1 = from pure '
                         'noise as in the paper; < 1 = SDEdit from the noised slot prior)')
+    parser.add_argument('--sweep-strength', type=float, default=None,
+                        help='world: sampling strength of sweep inserts (default: '
+                        '--sample-strength)')
     parser.add_argument('--no-residual-prior', action='store_true',
                         help='ablation: diffuse the post latent itself, as the paper does, '
                         'instead of its residual to the slot prior')
@@ -90,7 +93,8 @@ def _config(args):
                                  ('min_snr_gamma', args.min_snr_gamma)) if v is not None}
     return preset(args.preset, variant=args.variant, use_rgb=not args.no_rgb,
                   use_props=not args.no_props, residual_prior=not args.no_residual_prior,
-                  sample_strength=args.sample_strength, **changes)
+                  sample_strength=args.sample_strength,
+                  sweep_strength=args.sweep_strength, **changes)
 
 
 def _load_samples(args, config):

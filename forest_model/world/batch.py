@@ -27,6 +27,9 @@ class LatentStow:
     post: np.ndarray | None = None   # (S, c, h, w) float32
     #: (c, h, w) float32: latent of the new item's prior placement (world/prior.py).
     prior0: np.ndarray | None = None
+    #: (S, R, R) bool, inference only: the slot priors as masks (slot 0 the new item's
+    #: prior placement, slot k its pre-stow mask), for prior-corrected decoding (model.py).
+    prior_masks: np.ndarray | None = None
 
     @property
     def n_slots(self) -> int:

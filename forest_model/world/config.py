@@ -76,10 +76,21 @@ class WorldConfig:
     #: s < 1 starts it from the slot prior noised to the timestep at fraction s of the chain
     #: (SDEdit) and runs only the last s of the steps. Chosen on held-out stows after training.
     sample_strength: float = 1.0
+    #: the sampling strength of sweep inserts; None: sample_strength. Sweeps move old items
+    #: far from their prior, so their best strength is higher (validation in
+    #: train/make_checkpoint.sh).
+    sweep_strength: float | None = None
+    #: prior-corrected decoding (world/model.py): a slot's probability is its prior mask plus
+    #: what the decoder changes between the prior latent and the sampled one, so a slot the
+    #: model leaves in place comes back pixel-exact instead of through the VAE's
+    #: reconstruction error. On validation seed 6000 it raised direct O-IoU 0.926 -> 0.953.
+    prior_decode: bool = True
 
     def __post_init__(self):
-        if not 0.0 < float(self.sample_strength) <= 1.0:
-            raise ConfigError(f'sample_strength: must be in (0, 1], got {self.sample_strength}')
+        for name in ('sample_strength', 'sweep_strength'):
+            value = getattr(self, name)
+            if value is not None and not 0.0 < float(value) <= 1.0:
+                raise ConfigError(f'{name}: must be in (0, 1], got {value}')
         if self.resolution % 8:
             raise ConfigError(f'resolution: must be a multiple of 8, got {self.resolution}')
         if (self.resolution // 8) % self.patch:
@@ -115,6 +126,12 @@ class WorldConfig:
     def patch_dim(self) -> int:
         """Length of one patchified latent token, c * p * p."""
         return self.latent_channels * self.patch * self.patch
+
+    @property
+    def strengths(self) -> tuple[float, float]:
+        """Sampling strength of (direct, sweep) inserts."""
+        sweep = self.sample_strength if self.sweep_strength is None else self.sweep_strength
+        return float(self.sample_strength), float(sweep)
 
     @property
     def modes(self) -> tuple[int, ...]:

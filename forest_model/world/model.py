@@ -55,8 +55,9 @@ class WorldModel:
         self.schedule = DiffusionSchedule(config.diffusion_steps, config.schedule)
         self.sampler_kind = sampler
         self.attention = attention
-        #: SDEdit strength used by predict (config.sample_strength; settable for tuning).
-        self.strength = float(config.sample_strength)
+        #: SDEdit strengths (direct, sweep) used by predict (config.strengths; settable for
+        #: tuning).
+        self.strengths = config.strengths
 
     @classmethod
     def load(cls, path: str | os.PathLike, device: str | torch.device = 'cpu') -> WorldModel:
@@ -97,41 +98,60 @@ class WorldModel:
         n = pre_slots.shape[0] - 1
         use_prior = self.config.slot_prior or self.config.residual_prior
         return [LatentStow(z[:n], z[n], pre_rgb, props, v,
-                           prior0=z[n + 1 + i] if use_prior else None)
-                for i, v in enumerate(vecs)]
+                           prior0=z[n + 1 + i] if use_prior else None,
+                           prior_masks=np.concatenate([prior[None], pre_slots[1:]])
+                           if use_prior else None)
+                for i, (v, prior) in enumerate(zip(vecs, priors))]
 
     @torch.no_grad()
     def sample_latents(self, batch: StowBatch, steps: int, generator: torch.Generator,
-                       strength: float | None = None) -> torch.Tensor:
+                       strength: float | tuple[float, float] | None = None) -> torch.Tensor:
         """Reverse diffusion for a packed batch -> post-stow latents (sum S, c, h, w).
 
         With config.residual_prior the chain denoises the residual post - prior and the
         slot prior (batch.slot_prior()) is added back before decoding.
+
+        :param strength: SDEdit strength, one for all stows or (direct, sweep); default
+            ``self.strengths``. A stow of strength s < 1 starts from its slot prior noised to
+            the timestep at fraction s of the chain and runs only the last s of the steps;
+            stows that start later wait (their slots are left untouched until then).
         """
         cfg = self.config
         batch = batch.to(self.device)
         sampler = Sampler(self.schedule, self.sampler_kind, clip_sample=cfg.clip_sample,
                           prediction=cfg.prediction)
         sampler.set_timesteps(steps)
+        n_steps = len(sampler.timesteps)
         n = sum(batch.n_slots)
         shape = (n, cfg.latent_channels, cfg.latent_size, cfg.latent_size)
-        x = torch.randn(shape, generator=generator).to(self.device)
-        strength = self.strength if strength is None else float(strength)
-        # SDEdit start (strength < 1): the slot prior (zero residual) noised to timesteps[first].
-        first = min(len(sampler.timesteps) - 1,
-                    int(round(len(sampler.timesteps) * (1.0 - strength))))
-        if first > 0:
-            x0 = (torch.zeros_like(x) if cfg.residual_prior
-                  else batch.slot_prior().to(self.device))
-            t0 = torch.full((n,), sampler.timesteps[first], device=self.device)
-            x = self.schedule.add_noise(x0, x, t0)
+        noise = torch.randn(shape, generator=generator).to(self.device)
+        strength = self.strengths if strength is None else strength
+        if not isinstance(strength, tuple):
+            strength = (float(strength), float(strength))
+        starts = [min(n_steps - 1, int(round(n_steps * (1.0 - s)))) for s in strength]
+        sweep = batch.intent[:, 0] >= 0.5                                     # (B,)
+        first = torch.where(sweep, starts[1], starts[0])                     # (B,)
+        counts = torch.tensor(batch.n_slots, device=self.device)
+        first_slot = first.repeat_interleave(counts)                          # (sum S,)
+        x0 = (torch.zeros_like(noise) if cfg.residual_prior
+              else batch.slot_prior().to(self.device))
+        x = noise
         ctx = self.dit.context(batch, self.attention)
         ts = torch.tensor(sampler.timesteps, device=self.device)             # (steps,)
+        begin = int(first.min())
         t_all = ts[:, None].expand(-1, batch.size)                           # (steps, B)
-        mods_all = self.dit.modulations(t_all[first:], ctx.psi_intent[None])  # [(n, B, .)]
-        for i in range(first, len(sampler.timesteps)):
-            out = self.dit(x, t_all[i], ctx, [m[i - first] for m in mods_all])
-            x = sampler.step(out, i, x, generator=generator).prev_sample
+        mods_all = self.dit.modulations(t_all[begin:], ctx.psi_intent[None])  # [(n, B, .)]
+        mixed = bool((first != begin).any())
+        for i in range(begin, n_steps):
+            starting = first_slot == i
+            if i > 0 and bool(starting.any()):                               # SDEdit start
+                t0 = torch.full((int(starting.sum()),), sampler.timesteps[i],
+                                device=self.device)
+                x = x.clone()
+                x[starting] = self.schedule.add_noise(x0[starting], noise[starting], t0)
+            out = self.dit(x, t_all[i], ctx, [m[i - begin] for m in mods_all])
+            step = sampler.step(out, i, x, generator=generator).prev_sample
+            x = torch.where((first_slot <= i)[:, None, None, None], step, x) if mixed else step
         if cfg.residual_prior:
             x = x + batch.slot_prior()
         return x
@@ -141,12 +161,30 @@ class WorldModel:
         """(N, c, h, w) latents -> (N, R, R) occupancy probabilities."""
         return torch.sigmoid(self.vae.decode(latents))
 
+    @torch.no_grad()
+    def decode_batch(self, latents: torch.Tensor, batch: StowBatch,
+                     stows: Sequence[LatentStow]) -> torch.Tensor:
+        """Sampled latents of a packed batch -> (sum S, R, R) slot probabilities.
+
+        With config.prior_decode (and slot priors), prior-corrected decoding:
+        p = clip(prior mask + sigmoid(D(z)) - sigmoid(D(z_prior)), 0, 1). A slot sampled at
+        its prior returns its prior mask exactly; a moved slot keeps the decoder's change.
+        """
+        prob = self.decode_prob(latents)
+        ordered = [stows[i] for i in batch.order]
+        if not self.config.prior_decode or any(s.prior_masks is None for s in ordered):
+            return prob
+        prior = self.decode_prob(batch.slot_prior().to(self.device))
+        masks = torch.from_numpy(np.concatenate([s.prior_masks for s in ordered]))
+        return (masks.to(self.device, prob.dtype) + (prob - prior)).clamp_(0.0, 1.0)
+
     def _predict_batch(self, stows: list[LatentStow], groups: int, samples: int, steps: int,
                        seed: int) -> list[Prediction]:
         """stows = groups x samples (group-major); one packed sampling call."""
         generator = torch.Generator().manual_seed(int(seed))
         batch = collate(stows, max_slots=self.max_slots)
-        prob = self.decode_prob(self.sample_latents(batch, steps, generator)).cpu()
+        prob = self.decode_batch(self.sample_latents(batch, steps, generator), batch,
+                                 stows).cpu()
         per_stow = list(torch.split(prob, list(batch.n_slots)))           # [(S, R, R)]
         restored: list[torch.Tensor] = [None] * len(stows)                # type: ignore
         for j, i in enumerate(batch.order):

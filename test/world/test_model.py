@@ -146,3 +146,51 @@ def test_config_of_an_older_checkpoint_loads_with_the_paper_defaults(tiny_config
     assert (cfg.residual_prior, cfg.prediction, cfg.min_snr_gamma) == (False, 'epsilon', 0.0)
     assert WorldConfig.from_dict(preset('cpu').to_dict()) == preset('cpu')
     assert (preset('cpu').prediction, preset('paper').prediction) == ('v', 'epsilon')
+
+
+def test_each_stow_samples_at_its_modes_strength(model):
+    """(direct, sweep) strengths in one packed batch: a stow's latents do not depend on the
+    strength of the other stows (packed attention, deterministic DDIM), and a sweep at
+    strength 1 differs from the same sweep started from its prior."""
+    from forest_model.world.batch import collate
+
+    pre, rgb, item, props = _inputs()
+    batch = collate(model.encode(pre, rgb, item, props, INTENTS), max_slots=model.max_slots)
+    direct = batch.order.index(0)
+    split = list(batch.n_slots)
+
+    def run(strength):
+        z = model.sample_latents(batch, 10, torch.Generator().manual_seed(3), strength)
+        return torch.split(z, split)
+
+    mixed, same, full = run((0.5, 1.0)), run(0.5), run(1.0)
+    assert torch.equal(mixed[direct], same[direct])
+    assert torch.equal(mixed[1 - direct], full[1 - direct])
+    assert not torch.allclose(mixed[1 - direct], same[1 - direct])
+    assert model.config.with_(sweep_strength=0.8).strengths == (1.0, 0.8)
+    assert model.config.strengths == (1.0, 1.0)
+
+
+def test_prior_corrected_decoding_returns_unmoved_slots_exactly(model):
+    """A slot sampled at its prior latent decodes to its prior mask pixel for pixel; with
+    prior_decode off it comes back through the VAE."""
+    from forest_model.world.batch import collate
+
+    pre, rgb, item, props = _inputs()
+    stows = model.encode(pre, rgb, item, props, INTENTS)
+    batch = collate(stows, max_slots=model.max_slots)
+    prob = model.decode_batch(batch.slot_prior(), batch, stows)
+    masks = np.concatenate([stows[i].prior_masks for i in batch.order])
+    assert np.array_equal(prob.numpy(), masks.astype(np.float32))
+    assert masks[0].any() and not masks[0][pre[1:].any(0)].all()   # slot 0: the placed item
+    plain = WorldModel(model.config.with_(prior_decode=False), model.dit, model.vae)
+    assert not np.array_equal(plain.decode_batch(batch.slot_prior(), batch, stows).numpy(),
+                              masks.astype(np.float32))
+
+
+@pytest.mark.parametrize('bad', [0.0, 1.5, -1.0])
+def test_sweep_strength_is_validated(tiny_config, bad):
+    from forest_model.errors import ConfigError
+
+    with pytest.raises(ConfigError, match='sweep_strength'):
+        tiny_config.with_(sweep_strength=bad)
