@@ -72,6 +72,13 @@ class WorldConfig:
     #: (our post-latent model scored below its own prior: held-out N-IoU 0.24 vs 0.33).
     #: Checkpoints written before this field load with False (from_dict).
     residual_prior: bool = True
+    #: spatial intent conditioning: the placement and sweep boxes rasterized on the latent
+    #: grid (fraction of each cell covered), patchified and embedded, added to every noisy
+    #: slot token and every bin-state token of the stow. A deviation from the paper, whose
+    #: intents enter only through AdaLN (a global scale and shift), so a token learns where
+    #: the sweep plank runs relative to itself only by decoding coordinates; we add the map
+    #: the way the slot prior is added. Checkpoints written before this field load with False.
+    intent_map: bool = True
     #: sampling strength in (0, 1]: 1 starts the reverse chain from pure noise (the paper);
     #: s < 1 starts it from the slot prior noised to the timestep at fraction s of the chain
     #: (SDEdit) and runs only the last s of the steps. Chosen on held-out stows after training.
@@ -157,7 +164,8 @@ class WorldConfig:
         if unknown:
             raise ConfigError(f'config: unknown fields {unknown}')
         data = dict(data)
-        data.setdefault('residual_prior', False)      # checkpoints from before the field
+        data.setdefault('residual_prior', False)      # checkpoints from before the fields
+        data.setdefault('intent_map', False)
         if 'vae_widths' in data:
             data['vae_widths'] = tuple(int(w) for w in data['vae_widths'])
         return cls(**data)

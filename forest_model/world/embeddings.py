@@ -12,6 +12,7 @@ __all__ = [
     'IntentEmbedder',
     'PropertyEmbedder',
     'TimestepEmbedder',
+    'box_coverage',
     'sincos_2d',
     'sincos_features',
 ]
@@ -32,6 +33,25 @@ def sincos_2d(dim: int, grid: int) -> torch.Tensor:
     emb_y = sincos_features(ys.flatten().float(), dim // 2)     # (G*G, dim/2)
     emb_x = sincos_features(xs.flatten().float(), dim // 2)
     return torch.cat([emb_y, emb_x], dim=-1)                    # (G*G, dim)
+
+
+def box_coverage(boxes: torch.Tensor, grid: int) -> torch.Tensor:
+    """Fraction of each cell of a grid x grid raster that boxes cover.
+
+    :param boxes: (..., 4) x1, y1, x2, y2 in normalized bin coordinates (x to the right,
+        y down, as the masks' columns and rows); an empty box covers nothing.
+    :returns: (..., grid, grid) in [0, 1], rows first.
+    """
+    edges = torch.arange(grid + 1, dtype=boxes.dtype, device=boxes.device) / grid
+    lo, hi = edges[:-1], edges[1:]                                   # (G,)
+
+    def overlap(a, b):                                               # (...,) -> (..., G)
+        return ((torch.minimum(b[..., None], hi) - torch.maximum(a[..., None], lo))
+                .clamp(min=0) * grid)
+
+    ox = overlap(boxes[..., 0], boxes[..., 2])
+    oy = overlap(boxes[..., 1], boxes[..., 3])
+    return oy[..., :, None] * ox[..., None, :]
 
 
 def _mlp(d_in: int, d: int) -> nn.Sequential:

@@ -11,6 +11,8 @@ world/prior.py): the paper relies on cross-attention and instance embeddings alo
 our CPU budget had not learned to copy undisturbed items after 500 steps (O-IoU 0.07).
 These prior tokens stay as conditioning under ``residual_prior``, where the diffusion also
 runs on post - prior (world/diffusion.py, world/config.py).
+With ``intent_map`` (default) the placement and sweep boxes, rasterized on the latent grid,
+are embedded per token and added to the noisy and bin-state tokens (world/config.py).
 The pre-stow RGB is embedded by a conv patch encoder trained end to end with the DiT
 (our documented alternative to a second KL autoencoder).
 """
@@ -23,7 +25,7 @@ from torch import nn
 from forest_model.world.attention import PackedLayout
 from forest_model.world.batch import StowBatch
 from forest_model.world.config import WorldConfig
-from forest_model.world.embeddings import PropertyEmbedder, sincos_2d
+from forest_model.world.embeddings import PropertyEmbedder, box_coverage, sincos_2d
 
 __all__ = ['BIN_STATE', 'CONDITION_TYPES', 'ITEM', 'PROPERTY', 'RGB', 'RGBPatchEncoder',
            'StowTokenizer', 'patchify', 'unpatchify']
@@ -71,6 +73,9 @@ class StowTokenizer(nn.Module):
         self.noisy_embed = nn.Linear(config.patch_dim, d)
         self.prior_embed = nn.Linear(config.patch_dim, d) if config.slot_prior else None
         self.latent_embed = nn.Linear(config.patch_dim, d)   # pre-stow slots and new item
+        #: placement + sweep box coverage maps, patchified like a latent (2 channels).
+        self.intent_map_embed = (nn.Linear(2 * config.patch ** 2, d) if config.intent_map
+                                 else None)
         grid = config.latent_size // config.patch
         self.register_buffer('pos', sincos_2d(d, grid), persistent=False)      # (T, d)
         rgb_grid = config.resolution // config.rgb_patch
@@ -91,10 +96,22 @@ class StowTokenizer(nn.Module):
         new item's slot 0 the copy-paste+gravity placement (zeros when the batch has none).
         """
         tok = self.pos + self.instance(batch.post_ids)[:, None, :]         # (sum S, T, d)
+        intent = self.intent_tokens(batch)
+        if intent is not None:
+            counts = torch.tensor(batch.n_slots, device=tok.device)
+            tok = tok + intent.repeat_interleave(counts, dim=0)
         if self.prior_embed is not None:
             prior = batch.slot_prior()                                    # (sum S, c, h, w)
             tok = tok + self.prior_embed(patchify(prior, self.config.patch))
         return tok
+
+    def intent_tokens(self, batch: StowBatch) -> torch.Tensor | None:
+        """(B, T, d) embedded placement/sweep box coverage per token (config.intent_map)."""
+        if self.intent_map_embed is None:
+            return None
+        boxes = batch.intent[:, 1:9].unflatten(1, (2, 4))                 # (B, 2, 4)
+        maps = box_coverage(boxes, self.config.latent_size)               # (B, 2, h, w)
+        return self.intent_map_embed(patchify(maps, self.config.patch))
 
     def noisy_tokens(self, x_t: torch.Tensor, slot_tokens: torch.Tensor) -> torch.Tensor:
         """(sum S, c, h, w) noisy post latents + slot_tokens -> (sum S * T, d) tokens."""
@@ -115,6 +132,9 @@ class StowTokenizer(nn.Module):
         if batch.pre.shape[0]:
             pre = self.latent_embed(patchify(batch.pre, cfg.patch))      # (Np, T, d)
             pre = pre + self.pos + self.instance(batch.pre_ids)[:, None] + ctype[BIN_STATE]
+            intent = self.intent_tokens(batch)
+            if intent is not None:
+                pre = pre + intent.repeat_interleave(pre_counts, dim=0)
             pieces.append(pre.flatten(0, 1))
             segs.append(torch.repeat_interleave(stow, pre_counts * t))
         if self.rgb is not None:

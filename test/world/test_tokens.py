@@ -5,7 +5,7 @@ import torch
 
 from forest_model.world.batch import collate
 from forest_model.world.dit import ForestDiT
-from forest_model.world.embeddings import IntentEmbedder, sincos_2d, sincos_features
+from forest_model.world.embeddings import IntentEmbedder, box_coverage, sincos_2d, sincos_features
 from forest_model.world.tokens import StowTokenizer, patchify, unpatchify
 
 from .world_fixtures import random_stows
@@ -75,6 +75,43 @@ def test_slot_shuffling_same_on_pre_and_post(tiny_config):
     assert not torch.equal(a.post_ids, b.post_ids)              # a new draw every step
     fixed = collate(stows, max_slots=8)
     assert fixed.post_ids.tolist() == [0, 1, 2, 3, 4, 5] * 2
+
+
+def test_box_coverage_rasterizes_boxes_on_the_grid():
+    boxes = torch.tensor([[0.25, 0.5, 0.75, 1.0],       # columns 1-2, rows 2-3 of 4
+                          [0.0, 0.0, 0.125, 0.25],      # half of cell (0, 0)
+                          [0.0, 0.0, 0.0, 0.0]])        # no sweep: covers nothing
+    cov = box_coverage(boxes, 4)
+    assert cov.shape == (3, 4, 4)
+    expected = torch.zeros(4, 4)
+    expected[2:, 1:3] = 1
+    assert torch.equal(cov[0], expected)
+    assert cov[1, 0, 0] == 0.5 and cov[1].sum() == 0.5
+    assert cov[2].sum() == 0
+    # total coverage = box area in cells
+    box = torch.tensor([0.1, 0.33, 0.62, 0.9])
+    area = (box[2] - box[0]) * (box[3] - box[1]) * 64
+    assert torch.isclose(box_coverage(box, 8).sum(), area)
+
+
+def test_intent_map_reaches_noisy_and_bin_state_tokens(tiny_config):
+    """With intent_map, moving the sweep box changes the slot and bin-state tokens (not the
+    RGB/item/property tokens); without it, neither changes."""
+    stows = random_stows(tiny_config, [3, 3])
+    for s in stows:
+        s.intent[0] = 1.0                                     # sweeps
+    batch = collate(stows, max_slots=tiny_config.max_slots)
+    moved = collate(stows, max_slots=tiny_config.max_slots)
+    moved.intent[:, 5:9] = torch.tensor([0.0, 0.0, 0.3, 0.4])
+    for on in (True, False):
+        torch.manual_seed(0)
+        tok = StowTokenizer(tiny_config.with_(intent_map=on))
+        a, b = tok.slot_tokens(batch), tok.slot_tokens(moved)
+        (ca, _), (cb, _) = tok.condition_tokens(batch), tok.condition_tokens(moved)
+        n_pre = (3 - 1) * tiny_config.tokens_per_slot          # stow 0's bin-state tokens
+        assert torch.equal(a, b) != on
+        assert torch.equal(ca[:n_pre], cb[:n_pre]) != on
+        assert torch.equal(ca[n_pre:ca.shape[0] // 2], cb[n_pre:cb.shape[0] // 2])
 
 
 def test_intent_no_sweep_embedding():
