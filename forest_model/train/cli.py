@@ -1,15 +1,9 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
 """`forest train`: the mask VAE, the world model (FOREST-J/DI/SI) or the DLO predictor.
 
-Recipe of the shipped checkpoint (forest_model/checkpoints/forest_cpu_j.pt), one command:
-forest_model/train/make_checkpoint.sh [WORK_DIR], which runs
-
-  forest sim --events 2500 --seed 101 --height 64 --out BAG101   (and seed 102 -> BAG102)
-  forest build-dataset BAG101 BAG102 --out CACHE --workers 2
-  forest train --stage vae   --cache CACHE --out vae.pt --iters 800 --batch-size 48 --lr 3e-3
-  forest train --stage world --cache CACHE --vae vae.pt --out world.pt --iters 4000 \\
-      --batch-size 64 --lr 6e-4 \\
-      --export forest_model/checkpoints/forest_cpu_j.pt
+Recipe of the shipped checkpoints (forest_model/checkpoints/): one command,
+forest_model/train/make_checkpoint.sh [WORK_DIR] (simulated stows at fixed seeds, stage 1,
+the mask VAE, the world model on 2 DDP processes, the DLO predictor).
 
 Multi-process (DDP) training: torchrun --nproc-per-node N -m forest_model.cli train ...
 (gloo on CPU, nccl with --device cuda); --batch-size is per process.
@@ -67,9 +61,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--prediction', choices=('epsilon', 'v'),
                         help="world: what the denoiser predicts (default: the preset's; cpu v, "
                         'paper epsilon as in the paper)')
+    parser.add_argument('--loss-weighting', choices=('uniform', 'min_snr', 'x0'),
+                        help="world: timestep weighting of the denoising MSE (default: the "
+                        "preset's; cpu x0, paper uniform as in the paper)")
     parser.add_argument('--min-snr-gamma', type=float,
-                        help="world: min-SNR-gamma loss weighting, 0 = uniform MSE (default: "
-                        "the preset's; cpu 5, paper 0)")
+                        help='world: gamma of --loss-weighting min_snr')
     parser.add_argument('--resume', action='store_true',
                         help='continue from --out if it exists (same config and --iters)')
     parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
@@ -90,6 +86,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _config(args):
     from forest_model.world.config import preset
     changes = {k: v for k, v in (('prediction', args.prediction),
+                                 ('loss_weighting', args.loss_weighting),
                                  ('min_snr_gamma', args.min_snr_gamma)) if v is not None}
     return preset(args.preset, variant=args.variant, use_rgb=not args.no_rgb,
                   use_props=not args.no_props, residual_prior=not args.no_residual_prior,

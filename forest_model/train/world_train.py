@@ -1,5 +1,5 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""Train the FOREST world model: epsilon-prediction MSE on packed slot latents, EMA, DDP."""
+"""Train the FOREST world model: denoising MSE (epsilon or v) on packed slot latents, EMA, DDP."""
 
 from __future__ import annotations
 
@@ -35,8 +35,8 @@ __all__ = ['DenoiseLoss', 'WorldResult', 'evaluate_world', 'export_checkpoint', 
 class DenoiseLoss(nn.Module):
     """L = E w(t) ||f_theta(x_t, t | context) - target||^2 over every post-stow slot latent.
 
-    target is eps (the paper) or v (config.prediction); w(t) = 1 (the paper) or the
-    min-SNR-gamma weight (config.min_snr_gamma).
+    target is eps (the paper) or v (config.prediction); w(t) = 1 (the paper), min-SNR-gamma
+    or flat in x_0 terms (config.loss_weighting, DiffusionSchedule.loss_weight).
 
     x_0 is the post latent (the paper) or, with config.residual_prior (our deviation, see
     world/config.py), the residual post - slot prior: noise is added to what the model
@@ -60,7 +60,8 @@ class DenoiseLoss(nn.Module):
         cfg = self.dit.config
         target = self.schedule.target(x0, noise, t_slot, cfg.prediction)
         out = self.dit(x_t, t, ctx)
-        weight = self.schedule.loss_weight(t_slot, cfg.prediction, cfg.min_snr_gamma)
+        weight = self.schedule.loss_weight(t_slot, cfg.prediction, cfg.loss_weighting,
+                                           cfg.min_snr_gamma)
         if weight is None:
             return F.mse_loss(out, target)
         per_slot = (out - target).pow(2).flatten(1).mean(1)               # (sum S,)

@@ -8,10 +8,11 @@ from typing import Any
 
 from forest_model.errors import ConfigError
 
-__all__ = ['PRESETS', 'VARIANTS', 'WorldConfig', 'preset']
+__all__ = ['LOSS_WEIGHTINGS', 'PRESETS', 'VARIANTS', 'WorldConfig', 'preset']
 
 #: FOREST-DI trains on direct inserts, FOREST-SI on sweep inserts, FOREST-J on both.
 VARIANTS = {'DI': (0,), 'SI': (1,), 'J': (0, 1)}
+LOSS_WEIGHTINGS = ('uniform', 'min_snr', 'x0')
 
 
 @dataclass(frozen=True)
@@ -57,7 +58,15 @@ class WorldConfig:
     #: zero", i.e. its x_0 estimate at high noise was worse than the prior it starts from,
     #: while train and held-out losses were equal (underfitting, not overfitting).
     prediction: str = 'epsilon'
-    #: min-SNR-gamma loss weighting (0 = uniform MSE, the paper).
+    #: how the denoising MSE weighs the timesteps (world/diffusion.py): 'uniform' (plain MSE
+    #: of the prediction, the paper), 'min_snr' (min-SNR-gamma, Hang et al. 2023) or 'x0'
+    #: (every timestep weighted equally in x_0 terms; v-prediction only). The high-noise steps
+    #: are where the stow's outcome is decided: min-SNR-5 gives them an x_0 weight of
+    #: SNR < 0.03 for t > 600, and the cpu model trained with it fitted direct inserts worse
+    #: than copy-paste+gravity even on its training stows (N-IoU 0.380 vs 0.406). Held-out
+    #: N-IoU after 1000 steps (same data and seed): min_snr 0.292, uniform 0.343, x0 0.358.
+    loss_weighting: str = 'uniform'
+    #: gamma of 'min_snr'.
     min_snr_gamma: float = 0.0
     #: J, DI or SI (see VARIANTS).
     variant: str = 'J'
@@ -115,6 +124,14 @@ class WorldConfig:
             raise ConfigError(f'prediction: expected epsilon or v, got {self.prediction!r}')
         if self.min_snr_gamma < 0:
             raise ConfigError(f'min_snr_gamma: must be >= 0, got {self.min_snr_gamma}')
+        if self.loss_weighting not in LOSS_WEIGHTINGS:
+            raise ConfigError(f'loss_weighting: expected one of {LOSS_WEIGHTINGS}, got '
+                              f'{self.loss_weighting!r}')
+        if self.loss_weighting == 'min_snr' and not self.min_snr_gamma > 0:
+            raise ConfigError('min_snr_gamma: loss_weighting min_snr needs gamma > 0')
+        if self.loss_weighting == 'x0' and self.prediction != 'v':
+            raise ConfigError('loss_weighting: x0 needs prediction v (the epsilon weight '
+                              '1/SNR diverges at t = T)')
         if self.schedule not in ('cosine', 'linear'):
             raise ConfigError(f'schedule: expected cosine or linear, got {self.schedule!r}')
         if not 2 <= self.max_slots <= 64:
@@ -166,6 +183,7 @@ class WorldConfig:
         data = dict(data)
         data.setdefault('residual_prior', False)      # checkpoints from before the fields
         data.setdefault('intent_map', False)
+        data.setdefault('loss_weighting', 'min_snr' if data.get('min_snr_gamma', 0) else 'uniform')
         if 'vae_widths' in data:
             data['vae_widths'] = tuple(int(w) for w in data['vae_widths'])
         return cls(**data)
@@ -176,7 +194,7 @@ class WorldConfig:
 
 PRESETS: dict[str, WorldConfig] = {
     # Trains on a 2-core CPU in about half an hour; answers 50 steps in well under a second.
-    'cpu': WorldConfig(prediction='v', min_snr_gamma=5.0),
+    'cpu': WorldConfig(prediction='v', loss_weighting='x0'),
     # The paper's size: ~50M parameters at R = 128 (GPU).
     'paper': WorldConfig(name='paper', resolution=128, vae_widths=(32, 64, 128), patch=2,
                          rgb_patch=16, width=512, depth=8, heads=8, max_slots=16),

@@ -80,16 +80,23 @@ class DiffusionSchedule:
         a, s = self._scales(t, x0)
         return a * noise - s * x0
 
-    def loss_weight(self, t: torch.Tensor, prediction: str, min_snr_gamma: float
-                    ) -> torch.Tensor | None:
-        """Min-SNR-gamma weights (Hang et al. 2023) per timestep, or None (uniform).
+    def loss_weight(self, t: torch.Tensor, prediction: str, weighting: str = 'uniform',
+                    min_snr_gamma: float = 0.0) -> torch.Tensor | None:
+        """Per-timestep weights of the prediction's MSE, or None (uniform).
 
-        In x_0 terms every loss is weighted by w(t) * SNR-dependent factor; min-SNR caps the
-        x_0 weight at gamma: epsilon-MSE gets min(SNR, g) / SNR, v-MSE min(SNR, g) / (SNR + 1).
+        The plain MSE weighs x_0 errors by SNR (epsilon) or SNR + 1 (v). 'min_snr' (Hang et
+        al. 2023) caps that x_0 weight at gamma: epsilon-MSE gets min(SNR, g) / SNR, v-MSE
+        min(SNR, g) / (SNR + 1). 'x0' makes it 1 at every timestep: v-MSE / (SNR + 1).
         """
-        if not min_snr_gamma:
+        if weighting == 'uniform':
             return None
         snr = self.snr(t)
+        if weighting == 'x0':
+            if prediction != 'v':
+                raise ValueError('x0 weighting: needs v-prediction')
+            return 1.0 / (snr + 1.0)
+        if weighting != 'min_snr':
+            raise ValueError(f'weighting: expected uniform, min_snr or x0, got {weighting!r}')
         capped = snr.clamp(max=float(min_snr_gamma))
         return capped / snr if prediction == 'epsilon' else capped / (snr + 1.0)
 

@@ -44,18 +44,18 @@ class ZeroResidualDiT(ForestDiT):
         return x_t / noise_std
 
 
-@pytest.mark.parametrize('residual,prediction,gamma', [
-    (False, 'epsilon', 0.0),
-    pytest.param(True, 'epsilon', 0.0, marks=pytest.mark.xfail(strict=False, reason=(
-        'measured 2026-12-13: with residual_prior the O-IoU of this overfit is 0.48-0.93 over '
-        'seeds 0-5 (N-IoU 0.88-0.95) vs 0.86-0.95 without; the v-prediction residual case '
-        'below passes'))),
-    (True, 'v', 5.0),
-    (False, 'v', 5.0),
+@pytest.mark.parametrize('residual,prediction,weighting', [
+    (False, 'epsilon', 'uniform'),
+    (True, 'epsilon', 'uniform'),
+    (True, 'v', 'x0'),
+    (True, 'v', 'min_snr'),
+    (False, 'v', 'x0'),
 ])
-def test_tiny_model_overfits(trained_vae, residual, prediction, gamma):
+def test_tiny_model_overfits(trained_vae, residual, prediction, weighting):
     config, samples, vae_res = trained_vae
-    config = config.with_(residual_prior=residual, prediction=prediction, min_snr_gamma=gamma)
+    config = config.with_(residual_prior=residual, prediction=prediction,
+                          loss_weighting=weighting,
+                          min_snr_gamma=5.0 if weighting == 'min_snr' else 0.0)
     assert vae_res.iou > 0.9
     stows = encode_stows(vae_res.vae, samples)
     res = train_world(stows, [], config, vae_res.vae, iters=500, batch_size=4, lr=3e-3,
@@ -73,18 +73,22 @@ def test_zero_residual_predicts_the_prior(trained_vae, sampler):
     assert config.residual_prior
     vae = vae_res.vae.eval()
     model = WorldModel(config, ZeroResidualDiT(config), vae, sampler=sampler)
+    plain = WorldModel(config.with_(prior_decode=False), model.dit, vae, sampler=sampler)
     ious = []
     for s in samples:
         intent = StowIntent.from_vector(s.intent)
-        pred = model.predict(s.pre_slots, s.pre_rgb, s.item, s.props, [intent], steps=10,
-                             seed=1)[0]
+        pred, decoded = (m.predict(s.pre_slots, s.pre_rgb, s.item, s.props, [intent], steps=10,
+                                   seed=1)[0] for m in (model, plain))
         prior = np.concatenate([new_item_prior(s.pre_slots, s.item, s.intent)[None],
                                 s.pre_slots[1:]]).astype(np.float32)     # (S, R, R)
         with torch.no_grad():
             recon = torch.sigmoid(vae.decode(vae.encode(torch.from_numpy(prior)))).numpy()
-        np.testing.assert_allclose(pred.prob, recon, atol=1e-4)   # exactly the decoded prior
+        # prior-corrected decoding: the prior masks themselves; plain: the decoded prior
+        np.testing.assert_array_equal(pred.prob, prior)
+        np.testing.assert_allclose(decoded.prob, recon, atol=1e-4)
         target = copy_paste_gravity(s.pre_slots, s.item, s.intent)
-        ious.append((n_iou(pred.slots, target), o_iou(pred.slots, target)))
+        ious.append((n_iou(decoded.slots, target), o_iou(decoded.slots, target)))
+        assert n_iou(pred.slots, target) == 1.0      # the new item's slot wins its overlaps
     n, o = np.array(ious).T
     # up to the 16 x 16 tiny VAE (mask IoU > 0.9), which may lose a row of a thin mask
     assert n.mean() > 0.85 and o.mean() > 0.85 and min(n.min(), o.min()) > 0.75, ious

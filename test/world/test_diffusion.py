@@ -73,10 +73,16 @@ def test_min_snr_weights_cap_the_x0_weight(prediction):
     s = DiffusionSchedule(1000, 'linear')
     t = torch.arange(0, 1000, 37)
     snr = s.snr(t).double()
-    w = s.loss_weight(t, prediction, 5.0).double()
+    w = s.loss_weight(t, prediction, 'min_snr', 5.0).double()
     plain = snr if prediction == 'epsilon' else snr + 1
     torch.testing.assert_close(w * plain, snr.clamp(max=5.0), atol=1e-5, rtol=1e-5)
-    assert s.loss_weight(t, prediction, 0.0) is None
+    assert s.loss_weight(t, prediction, 'uniform') is None
+    if prediction == 'v':                                      # x0: flat in x_0 terms
+        torch.testing.assert_close(s.loss_weight(t, 'v', 'x0').double() * plain,
+                                   torch.ones_like(snr), atol=1e-5, rtol=1e-5)
+    else:
+        with pytest.raises(ValueError, match='v-prediction'):
+            s.loss_weight(t, prediction, 'x0')
 
 
 def test_ddpm_seeded():

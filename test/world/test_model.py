@@ -141,10 +141,13 @@ def test_config_of_an_older_checkpoint_loads_with_the_paper_defaults(tiny_config
     from forest_model.world.config import WorldConfig, preset
 
     old = {k: v for k, v in tiny_config.to_dict().items()
-           if k not in ('residual_prior', 'prediction', 'min_snr_gamma', 'intent_map')}
+           if k not in ('residual_prior', 'prediction', 'min_snr_gamma', 'intent_map',
+                        'loss_weighting')}
     cfg = WorldConfig.from_dict(old)
     assert (cfg.residual_prior, cfg.prediction, cfg.min_snr_gamma) == (False, 'epsilon', 0.0)
-    assert not cfg.intent_map
+    assert not cfg.intent_map and cfg.loss_weighting == 'uniform'
+    gamma5 = WorldConfig.from_dict({**old, 'prediction': 'v', 'min_snr_gamma': 5.0})
+    assert gamma5.loss_weighting == 'min_snr'                  # the previous cpu preset
     assert WorldConfig.from_dict(preset('cpu').to_dict()) == preset('cpu')
     assert (preset('cpu').prediction, preset('paper').prediction) == ('v', 'epsilon')
 
