@@ -63,7 +63,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         'paper epsilon as in the paper)')
     parser.add_argument('--loss-weighting', choices=('uniform', 'min_snr', 'x0'),
                         help="world: timestep weighting of the denoising MSE (default: the "
-                        "preset's; cpu x0, paper uniform as in the paper)")
+                        "preset's: uniform, the paper's)")
     parser.add_argument('--min-snr-gamma', type=float,
                         help='world: gamma of --loss-weighting min_snr')
     parser.add_argument('--resume', action='store_true',

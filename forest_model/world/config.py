@@ -64,7 +64,10 @@ class WorldConfig:
     #: are where the stow's outcome is decided: min-SNR-5 gives them an x_0 weight of
     #: SNR < 0.03 for t > 600, and the cpu model trained with it fitted direct inserts worse
     #: than copy-paste+gravity even on its training stows (N-IoU 0.380 vs 0.406). Held-out
-    #: N-IoU after 1000 steps (same data and seed): min_snr 0.292, uniform 0.343, x0 0.358.
+    #: N-IoU after 1000 / 4000 steps (same data and seed): min_snr 0.292 / 0.326, uniform
+    #: 0.343 / 0.378, x0 0.358 / 0.381. On validation seed 6000 x0 was better on sweeps
+    #: (0.322 vs 0.306) and worse on direct inserts (0.383 vs 0.396, O-IoU 0.909 vs 0.944):
+    #: the cpu preset uses uniform v-MSE.
     loss_weighting: str = 'uniform'
     #: gamma of 'min_snr'.
     min_snr_gamma: float = 0.0
@@ -194,7 +197,7 @@ class WorldConfig:
 
 PRESETS: dict[str, WorldConfig] = {
     # Trains on a 2-core CPU in about half an hour; answers 50 steps in well under a second.
-    'cpu': WorldConfig(prediction='v', loss_weighting='x0'),
+    'cpu': WorldConfig(prediction='v'),
     # The paper's size: ~50M parameters at R = 128 (GPU).
     'paper': WorldConfig(name='paper', resolution=128, vae_widths=(32, 64, 128), patch=2,
                          rgb_patch=16, width=512, depth=8, heads=8, max_slots=16),
