@@ -109,7 +109,7 @@ class DiTContext:
 
 
 class ForestDiT(nn.Module):
-    """epsilon_theta(x_t, t | stow context) over packed slot latents."""
+    """f_theta(x_t, t | stow context) on packed slot latents: epsilon or v (config.prediction)."""
 
     def __init__(self, config: WorldConfig):
         super().__init__()
@@ -162,7 +162,7 @@ class ForestDiT(nn.Module):
 
     def forward(self, x_t: torch.Tensor, t: torch.Tensor, ctx: DiTContext,
                 mods: list[torch.Tensor] | None = None) -> torch.Tensor:
-        """Predict epsilon.
+        """Predict epsilon or v (config.prediction).
 
         :param x_t: (sum S, c, h, w) noisy post-stow slot latents, packed.
         :param t: (B,) timesteps, one per stow.
