@@ -23,14 +23,21 @@ wait
 "$forest" build-dataset "$work"/bag_10[1-4] --out "$work/cache" --workers 2
 "$forest" train --stage vae --cache "$work/cache" --out "$work/vae.pt" \
     --iters "${VAE_ITERS:-800}" --batch-size 48 --lr 3e-3 --threads "${THREADS:-1}"
+cp "$work/vae.png" "$root/forest_model/checkpoints/forest_cpu_j_vae_curve.png"
 procs="${PROCS:-2}"
 "$root/.venv/bin/torchrun" --standalone --nproc-per-node "$procs" -m forest_model.cli \
     train --stage world --cache "$work/cache" --vae "$work/vae.pt" \
     --out "$work/world.pt" --iters "${ITERS:-8000}" --batch-size $((64 / procs)) --lr 2e-3 \
-    --eval-every 1000 --threads "${THREADS:-1}" --sample-strength "${STRENGTH:-0.6}" \
-    --sweep-strength "${SWEEP_STRENGTH:-1.0}" ${WORLD_ARGS:-} \
+    --eval-every 1000 --threads "${THREADS:-1}" --sample-strength "${STRENGTH:-0.8}" \
+    --sweep-strength "${SWEEP_STRENGTH:-0.8}" ${WORLD_ARGS:-} \
     --export "$root/forest_model/checkpoints/forest_cpu_j.pt"
 cp "$work/world.png" "$root/forest_model/checkpoints/forest_cpu_j_curves.png"
 # The DLO predictor shipped beside it (frozen mask-VAE encoder, ground-truth post masks only).
 "$forest" train --stage dlo --cache "$work/cache" --vae "$work/vae.pt" \
     --out "$root/forest_model/checkpoints/dlo_cpu.pt" --iters "${DLO_ITERS:-2000}" --seed 0
+# Sampling strengths, chosen on validation seed 6000 (forest sim --events 160 --seed 6000;
+# 62 direct / 77 sweep successful stows, CP+G N-IoU 0.364 / 0.185) for the model this
+# script trained (8000 steps): direct / sweep N-IoU at 0.45 0.6 0.8 1.0:
+#   direct 0.379 0.432 0.449 0.437   sweep 0.269 (0.6) 0.321 (0.8) 0.323 (1.0)
+# 0.8 for both: the best direct value, and sweeps within 0.002 of 1.0 at 40 instead of 50
+# denoiser passes.
