@@ -196,7 +196,8 @@ class WorldConfig:
 
 
 PRESETS: dict[str, WorldConfig] = {
-    # Trains on a 2-core CPU in about half an hour; answers 50 steps in well under a second.
+    # Trains on a 2-core CPU in under an hour (make_checkpoint.sh: 8000 steps on 2 DDP
+    # processes); answers 50 steps in well under a second.
     'cpu': WorldConfig(prediction='v'),
     # The paper's size: ~50M parameters at R = 128 (GPU).
     'paper': WorldConfig(name='paper', resolution=128, vae_widths=(32, 64, 128), patch=2,
