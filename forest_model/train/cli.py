@@ -19,6 +19,7 @@ import time
 import torch
 
 from forest_model.errors import ConfigError, InvalidInputError
+from forest_model.world.config import LOSS_WEIGHTINGS
 
 __all__ = ['add_arguments', 'run']
 
@@ -61,7 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--prediction', choices=('epsilon', 'v'),
                         help="world: what the denoiser predicts (default: the preset's; cpu v, "
                         'paper epsilon as in the paper)')
-    parser.add_argument('--loss-weighting', choices=('uniform', 'min_snr', 'x0'),
+    parser.add_argument('--loss-weighting', choices=LOSS_WEIGHTINGS,
                         help="world: timestep weighting of the denoising MSE (default: the "
                         "preset's: uniform, the paper's)")
     parser.add_argument('--min-snr-gamma', type=float,
