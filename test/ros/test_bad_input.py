@@ -78,7 +78,12 @@ def test_bad_input_gets_clear_errors_and_node_keeps_serving(ros_context, world_c
                                                             event, tmp_path):
     env = local_ros_env(domain_id=int(os.environ['ROS_DOMAIN_ID']), log_dir=tmp_path / 'log')
     node = NodeProcess('foresight_node', {'model_path': str(world_checkpoint), 'steps': 2,
-                                          'status_period_s': 0.5, 'sync_timeout_s': 1.0},
+                                          'status_period_s': 0.5,
+                                          # the flood below sends five contexts per round for
+                                          # every image of a set, so a set's parts are taken
+                                          # seconds apart on a loaded machine; this test is not
+                                          # about expiry (test_sync.py is)
+                                          'sync_timeout_s': 60.0},
                        env=env, log_path=tmp_path / 'foresight.log')
     collector = Collector(ros_context, 'bad_input_sender')
     try:
@@ -161,9 +166,9 @@ def test_bad_input_gets_clear_errors_and_node_keeps_serving(ros_context, world_c
         total = sum(n for n, _ in sent.values())
         assert len(sent) >= 10 and total >= 200, sent
 
-        def warnings_for(expect):
+        def warnings_for(expect):   # topic warnings only, not the PredictStow ones above
             return sum(1 for line in node.output().splitlines()
-                       if '[WARN]' in line and expect in line)
+                       if '[WARN]' in line and expect in line and 'PredictStow' not in line)
 
         def all_reported():
             return all(warnings_for(expect) >= n for n, expect in sent.values())
@@ -177,6 +182,7 @@ def test_bad_input_gets_clear_errors_and_node_keeps_serving(ros_context, world_c
         failed = failed_results()
         assert len(failed) == ROUNDS and not any(r.success for r in failed)
         assert all('differs from pre_image' in r.message for r in failed)
+        assert 'dropped incomplete' not in node.output(), node.output()[-3000:]
         assert node.running(), node.output()[-3000:]
 
         # 3. Still serving: a valid request is answered correctly.
