@@ -5,6 +5,7 @@ from forest_model.sim.catalogue import BinSpec, ItemSpec, sample_bin, sample_ite
 from forest_model.sim.generate import (
                                        PHENOMENA,
                                        SimConfig,
+                                       branch_outcomes,
                                        generate_events,
                                        phenomenon_rates,
                                        simulate_bin,
@@ -23,6 +24,7 @@ __all__ = [
     'StowWorld',
     'TRAY_RGB',
     'WorldConfig',
+    'branch_outcomes',
     'generate_events',
     'phenomenon_rates',
     'plan_intent',

@@ -17,8 +17,8 @@ from forest_model.sim.render import render_bin, render_induct
 from forest_model.sim.world import CM, StowWorld, WorldConfig
 from forest_model.types import GroundTruth, StowEvent
 
-__all__ = ['PHENOMENA', 'SimConfig', 'generate_events', 'phenomenon_rates', 'simulate_bin',
-           'world_pieces']
+__all__ = ['PHENOMENA', 'SimConfig', 'branch_outcomes', 'generate_events', 'phenomenon_rates',
+           'simulate_bin', 'world_pieces']
 
 #: Outcome flags recorded in StowEvent.extras['phenomena'] (plus 'failed' = not success).
 PHENOMENA = ('tipping', 'sliding', 'leaning', 'multi_shift', 'failed')
@@ -90,6 +90,24 @@ def simulate_bin(seed: int, bin_index: int, config: SimConfig = SimConfig()
 
     Stamps are offsets (ns) from the chain start; generate_events makes them absolute.
     """
+    return _chain(seed, bin_index, config)
+
+
+def branch_outcomes(seed: int, bin_index: int, step: int, n: int,
+                    config: SimConfig = SimConfig()) -> list[StowEvent]:
+    """``n`` outcomes of stow ``step`` of a bin's chain, all from the same pre-stow state.
+
+    The chain is replayed exactly up to that stow; then the world is reset to its pre-stow
+    snapshot before each outcome and the stow runs with fresh execution noise (release
+    error, angle). The events share pre-stow images, intent and item, and differ only in
+    what the physics did: the spread between them is the part of a stow's outcome that no
+    observation predicts. Empty when the chain ends before ``step``.
+    """
+    return _chain(seed, bin_index, config, branch=(int(step), int(n)))
+
+
+def _chain(seed: int, bin_index: int, config: SimConfig,
+           branch: tuple[int, int] | None = None) -> list[StowEvent]:
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(bin_index)]))
     bin_spec = sample_bin(rng)
     world = StowWorld(bin_spec, config=config.world)
@@ -105,28 +123,51 @@ def simulate_bin(seed: int, bin_index: int, config: SimConfig = SimConfig()
         pre_rgb, pre_labels, pre_of = render_bin(bin_spec, world_pieces(world), config.height_px,
                                                  rng, textures=textures)
         induct = render_induct(spec, rng)
-        outcome, item = world.execute(intent, spec, rng)
-        post_rgb, post_labels, post_of = render_bin(bin_spec, world_pieces(world),
-                                                    config.height_px, rng, textures=textures)
-        by_pre = {lab: uid for uid, lab in pre_of.items()}
-        gt = GroundTruth(
-            post_label_of_pre=np.array([post_of.get(by_pre[i + 1], 0)
-                                        for i in range(len(pre_of))], dtype=np.uint16),
-            new_item_post_label=int(post_of.get(item.uid, 0)))
-        phen = dict(outcome.phenomena, failed=not outcome.success)
-        events.append(StowEvent(
-            stow_id=f'stow-{seed}-{bin_index:06d}-{step}', bin_id=bin_id, stamp_ns=stamp,
-            intent=intent, props=spec.props, bin_width_m=bin_spec.width_m,
-            bin_height_m=bin_spec.height_m, pre_rgb=pre_rgb, post_rgb=post_rgb,
-            induct_rgb=induct, pre_labels=pre_labels, post_labels=post_labels,
-            success=outcome.success, lo_before_m=float(np.float32(outcome.lo_before_m)),
-            lo_after_m=float(np.float32(outcome.lo_after_m)), ground_truth=gt,
-            extras={'phenomena': phen, 'moved': outcome.moved, 'reason': outcome.reason,
-                    'kind': spec.kind, 'chain_step': step}))
+
+        pre = (pre_rgb, pre_labels, pre_of, induct)
+        stow_id = f'stow-{seed}-{bin_index:06d}-{step}'
+        if branch is not None and step == branch[0]:
+            snap = world.snapshot()
+            outcomes = []
+            for b in range(branch[1]):
+                world.restore(snap)
+                b_rng = np.random.default_rng(np.random.SeedSequence(
+                    [int(seed), int(bin_index), step, b]))
+                outcomes.append(_stow(world, spec, intent, pre, b_rng, textures, config,
+                                      f'{stow_id}-b{b}', bin_id, stamp, step))
+            return outcomes
+        events.append(_stow(world, spec, intent, pre, rng, textures, config, stow_id, bin_id,
+                            stamp, step))
         stamp += int(rng.integers(12_000, 16_001)) * 1_000_000
-        if not outcome.success:
+        if not events[-1].success:
             break
-    return events
+    return [] if branch is not None else events
+
+
+def _stow(world: StowWorld, spec, intent, pre: tuple, rng: np.random.Generator,
+          textures: dict, config: SimConfig, stow_id: str, bin_id: str, stamp: int,
+          step: int) -> StowEvent:
+    """Execute one stow in ``world`` and render its post-stow state into a StowEvent."""
+    pre_rgb, pre_labels, pre_of, induct = pre
+    bin_spec = world.bin
+    outcome, item = world.execute(intent, spec, rng)
+    post_rgb, post_labels, post_of = render_bin(bin_spec, world_pieces(world), config.height_px,
+                                                rng, textures=textures)
+    by_pre = {lab: uid for uid, lab in pre_of.items()}
+    gt = GroundTruth(
+        post_label_of_pre=np.array([post_of.get(by_pre[i + 1], 0)
+                                    for i in range(len(pre_of))], dtype=np.uint16),
+        new_item_post_label=int(post_of.get(item.uid, 0)))
+    phen = dict(outcome.phenomena, failed=not outcome.success)
+    return StowEvent(
+        stow_id=stow_id, bin_id=bin_id, stamp_ns=stamp,
+        intent=intent, props=spec.props, bin_width_m=bin_spec.width_m,
+        bin_height_m=bin_spec.height_m, pre_rgb=pre_rgb, post_rgb=post_rgb,
+        induct_rgb=induct, pre_labels=pre_labels, post_labels=post_labels,
+        success=outcome.success, lo_before_m=float(np.float32(outcome.lo_before_m)),
+        lo_after_m=float(np.float32(outcome.lo_after_m)), ground_truth=gt,
+        extras={'phenomena': phen, 'moved': outcome.moved, 'reason': outcome.reason,
+                'kind': spec.kind, 'chain_step': step})
 
 
 def generate_events(n_events: int, seed: int, *, config: SimConfig = SimConfig(),
