@@ -9,6 +9,7 @@ foresight_node:
     steps: 50
     samples: 1
     seed: 0
+    torch_threads: 0
     max_candidates: 16
     sync_timeout_s: 5.0
     max_pending: 32

@@ -11,12 +11,14 @@ gravity baseline.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 import time
 
 import cv2
 import numpy as np
+import torch
 
 from forest_model.errors import InvalidInputError
 from forest_model.evaluation.baselines import copy_paste_gravity
@@ -32,7 +34,12 @@ from forest_model.stage1.canonical import item_from_mask, item_mask_from_induct
 from forest_model.stage1.filtering import Rejection
 from forest_model.types import ItemProps, StowIntent
 
-__all__ = ['Foresight', 'ForesightEngine', 'SelfScore', 'StowQuery']
+__all__ = ['AUTO_ONE_THREAD_UP_TO', 'Foresight', 'ForesightEngine', 'SelfScore', 'StowQuery']
+
+#: threads=0 (auto) runs a request of at most this many candidate samples (K x samples) on one
+#: torch thread: the cpu model's matrices are too small for a second thread to pay for its
+#: synchronization (bench/bench_world.py --threads 1 vs 2).
+AUTO_ONE_THREAD_UP_TO = 1
 
 #: Colours (RGB) of the overlay: new item, then pre-existing items cycling.
 _NEW_COLOUR = (0, 255, 0)
@@ -101,24 +108,50 @@ class ForesightEngine:
     """World model + DLO predictor + stage 1, for one query at a time (not thread-safe)."""
 
     def __init__(self, model, dlo=None, *, stage1: Stage1Config | None = None,
-                 device: str = 'cpu'):
+                 device: str = 'cpu', threads: int = 0):
+        """:param threads: torch threads per prediction; 0 = auto: one thread for requests of
+            at most AUTO_ONE_THREAD_UP_TO candidate samples, else the threads torch had when
+            the engine was built."""
         self.model = model
         self.dlo = dlo
         self.device = device
+        if int(threads) < 0:
+            raise InvalidInputError(f'threads: expected >= 0 (0 = auto), got {threads}')
+        self.threads = int(threads)
+        self._all_threads = torch.get_num_threads()
         self.stage1 = stage1 or Stage1Config(resolution=model.resolution)
         if self.stage1.resolution != model.resolution:
             raise InvalidInputError(f'stage 1 resolution {self.stage1.resolution} != model '
                                     f'resolution {model.resolution}')
 
     @classmethod
-    def load(cls, model_path, *, dlo_path=None, device: str = 'cpu') -> ForesightEngine:
+    def load(cls, model_path, *, dlo_path=None, device: str = 'cpu',
+             threads: int = 0) -> ForesightEngine:
         """Load the world model (and the DLO predictor when dlo_path names a file)."""
         from forest_model.evaluation.dlo import DloPredictor
         from forest_model.world.model import WorldModel
 
         model = WorldModel.load(model_path, device=device)
         dlo = DloPredictor.load(dlo_path, device=device) if dlo_path else None
-        return cls(model, dlo, device=device)
+        return cls(model, dlo, device=device, threads=threads)
+
+    def threads_for(self, candidate_samples: int) -> int:
+        """Torch threads for a request of K x samples candidate samples."""
+        if self.threads:
+            return self.threads
+        return 1 if candidate_samples <= AUTO_ONE_THREAD_UP_TO else self._all_threads
+
+    @contextmanager
+    def _threads(self, candidate_samples: int):
+        before = torch.get_num_threads()
+        wanted = self.threads_for(candidate_samples)
+        if wanted != before:
+            torch.set_num_threads(wanted)
+        try:
+            yield
+        finally:
+            if wanted != before:
+                torch.set_num_threads(before)
 
     @property
     def name(self) -> str:
@@ -172,9 +205,10 @@ class ForesightEngine:
         if not intents:
             raise InvalidInputError('intents: none given')
         prep = self.prepare(query)
-        predictions = self.model.predict(prep.pre_slots, prep.pre_rgb, prep.item,
-                                         query.props.as_array(), intents, steps=steps,
-                                         samples=samples, seed=seed)
+        with self._threads(len(intents) * int(samples)):
+            predictions = self.model.predict(prep.pre_slots, prep.pre_rgb, prep.item,
+                                             query.props.as_array(), intents, steps=steps,
+                                             samples=samples, seed=seed)
         posts = [np.asarray(p.slots, dtype=bool) for p in predictions]
         lo_pre = lo_from_masks(prep.pre_slots, query.bin_width_m)
         geometric = [lo_from_masks(post, query.bin_width_m) - lo_pre for post in posts]

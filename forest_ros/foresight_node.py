@@ -53,7 +53,8 @@ class ForesightNode(Node):
         declare_parameters(self, 'foresight')
         p = self._param
         model_path, dlo_path = model_paths(self)
-        self.engine = ForesightEngine.load(model_path, dlo_path=dlo_path, device=p('device'))
+        self.engine = ForesightEngine.load(model_path, dlo_path=dlo_path, device=p('device'),
+                                           threads=p('torch_threads'))
         self.get_logger().info(f'loaded {self.engine.describe()}')
 
         self.io_group = ReentrantCallbackGroup()

@@ -58,6 +58,9 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
         'samples': Spec(1, 'samples per prediction (more: occupancy probability, confidence)',
                         _int_range(1, 16)),
         'seed': Spec(0, 'sampling seed', _int_range(0, 2**31 - 1)),
+        'torch_threads': Spec(0, 'torch threads per prediction; 0 = auto (one thread for a '
+                              'single candidate sample, where it is faster, else all)',
+                              _int_range(0, 1024), read_only=True),
         'max_candidates': Spec(16, 'largest K accepted by PredictStow', _int_range(1, 64)),
         'sync_timeout_s': Spec(5.0, 'drop a stow whose parts are incomplete after this long',
                                _positive),

@@ -67,6 +67,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "preset's: uniform, the paper's)")
     parser.add_argument('--min-snr-gamma', type=float,
                         help='world: gamma of --loss-weighting min_snr')
+    parser.add_argument('--mirror', action='store_true',
+                        help='world: also train on the left-right mirror image of every '
+                        'training stow (twice the stows; the held-out ones stay as they are)')
     parser.add_argument('--resume', action='store_true',
                         help='continue from --out if it exists (same config and --iters)')
     parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
@@ -154,7 +157,7 @@ def _load_vae(path, config):
 
 def _run_world(args) -> int:
     from forest_model.train import distributed
-    from forest_model.train.data import encode_stows, split_holdout
+    from forest_model.train.data import encode_stows, mirror_sample, split_holdout
     from forest_model.train.world_train import export_checkpoint, train_world
     from forest_model.world.checkpoint import FORMAT_WORLD, load_checkpoint
     from forest_model.world.config import WorldConfig
@@ -165,6 +168,8 @@ def _run_world(args) -> int:
         vae = _load_vae(args.vae, config)
         samples = _load_samples(args, config)
         train, held = split_holdout(samples, args.holdout, args.seed)
+        if args.mirror:
+            train = train + [mirror_sample(s) for s in train]
         t0 = time.perf_counter()
         stows = encode_stows(vae, train)
         if info.is_main:

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from dataclasses import replace
 
 import numpy as np
 import torch
@@ -14,7 +15,7 @@ from forest_model.world.batch import LatentStow
 from forest_model.world.prior import new_item_prior
 from forest_model.world.vae import MaskVAE
 
-__all__ = ['encode_stows', 'select_samples', 'slot_masks', 'split_holdout']
+__all__ = ['encode_stows', 'mirror_sample', 'select_samples', 'slot_masks', 'split_holdout']
 
 
 def select_samples(samples: Iterable[Sample], *, resolution: int, max_slots: int,
@@ -49,6 +50,24 @@ def slot_masks(samples: Iterable[Sample]) -> np.ndarray:
         masks.extend(m for m in s.post_slots if m.any())
         masks.append(s.item)
     return np.stack(masks)
+
+
+def mirror_sample(s: Sample) -> Sample:
+    """The left-right mirror image of a stow: masks, images and boxes flipped about the bin's
+    vertical centre line (x -> 1 - x). Gravity, the walls, the packing rule of the simulated
+    robot and the sweep are symmetric under it, so the mirror is a stow that could happen.
+    """
+    intent = s.intent.astype(np.float32).copy()
+    for x1, x2 in ((1, 3), (5, 7)):
+        if intent[x1] != 0.0 or intent[x2] != 0.0:          # (all zeros: no sweep box)
+            intent[x1], intent[x2] = 1.0 - intent[x2], 1.0 - intent[x1]
+    return replace(
+        s, stow_id=f'{s.stow_id}-mirror', chain_prev='', intent=intent,
+        pre_slots=np.ascontiguousarray(s.pre_slots[:, :, ::-1]),
+        post_slots=np.ascontiguousarray(s.post_slots[:, :, ::-1]),
+        pre_rgb=np.ascontiguousarray(s.pre_rgb[:, ::-1]),
+        item=np.ascontiguousarray(s.item[:, ::-1]),
+        induct_rgb=np.ascontiguousarray(s.induct_rgb[:, ::-1]))
 
 
 @torch.no_grad()
