@@ -56,6 +56,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--sweep-strength', type=float, default=None,
                         help='world: sampling strength of sweep inserts (default: '
                         '--sample-strength)')
+    parser.add_argument('--snap-iou', type=float, default=0.0,
+                        help='world: keep-in-place threshold stored in the checkpoint: a '
+                        'pre-existing item predicted with IoU >= this to its pre-stow mask is '
+                        'returned unmoved (default 0 = off)')
     parser.add_argument('--no-residual-prior', action='store_true',
                         help='ablation: diffuse the post latent itself, as the paper does, '
                         'instead of its residual to the slot prior')
@@ -95,7 +99,7 @@ def _config(args):
     return preset(args.preset, variant=args.variant, use_rgb=not args.no_rgb,
                   use_props=not args.no_props, residual_prior=not args.no_residual_prior,
                   sample_strength=args.sample_strength,
-                  sweep_strength=args.sweep_strength, **changes)
+                  sweep_strength=args.sweep_strength, snap_iou=args.snap_iou, **changes)
 
 
 def _load_samples(args, config):

@@ -104,12 +104,20 @@ class WorldConfig:
     #: model leaves in place comes back pixel-exact instead of through the VAE's
     #: reconstruction error. On validation seed 6000 it raised direct O-IoU 0.926 -> 0.953.
     prior_decode: bool = True
+    #: keep-in-place threshold (inference only; 0 = off): a pre-existing slot whose predicted
+    #: mask overlaps its pre-stow mask with IoU >= snap_iou is returned as its pre-stow mask.
+    #: The cpu model's small moves of an item are mostly decoder error: on validation seed
+    #: 6000, 0.6 raised O-IoU 0.949 -> 0.965 (direct) and 0.499 -> 0.526 (sweep) with N-IoU
+    #: within 0.001 (make_checkpoint.sh).
+    snap_iou: float = 0.0
 
     def __post_init__(self):
         for name in ('sample_strength', 'sweep_strength'):
             value = getattr(self, name)
             if value is not None and not 0.0 < float(value) <= 1.0:
                 raise ConfigError(f'{name}: must be in (0, 1], got {value}')
+        if not 0.0 <= float(self.snap_iou) <= 1.0:
+            raise ConfigError(f'snap_iou: must be in [0, 1], got {self.snap_iou}')
         if self.resolution % 8:
             raise ConfigError(f'resolution: must be a multiple of 8, got {self.resolution}')
         if (self.resolution // 8) % self.patch:

@@ -178,6 +178,19 @@ class WorldModel:
         masks = torch.from_numpy(np.concatenate([s.prior_masks for s in ordered]))
         return (masks.to(self.device, prob.dtype) + (prob - prior)).clamp_(0.0, 1.0)
 
+    def _keep_in_place(self, prob: torch.Tensor, prior_masks: np.ndarray | None) -> None:
+        """config.snap_iou: a pre-existing slot (k >= 1) predicted close to its pre-stow mask
+        becomes that mask (in place on the (S, R, R) probabilities)."""
+        snap = float(self.config.snap_iou)
+        if snap <= 0.0 or prior_masks is None or prob.shape[0] < 2:
+            return
+        prior = torch.from_numpy(np.asarray(prior_masks[1:], dtype=bool))   # (S - 1, R, R)
+        pred = prob[1:] > 0.5
+        inter = (pred & prior).flatten(1).sum(1)
+        union = (pred | prior).flatten(1).sum(1)
+        keep = (union > 0) & (inter >= snap * union)
+        prob[1:][keep] = prior[keep].to(prob.dtype)
+
     def _predict_batch(self, stows: list[LatentStow], groups: int, samples: int, steps: int,
                        seed: int) -> list[Prediction]:
         """stows = groups x samples (group-major); one packed sampling call."""
@@ -192,6 +205,7 @@ class WorldModel:
         out = []
         for g in range(groups):
             p = torch.stack(restored[g * samples:(g + 1) * samples]).mean(0)  # (S, R, R)
+            self._keep_in_place(p, stows[g * samples].prior_masks)
             labels = resolve_labels(p)                                       # (R, R)
             slots = labels[None] == torch.arange(1, p.shape[0] + 1)[:, None, None]
             out.append(Prediction(slots.numpy(), p.numpy().astype(np.float32),

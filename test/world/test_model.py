@@ -198,3 +198,30 @@ def test_sweep_strength_is_validated(tiny_config, bad):
 
     with pytest.raises(ConfigError, match='sweep_strength'):
         tiny_config.with_(sweep_strength=bad)
+
+
+def test_keep_in_place_snaps_only_slots_near_their_pre_stow_mask(model):
+    pre, rgb, item, props = _inputs(n_pre=3)
+    prior_masks = pre.copy()
+    prior_masks[0] = item
+    prob = torch.zeros(4, R, R)
+    prob[0] = torch.from_numpy(item.astype(np.float32))               # the new item
+    prob[1, 13:32, 6:11] = 0.9              # slot 1: one row shorter (IoU 19/20)
+    prob[2, 0:10, 0:10] = 0.9               # slot 2: moved far away (IoU 0)
+    prob[3, 12:32, 18:23] = 0.6             # slot 3: exactly in place
+    snapped = WorldModel(model.config.with_(snap_iou=0.9), model.dit, model.vae)
+    out = prob.clone()
+    snapped._keep_in_place(out, prior_masks)
+    assert torch.equal(out[1], torch.from_numpy(pre[1].astype(np.float32)))
+    assert torch.equal(out[2], prob[2]) and torch.equal(out[0], prob[0])
+    assert torch.equal(out[3], torch.from_numpy(pre[3].astype(np.float32)))
+    off = prob.clone()
+    model._keep_in_place(off, prior_masks)          # snap_iou 0: off
+    assert torch.equal(off, prob)
+    strict = WorldModel(model.config.with_(snap_iou=0.97), model.dit, model.vae)
+    out = prob.clone()
+    strict._keep_in_place(out, prior_masks)
+    assert torch.equal(out[1], prob[1])             # 0.95 < 0.97: kept as predicted
+    from forest_model.errors import ConfigError
+    with pytest.raises(ConfigError, match='snap_iou'):
+        model.config.with_(snap_iou=1.5)
