@@ -42,6 +42,8 @@ def main(argv=None) -> int:
     p.add_argument('--calls', type=int, default=20, help='round trips per setting')
     p.add_argument('--soak-minutes', type=float, default=0.0, help='0 = no soak')
     p.add_argument('--soak-rate', type=float, default=2.0, help='stows per second')
+    p.add_argument('--torch-threads', type=int, default=0,
+                   help="the node's torch_threads parameter (0 = auto, the default)")
     p.add_argument('--soak-steps', type=int, default=10, help='steps of the soak predictions')
     args = p.parse_args(argv)
 
@@ -60,7 +62,8 @@ def main(argv=None) -> int:
     events = [e for _, e in zip(range(40), iter_events(args.bag))]
     log = Path(env['ROS_LOG_DIR']) / 'foresight_node.log'
     node = NodeProcess('foresight_node', {'model_path': args.checkpoint,
-                                          'steps': args.soak_steps, 'max_pending': 64},
+                                          'steps': args.soak_steps, 'max_pending': 64,
+                                          'torch_threads': args.torch_threads},
                        env=env, log_path=log)
     rclpy.init()
     client_node = rclpy.create_node('bench_ros_client')
@@ -91,7 +94,7 @@ def main(argv=None) -> int:
                 rows[(k, steps)].append(call(request(events[i % len(events)], k, steps)))
         h, w = events[0].pre_rgb.shape[:2]
         print(f'PredictStow over DDS, {args.calls} calls per setting, image {w}x{h}, '
-              f'checkpoint {Path(args.checkpoint).name}')
+              f'checkpoint {Path(args.checkpoint).name}, torch_threads {args.torch_threads}')
         print('| K | steps | round trip median (ms) | p95 (ms) | in-node median (ms) |')
         print('|---|---|---|---|---|')
         for (k, steps), values in rows.items():

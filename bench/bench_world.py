@@ -176,6 +176,10 @@ def main(argv=None) -> int:
     parser.add_argument('--cache', help='sample cache for the slot-count distribution')
     parser.add_argument('--threads', type=int, default=2)
     parser.add_argument('--repeats', type=int, default=7)
+    parser.add_argument('--latency-only', action='store_true',
+                        help='only the prediction latency rows (no training benchmark)')
+    parser.add_argument('--candidates', type=int, nargs='+', default=[1, 8],
+                        help='K values of the prediction latency rows (default 1 8)')
     parser.add_argument('--train-steps', type=int, default=6)
     parser.add_argument('--batch-size', type=int, default=64,
                         help='stows per training step (default 64, as the shipped run)')
@@ -196,7 +200,7 @@ def main(argv=None) -> int:
     peak = matmul_peak()
     print(f'fp32 matmul peak (1024^3, median): {peak / 1e9:.1f} GFLOP/s')
     pre, rgb, item, props = _inputs(cfg.resolution, args.n_pre)
-    for k in (1, 8):
+    for k in args.candidates:
         intents = _intents(k)
         lat = median_time(lambda i=intents: model.predict(pre, rgb, item, props, i, steps=50),
                           args.repeats)
@@ -206,6 +210,8 @@ def main(argv=None) -> int:
         print(f'predict 50 steps, {k} candidate(s), S={args.n_pre + 1}: median {lat * 1e3:.0f} '
               f'ms; {flops / 1e9:.2f} GFLOP -> {flops / lat / 1e9:.1f} GFLOP/s = '
               f'{100 * flops / lat / peak:.0f}% of matmul peak')
+    if args.latency_only:
+        return 0
     counts = _slot_counts(args.cache)
     mean_s = sum(k * v for k, v in counts.items()) / sum(counts.values())
     res = bench_training(cfg, counts, args.batch_size, args.train_steps)
