@@ -38,6 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         'curves go next to it (.png)')
     parser.add_argument('--preset', default='cpu', choices=('cpu', 'paper'),
                         help='model size: cpu (default, 2-core CPU) or paper (~50M, GPU)')
+    parser.add_argument('--depth', type=int, help="world: DiT blocks (default: the preset's)")
+    parser.add_argument('--width', type=int, help="world: DiT token width (default: the "
+                        "preset's; a multiple of its heads)")
     parser.add_argument('--vae', help='mask VAE checkpoint (required for --stage world/dlo)')
     parser.add_argument('--iters', type=int, help='optimizer steps (default: vae 1500, '
                         'world 3000; dlo: its own)')
@@ -95,7 +98,8 @@ def _config(args):
     from forest_model.world.config import preset
     changes = {k: v for k, v in (('prediction', args.prediction),
                                  ('loss_weighting', args.loss_weighting),
-                                 ('min_snr_gamma', args.min_snr_gamma)) if v is not None}
+                                 ('min_snr_gamma', args.min_snr_gamma),
+                                 ('depth', args.depth), ('width', args.width)) if v is not None}
     return preset(args.preset, variant=args.variant, use_rgb=not args.no_rgb,
                   use_props=not args.no_props, residual_prior=not args.no_residual_prior,
                   sample_strength=args.sample_strength,

@@ -18,18 +18,20 @@ def test_forest_train_vae_world_export(tmp_path):
     common = ['--cache', str(cache), '--no-progress', '--threads', '1']
     assert main(['train', '--stage', 'vae', '--out', str(vae), '--iters', '2',
                  '--batch-size', '8', *common]) == 0
+    arch = ['--depth', '2', '--snap-iou', '0.5']     # stored in the config, so resume needs them
     assert main(['train', '--stage', 'world', '--vae', str(vae), '--out', str(world),
                  '--iters', '2', '--batch-size', '4', '--eval-every', '0', '--holdout', '2',
-                 '--export', str(ship), *common]) == 0
+                 '--export', str(ship), '--mirror', *arch, *common]) == 0
     assert (tmp_path / 'vae.png').is_file() and (tmp_path / 'world.png').is_file()
     full = torch.load(world, weights_only=True)
     assert full['step'] == 2 and {'model', 'ema', 'optimizer', 'vae', 'config'} <= set(full)
     # resume continues to a larger --iters from the saved step
     assert main(['train', '--stage', 'world', '--vae', str(vae), '--out', str(world),
                  '--iters', '3', '--batch-size', '4', '--eval-every', '0', '--holdout', '2',
-                 '--resume', *common]) == 0
+                 '--resume', *arch, *common]) == 0
     assert torch.load(world, weights_only=True)['step'] == 3
     slim = torch.load(ship, weights_only=True)
+    assert slim['config']['depth'] == 2 and slim['config']['snap_iou'] == 0.5
     assert 'model' not in slim and next(iter(slim['ema'].values())).dtype == torch.float16
     model = WorldModel.load(ship)
     assert model.name == 'FOREST-J (cpu)' and model.resolution == 64
