@@ -59,6 +59,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--sweep-strength', type=float, default=None,
                         help='world: sampling strength of sweep inserts (default: '
                         '--sample-strength)')
+    parser.add_argument('--train-t-max', type=float, default=1.0,
+                        help='world: train on timesteps below this fraction of the chain '
+                        '(>= the sampling strengths; default 1 = all)')
     parser.add_argument('--snap-iou', type=float, default=0.0,
                         help='world: keep-in-place threshold stored in the checkpoint: a '
                         'pre-existing item predicted with IoU >= this to its pre-stow mask is '
@@ -103,7 +106,8 @@ def _config(args):
     return preset(args.preset, variant=args.variant, use_rgb=not args.no_rgb,
                   use_props=not args.no_props, residual_prior=not args.no_residual_prior,
                   sample_strength=args.sample_strength,
-                  sweep_strength=args.sweep_strength, snap_iou=args.snap_iou, **changes)
+                  sweep_strength=args.sweep_strength, snap_iou=args.snap_iou,
+                  train_t_max=args.train_t_max, **changes)
 
 
 def _load_samples(args, config):

@@ -175,7 +175,7 @@ def train_world(train: list[LatentStow], held: list[Sample], config: WorldConfig
         idx = torch.randint(0, len(train), (batch_size,), generator=gen).tolist()
         batch = collate([train[i] for i in idx], max_slots=config.max_slots,
                         generator=gen).to(device)
-        t = schedule.sample_timesteps(batch.size, gen).to(device)
+        t = schedule.sample_timesteps(batch.size, gen, config.train_t_max).to(device)
         noise = torch.randn(batch.post.shape, generator=gen).to(device)
         loss = loss_fn(batch, t, noise)
         opt.zero_grad(set_to_none=True)

@@ -110,12 +110,21 @@ class WorldConfig:
     #: 6000, 0.6 raised O-IoU 0.949 -> 0.965 (direct) and 0.499 -> 0.526 (sweep) with N-IoU
     #: within 0.001 (make_checkpoint.sh).
     snap_iou: float = 0.0
+    #: training timesteps are drawn from [0, train_t_max * T): the noise levels sampling at
+    #: strengths <= train_t_max ever visits (1 = the whole chain, as the paper trains).
+    train_t_max: float = 1.0
 
     def __post_init__(self):
         for name in ('sample_strength', 'sweep_strength'):
             value = getattr(self, name)
             if value is not None and not 0.0 < float(value) <= 1.0:
                 raise ConfigError(f'{name}: must be in (0, 1], got {value}')
+        if not 0.0 < float(self.train_t_max) <= 1.0:
+            raise ConfigError(f'train_t_max: must be in (0, 1], got {self.train_t_max}')
+        top = max(float(self.sample_strength), float(self.sweep_strength or 0.0))
+        if top > float(self.train_t_max) + 1e-9:
+            raise ConfigError(f'train_t_max: {self.train_t_max} is below the sampling strength '
+                              f'{top}; sampling would start at untrained noise levels')
         if not 0.0 <= float(self.snap_iou) <= 1.0:
             raise ConfigError(f'snap_iou: must be in [0, 1], got {self.snap_iou}')
         if self.resolution % 8:

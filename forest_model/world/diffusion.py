@@ -108,9 +108,12 @@ class DiffusionSchedule:
             return output
         return math.sqrt(abar) * output + math.sqrt(1.0 - abar) * sample
 
-    def sample_timesteps(self, n: int, generator: torch.Generator | None = None) -> torch.Tensor:
-        """Uniform training timesteps (n,)."""
-        return torch.randint(0, self.num_train_timesteps, (n,), generator=generator)
+    def sample_timesteps(self, n: int, generator: torch.Generator | None = None,
+                         max_fraction: float = 1.0) -> torch.Tensor:
+        """Uniform training timesteps (n,) in [0, max_fraction * T)."""
+        high = max(1, min(self.num_train_timesteps,
+                          int(math.ceil(max_fraction * self.num_train_timesteps))))
+        return torch.randint(0, high, (n,), generator=generator)
 
 
 @dataclass

@@ -97,3 +97,20 @@ def test_ddpm_seeded():
             x = sampler.step(torch.zeros_like(x), i, x, generator=g).prev_sample
         outs.append(x)
     assert torch.equal(outs[0], outs[1])
+
+
+def test_training_timesteps_respect_train_t_max():
+    from forest_model.errors import ConfigError
+    from forest_model.world.config import preset
+    from forest_model.world.diffusion import DiffusionSchedule
+
+    schedule = DiffusionSchedule(1000, 'linear')
+    gen = torch.Generator().manual_seed(0)
+    t = schedule.sample_timesteps(20000, gen, 0.8)
+    assert int(t.min()) == 0 and int(t.max()) == 799
+    assert int(schedule.sample_timesteps(20000, gen).max()) == 999
+    assert preset('cpu', sample_strength=0.8, train_t_max=0.8).train_t_max == 0.8
+    with pytest.raises(ConfigError, match='below the sampling strength'):
+        preset('cpu', sample_strength=0.6, sweep_strength=0.9, train_t_max=0.8)
+    with pytest.raises(ConfigError, match='train_t_max'):
+        preset('cpu', train_t_max=0.0)
