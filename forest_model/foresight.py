@@ -37,8 +37,9 @@ from forest_model.types import ItemProps, StowIntent
 __all__ = ['AUTO_ONE_THREAD_UP_TO', 'Foresight', 'ForesightEngine', 'SelfScore', 'StowQuery']
 
 #: threads=0 (auto) runs a request of at most this many candidate samples (K x samples) on one
-#: torch thread: the cpu model's matrices are too small for a second thread to pay for its
-#: synchronization (bench/bench_world.py --threads 1 vs 2).
+#: torch thread. In-process one and two threads tie at K = 1 (bench/bench_world.py); in the
+#: node the second core then serves the executor and DDS, and PredictStow K = 1 at 50 steps
+#: answers in 222 ms instead of 262 ms (bench/bench_ros.py --torch-threads 0 vs 2).
 AUTO_ONE_THREAD_UP_TO = 1
 
 #: Colours (RGB) of the overlay: new item, then pre-existing items cycling.

@@ -45,9 +45,7 @@ class StowSpread:
     scores: dict[str, float]   # '{pairwise,medoid,cp_gravity}_{n_iou,o_iou}' -> value
 
 
-def _metric(a: Sample, b: Sample, name: str) -> float:
-    return n_iou(a.post_slots, b.post_slots) if name == 'n_iou' else o_iou(a.post_slots,
-                                                                          b.post_slots)
+_METRICS = {'n_iou': n_iou, 'o_iou': o_iou}
 
 
 def stow_spread(samples: list[Sample]) -> StowSpread | None:
@@ -56,11 +54,11 @@ def stow_spread(samples: list[Sample]) -> StowSpread | None:
     if len(samples) < 2:
         return None
     scores = {}
-    for name in ('n_iou', 'o_iou'):
+    for name, metric in _METRICS.items():
         n = len(samples)
         m = np.full((n, n), np.nan)
         for i, j in itertools.permutations(range(n), 2):
-            m[i, j] = _metric(samples[i], samples[j], name)
+            m[i, j] = metric(samples[i].post_slots, samples[j].post_slots)
         if np.all(np.isnan(m[~np.eye(n, dtype=bool)])):   # no pre-existing items
             scores.update({f'pairwise_{name}': np.nan, f'medoid_{name}': np.nan,
                            f'cp_gravity_{name}': np.nan})
@@ -69,9 +67,8 @@ def stow_spread(samples: list[Sample]) -> StowSpread | None:
         scores[f'pairwise_{name}'] = float(np.mean(per_row))
         scores[f'medoid_{name}'] = float(np.max(per_row))
         cp = copy_paste_gravity(samples[0].pre_slots, samples[0].item, samples[0].intent)
-        scores[f'cp_gravity_{name}'] = float(np.mean([
-            n_iou(cp, s.post_slots) if name == 'n_iou' else o_iou(cp, s.post_slots)
-            for s in samples]))
+        scores[f'cp_gravity_{name}'] = float(np.mean([metric(cp, s.post_slots)
+                                                     for s in samples]))
     return StowSpread(samples[0].stow_id.rsplit('-b', 1)[0], int(samples[0].intent[0]),
                       scores)
 
