@@ -30,9 +30,17 @@ class Collector:
         self.executor.add_node(self.node)
         self.messages = defaultdict(list)
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        for topic, cls in OUTPUTS.items():
-            self.node.create_subscription(
+        self.subscriptions = {
+            topic: self.node.create_subscription(
                 cls, topic, lambda msg, topic=topic: self.messages[topic].append(msg), qos)
+            for topic, cls in OUTPUTS.items()}
+
+    def wait_for_publishers(self, topics, timeout: float = 30.0) -> bool:
+        """Spin until every topic's subscription is matched to a publisher. The outputs are
+        volatile: what a node publishes before discovery has matched it to us is not ours."""
+        return self.spin_until(
+            lambda: all(self.subscriptions[t].get_publisher_count() >= 1 for t in topics),
+            timeout)
 
     def spin_until(self, predicate, timeout: float) -> bool:
         deadline = time.monotonic() + timeout

@@ -113,6 +113,7 @@ def test_bad_input_gets_clear_errors_and_node_keeps_serving(ros_context, world_c
             ('stow/post/image', Image), ('stow/post/masks', Image))}
         assert collector.spin_until(
             lambda: all(p.get_subscription_count() >= 1 for p in pubs.values()), 30)
+        assert collector.wait_for_publishers(('forest/foresight',))
         h, w = event.pre_labels.shape
         sent = {}
 

@@ -34,6 +34,9 @@ def test_replay_predict_score_plan_record(ros_context, world_checkpoint, sample_
     replay = None
     try:
         assert foresight.wait_for_log('ready', timeout=120), foresight.output()
+        assert collector.wait_for_publishers(
+            ('forest/foresight', 'forest/score', 'forest/dlo', 'forest/overlay',
+             'planner/choice'), timeout=60), planner.output()
         replay = NodeProcess('bag_replay', {
             'bag': str(sample_test_bag), 'rate': 1.0, 'max_events': EVENTS,
             'wait_for_subscribers': 2}, env=env, log_path=tmp_path / 'replay.log')
