@@ -54,8 +54,9 @@ def stow_spread(samples: list[Sample]) -> StowSpread | None:
     if len(samples) < 2:
         return None
     scores = {}
+    n = len(samples)
+    cp = copy_paste_gravity(samples[0].pre_slots, samples[0].item, samples[0].intent)
     for name, metric in _METRICS.items():
-        n = len(samples)
         m = np.full((n, n), np.nan)
         for i, j in itertools.permutations(range(n), 2):
             m[i, j] = metric(samples[i].post_slots, samples[j].post_slots)
@@ -66,7 +67,6 @@ def stow_spread(samples: list[Sample]) -> StowSpread | None:
         per_row = np.nanmean(np.where(np.eye(n, dtype=bool), np.nan, m), axis=1)
         scores[f'pairwise_{name}'] = float(np.mean(per_row))
         scores[f'medoid_{name}'] = float(np.max(per_row))
-        cp = copy_paste_gravity(samples[0].pre_slots, samples[0].item, samples[0].intent)
         scores[f'cp_gravity_{name}'] = float(np.mean([metric(cp, s.post_slots)
                                                      for s in samples]))
     return StowSpread(samples[0].stow_id.rsplit('-b', 1)[0], int(samples[0].intent[0]),
