@@ -1,12 +1,14 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""PredictStow round-trip latency over DDS (K = 1, 8; 50 and 10 steps) and a soak with RSS.
+"""PredictStow round-trip latency over DDS (K candidates x samples at a number of steps) and a
+soak with RSS.
 
 foresight_node runs in its own process (loopback DDS, random domain); this process is the
 planner. Latency: median and p95 of --calls round trips per setting, measured side by side in
 one run. Soak: stows published onto the /stow topics at --soak-rate per second for
 --soak-minutes (predict + self-score each), the node's RSS sampled every 10 s.
 
-Usage: python bench/bench_ros.py [--calls 20] [--soak-minutes 10] [--soak-rate 2]
+Usage: python bench/bench_ros.py [--calls 20] [--settings K:SAMPLES:STEPS ...]
+                                 [--soak-minutes 10] [--soak-rate 2]
 """
 
 from __future__ import annotations
@@ -34,6 +36,16 @@ def rss_mb(pid: int) -> float:
     return float('nan')
 
 
+def _setting(text: str) -> tuple[int, int, int]:
+    try:
+        k, n, steps = (int(v) for v in text.split(':'))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected K:SAMPLES:STEPS, got {text!r}') from None
+    if min(k, n, steps) < 1:
+        raise argparse.ArgumentTypeError(f'K, SAMPLES and STEPS must be >= 1, got {text!r}')
+    return k, n, steps
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -44,6 +56,11 @@ def main(argv=None) -> int:
     p.add_argument('--soak-rate', type=float, default=2.0, help='stows per second')
     p.add_argument('--torch-threads', type=int, default=0,
                    help="the node's torch_threads parameter (0 = auto, the default)")
+    p.add_argument('--settings', nargs='+', type=_setting, metavar='K:SAMPLES:STEPS',
+                   default=[(1, 1, 50), (8, 1, 50), (1, 1, 10), (8, 1, 10), (1, 8, 25),
+                            (8, 4, 25)],
+                   help='candidates:samples:steps of each latency row (default 1:1:50 8:1:50 '
+                        '1:1:10 8:1:10 1:8:25 8:4:25)')
     p.add_argument('--soak-steps', type=int, default=10, help='steps of the soak predictions')
     args = p.parse_args(argv)
 
@@ -74,9 +91,9 @@ def main(argv=None) -> int:
         client = client_node.create_client(PredictStow, 'forest/predict_stow')
         assert client.wait_for_service(timeout_sec=60)
 
-        def request(event, k, steps):
-            return convert.predict_request(event, [event.intent] * k, steps=steps, samples=1,
-                                           seed=0)
+        def request(event, k, samples, steps):
+            return convert.predict_request(event, [event.intent] * k, steps=steps,
+                                           samples=samples, seed=0)
 
         def call(req):
             t0 = time.perf_counter()
@@ -86,21 +103,20 @@ def main(argv=None) -> int:
             assert resp is not None and resp.success, resp and resp.message
             return (time.perf_counter() - t0) * 1e3, resp.latency_ms
 
-        call(request(events[0], 1, 10))   # warm-up
-        settings = [(1, 50), (8, 50), (1, 10), (8, 10)]
-        rows = {s: [] for s in settings}
+        call(request(events[0], 1, 1, 10))   # warm-up
+        rows = {s: [] for s in args.settings}
         for i in range(args.calls):       # interleaved: settings share the machine's noise
-            for k, steps in settings:
-                rows[(k, steps)].append(call(request(events[i % len(events)], k, steps)))
+            for k, n, steps in args.settings:
+                rows[(k, n, steps)].append(call(request(events[i % len(events)], k, n, steps)))
         h, w = events[0].pre_rgb.shape[:2]
         print(f'PredictStow over DDS, {args.calls} calls per setting, image {w}x{h}, '
               f'checkpoint {Path(args.checkpoint).name}, torch_threads {args.torch_threads}')
-        print('| K | steps | round trip median (ms) | p95 (ms) | in-node median (ms) |')
-        print('|---|---|---|---|---|')
-        for (k, steps), values in rows.items():
+        print('| K | samples | steps | round trip median (ms) | p95 (ms) | in-node median (ms) |')
+        print('|---|---|---|---|---|---|')
+        for (k, n, steps), values in rows.items():
             rt = np.array([v[0] for v in values])
             inside = np.array([v[1] for v in values])
-            print(f'| {k} | {steps} | {np.median(rt):.0f} | {np.percentile(rt, 95):.0f} | '
+            print(f'| {k} | {n} | {steps} | {np.median(rt):.0f} | {np.percentile(rt, 95):.0f} | '
                   f'{np.median(inside):.0f} |')
 
         if args.soak_minutes > 0:

@@ -3,6 +3,7 @@
 attention variants, achieved FLOP/s during sampling against a measured fp32 matmul peak.
 
   .venv/bin/python bench/bench_world.py [--checkpoint PT] [--cache CACHE] [--threads N]
+      [--latency-only] [--candidates K ...] [--samples N ...] [--steps T]
 """
 
 from __future__ import annotations
@@ -180,6 +181,10 @@ def main(argv=None) -> int:
                         help='only the prediction latency rows (no training benchmark)')
     parser.add_argument('--candidates', type=int, nargs='+', default=[1, 8],
                         help='K values of the prediction latency rows (default 1 8)')
+    parser.add_argument('--samples', type=int, nargs='+', default=[1],
+                        help='samples per candidate of the latency rows (default 1)')
+    parser.add_argument('--steps', type=int, default=50,
+                        help='diffusion steps of the latency rows (default 50)')
     parser.add_argument('--train-steps', type=int, default=6)
     parser.add_argument('--batch-size', type=int, default=64,
                         help='stows per training step (default 64, as the shipped run)')
@@ -201,15 +206,19 @@ def main(argv=None) -> int:
     print(f'fp32 matmul peak (1024^3, median): {peak / 1e9:.1f} GFLOP/s')
     pre, rgb, item, props = _inputs(cfg.resolution, args.n_pre)
     for k in args.candidates:
-        intents = _intents(k)
-        lat = median_time(lambda i=intents: model.predict(pre, rgb, item, props, i, steps=50),
-                          args.repeats)
-        with FlopCounterMode(display=False) as fc:
-            model.predict(pre, rgb, item, props, intents, steps=50)
-        flops = fc.get_total_flops()
-        print(f'predict 50 steps, {k} candidate(s), S={args.n_pre + 1}: median {lat * 1e3:.0f} '
-              f'ms; {flops / 1e9:.2f} GFLOP -> {flops / lat / 1e9:.1f} GFLOP/s = '
-              f'{100 * flops / lat / peak:.0f}% of matmul peak')
+        for n in args.samples:
+            intents = _intents(k)
+
+            def call(i=intents, n=n):
+                return model.predict(pre, rgb, item, props, i, steps=args.steps, samples=n)
+            lat = median_time(call, args.repeats)
+            with FlopCounterMode(display=False) as fc:
+                call()
+            flops = fc.get_total_flops()
+            print(f'predict {args.steps} steps, {k} candidate(s) x {n} sample(s), '
+                  f'S={args.n_pre + 1}: median {lat * 1e3:.0f} ms; {flops / 1e9:.2f} GFLOP -> '
+                  f'{flops / lat / 1e9:.1f} GFLOP/s = {100 * flops / lat / peak:.0f}% of matmul '
+                  f'peak')
     if args.latency_only:
         return 0
     counts = _slot_counts(args.cache)

@@ -28,3 +28,25 @@ def confidence(prob_new: torch.Tensor, mask_new: torch.Tensor) -> torch.Tensor:
     inter = (prob_new * m).flatten(-2).sum(-1)
     union = (m + prob_new * (1 - m)).flatten(-2).sum(-1)
     return torch.where(union > 0, inter / union.clamp_min(1e-6), torch.zeros_like(union))
+
+
+def medoid_sample(slots: torch.Tensor) -> int:
+    """(n, S, R, R) bool samples of one stow -> index of the sample that agrees best with the
+    others: the largest summed agreement, new-item IoU + mean pre-existing-item IoU (an
+    empty pair counts 1), over the other samples.
+
+    The minimum-Bayes-risk choice under the N-IoU + O-IoU loss: it returns one physically
+    consistent outcome (no blend of two) and favours the likeliest one. Ties go to the
+    first sample, so with n <= 2 it is sample 0.
+    """
+    n, s = slots.shape[:2]
+    if n < 3:
+        return 0
+    f = slots.flatten(2).float()                                         # (n, S, P)
+    inter = torch.einsum('asp,bsp->sab', f, f)                           # (S, n, n)
+    area = f.sum(-1).T                                                   # (S, n)
+    union = area[:, :, None] + area[:, None, :] - inter
+    iou = torch.where(union > 0, inter / union.clamp_min(1.0), torch.ones_like(union))
+    agree = iou[0] + (iou[1:].mean(0) if s > 1 else 0.0)                 # (n, n)
+    agree.fill_diagonal_(0.0)
+    return int(torch.argmax(agree.sum(1)))

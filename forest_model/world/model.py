@@ -15,7 +15,7 @@ from forest_model.types import StowIntent
 from forest_model.world.batch import LatentStow, StowBatch, collate
 from forest_model.world.checkpoint import FORMAT_WORLD, load_checkpoint
 from forest_model.world.config import WorldConfig
-from forest_model.world.decode import confidence, resolve_labels
+from forest_model.world.decode import confidence, medoid_sample, resolve_labels
 from forest_model.world.diffusion import DiffusionSchedule, Sampler
 from forest_model.world.dit import ForestDiT
 from forest_model.world.prior import new_item_prior
@@ -28,11 +28,13 @@ __all__ = ['Prediction', 'WorldModel']
 class Prediction:
     """Predicted post-stow state for one intent, slot-aligned with the request."""
 
-    #: (S, R, R) bool, overlaps resolved (each pixel belongs to at most one slot).
+    #: (S, R, R) bool, overlaps resolved (each pixel belongs to at most one slot). With
+    #: several samples, the masks of the sample that agrees best with the others
+    #: (decode.medoid_sample); a blend of samples is no physical outcome.
     slots: np.ndarray
     #: (S, R, R) float32 per-pixel occupancy probability, averaged over samples.
     prob: np.ndarray
-    #: (R, R) uint16: 0 background, 1 new item, k + 1 slot k.
+    #: (R, R) uint16: 0 background, 1 new item, k + 1 slot k (the same sample as slots).
     labels: np.ndarray
     #: in [0, 1]: soft IoU of the new item's occupancy to its mask (see decode.confidence).
     confidence: float
@@ -204,13 +206,16 @@ class WorldModel:
             restored[i] = per_stow[j]
         out = []
         for g in range(groups):
-            p = torch.stack(restored[g * samples:(g + 1) * samples]).mean(0)  # (S, R, R)
-            self._keep_in_place(p, stows[g * samples].prior_masks)
-            labels = resolve_labels(p)                                       # (R, R)
-            slots = labels[None] == torch.arange(1, p.shape[0] + 1)[:, None, None]
-            out.append(Prediction(slots.numpy(), p.numpy().astype(np.float32),
-                                  labels.numpy().astype(np.uint16),
-                                  float(confidence(p[0], slots[0]))))
+            p = torch.stack(restored[g * samples:(g + 1) * samples])         # (n, S, R, R)
+            for one in p:
+                self._keep_in_place(one, stows[g * samples].prior_masks)
+            labels = resolve_labels(p)                                       # (n, R, R)
+            slots = labels[:, None] == torch.arange(1, p.shape[1] + 1)[:, None, None]
+            best = medoid_sample(slots)
+            prob = p.mean(0)
+            out.append(Prediction(slots[best].numpy(), prob.numpy().astype(np.float32),
+                                  labels[best].numpy().astype(np.uint16),
+                                  float(confidence(prob[0], slots[best][0]))))
         return out
 
     # -- the public API ----------------------------------------------------------------------

@@ -8,7 +8,7 @@ import torch
 from forest_model.errors import CheckpointError, InvalidInputError
 from forest_model.types import StowIntent, StowMode
 from forest_model.world.checkpoint import FORMAT_WORLD, VERSION, half_state, save_checkpoint
-from forest_model.world.decode import resolve_labels
+from forest_model.world.decode import medoid_sample, resolve_labels
 from forest_model.world.dit import ForestDiT
 from forest_model.world.model import WorldModel
 from forest_model.world.vae import MaskVAE
@@ -76,6 +76,22 @@ def test_resolve_labels_argmax():
     prob[0, 0, 0], prob[1, 0, 0] = 0.6, 0.9      # overlap -> slot 1 (label 2)
     prob[0, 1, 1] = 0.7
     assert resolve_labels(prob).tolist() == [[2, 0], [0, 1]]
+
+
+def test_medoid_sample_picks_the_outcome_most_samples_agree_on():
+    def sample(new_col, old_col):
+        s = torch.zeros(2, 8, 8, dtype=torch.bool)
+        s[0, 0:4, new_col:new_col + 2] = True
+        s[1, 4:8, old_col:old_col + 2] = True
+        return s
+    # samples 1 and 3 agree on the new item, 0/1/3 on the old one; 2 is the outlier.
+    slots = torch.stack([sample(0, 0), sample(4, 0), sample(6, 6), sample(4, 0)])
+    assert medoid_sample(slots) == 1                       # ties go to the first
+    # new-item agreement alone: 0 and 2 differ from 1 = 3, so 1 still wins
+    assert medoid_sample(slots[:, :1]) == 1
+    assert medoid_sample(slots[:2]) == 0                   # n <= 2: the first sample
+    empty = torch.zeros(3, 1, 8, 8, dtype=torch.bool)      # empty pairs agree fully
+    assert medoid_sample(empty) == 0
 
 
 @pytest.mark.parametrize('bad', ['too_many', 'slot0', 'dtype', 'rgb', 'item', 'props',
