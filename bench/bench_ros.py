@@ -57,10 +57,10 @@ def main(argv=None) -> int:
     p.add_argument('--torch-threads', type=int, default=0,
                    help="the node's torch_threads parameter (0 = auto, the default)")
     p.add_argument('--settings', nargs='+', type=_setting, metavar='K:SAMPLES:STEPS',
-                   default=[(1, 1, 50), (8, 1, 50), (1, 1, 10), (8, 1, 10), (1, 8, 25),
-                            (8, 4, 25)],
+                   default=[(1, 1, 50), (8, 1, 50), (1, 1, 10), (8, 1, 10), (1, 8, 10),
+                            (1, 16, 10), (8, 4, 10)],
                    help='candidates:samples:steps of each latency row (default 1:1:50 8:1:50 '
-                        '1:1:10 8:1:10 1:8:25 8:4:25)')
+                        '1:1:10 8:1:10 1:8:10 1:16:10 8:4:10)')
     p.add_argument('--soak-steps', type=int, default=10, help='steps of the soak predictions')
     args = p.parse_args(argv)
 

@@ -6,8 +6,8 @@ foresight_node:
     model_path: ''
     dlo_model_path: ''
     device: cpu
-    steps: 50
-    samples: 1
+    steps: 10
+    samples: 16
     seed: 0
     torch_threads: 0
     max_candidates: 16
@@ -27,7 +27,7 @@ planner_node:
     positions: 5
     sweeps: 3
     steps: 10
-    samples: 1
+    samples: 4
     confidence_weight: 0.02
     timeout_s: 10.0
     sync_timeout_s: 5.0

@@ -42,11 +42,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='replay at most this many stows (0 = all; default: %(default)s)')
     parser.add_argument('--rate', type=float, default=1.0,
                         help='stows per second replayed (default: %(default)s)')
-    parser.add_argument('--steps', type=int, default=50,
-                        help='diffusion steps of the foresight predictions (default: %(default)s)')
-    parser.add_argument('--planner-steps', type=int, default=10,
+    parser.add_argument('--steps', type=int, default=None,
+                        help="diffusion steps of the foresight predictions (default: the node's)")
+    parser.add_argument('--samples', type=int, default=None,
+                        help="samples per foresight prediction (default: the node's)")
+    parser.add_argument('--planner-steps', type=int, default=None,
                         help="diffusion steps of the planner's PredictStow calls "
-                             '(default: %(default)s)')
+                             "(default: the node's)")
     parser.add_argument('--no-planner', action='store_true', help='do not start planner_node')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID (default: random)')
@@ -151,14 +153,19 @@ def run(args: argparse.Namespace) -> int:
           ', loopback DDS')
     nodes: list[NodeProcess] = []
     try:
+        given = {'steps': args.steps, 'samples': args.samples}
         foresight = NodeProcess('foresight_node', {
-            'model_path': checkpoint, 'steps': args.steps, 'record_path': str(recording),
-            'overlay_dir': str(out / 'overlays')}, env=env, log_path=out / 'foresight_node.log')
+            'model_path': checkpoint, 'record_path': str(recording),
+            'overlay_dir': str(out / 'overlays'),
+            **{k: v for k, v in given.items() if v is not None}},
+            env=env, log_path=out / 'foresight_node.log')
         nodes.append(foresight)
         if not args.no_planner:
-            nodes.append(NodeProcess('planner_node', {
-                'steps': args.planner_steps, 'choices_path': str(choices)}, env=env,
-                log_path=out / 'planner_node.log'))
+            planner = {'choices_path': str(choices)}
+            if args.planner_steps is not None:
+                planner['steps'] = args.planner_steps
+            nodes.append(NodeProcess('planner_node', planner, env=env,
+                                     log_path=out / 'planner_node.log'))
         if not foresight.wait_for_log('ready', timeout=120):
             raise ForestError(f'foresight_node did not start; see {foresight.log_path}:\n'
                               + foresight.output()[-2000:])

@@ -53,9 +53,12 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
                                'geometric DLO only', _dlo_file, read_only=True),
         'device': Spec('cpu', "torch device: 'cpu' or 'cuda'", _one_of('cpu', 'cuda'),
                        read_only=True),
-        'steps': Spec(50, 'diffusion sampling steps (DDIM) for topic-driven predictions',
-                      _int_range(1, 1000)),
-        'samples': Spec(1, 'samples per prediction (more: occupancy probability, confidence)',
+        'steps': Spec(10, 'diffusion sampling steps (DDIM) of topic-driven predictions and '
+                      'of PredictStow requests that give 0 (10 scores as 50 with the shipped '
+                      'model, docs/results/README.md)', _int_range(1, 1000)),
+        'samples': Spec(16, 'samples per prediction: the masks of the sample that agrees best '
+                        'with the others are returned; occupancy probability and confidence '
+                        'come from all (16 at 10 steps: about the latency of 1 at 50 steps)',
                         _int_range(1, 16)),
         'seed': Spec(0, 'sampling seed', _int_range(0, 2**31 - 1)),
         'torch_threads': Spec(0, 'torch threads per prediction; 0 = auto (one thread for a '
@@ -86,7 +89,8 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
         'positions': Spec(5, 'direct-insert candidate positions per stow', _int_range(1, 16)),
         'sweeps': Spec(3, 'sweep-insert candidates per stow', _int_range(0, 16)),
         'steps': Spec(10, 'diffusion steps per planning call', _int_range(1, 1000)),
-        'samples': Spec(1, 'samples per candidate', _int_range(1, 16)),
+        'samples': Spec(4, 'samples per candidate (K = 8 x 4 at 10 steps answers in about '
+                        '0.4 s here)', _int_range(1, 16)),
         'confidence_weight': Spec(0.02, 'meters of DLO traded for a confidence of 1',
                                   lambda v: None if isinstance(v, float) and v >= 0
                                   else 'must be >= 0'),
