@@ -26,7 +26,7 @@ planner_node:
     service_name: forest/predict_stow
     positions: 5
     sweeps: 3
-    steps: 10
+    steps: 2
     samples: 4
     confidence_weight: 0.02
     timeout_s: 10.0

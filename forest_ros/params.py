@@ -88,9 +88,10 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
                              read_only=True),
         'positions': Spec(5, 'direct-insert candidate positions per stow', _int_range(1, 16)),
         'sweeps': Spec(3, 'sweep-insert candidates per stow', _int_range(0, 16)),
-        'steps': Spec(10, 'diffusion steps per planning call', _int_range(1, 1000)),
-        'samples': Spec(4, 'samples per candidate (K = 8 x 4 at 10 steps answers in about '
-                        '0.4 s here)', _int_range(1, 16)),
+        'steps': Spec(2, 'diffusion steps per planning call (2: one jump from pure noise, '
+                      'which scores as 10 or 50, docs/results/README.md)', _int_range(1, 1000)),
+        'samples': Spec(4, 'samples per candidate (K = 8 x 4 at 2 steps answers in about '
+                        '0.3 s here)', _int_range(1, 16)),
         'confidence_weight': Spec(0.02, 'meters of DLO traded for a confidence of 1',
                                   lambda v: None if isinstance(v, float) and v >= 0
                                   else 'must be >= 0'),
