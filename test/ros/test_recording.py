@@ -25,6 +25,9 @@ def test_recording_readable_after_signal(sig, ros_context, world_checkpoint, sam
                        env=env, log_path=tmp_path / 'foresight.log')
     try:
         assert node.wait_for_log('ready', timeout=120), node.output()
+        # forest/score is volatile: a score published before this subscription is matched is
+        # lost to the test (the node still records it).
+        assert collector.wait_for_publishers(('forest/score',), timeout=60), node.output()
         replay = NodeProcess('bag_replay', {'bag': str(sample_test_bag), 'rate': 2.0,
                                             'max_events': EVENTS}, env=env,
                              log_path=tmp_path / 'replay.log')
