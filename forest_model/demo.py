@@ -2,10 +2,11 @@
 """`forest demo`: the main job on the bundled defaults.
 
 Starts foresight_node (shipped checkpoint), planner_node and bag_replay (the sample test bag)
-as three processes on loopback DDS, waits until every replayed stow has been predicted and
-scored, stops the nodes cleanly and prints what was measured online: FOREST versus copy-paste
-+ gravity N-IoU, O-IoU, DLO error, latency percentiles and the planner's choices. The
-foresight node's recording, the overlays and a summary land in the output folder.
+as three processes on loopback DDS, waits until every replayed stow has been predicted,
+scored and answered by the planner, stops the nodes cleanly and prints what was measured
+online: FOREST versus copy-paste + gravity N-IoU, O-IoU, DLO error, latency percentiles and
+the planner's choices. The foresight node's recording, the overlays and a summary land in
+the output folder.
 """
 
 from __future__ import annotations
@@ -175,7 +176,8 @@ def run(args: argparse.Namespace) -> int:
             log_path=out / 'bag_replay.log')
         nodes.append(replay)
         deadline = time.monotonic() + args.timeout
-        _wait_done(replay, foresight, recording, events, deadline)
+        _wait_done(replay, foresight, recording, events, deadline,
+                   None if args.no_planner else choices)
     finally:
         for node in reversed(nodes):
             node.stop()
@@ -217,21 +219,27 @@ def write_montage(folder: Path, path: Path, *, count: int = 12, cols: int = 4,
 
 
 def _wait_done(replay: NodeProcess, foresight: NodeProcess, recording: Path, events: int,
-               deadline: float) -> None:
-    """Wait for the replay to finish and every event to be scored (or the deadline)."""
+               deadline: float, choices: Path | None = None) -> None:
+    """Wait for the replay to finish, every event to be scored and, with the planner
+    (choices: its JSON-lines file), every event to have a planner answer (or the deadline;
+    30 s without progress once the replay is over)."""
     from tqdm import tqdm
 
-    idle_since = None
+    idle_since, planned = None, 0
     with tqdm(total=events, desc='scored', unit='stow') as bar:
         while time.monotonic() < deadline:
             if not foresight.running():
                 raise ForestError('foresight_node exited early; see '
                                   f'{foresight.log_path}:\n{foresight.output()[-2000:]}')
             done = _count(recording, '/forest/score')
+            answered = _lines(choices) if choices is not None else events
             if done > bar.n:
                 bar.update(done - bar.n)
                 idle_since = None
-            if done >= events or (not replay.running() and replay.proc.returncode != 0):
+            if answered > planned:
+                planned, idle_since = answered, None
+            if (done >= events and answered >= events) or (
+                    not replay.running() and replay.proc.returncode != 0):
                 break
             if not replay.running():   # replay over: allow 30 s without progress, then stop
                 idle_since = idle_since or time.monotonic()
@@ -244,6 +252,14 @@ def _wait_done(replay: NodeProcess, foresight: NodeProcess, recording: Path, eve
         replay.stop()
     if replay.proc.returncode not in (0, None):
         raise ForestError(f'bag_replay failed; see {replay.log_path}:\n{replay.output()[-2000:]}')
+
+
+def _lines(path: Path) -> int:
+    """Complete lines written so far (0 while the file does not exist)."""
+    try:
+        return path.read_bytes().count(b'\n')
+    except FileNotFoundError:
+        return 0
 
 
 def _count(recording: Path, topic: str) -> int:
