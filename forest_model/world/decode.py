@@ -3,9 +3,12 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
-__all__ = ['confidence', 'resolve_labels']
+from forest_model.evaluation.metrics import iou_matrix
+
+__all__ = ['confidence', 'medoid_sample', 'resolve_labels']
 
 
 def resolve_labels(prob: torch.Tensor, threshold: float = 0.5) -> torch.Tensor:
@@ -42,11 +45,8 @@ def medoid_sample(slots: torch.Tensor) -> int:
     n, s = slots.shape[:2]
     if n < 3:
         return 0
-    f = slots.flatten(2).float()                                         # (n, S, P)
-    inter = torch.einsum('asp,bsp->sab', f, f)                           # (S, n, n)
-    area = f.sum(-1).T                                                   # (S, n)
-    union = area[:, :, None] + area[:, None, :] - inter
-    iou = torch.where(union > 0, inter / union.clamp_min(1.0), torch.ones_like(union))
-    agree = iou[0] + (iou[1:].mean(0) if s > 1 else 0.0)                 # (n, n)
-    agree.fill_diagonal_(0.0)
-    return int(torch.argmax(agree.sum(1)))
+    masks = slots.numpy()
+    iou = np.stack([iou_matrix(masks[:, k], masks[:, k]) for k in range(s)])   # (S, n, n)
+    agree = iou[0] + (iou[1:].mean(0) if s > 1 else 0.0)                       # (n, n)
+    np.fill_diagonal(agree, 0.0)
+    return int(np.argmax(agree.sum(1)))       # the first of equal maxima
