@@ -154,19 +154,15 @@ def run(args: argparse.Namespace) -> int:
           ', loopback DDS')
     nodes: list[NodeProcess] = []
     try:
-        given = {'steps': args.steps, 'samples': args.samples}
-        foresight = NodeProcess('foresight_node', {
-            'model_path': checkpoint, 'record_path': str(recording),
-            'overlay_dir': str(out / 'overlays'),
-            **{k: v for k, v in given.items() if v is not None}},
+        foresight = NodeProcess('foresight_node', _given(
+            model_path=checkpoint, record_path=str(recording),
+            overlay_dir=str(out / 'overlays'), steps=args.steps, samples=args.samples),
             env=env, log_path=out / 'foresight_node.log')
         nodes.append(foresight)
         if not args.no_planner:
-            planner = {'choices_path': str(choices)}
-            if args.planner_steps is not None:
-                planner['steps'] = args.planner_steps
-            nodes.append(NodeProcess('planner_node', planner, env=env,
-                                     log_path=out / 'planner_node.log'))
+            nodes.append(NodeProcess('planner_node', _given(
+                choices_path=str(choices), steps=args.planner_steps), env=env,
+                log_path=out / 'planner_node.log'))
         if not foresight.wait_for_log('ready', timeout=120):
             raise ForestError(f'foresight_node did not start; see {foresight.log_path}:\n'
                               + foresight.output()[-2000:])
@@ -252,6 +248,11 @@ def _wait_done(replay: NodeProcess, foresight: NodeProcess, recording: Path, eve
         replay.stop()
     if replay.proc.returncode not in (0, None):
         raise ForestError(f'bag_replay failed; see {replay.log_path}:\n{replay.output()[-2000:]}')
+
+
+def _given(**params) -> dict:
+    """Node parameters without the ones left at None (the node's defaults apply)."""
+    return {k: v for k, v in params.items() if v is not None}
 
 
 def _lines(path: Path) -> int:
