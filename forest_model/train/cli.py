@@ -62,6 +62,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--train-t-max', type=float, default=1.0,
                         help='world: train on timesteps below this fraction of the chain '
                         '(>= the sampling strengths; default 1 = all)')
+    parser.add_argument('--train-t-power', type=float,
+                        help="world: training timestep density ~ t^(power - 1) (default: the "
+                        "preset's; 1 = uniform, the paper's; 2 favours the noisy end)")
+    parser.add_argument('--mask-loss', type=float,
+                        help="world: weight of the decoded new-item mask loss (BCE + Dice of "
+                        "the VAE-decoded x_0 estimate; default: the preset's, 0 = the paper's "
+                        'plain denoising MSE)')
+    parser.add_argument('--mask-loss-t-min', type=float,
+                        help='world: apply --mask-loss on timesteps from this fraction of the '
+                        "chain up (default: the preset's)")
     parser.add_argument('--snap-iou', type=float, default=0.0,
                         help='world: keep-in-place threshold stored in the checkpoint: a '
                         'pre-existing item predicted with IoU >= this to its pre-stow mask is '
@@ -102,6 +112,9 @@ def _config(args):
     changes = {k: v for k, v in (('prediction', args.prediction),
                                  ('loss_weighting', args.loss_weighting),
                                  ('min_snr_gamma', args.min_snr_gamma),
+                                 ('mask_loss', args.mask_loss),
+                                 ('train_t_power', args.train_t_power),
+                                 ('mask_loss_t_min', args.mask_loss_t_min),
                                  ('depth', args.depth), ('width', args.width)) if v is not None}
     return preset(args.preset, variant=args.variant, use_rgb=not args.no_rgb,
                   use_props=not args.no_props, residual_prior=not args.no_residual_prior,

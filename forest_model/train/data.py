@@ -90,5 +90,7 @@ def encode_stows(vae: MaskVAE, samples: Sequence[Sample], *, with_post: bool = T
             k += 2 * n + 1
             out.append(LatentStow(pre, item, s.pre_rgb, s.props.astype(np.float32),
                                   s.intent.astype(np.float32), post if with_post else None,
-                                  prior0=prior0))
+                                  prior0=prior0,
+                                  post_mask0=s.post_slots[0].astype(bool) if with_post
+                                  else None))
     return out

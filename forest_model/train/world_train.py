@@ -27,7 +27,7 @@ from forest_model.world.config import WorldConfig
 from forest_model.world.diffusion import DiffusionSchedule
 from forest_model.world.dit import ForestDiT
 from forest_model.world.model import WorldModel
-from forest_model.world.vae import MaskVAE
+from forest_model.world.vae import MaskVAE, dice_loss
 
 __all__ = ['DenoiseLoss', 'WorldResult', 'evaluate_world', 'export_checkpoint', 'train_world']
 
@@ -43,11 +43,15 @@ class DenoiseLoss(nn.Module):
     must change relative to "nothing moves / copy-paste+gravity".
     """
 
-    def __init__(self, dit: ForestDiT, schedule: DiffusionSchedule, attention: str = 'grouped'):
+    def __init__(self, dit: ForestDiT, schedule: DiffusionSchedule, attention: str = 'grouped',
+                 vae: MaskVAE | None = None):
         super().__init__()
         self.dit = dit
         self.schedule = schedule
         self.attention = attention
+        # The frozen VAE of config.mask_loss, kept out of the module's parameters and
+        # buffers (DDP syncs only the DiT).
+        object.__setattr__(self, 'vae', vae)
 
     def forward(self, batch: StowBatch, t: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
         counts = torch.tensor(batch.n_slots, device=t.device)
@@ -63,9 +67,34 @@ class DenoiseLoss(nn.Module):
         weight = self.schedule.loss_weight(t_slot, cfg.prediction, cfg.loss_weighting,
                                            cfg.min_snr_gamma)
         if weight is None:
-            return F.mse_loss(out, target)
-        per_slot = (out - target).pow(2).flatten(1).mean(1)               # (sum S,)
-        return (weight * per_slot).mean()
+            loss = F.mse_loss(out, target)
+        else:
+            per_slot = (out - target).pow(2).flatten(1).mean(1)           # (sum S,)
+            loss = (weight * per_slot).mean()
+        if cfg.mask_loss > 0:
+            loss = loss + cfg.mask_loss * self.mask_loss(batch, t, x_t, out, counts)
+        return loss
+
+    def mask_loss(self, batch: StowBatch, t: torch.Tensor, x_t: torch.Tensor,
+                  out: torch.Tensor, counts: torch.Tensor) -> torch.Tensor:
+        """BCE + Dice of the decoded x_0 estimate of each new item against its post mask,
+        over the stows with t >= mask_loss_t_min * T, scaled by their share of the batch."""
+        cfg = self.dit.config
+        if self.vae is None or batch.post_mask0 is None:
+            raise ValueError('mask_loss: needs the VAE and the post masks of the new items '
+                             '(LatentStow.post_mask0)')
+        sel = t >= int(cfg.mask_loss_t_min * self.schedule.num_train_timesteps)   # (B,)
+        if not bool(sel.any()):
+            return out.sum() * 0.0
+        rows = (torch.cumsum(counts, 0) - counts)[sel]                     # slot 0 rows
+        x0 = self.schedule.predict_x0(out[rows], x_t[rows], t[sel], cfg.prediction)
+        x0 = x0.clamp(-cfg.clip_sample, cfg.clip_sample)
+        if cfg.residual_prior:
+            x0 = x0 + batch.slot_prior()[rows]
+        logits = self.vae.decode(x0)                                       # (n, R, R)
+        target = batch.post_mask0[sel]
+        value = F.binary_cross_entropy_with_logits(logits, target) + dice_loss(logits, target)
+        return value * sel.float().mean()
 
 
 @dataclass
@@ -160,7 +189,9 @@ def train_world(train: list[LatentStow], held: list[Sample], config: WorldConfig
         result.eval_history = [tuple(x) for x in hist.get('eval', [])]
     lr_at = _lr_lambda(100, iters)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_at(s + start))
-    loss_fn: nn.Module = DenoiseLoss(model, schedule)
+    if config.mask_loss > 0:
+        vae = vae.to(device).eval().requires_grad_(False)
+    loss_fn: nn.Module = DenoiseLoss(model, schedule, vae=vae if config.mask_loss > 0 else None)
     if dist.enabled:
         loss_fn = DistributedDataParallel(loss_fn)
     gen = torch.Generator().manual_seed(seed * 1000 + dist.rank + 7919 * start)
@@ -175,7 +206,8 @@ def train_world(train: list[LatentStow], held: list[Sample], config: WorldConfig
         idx = torch.randint(0, len(train), (batch_size,), generator=gen).tolist()
         batch = collate([train[i] for i in idx], max_slots=config.max_slots,
                         generator=gen).to(device)
-        t = schedule.sample_timesteps(batch.size, gen, config.train_t_max).to(device)
+        t = schedule.sample_timesteps(batch.size, gen, config.train_t_max,
+                                      config.train_t_power).to(device)
         noise = torch.randn(batch.post.shape, generator=gen).to(device)
         loss = loss_fn(batch, t, noise)
         opt.zero_grad(set_to_none=True)

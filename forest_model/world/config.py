@@ -113,6 +113,22 @@ class WorldConfig:
     #: training timesteps are drawn from [0, train_t_max * T): the noise levels sampling at
     #: strengths <= train_t_max ever visits (1 = the whole chain, as the paper trains).
     train_t_max: float = 1.0
+    #: training timesteps have a density proportional to t^(train_t_power - 1): 1 is
+    #: uniform (the paper), 2 draws the noisiest tenth of the chain twice as often as
+    #: uniform and the cleanest tenth a tenth as often. The first steps of the reverse chain
+    #: decide the stow's outcome (docs/results/README.md: two steps from pure noise score
+    #: as well as fifty).
+    train_t_power: float = 1.0
+    #: weight of the decoded-mask loss (0 = off, the paper's plain denoising MSE): the x_0
+    #: estimate of the new item's slot is decoded by the frozen mask VAE and scored against
+    #: its true post-stow mask (BCE + Dice, the VAE's own reconstruction loss), on the stows
+    #: of a step whose timestep is at least mask_loss_t_min * T. A deviation from the paper
+    #: for the cpu preset: the latent MSE weighs a 2-pixel shift of a thin item, which costs
+    #: most of its IoU, like any other small latent error; the decoded loss weighs it as IoU
+    #: does.
+    mask_loss: float = 0.0
+    #: the lowest timestep fraction the decoded-mask loss applies at.
+    mask_loss_t_min: float = 0.0
 
     def __post_init__(self):
         for name in ('sample_strength', 'sweep_strength'):
@@ -125,6 +141,13 @@ class WorldConfig:
         if top > float(self.train_t_max) + 1e-9:
             raise ConfigError(f'train_t_max: {self.train_t_max} is below the sampling strength '
                               f'{top}; sampling would start at untrained noise levels')
+        if not float(self.train_t_power) > 0.0:
+            raise ConfigError(f'train_t_power: must be > 0, got {self.train_t_power}')
+        if float(self.mask_loss) < 0.0:
+            raise ConfigError(f'mask_loss: must be >= 0, got {self.mask_loss}')
+        if not 0.0 <= float(self.mask_loss_t_min) < 1.0:
+            raise ConfigError(f'mask_loss_t_min: must be in [0, 1), got '
+                              f'{self.mask_loss_t_min}')
         if not 0.0 <= float(self.snap_iou) <= 1.0:
             raise ConfigError(f'snap_iou: must be in [0, 1], got {self.snap_iou}')
         if self.resolution % 8:

@@ -80,6 +80,14 @@ class DiffusionSchedule:
         a, s = self._scales(t, x0)
         return a * noise - s * x0
 
+    def predict_x0(self, output: torch.Tensor, x_t: torch.Tensor, t: torch.Tensor,
+                   prediction: str) -> torch.Tensor:
+        """A denoiser's x_0 estimate from its output at x_t (one timestep per row)."""
+        a, s = self._scales(t, x_t)
+        if prediction == 'v':
+            return a * x_t - s * output
+        return (x_t - s * output) / a
+
     def loss_weight(self, t: torch.Tensor, prediction: str, weighting: str = 'uniform',
                     min_snr_gamma: float = 0.0) -> torch.Tensor | None:
         """Per-timestep weights of the prediction's MSE, or None (uniform).
@@ -109,11 +117,15 @@ class DiffusionSchedule:
         return math.sqrt(abar) * output + math.sqrt(1.0 - abar) * sample
 
     def sample_timesteps(self, n: int, generator: torch.Generator | None = None,
-                         max_fraction: float = 1.0) -> torch.Tensor:
-        """Uniform training timesteps (n,) in [0, max_fraction * T)."""
+                         max_fraction: float = 1.0, power: float = 1.0) -> torch.Tensor:
+        """Training timesteps (n,) in [0, max_fraction * T): uniform (power 1), or with a
+        density rising as t^(power - 1) towards the noisy end (power > 1)."""
         high = max(1, min(self.num_train_timesteps,
                           int(math.ceil(max_fraction * self.num_train_timesteps))))
-        return torch.randint(0, high, (n,), generator=generator)
+        if power == 1.0:
+            return torch.randint(0, high, (n,), generator=generator)
+        u = torch.rand(n, generator=generator, dtype=torch.float64)
+        return (high * u.pow(1.0 / power)).long().clamp_(0, high - 1)
 
 
 @dataclass

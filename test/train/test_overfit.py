@@ -4,17 +4,20 @@
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 from forest_model.evaluation.baselines import copy_paste_gravity
 from forest_model.evaluation.metrics import n_iou, o_iou
 from forest_model.train.data import encode_stows, slot_masks
 from forest_model.train.vae_train import train_vae
-from forest_model.train.world_train import evaluate_world, train_world
+from forest_model.train.world_train import DenoiseLoss, evaluate_world, train_world
 from forest_model.types import StowIntent
+from forest_model.world.batch import collate
 from forest_model.world.diffusion import DiffusionSchedule
 from forest_model.world.dit import ForestDiT
 from forest_model.world.model import WorldModel
 from forest_model.world.prior import new_item_prior
+from forest_model.world.vae import dice_loss
 
 from .train_fixtures import make_samples
 
@@ -44,17 +47,18 @@ class ZeroResidualDiT(ForestDiT):
         return x_t / noise_std
 
 
-@pytest.mark.parametrize('residual,prediction,weighting', [
-    (False, 'epsilon', 'uniform'),
-    (True, 'epsilon', 'uniform'),
-    (True, 'v', 'x0'),
-    (True, 'v', 'min_snr'),
-    (False, 'v', 'x0'),
+@pytest.mark.parametrize('residual,prediction,weighting,mask_loss', [
+    (False, 'epsilon', 'uniform', 0.0),
+    (True, 'epsilon', 'uniform', 0.0),
+    (True, 'v', 'x0', 0.0),
+    (True, 'v', 'min_snr', 0.0),
+    (False, 'v', 'x0', 0.0),
+    (True, 'v', 'uniform', 0.2),
 ])
-def test_tiny_model_overfits(trained_vae, residual, prediction, weighting):
+def test_tiny_model_overfits(trained_vae, residual, prediction, weighting, mask_loss):
     config, samples, vae_res = trained_vae
     config = config.with_(residual_prior=residual, prediction=prediction,
-                          loss_weighting=weighting,
+                          loss_weighting=weighting, mask_loss=mask_loss,
                           min_snr_gamma=5.0 if weighting == 'min_snr' else 0.0)
     assert vae_res.iou > 0.9
     stows = encode_stows(vae_res.vae, samples)
@@ -63,6 +67,44 @@ def test_tiny_model_overfits(trained_vae, residual, prediction, weighting):
     assert res.loss_history[-1][1] < 0.1 * res.loss_history[0][1]
     niou, oiou = evaluate_world(WorldModel(config, res.ema, vae_res.vae), samples, steps=20)
     assert niou > 0.8 and oiou > 0.75, (niou, oiou)
+
+
+@pytest.mark.parametrize('prediction', ['v', 'epsilon'])
+def test_mask_loss_scores_the_decoded_x0_estimate(trained_vae, prediction):
+    """config.mask_loss: BCE + Dice of the VAE decoding of the new item's x_0 estimate,
+    on the stows at t >= mask_loss_t_min * T only; gradients reach the DiT, not the VAE."""
+    config, samples, vae_res = trained_vae
+    config = config.with_(prediction=prediction, mask_loss=1.0, mask_loss_t_min=0.5)
+    vae = vae_res.vae.eval().requires_grad_(False)
+    stows = encode_stows(vae, samples)
+    assert all(s.post_mask0.shape == s_.post_slots[0].shape for s, s_ in zip(stows, samples))
+    batch = collate(stows, max_slots=config.max_slots, generator=torch.Generator().manual_seed(0))
+    schedule = DiffusionSchedule(config.diffusion_steps, config.schedule)
+    big_t = config.diffusion_steps
+    t = torch.tensor([big_t // 10, 7 * big_t // 10, 9 * big_t // 10, big_t - 1])
+    noise = torch.randn(batch.post.shape, generator=torch.Generator().manual_seed(1))
+    counts = torch.tensor(batch.n_slots)
+    x0 = batch.post - batch.slot_prior()
+    t_slot = t.repeat_interleave(counts)
+    x_t = schedule.add_noise(x0, noise, t_slot)
+    exact = schedule.target(x0, noise, t_slot, prediction)
+    dit = ForestDiT(config)
+    loss_fn = DenoiseLoss(dit, schedule, vae=vae)
+    first = (torch.cumsum(counts, 0) - counts)[1:]                 # the stows at t >= 500
+    logits = vae.decode(batch.post[first])
+    expected = (F.binary_cross_entropy_with_logits(logits, batch.post_mask0[1:])
+                + dice_loss(logits, batch.post_mask0[1:])) * 0.75
+    got = loss_fn.mask_loss(batch, t, x_t, exact, counts)
+    torch.testing.assert_close(got, expected, atol=1e-3, rtol=1e-3)
+    assert float(loss_fn.mask_loss(batch, t, x_t, torch.zeros_like(exact), counts)) > float(got)
+    clean = torch.full((4,), big_t // 10)                          # every stow below t_min
+    assert float(loss_fn.mask_loss(batch, clean, x_t, exact, counts)) == 0.0
+    vae.zero_grad(set_to_none=True)              # (the fixture's own training left grads)
+    loss_fn(batch, t, noise).backward()
+    assert all(p.grad is None for p in vae.parameters())
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in dit.parameters())
+    with pytest.raises(ValueError, match='mask_loss'):
+        DenoiseLoss(dit, schedule).mask_loss(batch, t, x_t, exact, counts)
 
 
 @pytest.mark.parametrize('sampler', ['ddim', 'ddpm'])

@@ -114,3 +114,25 @@ def test_training_timesteps_respect_train_t_max():
         preset('cpu', sample_strength=0.6, sweep_strength=0.9, train_t_max=0.8)
     with pytest.raises(ConfigError, match='train_t_max'):
         preset('cpu', train_t_max=0.0)
+
+
+def test_training_timestep_power_favours_the_noisy_end():
+    """train_t_power p: density ~ t^(p - 1), so P(t < x T) = x^p."""
+    from forest_model.errors import ConfigError
+    from forest_model.world.config import preset
+    from forest_model.world.diffusion import DiffusionSchedule
+
+    schedule = DiffusionSchedule(1000, 'linear')
+    gen = torch.Generator().manual_seed(0)
+    t = schedule.sample_timesteps(100000, gen, 1.0, 2.0)
+    assert t.dtype == torch.int64 and int(t.min()) >= 0 and int(t.max()) == 999
+    assert abs(float((t < 500).float().mean()) - 0.25) < 0.01
+    assert abs(float((t >= 900).float().mean()) - 0.19) < 0.01
+    capped = schedule.sample_timesteps(100000, gen, 0.8, 2.0)
+    assert int(capped.max()) == 799 and abs(float((capped < 400).float().mean()) - 0.25) < 0.01
+    assert preset('cpu', train_t_power=2.0).train_t_power == 2.0
+    with pytest.raises(ConfigError, match='train_t_power'):
+        preset('cpu', train_t_power=0.0)
+    for bad in ({'mask_loss': -1.0}, {'mask_loss_t_min': 1.0}):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            preset('cpu', **bad)
