@@ -4,6 +4,7 @@
 from pathlib import Path
 import subprocess
 import sys
+import warnings
 
 from forest_interfaces.msg import StowIntent
 from forest_interfaces.srv import PredictStow
@@ -46,4 +47,12 @@ def test_predict_stow_service_in_another_process(ros_context):
         node.destroy_node()
     finally:
         server.terminate()
-        server.wait(timeout=20)
+        try:
+            server.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            # The echo helper (not the product) once hung in its rclpy teardown after
+            # SIGTERM in a fresh-clone run, after every assertion above had passed.
+            server.kill()
+            server.wait(timeout=10)
+            warnings.warn('echo_predict_server ignored SIGTERM for 20 s; killed it',
+                          stacklevel=1)
