@@ -114,18 +114,18 @@ class WorldConfig:
     #: strengths <= train_t_max ever visits (1 = the whole chain, as the paper trains).
     train_t_max: float = 1.0
     #: training timesteps have a density proportional to t^(train_t_power - 1): 1 is
-    #: uniform (the paper), 2 draws the noisiest tenth of the chain twice as often as
-    #: uniform and the cleanest tenth a tenth as often. The first steps of the reverse chain
-    #: decide the stow's outcome (docs/results/README.md: two steps from pure noise score
-    #: as well as fifty).
+    #: uniform (the paper), 2 draws the noisiest tenth of the chain 1.9x as often as
+    #: uniform and the cleanest tenth 0.1x. The first steps of the reverse chain decide the
+    #: stow's outcome (two steps from pure noise score as well as fifty); at the cpu budget
+    #: 2 helped one-sample predictions and hurt the medoid (docs/results/README.md).
     train_t_power: float = 1.0
     #: weight of the decoded-mask loss (0 = off, the paper's plain denoising MSE): the x_0
     #: estimate of the new item's slot is decoded by the frozen mask VAE and scored against
     #: its true post-stow mask (BCE + Dice, the VAE's own reconstruction loss), on the stows
-    #: of a step whose timestep is at least mask_loss_t_min * T. A deviation from the paper
-    #: for the cpu preset: the latent MSE weighs a 2-pixel shift of a thin item, which costs
+    #: of a step whose timestep is at least mask_loss_t_min * T. An option beyond the paper,
+    #: off in both presets: the latent MSE weighs a 2-pixel shift of a thin item, which costs
     #: most of its IoU, like any other small latent error; the decoded loss weighs it as IoU
-    #: does.
+    #: does. At the cpu budget it did not beat the shipped model (docs/results/README.md).
     mask_loss: float = 0.0
     #: the lowest timestep fraction the decoded-mask loss applies at.
     mask_loss_t_min: float = 0.0
