@@ -92,7 +92,7 @@ class DenoiseLoss(nn.Module):
         if cfg.residual_prior:
             x0 = x0 + batch.slot_prior()[rows]
         logits = self.vae.decode(x0)                                       # (n, R, R)
-        target = batch.post_mask0[sel]
+        target = batch.post_mask0[sel].to(logits.dtype)
         value = F.binary_cross_entropy_with_logits(logits, target) + dice_loss(logits, target)
         return value * sel.float().mean()
 

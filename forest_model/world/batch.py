@@ -55,7 +55,7 @@ class StowBatch:
     pre_ids: torch.Tensor      # (sum(S) - B,) the same indexes for the pre slots
     post: torch.Tensor | None = None   # (sum(S), c, h, w)
     prior0: torch.Tensor | None = None  # (B, c, h, w)
-    post_mask0: torch.Tensor | None = None  # (B, R, R) float: the new item's post mask
+    post_mask0: torch.Tensor | None = None  # (B, R, R) bool: the new item's post mask
     #: order[j] = index, in the stows given to collate, of the batch's stow j.
     order: tuple[int, ...] = ()
 
@@ -122,7 +122,7 @@ def collate(stows: Sequence[LatentStow], *, max_slots: int,
         pre_ids=torch.cat(pre_ids),
         post=torch.from_numpy(np.concatenate([s.post for s in stows])) if has_post else None,
         prior0=torch.from_numpy(np.stack([s.prior0 for s in stows])) if has_prior else None,
-        post_mask0=torch.from_numpy(np.stack([s.post_mask0 for s in stows]).astype(np.float32))
+        post_mask0=torch.from_numpy(np.stack([s.post_mask0 for s in stows]))
         if has_mask0 else None,
         order=tuple(order),
     )

@@ -92,8 +92,9 @@ def test_mask_loss_scores_the_decoded_x0_estimate(trained_vae, prediction):
     loss_fn = DenoiseLoss(dit, schedule, vae=vae)
     first = (torch.cumsum(counts, 0) - counts)[1:]                 # the stows at t >= 500
     logits = vae.decode(batch.post[first])
-    expected = (F.binary_cross_entropy_with_logits(logits, batch.post_mask0[1:])
-                + dice_loss(logits, batch.post_mask0[1:])) * 0.75
+    target = batch.post_mask0[1:].float()
+    expected = (F.binary_cross_entropy_with_logits(logits, target)
+                + dice_loss(logits, target)) * 0.75
     got = loss_fn.mask_loss(batch, t, x_t, exact, counts)
     torch.testing.assert_close(got, expected, atol=1e-3, rtol=1e-3)
     assert float(loss_fn.mask_loss(batch, t, x_t, torch.zeros_like(exact), counts)) > float(got)
