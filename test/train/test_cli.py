@@ -18,7 +18,8 @@ def test_forest_train_vae_world_export(tmp_path):
     common = ['--cache', str(cache), '--no-progress', '--threads', '1']
     assert main(['train', '--stage', 'vae', '--out', str(vae), '--iters', '2',
                  '--batch-size', '8', *common]) == 0
-    arch = ['--depth', '2', '--snap-iou', '0.5']     # stored in the config, so resume needs them
+    # stored in the config, so resume needs them
+    arch = ['--depth', '2', '--patch', '2', '--snap-iou', '0.5']
     assert main(['train', '--stage', 'world', '--vae', str(vae), '--out', str(world),
                  '--iters', '2', '--batch-size', '4', '--eval-every', '0', '--holdout', '2',
                  '--export', str(ship), '--mirror', *arch, *common]) == 0
@@ -32,6 +33,7 @@ def test_forest_train_vae_world_export(tmp_path):
     assert torch.load(world, weights_only=True)['step'] == 3
     slim = torch.load(ship, weights_only=True)
     assert slim['config']['depth'] == 2 and slim['config']['snap_iou'] == 0.5
+    assert slim['config']['patch'] == 2
     assert 'model' not in slim and next(iter(slim['ema'].values())).dtype == torch.float16
     model = WorldModel.load(ship)
     assert model.name == 'FOREST-J (cpu)' and model.resolution == 64
