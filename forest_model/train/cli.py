@@ -43,6 +43,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "preset's; a multiple of its heads)")
     parser.add_argument('--patch', type=int, help="world: patch size on the latent grid "
                         "(default: the preset's; must divide R / 8)")
+    parser.add_argument('--geometry-map', action='store_true',
+                        help='world: pixel-level geometry conditioning (WorldConfig.geometry_map)')
     parser.add_argument('--vae', help='mask VAE checkpoint (required for --stage world/dlo)')
     parser.add_argument('--iters', type=int, help='optimizer steps (default: vae 1500, '
                         'world 3000; dlo: its own)')
@@ -118,7 +120,8 @@ def _config(args):
                                  ('train_t_power', args.train_t_power),
                                  ('mask_loss_t_min', args.mask_loss_t_min),
                                  ('depth', args.depth), ('width', args.width),
-                                 ('patch', args.patch)) if v is not None}
+                                 ('patch', args.patch),
+                                 ('geometry_map', args.geometry_map or None)) if v is not None}
     return preset(args.preset, variant=args.variant, use_rgb=not args.no_rgb,
                   use_props=not args.no_props, residual_prior=not args.no_residual_prior,
                   sample_strength=args.sample_strength,

@@ -12,7 +12,7 @@ import torch
 from forest_model.errors import InvalidInputError
 from forest_model.stage1.sample import Sample
 from forest_model.world.batch import LatentStow
-from forest_model.world.prior import new_item_prior
+from forest_model.world.prior import geometry_masks, new_item_prior
 from forest_model.world.vae import MaskVAE
 
 __all__ = ['encode_stows', 'mirror_sample', 'select_samples', 'slot_masks', 'split_holdout']
@@ -78,12 +78,13 @@ def encode_stows(vae: MaskVAE, samples: Sequence[Sample], *, with_post: bool = T
     out: list[LatentStow] = []
     for start in range(0, len(samples), chunk):
         part = samples[start:start + chunk]
+        priors = [new_item_prior(s.pre_slots, s.item, s.intent) for s in part]
         masks = np.concatenate([np.concatenate([
-            s.pre_slots[1:], s.item[None], new_item_prior(s.pre_slots, s.item, s.intent)[None],
-            s.post_slots]) for s in part]).astype(np.float32)
+            s.pre_slots[1:], s.item[None], prior[None], s.post_slots])
+            for s, prior in zip(part, priors)]).astype(np.float32)
         z = vae.encode(torch.from_numpy(masks)).numpy()            # (sum, c, h, w)
         k = 0
-        for s in part:
+        for s, prior in zip(part, priors):
             n = s.n_slots
             pre, item, prior0 = z[k:k + n - 1], z[k + n - 1], z[k + n]
             post = z[k + n + 1:k + 2 * n + 1]
@@ -92,5 +93,6 @@ def encode_stows(vae: MaskVAE, samples: Sequence[Sample], *, with_post: bool = T
                                   s.intent.astype(np.float32), post if with_post else None,
                                   prior0=prior0,
                                   post_mask0=s.post_slots[0].astype(bool) if with_post
-                                  else None))
+                                  else None,
+                                  geometry=geometry_masks(s.pre_slots, prior)))
     return out

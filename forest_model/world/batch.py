@@ -32,6 +32,8 @@ class LatentStow:
     prior_masks: np.ndarray | None = None
     #: (R, R) bool, training only: the new item's post-stow mask (config.mask_loss).
     post_mask0: np.ndarray | None = None
+    #: (2, R, R) bool: world/prior.geometry_masks (config.geometry_map).
+    geometry: np.ndarray | None = None
 
     @property
     def n_slots(self) -> int:
@@ -56,6 +58,7 @@ class StowBatch:
     post: torch.Tensor | None = None   # (sum(S), c, h, w)
     prior0: torch.Tensor | None = None  # (B, c, h, w)
     post_mask0: torch.Tensor | None = None  # (B, R, R) bool: the new item's post mask
+    geometry: torch.Tensor | None = None    # (B, 2, R, R) float: LatentStow.geometry
     #: order[j] = index, in the stows given to collate, of the batch's stow j.
     order: tuple[int, ...] = ()
 
@@ -108,6 +111,7 @@ def collate(stows: Sequence[LatentStow], *, max_slots: int,
     has_post = all(s.post is not None for s in stows)
     has_prior = all(s.prior0 is not None for s in stows)
     has_mask0 = all(s.post_mask0 is not None for s in stows)
+    has_geometry = all(s.geometry is not None for s in stows)
     c_shape = stows[0].item.shape
     pre = [s.pre for s in stows if len(s.pre)]
     return StowBatch(
@@ -124,5 +128,7 @@ def collate(stows: Sequence[LatentStow], *, max_slots: int,
         prior0=torch.from_numpy(np.stack([s.prior0 for s in stows])) if has_prior else None,
         post_mask0=torch.from_numpy(np.stack([s.post_mask0 for s in stows]))
         if has_mask0 else None,
+        geometry=torch.from_numpy(np.stack([s.geometry for s in stows])).float()
+        if has_geometry else None,
         order=tuple(order),
     )

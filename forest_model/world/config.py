@@ -91,6 +91,12 @@ class WorldConfig:
     #: the sweep plank runs relative to itself only by decoding coordinates; we add the map
     #: the way the slot prior is added. Checkpoints written before this field load with False.
     intent_map: bool = True
+    #: pixel-level geometry conditioning (off in both presets): a small conv net over the
+    #: union of the pre-existing items, the new item's prior placement and the two intent
+    #: boxes at the model resolution R, one feature per token position, added to the noisy
+    #: and bin-state tokens like the intent map. Beyond the paper, whose bin state reaches
+    #: the DiT only through the VAE latents (8x downsampled) and the RGB patches.
+    geometry_map: bool = False
     #: sampling strength in (0, 1]: 1 starts the reverse chain from pure noise (the paper);
     #: s < 1 starts it from the slot prior noised to the timestep at fraction s of the chain
     #: (SDEdit) and runs only the last s of the steps. Chosen on held-out stows after training.
@@ -226,6 +232,7 @@ class WorldConfig:
         data = dict(data)
         data.setdefault('residual_prior', False)      # checkpoints from before the fields
         data.setdefault('intent_map', False)
+        data.setdefault('geometry_map', False)
         data.setdefault('loss_weighting', 'min_snr' if data.get('min_snr_gamma', 0) else 'uniform')
         if 'vae_widths' in data:
             data['vae_widths'] = tuple(int(w) for w in data['vae_widths'])

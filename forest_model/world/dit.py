@@ -143,10 +143,11 @@ class ForestDiT(nn.Module):
 
     def context(self, batch: StowBatch, mode: str = 'grouped') -> DiTContext:
         """Condition tokens, their keys/values in every block, and the intent embedding."""
-        cond, kv_lens = self.tokenizer.condition_tokens(batch)            # (Nk, d)
+        spatial = self.tokenizer.spatial_tokens(batch)                    # (B, T, d) | None
+        cond, kv_lens = self.tokenizer.condition_tokens(batch, spatial)   # (Nk, d)
         layout = self.tokenizer.layout(batch.n_slots, kv_lens, mode)
         kv = [block.cross.keys_values(cond) for block in self.blocks]
-        return DiTContext(layout, self.tokenizer.slot_tokens(batch),
+        return DiTContext(layout, self.tokenizer.slot_tokens(batch, spatial),
                           self.intent_embedder(batch.intent), kv)
 
     def modulations(self, t: torch.Tensor, psi_intent: torch.Tensor) -> list[torch.Tensor]:

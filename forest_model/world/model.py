@@ -18,7 +18,7 @@ from forest_model.world.config import WorldConfig
 from forest_model.world.decode import confidence, medoid_sample, resolve_labels
 from forest_model.world.diffusion import DiffusionSchedule, Sampler
 from forest_model.world.dit import ForestDiT
-from forest_model.world.prior import new_item_prior
+from forest_model.world.prior import geometry_masks, new_item_prior
 from forest_model.world.vae import MaskVAE
 
 __all__ = ['Prediction', 'WorldModel']
@@ -102,7 +102,8 @@ class WorldModel:
         return [LatentStow(z[:n], z[n], pre_rgb, props, v,
                            prior0=z[n + 1 + i] if use_prior else None,
                            prior_masks=np.concatenate([prior[None], pre_slots[1:]])
-                           if use_prior else None)
+                           if use_prior else None,
+                           geometry=geometry_masks(pre_slots, prior))
                 for i, (v, prior) in enumerate(zip(vecs, priors))]
 
     @torch.no_grad()

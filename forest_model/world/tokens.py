@@ -13,6 +13,9 @@ These prior tokens stay as conditioning under ``residual_prior``, where the diff
 runs on post - prior (world/diffusion.py, world/config.py).
 With ``intent_map`` (default) the placement and sweep boxes, rasterized on the latent grid,
 are embedded per token and added to the noisy and bin-state tokens (world/config.py).
+With ``geometry_map`` (off by default) a conv net over pixel maps of the bin (pre-existing
+items, the new item's prior placement, the intent boxes) adds one feature per token position
+to the same tokens (GeometryEncoder).
 The pre-stow RGB is embedded by a conv patch encoder trained end to end with the DiT
 (our documented alternative to a second KL autoencoder).
 """
@@ -27,8 +30,8 @@ from forest_model.world.batch import StowBatch
 from forest_model.world.config import WorldConfig
 from forest_model.world.embeddings import PropertyEmbedder, box_coverage, sincos_2d
 
-__all__ = ['BIN_STATE', 'CONDITION_TYPES', 'ITEM', 'PROPERTY', 'RGB', 'RGBPatchEncoder',
-           'StowTokenizer', 'patchify', 'unpatchify']
+__all__ = ['BIN_STATE', 'CONDITION_TYPES', 'GeometryEncoder', 'ITEM', 'PROPERTY', 'RGB',
+           'RGBPatchEncoder', 'StowTokenizer', 'patchify', 'unpatchify']
 
 #: condition-type embedding indexes
 BIN_STATE, RGB, ITEM, PROPERTY = range(4)
@@ -63,6 +66,27 @@ class RGBPatchEncoder(nn.Module):
         return self.net(rgb * 2 - 1).flatten(2).transpose(1, 2)     # (B, T_rgb, d)
 
 
+class GeometryEncoder(nn.Module):
+    """(B, 4, R, R) pixel maps -> (B, T, d), one feature per token position.
+
+    Three stride-2 3x3 convs bring R to the latent grid R/8, a conv of kernel and stride p to
+    the token grid. The last conv starts at zero, so the maps start with no effect.
+    """
+
+    def __init__(self, d: int, patch: int, channels: tuple[int, int, int] = (16, 32, 64)):
+        super().__init__()
+        c1, c2, c3 = channels
+        self.net = nn.Sequential(nn.Conv2d(4, c1, 3, 2, 1), nn.SiLU(),
+                                 nn.Conv2d(c1, c2, 3, 2, 1), nn.SiLU(),
+                                 nn.Conv2d(c2, c3, 3, 2, 1), nn.SiLU(),
+                                 nn.Conv2d(c3, d, patch, patch))
+        nn.init.zeros_(self.net[-1].weight)
+        nn.init.zeros_(self.net[-1].bias)
+
+    def forward(self, maps: torch.Tensor) -> torch.Tensor:
+        return self.net(maps * 2 - 1).flatten(2).transpose(1, 2)       # (B, T, d)
+
+
 class StowTokenizer(nn.Module):
     """Builds the noisy post-stow tokens and the packed condition tokens of a StowBatch."""
 
@@ -76,6 +100,7 @@ class StowTokenizer(nn.Module):
         #: placement + sweep box coverage maps, patchified like a latent (2 channels).
         self.intent_map_embed = (nn.Linear(2 * config.patch ** 2, d) if config.intent_map
                                  else None)
+        self.geometry = GeometryEncoder(d, config.patch) if config.geometry_map else None
         grid = config.latent_size // config.patch
         self.register_buffer('pos', sincos_2d(d, grid), persistent=False)      # (T, d)
         rgb_grid = config.resolution // config.rgb_patch
@@ -88,7 +113,8 @@ class StowTokenizer(nn.Module):
         for emb in (self.instance, self.condition_type):
             nn.init.normal_(emb.weight, std=0.02)
 
-    def slot_tokens(self, batch: StowBatch) -> torch.Tensor:
+    def slot_tokens(self, batch: StowBatch, spatial: torch.Tensor | None = None
+                    ) -> torch.Tensor:
         """The step-independent part of the noisy tokens -> (sum S, T, d).
 
         Position + instance embedding of each post slot and, with config.slot_prior, the
@@ -96,30 +122,45 @@ class StowTokenizer(nn.Module):
         new item's slot 0 the copy-paste+gravity placement (zeros when the batch has none).
         """
         tok = self.pos + self.instance(batch.post_ids)[:, None, :]         # (sum S, T, d)
-        intent = self.intent_tokens(batch)
-        if intent is not None:
+        if spatial is None:
+            spatial = self.spatial_tokens(batch)
+        if spatial is not None:
             counts = torch.tensor(batch.n_slots, device=tok.device)
-            tok = tok + intent.repeat_interleave(counts, dim=0)
+            tok = tok + spatial.repeat_interleave(counts, dim=0)
         if self.prior_embed is not None:
             prior = batch.slot_prior()                                    # (sum S, c, h, w)
             tok = tok + self.prior_embed(patchify(prior, self.config.patch))
         return tok
 
-    def intent_tokens(self, batch: StowBatch) -> torch.Tensor | None:
-        """(B, T, d) embedded placement/sweep box coverage per token (config.intent_map)."""
-        if self.intent_map_embed is None:
-            return None
+    def spatial_tokens(self, batch: StowBatch) -> torch.Tensor | None:
+        """(B, T, d) per-position conditioning added to the noisy and bin-state tokens: the
+        embedded placement/sweep box coverage (config.intent_map) plus the geometry
+        encoder's features (config.geometry_map); None when both are off."""
         boxes = batch.intent[:, 1:9].unflatten(1, (2, 4))                 # (B, 2, 4)
-        maps = box_coverage(boxes, self.config.latent_size)               # (B, 2, h, w)
-        return self.intent_map_embed(patchify(maps, self.config.patch))
+        out = None
+        if self.intent_map_embed is not None:
+            maps = box_coverage(boxes, self.config.latent_size)           # (B, 2, h, w)
+            out = self.intent_map_embed(patchify(maps, self.config.patch))
+        if self.geometry is not None:
+            if batch.geometry is None:
+                raise ValueError('geometry_map: the batch has no geometry masks '
+                                 '(LatentStow.geometry)')
+            pixels = box_coverage(boxes, self.config.resolution)          # (B, 2, R, R)
+            geo = self.geometry(torch.cat([batch.geometry, pixels], dim=1))
+            out = geo if out is None else out + geo
+        return out
 
     def noisy_tokens(self, x_t: torch.Tensor, slot_tokens: torch.Tensor) -> torch.Tensor:
         """(sum S, c, h, w) noisy post latents + slot_tokens -> (sum S * T, d) tokens."""
         tok = self.noisy_embed(patchify(x_t, self.config.patch))          # (sum S, T, d)
         return (tok + slot_tokens).flatten(0, 1)
 
-    def condition_tokens(self, batch: StowBatch) -> tuple[torch.Tensor, list[int]]:
-        """Condition tokens packed stow by stow -> ((Nk, d), tokens per stow)."""
+    def condition_tokens(self, batch: StowBatch, spatial: torch.Tensor | None = None
+                         ) -> tuple[torch.Tensor, list[int]]:
+        """Condition tokens packed stow by stow -> ((Nk, d), tokens per stow).
+
+        :param spatial: spatial_tokens(batch), when already computed.
+        """
         cfg = self.config
         b = batch.size
         t = cfg.tokens_per_slot
@@ -132,9 +173,10 @@ class StowTokenizer(nn.Module):
         if batch.pre.shape[0]:
             pre = self.latent_embed(patchify(batch.pre, cfg.patch))      # (Np, T, d)
             pre = pre + self.pos + self.instance(batch.pre_ids)[:, None] + ctype[BIN_STATE]
-            intent = self.intent_tokens(batch)
-            if intent is not None:
-                pre = pre + intent.repeat_interleave(pre_counts, dim=0)
+            if spatial is None:
+                spatial = self.spatial_tokens(batch)
+            if spatial is not None:
+                pre = pre + spatial.repeat_interleave(pre_counts, dim=0)
             pieces.append(pre.flatten(0, 1))
             segs.append(torch.repeat_interleave(stow, pre_counts * t))
         if self.rgb is not None:

@@ -47,18 +47,19 @@ class ZeroResidualDiT(ForestDiT):
         return x_t / noise_std
 
 
-@pytest.mark.parametrize('residual,prediction,weighting,mask_loss', [
-    (False, 'epsilon', 'uniform', 0.0),
-    (True, 'epsilon', 'uniform', 0.0),
-    (True, 'v', 'x0', 0.0),
-    (True, 'v', 'min_snr', 0.0),
-    (False, 'v', 'x0', 0.0),
-    (True, 'v', 'uniform', 0.2),
+@pytest.mark.parametrize('residual,prediction,weighting,mask_loss,geometry', [
+    (False, 'epsilon', 'uniform', 0.0, False),
+    (True, 'epsilon', 'uniform', 0.0, False),
+    (True, 'v', 'x0', 0.0, False),
+    (True, 'v', 'min_snr', 0.0, False),
+    (False, 'v', 'x0', 0.0, False),
+    (True, 'v', 'uniform', 0.2, False),
+    (True, 'v', 'uniform', 0.0, True),
 ])
-def test_tiny_model_overfits(trained_vae, residual, prediction, weighting, mask_loss):
+def test_tiny_model_overfits(trained_vae, residual, prediction, weighting, mask_loss, geometry):
     config, samples, vae_res = trained_vae
     config = config.with_(residual_prior=residual, prediction=prediction,
-                          loss_weighting=weighting, mask_loss=mask_loss,
+                          loss_weighting=weighting, mask_loss=mask_loss, geometry_map=geometry,
                           min_snr_gamma=5.0 if weighting == 'min_snr' else 0.0)
     assert vae_res.iou > 0.9
     stows = encode_stows(vae_res.vae, samples)
@@ -135,3 +136,18 @@ def test_zero_residual_predicts_the_prior(trained_vae, sampler):
     n, o = np.array(ious).T
     # up to the 16 x 16 tiny VAE (mask IoU > 0.9), which may lose a row of a thin mask
     assert n.mean() > 0.85 and o.mean() > 0.85 and min(n.min(), o.min()) > 0.75, ious
+
+
+def test_geometry_masks_are_the_same_in_training_and_inference(trained_vae):
+    """LatentStow.geometry (config.geometry_map): the union of the pre-existing items and the
+    new item's prior placement, from the training encoder and from WorldModel.encode."""
+    config, samples, vae_res = trained_vae
+    config = config.with_(geometry_map=True)
+    model = WorldModel(config, ForestDiT(config), vae_res.vae)
+    for stow, s in zip(encode_stows(vae_res.vae, samples), samples):
+        assert stow.geometry.shape == (2, config.resolution, config.resolution)
+        assert np.array_equal(stow.geometry[0], s.pre_slots[1:].any(axis=0))
+        assert np.array_equal(stow.geometry[1], new_item_prior(s.pre_slots, s.item, s.intent))
+        served = model.encode(s.pre_slots, s.pre_rgb, s.item, s.props,
+                              [StowIntent.from_vector(s.intent)])[0]
+        assert np.array_equal(served.geometry, stow.geometry)
