@@ -27,6 +27,7 @@ from forest_model.evaluation.dlo import (
     load_vae_encoder,
 )
 from forest_model.stage1.sample import Sample
+from forest_model.train.data import split_holdout
 
 __all__ = ['TrainResult', 'encode_samples', 'run', 'train_dlo']
 
@@ -82,11 +83,9 @@ def train_dlo(samples: Sequence[Sample], encoder: MaskEncoder, encoder_state: di
         cfg = DloConfig(resolution=int(usable[0].pre_slots.shape[1]),
                         feature_dim=encoder.feature_dim, encoder=encoder.kind)
     start = time.perf_counter()
-    rng = np.random.default_rng(seed)
-    order = rng.permutation(len(usable))
     n_val = max(1, int(round(val_fraction * len(usable)))) if len(usable) >= 10 else 0
-    val = [usable[i] for i in order[:n_val]]
-    train = [usable[i] for i in order[n_val:]]
+    # whole bins on one side (a stow's post state is the next one's pre state)
+    train, val = split_holdout(usable, n_val, seed, max_fraction=val_fraction)
     inputs = encode_samples(train, encoder, cfg, progress=progress)
     targets = torch.tensor([s.dlo_m / s.bin_width_m for s in train], dtype=torch.float32)
     if flip:

@@ -32,12 +32,36 @@ def select_samples(samples: Iterable[Sample], *, resolution: int, max_slots: int
     return out
 
 
-def split_holdout(samples: list[Sample], n_holdout: int, seed: int
-                  ) -> tuple[list[Sample], list[Sample]]:
-    """(train, held-out) with n_holdout random samples held out (at most 10 %)."""
-    n_holdout = min(n_holdout, len(samples) // 10)
-    perm = np.random.default_rng(seed).permutation(len(samples))
-    held = set(perm[:n_holdout].tolist())
+def split_holdout(samples: list[Sample], n_holdout: int, seed: int,
+                  max_fraction: float = 0.1) -> tuple[list[Sample], list[Sample]]:
+    """(train, held-out) with about n_holdout samples held out (at most max_fraction of
+    them), whole bins at a time.
+
+    Consecutive stows of one bin share states (a stow's post state is the next one's pre
+    state), so holding out single stows leaks their outcomes into training: 43 of 48 held-out
+    stows of the shipped recipe had their bin in the training set, and the held-out N-IoU
+    then rewarded memorization (+0.06 over the shipped model for two runs that scored the
+    same as it on an unseen seed). Bins are drawn in random order until n_holdout is reached;
+    a bin that would take the held-out set past max_fraction is skipped. When no bin fits (a
+    dataset of one or two long chains), the latest stows (by time stamp) are held out
+    instead, so only the stow at the boundary shares a state with training.
+    """
+    limit = int(max_fraction * len(samples))
+    cap = min(n_holdout, limit) if n_holdout > 0 else 0
+    bins: dict[str, list[int]] = {}
+    for i, s in enumerate(samples):
+        bins.setdefault(s.bin_id, []).append(i)
+    names = sorted(bins)
+    held: set[int] = set()
+    for k in np.random.default_rng(seed).permutation(len(names)):
+        if len(held) >= cap:
+            break
+        members = bins[names[k]]
+        if len(held) + len(members) <= limit:
+            held.update(members)
+    if cap and not held:
+        latest = sorted(range(len(samples)), key=lambda i: samples[i].stamp_ns)
+        held = set(latest[-cap:])
     return ([s for i, s in enumerate(samples) if i not in held],
             [s for i, s in enumerate(samples) if i in held])
 
