@@ -38,13 +38,14 @@ def split_holdout(samples: list[Sample], n_holdout: int, seed: int,
     them), whole bins at a time.
 
     Consecutive stows of one bin share states (a stow's post state is the next one's pre
-    state), so holding out single stows leaks their outcomes into training: 43 of 48 held-out
-    stows of the shipped recipe had their bin in the training set, and the held-out N-IoU
-    then rewarded memorization (+0.06 over the shipped model for two runs that scored the
-    same as it on an unseen seed). Bins are drawn in random order until n_holdout is reached;
-    a bin that would take the held-out set past max_fraction is skipped. When no bin fits (a
-    dataset of one or two long chains), the latest stows (by time stamp) are held out
-    instead, so only the stow at the boundary shares a state with training.
+    state), so holding out single stows lets their outcomes into training: 43 of the 48
+    held-out stows of the shipped recipe had their bin in the training set, and that
+    held-out figure put two runs 0.06 above the shipped model that were at most 0.014 above
+    it on an unseen seed (docs/results/README.md). Bins are drawn in random order until
+    n_holdout is reached; a bin that would take the held-out set past max_fraction is
+    skipped. When no bin fits (a dataset of one or two long chains), the latest stows (by
+    time stamp) are held out instead, so only the stow at the boundary shares a state with
+    training.
     """
     limit = int(max_fraction * len(samples))
     cap = min(n_holdout, limit) if n_holdout > 0 else 0
