@@ -95,7 +95,9 @@ class WorldConfig:
     #: union of the pre-existing items, the new item's prior placement and the two intent
     #: boxes at the model resolution R, one feature per token position, added to the noisy
     #: and bin-state tokens like the intent map. Beyond the paper, whose bin state reaches
-    #: the DiT only through the VAE latents (8x downsampled) and the RGB patches.
+    #: the DiT only through the VAE latents (8x downsampled) and the RGB patches. At the cpu
+    #: budget it did not beat the shipped model on validation (16 samples at 10 steps: N-IoU
+    #: 0.471 / 0.390 against 0.486 / 0.400; docs/results/README.md).
     geometry_map: bool = False
     #: sampling strength in (0, 1]: 1 starts the reverse chain from pure noise (the paper);
     #: s < 1 starts it from the slot prior noised to the timestep at fraction s of the chain
