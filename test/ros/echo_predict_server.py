@@ -5,9 +5,9 @@ import sys
 
 from forest_interfaces.msg import ForesightResult
 from forest_interfaces.srv import PredictStow
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+
+from forest_ros.lifecycle import run_node
 
 
 class EchoPredictServer(Node):
@@ -30,18 +30,10 @@ class EchoPredictServer(Node):
         return response
 
 
-def main(argv=None):
-    rclpy.init(args=argv)
-    node = EchoPredictServer()
-    print('ready', flush=True)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+def main(argv=None) -> int:
+    # The nodes' own start/spin/shutdown path, SIGTERM handling included.
+    return run_node('echo_predict_server', EchoPredictServer, argv)
 
 
 if __name__ == '__main__':
-    main(sys.argv)
+    sys.exit(main(sys.argv))

@@ -50,8 +50,8 @@ def test_predict_stow_service_in_another_process(ros_context):
         try:
             server.wait(timeout=20)
         except subprocess.TimeoutExpired:
-            # The echo helper (not the product) once hung in its rclpy teardown after
-            # SIGTERM in a fresh-clone run, after every assertion above had passed.
+            # The echo helper hung in its rclpy teardown after SIGTERM in two fresh-clone
+            # runs (plain rclpy.spin then; it now runs through forest_ros.lifecycle).
             server.kill()
             server.wait(timeout=10)
             warnings.warn('echo_predict_server ignored SIGTERM for 20 s; killed it',
