@@ -202,7 +202,7 @@ def _run_world(args) -> int:
         if args.mirror:
             train = train + [mirror_sample(s) for s in train]
         t0 = time.perf_counter()
-        stows = encode_stows(vae, train)
+        stows = encode_stows(vae, train, geometry=config.geometry_map)
         if info.is_main:
             print(f'{config.model_name}: {len(train)} train / {len(held)} held-out stows '
                   f'encoded in {time.perf_counter() - t0:.1f} s')

@@ -97,8 +97,11 @@ def mirror_sample(s: Sample) -> Sample:
 
 @torch.no_grad()
 def encode_stows(vae: MaskVAE, samples: Sequence[Sample], *, with_post: bool = True,
-                 chunk: int = 64) -> list[LatentStow]:
-    """Encode every mask of every sample once (the VAE is frozen while the DiT trains)."""
+                 geometry: bool = False, chunk: int = 64) -> list[LatentStow]:
+    """Encode every mask of every sample once (the VAE is frozen while the DiT trains).
+
+    :param geometry: also attach the pixel maps of config.geometry_map (LatentStow.geometry).
+    """
     vae.eval()
     out: list[LatentStow] = []
     for start in range(0, len(samples), chunk):
@@ -119,5 +122,6 @@ def encode_stows(vae: MaskVAE, samples: Sequence[Sample], *, with_post: bool = T
                                   prior0=prior0,
                                   post_mask0=s.post_slots[0].astype(bool) if with_post
                                   else None,
-                                  geometry=geometry_masks(s.pre_slots, prior)))
+                                  geometry=geometry_masks(s.pre_slots, prior) if geometry
+                                  else None))
     return out

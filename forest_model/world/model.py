@@ -103,7 +103,8 @@ class WorldModel:
                            prior0=z[n + 1 + i] if use_prior else None,
                            prior_masks=np.concatenate([prior[None], pre_slots[1:]])
                            if use_prior else None,
-                           geometry=geometry_masks(pre_slots, prior))
+                           geometry=geometry_masks(pre_slots, prior)
+                           if self.config.geometry_map else None)
                 for i, (v, prior) in enumerate(zip(vecs, priors))]
 
     @torch.no_grad()

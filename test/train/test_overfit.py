@@ -62,7 +62,7 @@ def test_tiny_model_overfits(trained_vae, residual, prediction, weighting, mask_
                           loss_weighting=weighting, mask_loss=mask_loss, geometry_map=geometry,
                           min_snr_gamma=5.0 if weighting == 'min_snr' else 0.0)
     assert vae_res.iou > 0.9
-    stows = encode_stows(vae_res.vae, samples)
+    stows = encode_stows(vae_res.vae, samples, geometry=geometry)
     res = train_world(stows, [], config, vae_res.vae, iters=500, batch_size=4, lr=3e-3,
                       eval_every=0, progress=False, ema_decay=0.9)
     assert res.loss_history[-1][1] < 0.1 * res.loss_history[0][1]
@@ -144,7 +144,8 @@ def test_geometry_masks_are_the_same_in_training_and_inference(trained_vae):
     config, samples, vae_res = trained_vae
     config = config.with_(geometry_map=True)
     model = WorldModel(config, ForestDiT(config), vae_res.vae)
-    for stow, s in zip(encode_stows(vae_res.vae, samples), samples):
+    assert all(s.geometry is None for s in encode_stows(vae_res.vae, samples))
+    for stow, s in zip(encode_stows(vae_res.vae, samples, geometry=True), samples):
         assert stow.geometry.shape == (2, config.resolution, config.resolution)
         assert np.array_equal(stow.geometry[0], s.pre_slots[1:].any(axis=0))
         assert np.array_equal(stow.geometry[1], new_item_prior(s.pre_slots, s.item, s.intent))
