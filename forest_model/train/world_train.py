@@ -57,8 +57,9 @@ class DenoiseLoss(nn.Module):
         counts = torch.tensor(batch.n_slots, device=t.device)
         t_slot = t.repeat_interleave(counts)                              # (sum S,)
         x0 = batch.post                                                   # (sum S, c, h, w)
-        if self.dit.config.residual_prior:
-            x0 = x0 - batch.slot_prior()
+        prior = batch.slot_prior() if self.dit.config.residual_prior else None
+        if prior is not None:
+            x0 = x0 - prior
         x_t = self.schedule.add_noise(x0, noise, t_slot)                  # (sum S, c, h, w)
         ctx = self.dit.context(batch, self.attention)
         cfg = self.dit.config
@@ -72,13 +73,17 @@ class DenoiseLoss(nn.Module):
             per_slot = (out - target).pow(2).flatten(1).mean(1)           # (sum S,)
             loss = (weight * per_slot).mean()
         if cfg.mask_loss > 0:
-            loss = loss + cfg.mask_loss * self.mask_loss(batch, t, x_t, out, counts)
+            loss = loss + cfg.mask_loss * self.mask_loss(batch, t, x_t, out, counts, prior)
         return loss
 
     def mask_loss(self, batch: StowBatch, t: torch.Tensor, x_t: torch.Tensor,
-                  out: torch.Tensor, counts: torch.Tensor) -> torch.Tensor:
+                  out: torch.Tensor, counts: torch.Tensor,
+                  prior: torch.Tensor | None = None) -> torch.Tensor:
         """BCE + Dice of the decoded x_0 estimate of each new item against its post mask,
-        over the stows with t >= mask_loss_t_min * T, scaled by their share of the batch."""
+        over the stows with t >= mask_loss_t_min * T, scaled by their share of the batch.
+
+        :param prior: batch.slot_prior(), when the caller already has it.
+        """
         cfg = self.dit.config
         if self.vae is None or batch.post_mask0 is None:
             raise ValueError('mask_loss: needs the VAE and the post masks of the new items '
@@ -90,7 +95,7 @@ class DenoiseLoss(nn.Module):
         x0 = self.schedule.predict_x0(out[rows], x_t[rows], t[sel], cfg.prediction)
         x0 = x0.clamp(-cfg.clip_sample, cfg.clip_sample)
         if cfg.residual_prior:
-            x0 = x0 + batch.slot_prior()[rows]
+            x0 = x0 + (batch.slot_prior() if prior is None else prior)[rows]
         logits = self.vae.decode(x0)                                       # (n, R, R)
         target = batch.post_mask0[sel].to(logits.dtype)
         value = F.binary_cross_entropy_with_logits(logits, target) + dice_loss(logits, target)
