@@ -14,6 +14,7 @@ from __future__ import annotations
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+import re
 import time
 
 import cv2
@@ -30,17 +31,26 @@ from forest_model.stage1.build import (
     match_post_to_pre,
     prepare_pre_state,
 )
-from forest_model.stage1.canonical import item_from_mask, item_mask_from_induct
+from forest_model.stage1.canonical import item_from_mask, item_mask_from_induct, segment_induct
 from forest_model.stage1.filtering import Rejection
 from forest_model.types import ItemProps, StowIntent
 
-__all__ = ['AUTO_ONE_THREAD_UP_TO', 'Foresight', 'ForesightEngine', 'SelfScore', 'StowQuery']
+__all__ = ['AUTO_ONE_THREAD_UP_TO', 'Foresight', 'ForesightEngine', 'SelfScore', 'StowQuery',
+           'check_induct', 'check_item_fits', 'overlay_path']
 
 #: threads=0 (auto) runs a request of at most this many candidate samples (K x samples) on one
 #: torch thread. In-process one and two threads tie at K = 1 (bench/bench_world.py); in the
 #: node the second core then serves the executor and DDS, and PredictStow K = 1 at 50 steps
 #: answers in 222 ms instead of 262 ms (bench/bench_ros.py --torch-threads 0 vs 2).
 AUTO_ONE_THREAD_UP_TO = 1
+
+#: Plausibility of an induct image: at most this fraction of its border may differ from the
+#: tray colour, and the item may cover at most this fraction of the image.
+INDUCT_MAX_OFF_TRAY_BORDER = 0.25
+INDUCT_MAX_ITEM_FRACTION = 0.9
+#: Overlay file names keep at most this many characters of the (sanitized) stow_id.
+OVERLAY_ID_CHARS = 64
+_UNSAFE = re.compile(r'[^A-Za-z0-9._-]')
 
 #: Colours (RGB) of the overlay: new item, then pre-existing items cycling.
 _NEW_COLOUR = (0, 255, 0)
@@ -187,11 +197,15 @@ class ForesightEngine:
         size = dict(induct_px_per_m=px_per_m, bin_width_m=query.bin_width_m,
                     bin_height_m=query.bin_height_m, resolution=r)
         if query.item_mask is not None:
-            item = item_from_mask(np.asarray(query.item_mask, dtype=bool), **size)
+            mask = np.asarray(query.item_mask, dtype=bool)
+            check_item_fits(mask, px_per_m, query.bin_width_m, query.bin_height_m, 'item_mask')
+            item = item_from_mask(mask, **size)
         elif query.induct_rgb is not None:
             induct = np.asarray(query.induct_rgb)
             if induct.ndim != 3 or induct.shape[2] != 3:
                 raise InvalidInputError(f'induct_image: expected (H, W, 3), got {induct.shape}')
+            check_item_fits(check_induct(induct), px_per_m, query.bin_width_m,
+                            query.bin_height_m, 'induct_image')
             item = item_mask_from_induct(induct, **size)
         else:
             raise InvalidInputError('induct_image: neither an induct image nor an item mask')
@@ -261,6 +275,54 @@ class ForesightEngine:
     def save_overlay(path, overlay: np.ndarray) -> None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         cv2.imwrite(str(path), cv2.cvtColor(overlay, cv2.COLOR_RGB2BGR))
+
+
+def check_induct(induct_rgb: np.ndarray) -> np.ndarray:
+    """Segment an induct image and check that it shows one plausible item on a tray.
+
+    :returns: the (H, W) bool item mask.
+    :raises InvalidInputError: no uniform tray at the border (noise, a wrong camera), or an
+        item that fills the image.
+    """
+    lab = cv2.cvtColor(induct_rgb, cv2.COLOR_RGB2LAB).astype(np.float32)       # (H, W, 3)
+    border = np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]])          # (B, 3)
+    off_tray = float((np.linalg.norm(border - np.median(border, axis=0), axis=1) > 40).mean())
+    if off_tray > INDUCT_MAX_OFF_TRAY_BORDER:
+        raise InvalidInputError(f'induct_image: no uniform tray around the item ({off_tray:.0%} '
+                                f'of the border differs from the tray colour, at most '
+                                f'{INDUCT_MAX_OFF_TRAY_BORDER:.0%} expected)')
+    mask = segment_induct(induct_rgb)
+    if mask.mean() > INDUCT_MAX_ITEM_FRACTION:
+        raise InvalidInputError(f'induct_image: the item covers {mask.mean():.0%} of the image '
+                                f'(at most {INDUCT_MAX_ITEM_FRACTION:.0%}): no tray visible')
+    return mask
+
+
+def check_item_fits(mask: np.ndarray, px_per_m: float, bin_width_m: float,
+                    bin_height_m: float, field: str) -> None:
+    """Refuse an item (silhouette at induct scale) that fits the bin in no orientation."""
+    ys, xs = np.nonzero(mask)
+    if xs.size == 0:
+        raise InvalidInputError(f'{field}: no item')
+    w = (xs.max() - xs.min() + 1) / px_per_m
+    h = (ys.max() - ys.min() + 1) / px_per_m
+    if (w > bin_width_m or h > bin_height_m) and (h > bin_width_m or w > bin_height_m):
+        raise InvalidInputError(f'{field}: item {w:.3f} x {h:.3f} m is larger than the bin '
+                                f'({bin_width_m:.3f} x {bin_height_m:.3f} m)')
+
+
+def overlay_path(folder, stamp_ns: int, stow_id: str) -> Path:
+    """The overlay file of a stow in folder: the name never comes from the stow_id alone.
+
+    ``{stamp_ns}_{stow_id sanitized to [A-Za-z0-9._-], at most OVERLAY_ID_CHARS}.png``; the
+    result is checked to lie directly inside folder.
+    """
+    safe = _UNSAFE.sub('_', str(stow_id))[:OVERLAY_ID_CHARS].strip('.') or 'stow'
+    root = Path(folder).resolve()
+    path = (root / f'{int(stamp_ns)}_{safe}.png').resolve()
+    if path.parent != root:
+        raise InvalidInputError(f'stow_id {stow_id!r}: overlay path {path} leaves {root}')
+    return path
 
 
 def _to_image(prob: np.ndarray, height: int, width: int):

@@ -4,12 +4,13 @@
 from __future__ import annotations
 
 from collections import OrderedDict, deque
+from contextlib import contextmanager
 from dataclasses import dataclass
 import threading
 
 import numpy as np
 
-__all__ = ['Dropped', 'EventSynchronizer', 'LatencyStats']
+__all__ = ['Backlog', 'Dropped', 'EventSynchronizer', 'LatencyStats', 'PriorityGate']
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,18 @@ class EventSynchronizer:
                 dropped.append(self._dropped(key, parts, f'incomplete after {self.timeout_s} s'))
         return dropped
 
+    def get(self, key: int) -> dict | None:
+        """A copy of the parts filed under key so far, or None."""
+        with self._lock:
+            entry = self._pending.get(key)
+            return None if entry is None else dict(entry[1])
+
+    def discard(self, key: int) -> dict | None:
+        """Forget the set filed under key; return its parts (None when there was none)."""
+        with self._lock:
+            entry = self._pending.pop(key, None)
+            return None if entry is None else entry[1]
+
     def __len__(self) -> int:
         with self._lock:
             return len(self._pending)
@@ -101,3 +114,78 @@ class LatencyStats:
     def __len__(self) -> int:
         with self._lock:
             return len(self._values)
+
+
+class Backlog:
+    """A bounded FIFO of jobs for one worker thread, woken by a condition; thread-safe.
+
+    :meth:`put` drops (and returns) the oldest job when ``max_len`` jobs wait already;
+    :meth:`get` blocks until a job arrives or :meth:`close` is called (then it returns None).
+    """
+
+    def __init__(self, max_len: int):
+        self.max_len = int(max_len)
+        self._jobs: deque = deque()
+        self._cond = threading.Condition()
+        self._closed = False
+
+    def put(self, job) -> list:
+        """Queue a job; return the jobs dropped to stay within max_len (oldest first)."""
+        with self._cond:
+            self._jobs.append(job)
+            dropped = []
+            while len(self._jobs) > self.max_len:
+                dropped.append(self._jobs.popleft())
+            self._cond.notify()
+            return dropped
+
+    def get(self, timeout: float | None = None):
+        """The oldest job; None after close() or when timeout passes with nothing queued."""
+        with self._cond:
+            self._cond.wait_for(lambda: self._jobs or self._closed, timeout)
+            if self._closed or not self._jobs:
+                return None
+            return self._jobs.popleft()
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+
+    def __len__(self) -> int:
+        with self._cond:
+            return len(self._jobs)
+
+
+class PriorityGate:
+    """One holder at a time; urgent holders (service calls) go before routine ones (topics).
+
+    A routine holder waits while any urgent one waits, so an urgent caller waits at most for
+    the one routine job in progress. Thread-safe.
+    """
+
+    def __init__(self):
+        self._cond = threading.Condition()
+        self._busy = False
+        self._urgent = 0
+
+    @contextmanager
+    def hold(self, *, urgent: bool):
+        with self._cond:
+            self._urgent += urgent
+            try:
+                self._cond.wait_for(lambda: not self._busy and (urgent or not self._urgent))
+            finally:
+                self._urgent -= urgent
+            self._busy = True
+        try:
+            yield
+        finally:
+            with self._cond:
+                self._busy = False
+                self._cond.notify_all()
+
+    @property
+    def urgent_waiting(self) -> int:
+        with self._cond:
+            return self._urgent

@@ -3,11 +3,14 @@
 
 from __future__ import annotations
 
+import struct
+
 from builtin_interfaces.msg import Time
 from forest_interfaces.msg import ItemProperties
 from forest_interfaces.msg import StowIntent as StowIntentMsg
 from forest_interfaces.srv import PredictStow
 import numpy as np
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
@@ -15,6 +18,8 @@ from forest_model.errors import InvalidInputError
 from forest_model.types import PROPERTY_NAMES, ItemProps, StowIntent, StowMode
 
 __all__ = [
+    'decode_message',
+    'raw_stamp_ns',
     'image_to_array',
     'array_to_image',
     'intent_from_msg',
@@ -50,11 +55,35 @@ def ns_to_stamp(ns: int) -> Time:
     return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
 
 
-def image_to_array(msg: Image, *, field: str, encodings: tuple[str, ...]) -> np.ndarray:
+def raw_stamp_ns(data: bytes) -> int | None:
+    """header.stamp of a serialized (CDR) message that starts with a std_msgs/Header, read
+    from its first bytes without decoding the rest; None when they cannot be a stamp."""
+    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
+        return None
+    sec, nanosec = struct.unpack('<iI' if data[1] == 1 else '>iI', data[4:12])
+    return sec * 1_000_000_000 + nanosec if 0 <= nanosec < 1_000_000_000 else None
+
+
+def decode_message(data: bytes, cls, *, topic: str):
+    """Deserialize the bytes of a raw subscription; any failure is an InvalidInputError naming
+    the topic, the byte count and (where readable) the stamp."""
+    try:
+        return deserialize_message(data, cls)
+    except Exception as exc:  # noqa: BLE001 - rclpy raises RMWError, TypeError, Unicode...
+        stamp = raw_stamp_ns(data)
+        where = f' (stamp {stamp} as read from the raw header)' if stamp is not None else ''
+        detail = str(exc).splitlines()[0][:200] if str(exc) else ''
+        raise InvalidInputError(f'{topic}: cannot decode {len(data)} bytes as {cls.__name__}'
+                                f'{where}: {type(exc).__name__} {detail}'.rstrip()) from exc
+
+
+def image_to_array(msg: Image, *, field: str, encodings: tuple[str, ...],
+                   max_pixels: int = MAX_IMAGE_PIXELS) -> np.ndarray:
     """Decode a sensor_msgs/Image into an array (HxW or HxWx3; bgr8 is converted to RGB).
 
     :param field: the name used in error messages (e.g. 'pre_image').
     :param encodings: the encodings accepted for this field.
+    :param max_pixels: largest width x height accepted (the nodes' max_image_pixels).
     :raises InvalidInputError: wrong encoding, zero or inconsistent sizes, short data.
     """
     if msg.encoding not in encodings:
@@ -63,8 +92,10 @@ def image_to_array(msg: Image, *, field: str, encodings: tuple[str, ...]) -> np.
     height, width = int(msg.height), int(msg.width)
     if height <= 0 or width <= 0:
         raise InvalidInputError(f'{field}: empty image ({width}x{height})')
-    if height * width > MAX_IMAGE_PIXELS:
-        raise InvalidInputError(f'{field}: image too large ({width}x{height})')
+    if height * width > min(max_pixels, MAX_IMAGE_PIXELS):
+        raise InvalidInputError(f'{field}: image too large: {width}x{height} = '
+                                f'{width * height} pixels, max_image_pixels = '
+                                f'{min(max_pixels, MAX_IMAGE_PIXELS)}')
     dtype, channels = _ENCODINGS[msg.encoding]
     itemsize = np.dtype(dtype).itemsize
     row = width * channels * itemsize

@@ -1,11 +1,17 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""foresight_node: predicts post-stow bin states, serves PredictStow, scores itself online."""
+"""foresight_node: predicts post-stow bin states, serves PredictStow, scores itself online.
+
+Threads: subscriptions and timers run on the executor (reentrant group) and only decode,
+validate and file parts (forest_model.stow_tracker); complete topic stows go to a bounded
+backlog served by one inference worker thread woken by a condition. PredictStow runs in its own
+callback group and takes the model before any queued topic work (PriorityGate), so a call waits
+at most for the one topic prediction in progress.
+"""
 
 from __future__ import annotations
 
-from collections import OrderedDict, deque
+from collections import deque
 import math
-import os
 import sys
 import threading
 import time
@@ -24,20 +30,19 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Image
 
 from forest_model.bag import BagWriter
 from forest_model.bag.schema import TOPICS
 from forest_model.errors import ForestError, InvalidInputError
-from forest_model.foresight import ForesightEngine, StowQuery
-from forest_model.sync import EventSynchronizer, LatencyStats
+from forest_model.foresight import ForesightEngine, StowQuery, overlay_path
+from forest_model.stow_tracker import POST_PARTS, PRE_PARTS, Action, StowTracker
+from forest_model.sync import Backlog, LatencyStats, PriorityGate
 from forest_ros import convert
 from forest_ros.lifecycle import run_node
 from forest_ros.params import declare_parameters, model_paths, validate_parameter
 
-PRE_PARTS = ('context', 'pre_image', 'pre_masks', 'induct_image')
-POST_PARTS = ('post_image', 'post_masks')
 _MSG_CLASSES = {'forest_interfaces/msg/StowContext': StowContext,
                 'forest_interfaces/msg/StowOutcome': StowOutcome,
                 'sensor_msgs/msg/Image': Image}
@@ -58,26 +63,22 @@ class ForesightNode(Node):
         self.get_logger().info(f'loaded {self.engine.describe()}')
 
         self.io_group = ReentrantCallbackGroup()
-        self.inference_group = MutuallyExclusiveCallbackGroup()
-        self._lock = threading.Lock()
-        self._jobs: deque = deque()
-        self.pre_sync = EventSynchronizer(PRE_PARTS, timeout_s=p('sync_timeout_s'),
-                                          max_pending=p('max_pending'))
-        self.post_sync = EventSynchronizer(POST_PARTS, timeout_s=p('sync_timeout_s'),
-                                           max_pending=p('max_pending'))
-        self._queries: OrderedDict[int, StowQuery] = OrderedDict()   # stamp -> pre-stow query
-        self._predictions: OrderedDict[int, tuple] = OrderedDict()   # stamp -> (query, result)
-        self._outcomes: OrderedDict[int, StowOutcome] = OrderedDict()
-        self._waiting_posts: OrderedDict[int, dict] = OrderedDict()
+        self.service_group = MutuallyExclusiveCallbackGroup()
+        self.tracker = StowTracker(timeout_s=p('sync_timeout_s'), max_pending=p('max_pending'),
+                                   stow_id_of=lambda part: part[0].stow_id)
+        self.backlog = Backlog(p('max_backlog'))
+        self.gate = PriorityGate()
         self.latency = LatencyStats()
-        self.counts = dict.fromkeys(('events', 'predictions', 'requests', 'scores',
-                                     'errors', 'dropped'), 0)
+        self._count_lock = threading.Lock()
+        self.counts = dict.fromkeys(('events', 'predictions', 'requests', 'scores', 'errors',
+                                     'dropped', 'decode_errors', 'rejected', 'notices',
+                                     'outcomes', 'backlog_dropped', 'over_budget'), 0)
         self._scores: deque[tuple[float, float]] = deque(maxlen=1000)
 
         self.writer = None
+        self._writer_lock = threading.Lock()
         if p('record_path'):
             self.writer = BagWriter(p('record_path'))
-            self._writer_lock = threading.Lock()
             self.get_logger().info(f'recording to {p("record_path")}')
 
         reliable = QoSProfile(depth=p('queue_depth'), reliability=ReliabilityPolicy.RELIABLE)
@@ -96,11 +97,13 @@ class ForesightNode(Node):
         self.overlay_pub = self.create_publisher(Image, 'forest/overlay', reliable)
         self.status_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_service(PredictStow, p('service_name'), self.predict_stow_callback,
-                            callback_group=self.inference_group)
-        self.create_timer(0.005, self.inference_callback, callback_group=self.inference_group)
+                            callback_group=self.service_group)
         self.create_timer(0.5, self.expire_callback, callback_group=self.io_group)
         self.create_timer(p('status_period_s'), self.status_callback, callback_group=self.io_group)
         self.add_on_set_parameters_callback(self.parameters_callback)
+        self._worker = threading.Thread(target=self._work_loop, name='foresight-inference',
+                                        daemon=True)
+        self._worker.start()
         self.get_logger().info('ready')
 
     # -- parameters ------------------------------------------------------------------------
@@ -116,59 +119,92 @@ class ForesightNode(Node):
 
     # -- topic input -----------------------------------------------------------------------
     def part_callback(self, part: str, data: bytes) -> None:
-        """Record the raw message, decode and validate it, and file it under its stamp."""
+        """Decode and validate one message and file it under its stamp; never raises."""
         topic = TOPICS[part]
-        self._record(topic.name, topic.msgtype, data, time.time_ns())
+        received = time.time_ns()
         try:
-            msg = deserialize_message(data, _MSG_CLASSES[topic.msgtype])
-            key = convert.stamp_to_ns(msg.header.stamp)
-            if part == 'outcome':
-                self._remember(self._outcomes, key, msg)
-                return
-            value = self._decode(part, msg)
-        except (InvalidInputError, ValueError) as exc:
-            self._error(f'{topic.name}: {exc}')
+            msg = convert.decode_message(data, _MSG_CLASSES[topic.msgtype], topic=topic.name)
+        except InvalidInputError as exc:
+            self._count('decode_errors')
+            self._reject(str(exc))
             return
+        key = convert.stamp_to_ns(msg.header.stamp)
         now = time.monotonic()
-        sync = self.pre_sync if part in PRE_PARTS else self.post_sync
-        complete, dropped = sync.add(key, part, value, now)
-        self._report_dropped(dropped)
-        if complete is None:
+        try:
+            value = self._decode(part, msg)
+        except (ForestError, ValueError) as exc:
+            stow_id = getattr(msg, 'stow_id', '') or self.tracker.stow_id_at(key)
+            self._reject(f'{topic.name} at stamp {key}{_of(stow_id)}: {exc}')
             return
-        with self._lock:
-            self._jobs.append(('predict' if part in PRE_PARTS else 'score', key, complete))
+        if part == 'outcome':
+            self._count('outcomes')
+            self._record(topic.name, topic.msgtype, data, received)
+            self._act(self.tracker.add_outcome(key, msg.stow_id, msg, now))
+            return
+        add = self.tracker.add_pre if part in PRE_PARTS else self.tracker.add_post
+        self._act(add(key, part, (value, data, received), now))
 
     def _decode(self, part, msg):
+        if part == 'outcome':
+            for name in ('lo_before_m', 'lo_after_m'):
+                if not math.isfinite(getattr(msg, name)):
+                    raise InvalidInputError(f'{name}: not finite ({getattr(msg, name)})')
+            return msg
         if part == 'context':
             if not msg.stow_id:
                 raise InvalidInputError('stow_id: empty')
             convert.intent_from_msg(msg.intent)   # validates the boxes now
             return msg
         encodings = _RGB if part.endswith('image') else _LABELS
-        return convert.image_to_array(msg, field=part, encodings=encodings)
+        return convert.image_to_array(msg, field=part, encodings=encodings,
+                                      max_pixels=self._param('max_image_pixels'))
+
+    def _act(self, action: Action) -> None:
+        """Carry out what the tracker said about a filed part (see StowTracker)."""
+        if action.kind in ('predict', 'score'):
+            job = (action.kind, action.key, action.parts, action.prediction)
+            for kind, key, parts, _ in self.backlog.put(job):
+                self._count('backlog_dropped')
+                stow_id = parts['context'][0].stow_id if 'context' in parts else (
+                    self.tracker.stow_id_at(key))
+                reason = (f'backlog full (max_backlog = {self.backlog.max_len}): dropped the '
+                          f'oldest queued {kind} of stamp {key}{_of(stow_id)}')
+                self._failed(kind, key, parts, reason)
+        elif action.kind == 'conflict':
+            self._reject(action.message)
+            for stow_id in action.stow_ids:
+                msg = ForesightResult(stow_id=stow_id, success=False, message=action.message,
+                                      model=self.engine.name)
+                msg.header.stamp = convert.ns_to_stamp(action.key)
+                self.foresight_pub.publish(msg)
+        elif action.kind == 'reject':
+            self._reject(action.message)
+        elif action.kind in ('notice', 'held'):
+            self._count('notices')
+            self._error(action.message)
 
     def expire_callback(self) -> None:
-        now = time.monotonic()
-        self._report_dropped(self.pre_sync.expire(now) + self.post_sync.expire(now))
-
-    def _report_dropped(self, dropped) -> None:
-        for d in dropped:
-            self.counts['dropped'] += 1
+        for d in self.tracker.expire(time.monotonic()):
+            self._count('dropped')
             self.get_logger().warning(
-                f'dropped incomplete stow at stamp {d.key}: {d.reason}; '
-                f'have {list(d.present)}, missing {list(d.missing)}')
+                f'dropped incomplete stow at stamp {d.key}{_of(self.tracker.stow_id_at(d.key))}'
+                f': {d.reason}; have {list(d.present)}, missing {list(d.missing)}')
 
-    # -- inference -------------------------------------------------------------------------
-    def inference_callback(self) -> None:
-        with self._lock:
-            if not self._jobs:
+    # -- inference (one worker thread) ---------------------------------------------------------
+    def _work_loop(self) -> None:
+        while True:
+            job = self.backlog.get()
+            if job is None:
                 return
-            kind, key, parts = self._jobs.popleft()
+            with self.gate.hold(urgent=False):
+                self._run_job(*job)
+
+    def _run_job(self, kind: str, key: int, parts: dict, prediction) -> None:
         try:
             if kind == 'predict':
                 self._predict_event(key, parts)
             else:
-                self._score_event(key, parts)
+                self._score_event(key, parts, prediction)
         except ForestError as exc:
             self._failed(kind, key, parts, str(exc))
         except Exception as exc:  # noqa: BLE001 - the node keeps serving whatever happens
@@ -176,27 +212,47 @@ class ForesightNode(Node):
 
     def _failed(self, kind: str, key: int, parts: dict, reason: str) -> None:
         """Warn, and tell subscribers that this stow got no prediction (and why)."""
-        self._error(f'stamp {key}: {reason}')
         if kind == 'predict':
-            context = parts['context']
+            self.tracker.failed(key)
+            context = parts['context'][0]
+            self._error(f'stamp {key}{_of(context.stow_id)}: {reason}')
             msg = ForesightResult(header=context.header, stow_id=context.stow_id,
                                   success=False, message=reason, model=self.engine.name)
             self.foresight_pub.publish(msg)
             self._record_msg('/forest/foresight', 'forest_interfaces/msg/ForesightResult', msg)
+        else:
+            self._error(f'stamp {key}{_of(self.tracker.stow_id_at(key))}: not scored: {reason}')
+
+    def _check_budget(self, k: int, samples: int, steps: int) -> None:
+        work, limit = k * samples * steps, self._param('max_work')
+        if work > limit:
+            self._count('over_budget')
+            raise InvalidInputError(f'work K x samples x steps = {k} x {samples} x {steps} = '
+                                    f'{work} exceeds max_work = {limit}')
 
     def _predict_event(self, key: int, parts: dict) -> None:
-        context: StowContext = parts['context']
-        self.counts['events'] += 1
+        context: StowContext = parts['context'][0]
+        if not self.tracker.wanted(key):
+            return   # withdrawn (duplicate stamp): the failure was published with the warning
+        self._count('events')
+        steps, samples = self._param('steps'), self._param('samples')
+        self._check_budget(1, samples, steps)
         query = StowQuery(
-            stow_id=context.stow_id, pre_rgb=parts['pre_image'], pre_labels=parts['pre_masks'],
-            induct_rgb=parts['induct_image'], props=convert.props_from_msg(context.item),
+            stow_id=context.stow_id, pre_rgb=parts['pre_image'][0],
+            pre_labels=parts['pre_masks'][0], induct_rgb=parts['induct_image'][0],
+            props=convert.props_from_msg(context.item),
             bin_width_m=float(context.bin_width_m), bin_height_m=float(context.bin_height_m))
         intent = convert.intent_from_msg(context.intent)
-        result = self.engine.predict(query, [intent], steps=self._param('steps'),
-                                     samples=self._param('samples'),
+        result = self.engine.predict(query, [intent], steps=steps, samples=samples,
                                      seed=self._param('seed'))[0]
+        after = self.tracker.predicted(key, (query, intent, result, context))
+        if after.kind == 'withdrawn':
+            self._error(f'stamp {key}{_of(context.stow_id)}: prediction withdrawn before it was '
+                        'published (duplicate stamp)')
+            return
         self.latency.add(result.latency_ms)
-        self.counts['predictions'] += 1
+        self._count('predictions')
+        self._record_parts(parts)   # recorded once the model accepted them: they read back
         header = context.header
         msg = self._result_msg(header, context.stow_id, result)
         self.foresight_pub.publish(msg)
@@ -209,82 +265,45 @@ class ForesightNode(Node):
         self.overlay_pub.publish(convert.array_to_image(overlay, 'rgb8', header))
         overlay_dir = self._param('overlay_dir')
         if overlay_dir:
-            self.engine.save_overlay(os.path.join(overlay_dir, f'{context.stow_id}.png'),
-                                     overlay)
-        self._remember(self._predictions, key, (query, intent, result, context))
+            self.engine.save_overlay(overlay_path(overlay_dir, key, context.stow_id), overlay)
         self._flush()
-        waiting = self._waiting_posts.pop(key, None)
-        if waiting is not None:
-            self._score_event(key, waiting)
+        if after.kind == 'score':   # its post phase came first
+            self._run_job('score', key, after.parts, after.prediction)
+        elif after.kind == 'reject':
+            self._reject(after.message)
 
-    def _score_event(self, key: int, parts: dict) -> None:
-        entry = self._predictions.get(key)
-        if entry is None:
-            if self.pre_sync_has(key):
-                self._remember(self._waiting_posts, key, parts)   # its prediction is coming
-                return
-            raise InvalidInputError(
-                f'post-stow images without a pre-stow prediction (unknown stow at stamp {key})')
-        query, intent, result, context = entry
+    def _score_event(self, key: int, parts: dict, prediction) -> None:
+        query, intent, result, context = prediction
+        self._record_parts(parts)
         score = ForesightScore(header=context.header, stow_id=context.stow_id)
         try:
-            s = self.engine.score(query, intent, result, parts['post_image'],
-                                  parts['post_masks'])
+            s = self.engine.score(query, intent, result, parts['post_image'][0],
+                                  parts['post_masks'][0])
         except ForestError as exc:
             score.success, score.message = False, str(exc)
-            self.get_logger().warning(f'{context.stow_id}: not scored: {exc}')
+            self.get_logger().warning(f'stamp {key}{_of(context.stow_id)}: not scored: {exc}')
         else:
             score.success = True
             score.n_iou, score.o_iou, score.baseline_n_iou = s.n_iou, s.o_iou, s.baseline_n_iou
-            outcome = self._outcomes.get(key)
+            outcome = self.tracker.outcome(key)
             score.dlo_error_m = (result.dlo_m - (outcome.lo_after_m - outcome.lo_before_m)
                                  if outcome is not None else math.nan)
-            self.counts['scores'] += 1
+            self._count('scores')
             self._scores.append((s.n_iou, s.baseline_n_iou))
         self.score_pub.publish(score)
         self._record_msg('/forest/score', 'forest_interfaces/msg/ForesightScore', score)
         self._flush()
 
-    def pre_sync_has(self, key: int) -> bool:
-        with self._lock:
-            queued = any(k == key and kind == 'predict' for kind, k, _ in self._jobs)
-        return queued or key in self.pre_sync
-
+    # -- PredictStow -----------------------------------------------------------------------
     def predict_stow_callback(self, request, response):
         """PredictStow: K candidate intents of one stow, answered as one batch."""
         start = time.perf_counter()
-        self.counts['requests'] += 1
+        self._count('requests')
         try:
-            k = len(request.candidates)
-            max_k = self._param('max_candidates')
-            if not 1 <= k <= max_k:
-                raise InvalidInputError(f'candidates: K = {k}, expected 1 to {max_k}')
-            intents = [convert.intent_from_msg(c, field=f'candidates[{i}]')
-                       for i, c in enumerate(request.candidates)]
-            item_mask = None
-            if request.item_mask.height or request.item_mask.width or request.item_mask.data:
-                item_mask = convert.image_to_array(request.item_mask, field='item_mask',
-                                                   encodings=('mono8',)) > 0
-            query = StowQuery(
-                stow_id=request.stow_id,
-                pre_rgb=convert.image_to_array(request.pre_image, field='pre_image',
-                                               encodings=_RGB),
-                pre_labels=convert.image_to_array(request.pre_masks, field='pre_masks',
-                                                  encodings=_LABELS),
-                induct_rgb=convert.image_to_array(request.induct_image, field='induct_image',
-                                                  encodings=_RGB) if item_mask is None else None,
-                item_mask=item_mask, props=convert.props_from_msg(request.item),
-                bin_width_m=float(request.bin_width_m) or self._param('default_bin_width_m'),
-                bin_height_m=float(request.bin_height_m) or self._param('default_bin_height_m'))
-            steps = int(request.steps) or self._param('steps')
-            samples = int(request.samples) or self._param('samples')
-            seed = int(request.seed) if request.seed >= 0 else self._param('seed')
-            for name, value in (('steps', steps), ('samples', samples)):
-                error = validate_parameter('foresight', name, value)
-                if error:
-                    raise InvalidInputError(error)
-            results = self.engine.predict(query, intents, steps=steps, samples=samples,
-                                          seed=seed)
+            query, intents, steps, samples, seed = self._request_query(request)
+            with self.gate.hold(urgent=True):   # before any queued topic work
+                results = self.engine.predict(query, intents, steps=steps, samples=samples,
+                                              seed=seed)
         except ForestError as exc:
             self._error(f'PredictStow {request.stow_id!r}: {exc}')
             response.success, response.message = False, str(exc)
@@ -301,6 +320,47 @@ class ForesightNode(Node):
         response.latency_ms = (time.perf_counter() - start) * 1e3
         self.latency.add(response.latency_ms)
         return response
+
+    def _request_query(self, request):
+        """Validate a PredictStow request against the limits; InvalidInputError names them."""
+        k = len(request.candidates)
+        max_k = self._param('max_candidates')
+        if not 1 <= k <= max_k:
+            raise InvalidInputError(f'candidates: K = {k}, expected 1 to {max_k}')
+        intents = [convert.intent_from_msg(c, field=f'candidates[{i}]')
+                   for i, c in enumerate(request.candidates)]
+        steps = int(request.steps) or self._param('steps')
+        samples = int(request.samples) or self._param('samples')
+        seed = int(request.seed) if request.seed >= 0 else self._param('seed')
+        for name, value in (('steps', steps), ('samples', samples)):
+            error = validate_parameter('foresight', name, value)
+            if error:
+                raise InvalidInputError(error)
+        self._check_budget(k, samples, steps)
+        pixels = self._param('max_image_pixels')
+        item_mask = None
+        if request.item_mask.height or request.item_mask.width or request.item_mask.data:
+            item_mask = convert.image_to_array(request.item_mask, field='item_mask',
+                                               encodings=('mono8',), max_pixels=pixels) > 0
+        pre_rgb = convert.image_to_array(request.pre_image, field='pre_image', encodings=_RGB,
+                                         max_pixels=pixels)
+        pre_labels = convert.image_to_array(request.pre_masks, field='pre_masks',
+                                            encodings=_LABELS, max_pixels=pixels)
+        slots = len(set(pre_labels.ravel().tolist()) - {0}) + 1
+        mb = k * (slots + 6) * pre_labels.size / 1e6   # slot masks, label (2), probability (4)
+        if mb > self._param('max_response_mb'):
+            raise InvalidInputError(f'response: K = {k} x {slots} slots x {pre_labels.size} '
+                                    f'pixels = {mb:.0f} MB exceeds max_response_mb = '
+                                    f'{self._param("max_response_mb")}')
+        query = StowQuery(
+            stow_id=request.stow_id, pre_rgb=pre_rgb, pre_labels=pre_labels,
+            induct_rgb=convert.image_to_array(request.induct_image, field='induct_image',
+                                              encodings=_RGB, max_pixels=pixels)
+            if item_mask is None else None,
+            item_mask=item_mask, props=convert.props_from_msg(request.item),
+            bin_width_m=float(request.bin_width_m) or self._param('default_bin_width_m'),
+            bin_height_m=float(request.bin_height_m) or self._param('default_bin_height_m'))
+        return query, intents, steps, samples, seed
 
     def _result_msg(self, header, stow_id: str, result) -> ForesightResult:
         msg = ForesightResult(header=header, stow_id=stow_id, success=True)
@@ -325,27 +385,39 @@ class ForesightNode(Node):
         status.level = (DiagnosticStatus.OK if self.counts['errors'] == 0
                         else DiagnosticStatus.WARN)
         status.message = 'serving'
+        tracked = self.tracker.counts()
         values = {'model': self.engine.name, 'device': self.engine.device,
                   'latency_p50_ms': f'{pct[50]:.1f}', 'latency_p90_ms': f'{pct[90]:.1f}',
                   'latency_p99_ms': f'{pct[99]:.1f}',
                   'mean_n_iou': f'{sum(n_iou) / len(n_iou):.4f}' if n_iou else 'nan',
                   'mean_baseline_n_iou': f'{sum(base) / len(base):.4f}' if base else 'nan',
-                  'pending_sets': str(len(self.pre_sync) + len(self.post_sync)),
+                  'backlog': str(len(self.backlog)),
+                  'requests_waiting': str(self.gate.urgent_waiting),
+                  'pending_sets': str(tracked['pending_sets']),
+                  'held_posts': str(tracked['held_posts']),
+                  'conflicted_stamps': str(tracked['conflicted_stamps']),
                   **{k: str(v) for k, v in self.counts.items()}}
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.status_pub.publish(array)
 
+    def _count(self, name: str) -> None:
+        with self._count_lock:
+            self.counts[name] += 1
+
     def _error(self, text: str) -> None:
-        self.counts['errors'] += 1
+        self._count('errors')
         self.get_logger().warning(text)
 
-    def _remember(self, store: OrderedDict, key, value) -> None:
-        with self._lock:
-            store[key] = value
-            while len(store) > self._param('max_pending') * 4:
-                store.popitem(last=False)
+    def _reject(self, text: str) -> None:
+        self._count('rejected')
+        self._error(text)
+
+    def _record_parts(self, parts: dict) -> None:
+        """Record the raw messages of a complete, validated set of parts."""
+        for part, (_, data, received) in parts.items():
+            self._record(TOPICS[part].name, TOPICS[part].msgtype, data, received)
 
     def _record(self, topic: str, msgtype: str, data: bytes, time_ns: int) -> None:
         if self.writer is not None:
@@ -364,10 +436,17 @@ class ForesightNode(Node):
                     self.writer.flush()
 
     def close(self) -> None:
-        if self.writer is not None:
-            with self._writer_lock:
+        self.backlog.close()
+        self._worker.join(timeout=60)
+        with self._writer_lock:
+            if self.writer is not None:
                 self.writer.close()
                 self.writer = None
+
+
+def _of(stow_id: str) -> str:
+    """' (stow 'ID')' for log lines, '' when the stow is not known."""
+    return f' (stow {stow_id!r})' if stow_id else ''
 
 
 def main(argv=None) -> int:

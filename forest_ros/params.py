@@ -68,6 +68,19 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
         'sync_timeout_s': Spec(5.0, 'drop a stow whose parts are incomplete after this long',
                                _positive),
         'max_pending': Spec(32, 'most incomplete stows buffered at once', _int_range(1, 10000)),
+        'max_backlog': Spec(64, 'most complete topic stows (predictions and scores) queued for '
+                            'the inference worker; beyond it the oldest is dropped with a '
+                            'warning. PredictStow calls go before this queue',
+                            _int_range(1, 100000)),
+        'max_work': Spec(3200, 'work budget of one prediction: K candidates x samples x steps '
+                         '(the planner default 8 x 4 x 2 = 64, the topic default 1 x 16 x 10 = '
+                         '160); larger requests are refused with success=false',
+                         _int_range(1, 10**7)),
+        'max_image_pixels': Spec(2048 * 2048, 'largest input image (width x height) accepted on '
+                                 'any topic or request; also bounds the size of every output '
+                                 'image', _int_range(1, 4096 * 4096)),
+        'max_response_mb': Spec(256, 'largest PredictStow response (K x (slots + 6) bytes per '
+                                'pixel) accepted, in MB', _int_range(1, 65536)),
         'queue_depth': Spec(100, 'subscription and publisher queue depth (a burst of this many '
                             'messages per topic is absorbed)', _int_range(1, 10000),
                             read_only=True),
@@ -95,7 +108,10 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
         'confidence_weight': Spec(0.02, 'meters of DLO traded for a confidence of 1',
                                   lambda v: None if isinstance(v, float) and v >= 0
                                   else 'must be >= 0'),
-        'timeout_s': Spec(10.0, 'PredictStow call timeout', _positive),
+        'deadline_s': Spec(5.0, 'deadline of every PredictStow call, from the stow being '
+                           'complete; past it (or at once when the service is not available) '
+                           'the stow gets a planner/choice with success=false and the reason',
+                           _positive),
         'sync_timeout_s': Spec(5.0, 'drop a stow whose parts are incomplete after this long',
                                _positive),
         'choices_path': Spec('', "append every choice as one JSON line to this file ('' = off)",

@@ -4,6 +4,10 @@
 For each incoming stow (context, pre-stow image and masks, induct image) it proposes
 candidate intents (direct inserts in free gaps, sweeps), calls PredictStow once with all of
 them, picks the best by predicted DLO and confidence, and publishes its choice with a reason.
+
+Every stow gets exactly one planner/choice: a choice, or success=false with the reason (cannot
+plan, service not available, PredictStow failed, or no answer within ``deadline_s``). Calls are
+asynchronous; a timer answers the ones past their deadline, so no callback ever waits.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
 from forest_model.bag.schema import TOPICS
-from forest_model.errors import ForestError
+from forest_model.errors import ForestError, InvalidInputError
 from forest_model.planning import choose, propose_candidates
 from forest_model.stage1.build import Stage1Config, induct_px_per_m, prepare_pre_state
 from forest_model.stage1.canonical import item_mask_from_induct
@@ -31,6 +35,7 @@ from forest_ros.lifecycle import run_node
 from forest_ros.params import declare_parameters
 
 PARTS = ('context', 'pre_image', 'pre_masks', 'induct_image')
+_DEADLINE_CHECK_S = 0.1
 _RESOLUTION = 64   # grid on which candidates are laid out (boxes are normalized)
 
 
@@ -47,12 +52,16 @@ class PlannerNode(Node):
         for part in PARTS:
             cls = StowContext if part == 'context' else Image
             self.create_subscription(cls, TOPICS[part].name.lstrip('/'),
-                                     lambda msg, part=part: self.part_callback(part, msg), qos,
-                                     callback_group=self.group)
+                                     lambda data, part=part, cls=cls:
+                                     self.part_callback(part, cls, data), qos,
+                                     callback_group=self.group, raw=True)
         self.client = self.create_client(PredictStow, self._p('service_name'),
                                          callback_group=self.group)
         self.choice_pub = self.create_publisher(PlannerChoice, 'planner/choice', qos)
         self.create_timer(0.5, self.expire_callback, callback_group=self.group)
+        self._calls: dict = {}   # future -> (context, intents, start, deadline)
+        self._calls_lock = threading.Lock()
+        self.create_timer(_DEADLINE_CHECK_S, self.deadline_callback, callback_group=self.group)
         self.px_per_m = induct_px_per_m(Stage1Config())
         self.planned = 0
         self._choices = None
@@ -63,7 +72,12 @@ class PlannerNode(Node):
     def _p(self, name):
         return self.get_parameter(name).value
 
-    def part_callback(self, part: str, msg) -> None:
+    def part_callback(self, part: str, cls, data: bytes) -> None:
+        try:
+            msg = convert.decode_message(data, cls, topic=TOPICS[part].name)
+        except InvalidInputError as exc:
+            self.get_logger().warning(str(exc))
+            return
         complete, dropped = self.sync.add(convert.stamp_to_ns(msg.header.stamp), part, msg,
                                           time.monotonic())
         for d in dropped:
@@ -103,15 +117,35 @@ class PlannerNode(Node):
                                       steps=self._p('steps'), samples=self._p('samples'),
                                       seed=0)
         request.candidates = [convert.intent_to_msg(i) for i in intents]
-        if not self.client.wait_for_service(timeout_sec=self._p('timeout_s')):
+        if not self.client.service_is_ready():
             self._publish_failure(context, 'PredictStow service not available')
             return
         start = time.perf_counter()
-        future = self.client.call_async(request)
-        future.add_done_callback(
-            lambda f: self.answer_callback(f, context, intents, start))
+        with self._calls_lock:
+            future = self.client.call_async(request)
+            self._calls[future] = (context, intents, start,
+                                   time.monotonic() + self._p('deadline_s'))
+        future.add_done_callback(self.answer_callback)
 
-    def answer_callback(self, future, context, intents, start) -> None:
+    def deadline_callback(self) -> None:
+        """Answer every call past its deadline with success=false, and forget it."""
+        now = time.monotonic()
+        with self._calls_lock:
+            late = [(f, c) for f, c in self._calls.items() if c[3] <= now]
+            for future, _ in late:
+                del self._calls[future]
+        for future, (context, *_) in late:
+            self.client.remove_pending_request(future)
+            future.cancel()
+            self._publish_failure(context, f'PredictStow: no answer within deadline_s = '
+                                  f'{self._p("deadline_s"):g} s')
+
+    def answer_callback(self, future) -> None:
+        with self._calls_lock:
+            call = self._calls.pop(future, None)
+        if call is None or future.cancelled():
+            return   # answered already, as past its deadline
+        context, intents, start, _ = call
         response = future.result()
         if response is None or not response.success:
             why = 'no answer' if response is None else response.message

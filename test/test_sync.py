@@ -2,8 +2,10 @@
 """The event synchronizer joins parts by stamp, stays bounded and times out."""
 
 import math
+import threading
+import time
 
-from forest_model.sync import EventSynchronizer, LatencyStats
+from forest_model.sync import Backlog, EventSynchronizer, LatencyStats, PriorityGate
 
 
 def test_complete_set_is_returned_once_all_parts_arrived():
@@ -37,3 +39,55 @@ def test_latency_percentiles():
         stats.add(v)
     assert len(stats) == 100   # window keeps the last 100: 101..200
     assert stats.percentiles((50,))[50] == 150.5
+
+
+def test_backlog_drops_oldest_and_wakes_its_worker():
+    backlog = Backlog(max_len=2)
+    assert backlog.put(1) == [] and backlog.put(2) == []
+    assert backlog.put(3) == [1] and len(backlog) == 2
+    assert backlog.get() == 2 and backlog.get() == 3
+    assert backlog.get(timeout=0.01) is None
+    got = []
+    worker = threading.Thread(target=lambda: got.append(backlog.get()))
+    worker.start()
+    backlog.put('job')
+    worker.join(timeout=10)
+    assert got == ['job']
+    waiting = threading.Thread(target=lambda: got.append(backlog.get()))
+    waiting.start()
+    backlog.close()
+    waiting.join(timeout=10)
+    assert got == ['job', None]
+
+
+def test_priority_gate_serves_urgent_holders_first():
+    gate = PriorityGate()
+    order = []
+    release = threading.Event()
+    started = threading.Event()
+
+    def routine(name, hold=None):
+        with gate.hold(urgent=False):
+            started.set()
+            order.append(name)
+            if hold is not None:
+                hold.wait(10)
+
+    def urgent():
+        with gate.hold(urgent=True):
+            order.append('urgent')
+
+    first = threading.Thread(target=routine, args=('first', release))
+    first.start()
+    assert started.wait(10)
+    late_urgent = threading.Thread(target=urgent)
+    late_urgent.start()
+    deadline = time.monotonic() + 10
+    while gate.urgent_waiting == 0 and time.monotonic() < deadline:
+        time.sleep(0.001)   # polling a condition with a deadline: the urgent holder queues
+    second = threading.Thread(target=routine, args=('second',))
+    second.start()
+    release.set()
+    for t in (first, late_urgent, second):
+        t.join(timeout=10)
+    assert order == ['first', 'urgent', 'second']

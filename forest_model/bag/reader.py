@@ -1,10 +1,16 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""Streaming bag readers: raw messages, stow events, a summary; crash-truncated bags too."""
+"""Streaming bag readers: raw messages, stow events, a summary; crash-truncated bags too.
+
+A message that does not decode, or an image whose sizes do not fit its data, is skipped and
+reported (a :class:`Skipped` record, a logged warning) instead of ending the read: one bad
+message never costs the rest of a bag.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass
+import logging
 import os
 from pathlib import Path
 
@@ -14,15 +20,71 @@ from mcap.stream_reader import StreamReader
 from rosbags.rosbag2 import Reader
 from rosbags.rosbag2.errors import ReaderError
 
-from forest_model.bag.schema import TOPICS, event_from_messages, stamp_of
+from forest_model.bag.schema import TOPICS, event_from_messages, image_from_msg, stamp_of
 from forest_model.bag.typestore import forest_typestore
 from forest_model.errors import BagFormatError
 from forest_model.types import StowEvent
 
-__all__ = ['BagInfo', 'RawMessage', 'bag_info', 'iter_events', 'iter_raw', 'mcap_file']
+__all__ = ['BagInfo', 'RawMessage', 'Skipped', 'bag_info', 'check_message', 'iter_events',
+           'iter_raw', 'mcap_file']
 
 RawMessage = tuple[str, str, bytes, int]  # topic, msgtype, cdr bytes, log time ns
 _SCHEMA_TOPICS = frozenset(t.name for t in TOPICS.values())
+_IMAGE = 'sensor_msgs/msg/Image'
+#: Skipped messages logged one by one per read; beyond, only the total at the end.
+LOGGED_SKIPS = 20
+_log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Skipped:
+    """A message (or event) a reader left out, and why."""
+
+    topic: str
+    stamp_ns: int | None   # None when the message did not decode
+    log_time_ns: int
+    reason: str
+
+    def __str__(self) -> str:
+        stamp = 'stamp unreadable' if self.stamp_ns is None else f'stamp {self.stamp_ns}'
+        return f'{self.topic} ({stamp}, log time {self.log_time_ns}): {self.reason}'
+
+
+def check_message(store, topic: str, msgtype: str, data: bytes):
+    """Decode one CDR message and check that an image's data fits its sizes.
+
+    :returns: (message, None, stamp), or (None, reason, stamp or None) when it is unusable.
+    """
+    try:
+        msg = store.deserialize_cdr(data, msgtype)
+    except Exception as exc:  # noqa: BLE001 - rosbags raises several types
+        return None, f'cannot decode {len(data)} bytes as {msgtype}: {exc}', None
+    stamp = stamp_of(msg) if hasattr(msg, 'header') else None
+    if msgtype == _IMAGE:
+        try:
+            image_from_msg(msg, topic)
+        except BagFormatError as exc:
+            return None, str(exc), stamp
+    return msg, None, stamp
+
+
+class _SkipReport:
+    """Collects skips of one read: into the caller's list, a warning for the first few."""
+
+    def __init__(self, path, into: list | None):
+        self.path, self.into, self.count = path, into, 0
+
+    def add(self, skip: Skipped) -> None:
+        self.count += 1
+        if self.into is not None:
+            self.into.append(skip)
+        if self.count <= LOGGED_SKIPS:
+            _log.warning('%s: skipped %s', self.path, skip)
+
+    def close(self) -> None:
+        if self.count > LOGGED_SKIPS:
+            _log.warning('%s: skipped %d messages in all (the first %d named above)', self.path,
+                         self.count, LOGGED_SKIPS)
 
 
 def mcap_file(path: str | os.PathLike) -> Path:
@@ -98,37 +160,52 @@ def iter_raw(path: str | os.PathLike) -> Iterator[RawMessage]:
     yield from messages
 
 
-def iter_events(path: str | os.PathLike) -> Iterator[StowEvent]:
+def iter_events(path: str | os.PathLike, *, skipped: list[Skipped] | None = None
+                ) -> Iterator[StowEvent]:
     """Stream the stow events of a bag, buffering by header.stamp.
 
     An event is yielded as soon as it has a message on every schema topic present in the bag;
     events still incomplete at the end (e.g. no post phase) are yielded last, in stamp
-    order, with their missing fields None.
+    order, with their missing fields None. Undecodable or invalid messages, and events that
+    cannot be built from what is left (no pre-stow image, ...), are skipped: appended to
+    ``skipped`` when given, and logged (the first LOGGED_SKIPS of them).
     """
     store = forest_typestore()
     topics: set[str] = set()
     messages, final = _raw(Path(path), topics)
     pending: dict[int, dict] = {}
+    report = _SkipReport(path, skipped)
 
     def complete(msgs: dict) -> bool:
         return (_SCHEMA_TOPICS & topics) <= msgs.keys()
 
-    for topic, msgtype, data, _ in messages:
+    def event(stamp: int, msgs: dict):
+        try:
+            return event_from_messages(msgs)
+        except (BagFormatError, ValueError) as exc:   # InvalidInputError is a ValueError
+            report.add(Skipped(TOPICS['context'].name, stamp, -1, f'event not usable: {exc}'))
+            return None
+
+    for topic, msgtype, data, log_time in messages:
         if topic not in _SCHEMA_TOPICS:
             continue
-        try:
-            msg = store.deserialize_cdr(data, msgtype)
-        except Exception as exc:  # noqa: BLE001 - rosbags raises several types
-            raise BagFormatError(f'{path}: cannot decode {topic} ({msgtype}): {exc}') from exc
-        stamp = stamp_of(msg)
+        msg, reason, stamp = check_message(store, topic, msgtype, data)
+        if msg is None:
+            report.add(Skipped(topic, stamp, log_time, reason))
+            continue
         pending.setdefault(stamp, {})[topic] = msg
         # With the topic set still growing (recovered bag), wait for a newer stamp first.
         ready = [s for s, m in pending.items() if (final or s != stamp) and complete(m)]
         for s in sorted(ready):
-            yield event_from_messages(pending.pop(s))
+            built = event(s, pending.pop(s))
+            if built is not None:
+                yield built
     for s in sorted(pending):
         if TOPICS['context'].name in pending[s]:
-            yield event_from_messages(pending[s])
+            built = event(s, pending[s])
+            if built is not None:
+                yield built
+    report.close()
 
 
 @dataclass(frozen=True)

@@ -41,4 +41,7 @@ def run(args: argparse.Namespace) -> int:
     for reason, count in summary.rejected.items():
         if count:
             print(f'  rejected {reason}: {count}')
+    if summary.skipped:
+        print(f'skipped: {summary.skipped} undecodable or invalid bag messages (listed in '
+              f'{summary.out}/index.json under "skipped")')
     return 0

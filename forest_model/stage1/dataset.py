@@ -14,7 +14,7 @@ import queue
 import numpy as np
 from tqdm import tqdm
 
-from forest_model.errors import InvalidInputError
+from forest_model.errors import ForestError, InvalidInputError
 from forest_model.stage1.build import Stage1Config, build_sample
 from forest_model.stage1.cache import (
     CACHE_VERSION,
@@ -38,6 +38,7 @@ class BuildSummary:
     rejected: dict[str, int]
     reused: bool
     seconds: float
+    skipped: int = 0   # undecodable or invalid bag messages left out (forest_model.bag.Skipped)
 
 
 def fingerprint(paths: Sequence[str | os.PathLike]) -> list[dict]:
@@ -84,8 +85,13 @@ def _process_bag(task: tuple[int, str, str, dict, int]) -> dict:
         buffer.clear()
 
     pending = 0
-    for event in iter_events(bag):
-        result = build_sample(event, config)
+    skipped: list = []
+    for event in iter_events(bag, skipped=skipped):
+        try:
+            result = build_sample(event, config)
+        except (ForestError, ValueError) as exc:   # an event stage 1 cannot even read
+            skipped.append(f'event {event.stow_id!r} at stamp {event.stamp_ns}: {exc}')
+            continue
         kept = not isinstance(result, Rejection)
         events.append((event.stow_id, event.bin_id, int(event.stamp_ns), kept))
         if kept:
@@ -103,7 +109,7 @@ def _process_bag(task: tuple[int, str, str, dict, int]) -> dict:
     if _progress is not None and pending:
         _progress.put(pending)
     return {'task': task_id, 'bag': bag, 'shards': shards, 'events': events,
-            'rejections': rejections}
+            'rejections': rejections, 'skipped': [str(s) for s in skipped]}
 
 
 def _expected_events(bags: Sequence[str]) -> int | None:
@@ -152,7 +158,8 @@ def build_dataset(bags: Sequence[str | os.PathLike], out: str | os.PathLike,
     if not force and _reusable(out, manifest):
         old = json.loads((out / INDEX_NAME).read_text())
         return BuildSummary(str(out), old['counts']['events'], old['counts']['kept'],
-                            old['rejected'], True, time.perf_counter() - t0)
+                            old['rejected'], True, time.perf_counter() - t0,
+                            len(old.get('skipped', [])))
     _clear(out)
     tasks = [(k, b, str(out), config.to_dict(), int(shard_size)) for k, b in enumerate(bags)]
     workers = max(1, min(int(workers), len(tasks)))
@@ -200,9 +207,10 @@ def build_dataset(bags: Sequence[str | os.PathLike], out: str | os.PathLike,
         'rejected': counter.summary(),
         'shards': shards,
         'rejections': [list(r) for r in rejections],
+        'skipped': [f'{r["bag"]}: {s}' for r in results for s in r['skipped']],
     })
     tmp = out / (INDEX_NAME + '.tmp')
     tmp.write_text(json.dumps(manifest, indent=1))
     os.replace(tmp, out / INDEX_NAME)
     return BuildSummary(str(out), len(events), len(kept_ids), counter.summary(), False,
-                        time.perf_counter() - t0)
+                        time.perf_counter() - t0, len(manifest['skipped']))

@@ -116,3 +116,43 @@ def test_sigkill_recovery(events, tmp_path):
     assert n == bag_info(tmp_path / 'fixed').message_count
     assert [e.stow_id for e in iter_events(tmp_path / 'fixed')][:3] == [
         e.stow_id for e in events[:3]]
+
+
+def test_bad_messages_are_skipped_and_reported_not_fatal(events, tmp_path):
+    """An undecodable message, or an image whose step does not fit, costs only itself."""
+    from forest_model.bag import forest_typestore
+    from forest_model.bag.schema import event_to_messages
+
+    store = forest_typestore()
+    bag = tmp_path / 'poisoned'
+    with BagWriter(bag) as writer:
+        for i, event in enumerate(events[:4]):
+            for topic, msgtype, msg, log_time in event_to_messages(store, event):
+                data = store.serialize_cdr(msg, msgtype)
+                if i == 1 and topic == TOPICS['pre_image'].name:
+                    msg.step -= 1     # decodes, but its rows do not fit the data
+                    data = store.serialize_cdr(msg, msgtype)
+                writer.write_raw(topic, msgtype, data, log_time)
+            if i == 2:   # garbage on a schema topic and a cut message
+                writer.write_raw(TOPICS['context'].name, TOPICS['context'].msgtype,
+                                 b'\x00\x01\x00\x00garb', event.stamp_ns + 1)
+                writer.write_raw(TOPICS['outcome'].name, TOPICS['outcome'].msgtype,
+                                 bytes(8), event.stamp_ns + 2)
+    skipped = []
+    back = list(iter_events(bag, skipped=skipped))
+    assert [e.stow_id for e in back] == [events[i].stow_id for i in (0, 2, 3)]
+    reasons = [str(s) for s in skipped]
+    assert any('/stow/pre/image' in r and 'step' in r and str(events[1].stamp_ns) in r
+               for r in reasons), reasons
+    assert any('/stow/context' in r and 'cannot decode' in r for r in reasons), reasons
+    assert any('event not usable' in r for r in reasons), reasons     # the one without image
+    fixed_skips = []
+    n = recover(bag, tmp_path / 'fixed', skipped=fixed_skips)
+    assert len(fixed_skips) == 3 and n == bag_info(tmp_path / 'fixed').message_count
+    again = []
+    assert len(list(iter_events(tmp_path / 'fixed', skipped=again))) == 3
+    assert [str(s) for s in again] == [s for s in reasons if 'event not usable' in s]
+    out = subprocess.run([sys.executable, '-m', 'forest_model.cli', 'build-dataset', str(bag),
+                          '--out', str(tmp_path / 'cache')], capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert 'skipped: 4' in out.stdout, out.stdout
