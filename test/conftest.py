@@ -19,6 +19,14 @@ os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE',
                       str(REPO / 'config' / 'fastdds_discovery.xml'))
 
 
+@pytest.fixture(scope='session')
+def test_seed() -> int:
+    """The global seed of the numerics-sensitive tests (training, sampling): FOREST_TEST_SEED,
+    default 0. `.ci/run` reruns them under other seeds and kernel sets; a test that holds only
+    for one seed tests the seed, not the code."""
+    return int(os.environ.get('FOREST_TEST_SEED', '0'))
+
+
 @pytest.fixture
 def ros_context():
     """An initialized rclpy context of this test alone, shut down afterwards."""

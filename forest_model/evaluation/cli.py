@@ -32,6 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--samples', type=int, default=1, metavar='N',
                         help='samples per prediction (default 1)')
     parser.add_argument('--seed', type=int, default=0, help='sampling seed (default 0)')
+    parser.add_argument('--threads', type=int, default=0, metavar='N',
+                        help="torch CPU threads (default 0: torch's own choice, one per core)")
     parser.add_argument('--max-events', type=int, metavar='N',
                         help='score only the first N stage-1 samples')
     parser.add_argument('--dlo', metavar='DLO.pt',
@@ -66,7 +68,10 @@ def evaluate(args: argparse.Namespace) -> dict:
     from forest_model.stage1.dataset import build_dataset
 
     t0 = time.perf_counter()
-    torch.set_num_threads(min(2, torch.get_num_threads()))
+    if args.threads < 0:
+        raise InvalidInputError(f'--threads: expected >= 0, got {args.threads}')
+    if args.threads:
+        torch.set_num_threads(args.threads)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     predictors = baseline_predictors()

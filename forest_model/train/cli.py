@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 import time
 
@@ -105,10 +106,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--export', help='world only: also write the slim shipped file '
                         '(EMA weights fp16 + VAE) here')
     parser.add_argument('--device', default='cpu', choices=('cpu', 'cuda'))
-    parser.add_argument('--threads', type=int, default=1,
-                        help='torch CPU threads per process (default 1: on a shared 2-core '
-                             'machine 2 threads spin on each other and ran 4-14x slower)')
+    parser.add_argument('--threads', type=int, default=0,
+                        help='torch CPU threads per process (default 0: the cores of this '
+                             'machine shared among the processes torchrun starts on it, at '
+                             'least 1; make_checkpoint.sh uses 1 per DDP process)')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
+
+
+def auto_threads() -> int:
+    """Torch threads per process: this machine's usable cores over the processes torchrun
+    runs on it (LOCAL_WORLD_SIZE; 1 without torchrun), at least 1."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else os.cpu_count()
+    return max(1, (cores or 1) // max(1, int(os.environ.get('LOCAL_WORLD_SIZE', '1'))))
 
 
 def _config(args):
@@ -236,7 +245,9 @@ def _run_world(args) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    torch.set_num_threads(max(1, args.threads))
+    if args.threads < 0:
+        raise InvalidInputError(f'--threads: expected >= 0 (0 = auto), got {args.threads}')
+    torch.set_num_threads(args.threads or auto_threads())
     for name in ('iters', 'batch_size', 'eval_every'):
         value = getattr(args, name)
         if value is not None and value < (0 if name == 'eval_every' else 1):

@@ -27,10 +27,10 @@ def samples():
 
 
 @pytest.fixture(scope='module')
-def trained(samples):
-    torch.manual_seed(0)
+def trained(samples, test_seed):
+    torch.manual_seed(test_seed)
     enc = PoolMaskEncoder(R, grid=8)
-    return train_dlo(samples, enc, {'grid': 8}, iters=200, batch_size=32, seed=0,
+    return train_dlo(samples, enc, {'grid': 8}, iters=200, batch_size=32, seed=test_seed,
                      progress=False)
 
 

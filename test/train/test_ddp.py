@@ -47,8 +47,11 @@ def test_ddp_two_gloo_processes_one_synchronized_step(tiny_config, tmp_path):
     mp.spawn(_worker, args=(2, _free_port(), tiny_config, str(tmp_path)), nprocs=2, join=True)
     r0 = torch.load(tmp_path / 'rank0.pt', weights_only=True)
     r1 = torch.load(tmp_path / 'rank1.pt', weights_only=True)
-    assert torch.equal(r0, r1)                       # gradients were all-reduced
-    # a lone process on rank 0's data alone takes a different step
+    # gradients were all-reduced: both ranks take the same step (a gloo all-reduce of two
+    # ranks gives both the same sum; the tolerance only guards the last bit of the update)
+    torch.testing.assert_close(r0, r1, atol=1e-7, rtol=0)
+    # a lone process on rank 0's data alone takes another step: its parameters differ by
+    # about one Adam step (lr 5e-4 / 100 warm-up steps, about 5e-6), far beyond that tolerance
     _step(tiny_config, 1, distributed.DistInfo(), str(tmp_path / 'alone.pt'))
     alone = torch.load(tmp_path / 'alone.pt', weights_only=True)
-    assert not torch.equal(alone, r0)
+    assert float((alone - r0).abs().max()) > 1e-6

@@ -7,12 +7,13 @@ import torch
 import torch.nn.functional as F
 
 from forest_model.evaluation.baselines import copy_paste_gravity
-from forest_model.evaluation.metrics import n_iou, o_iou
+from forest_model.evaluation.metrics import n_iou
 from forest_model.train.data import encode_stows, slot_masks
 from forest_model.train.vae_train import train_vae
 from forest_model.train.world_train import DenoiseLoss, evaluate_world, train_world
 from forest_model.types import StowIntent
 from forest_model.world.batch import collate
+from forest_model.world.decode import resolve_labels
 from forest_model.world.diffusion import DiffusionSchedule
 from forest_model.world.dit import ForestDiT
 from forest_model.world.model import WorldModel
@@ -23,17 +24,44 @@ from .train_fixtures import make_samples
 
 
 @pytest.fixture(scope='module')
-def trained_vae(tiny_config):
-    """The tiny VAE trained on four samples (shared: it is the slow part)."""
+def trained_vae(tiny_config, test_seed):
+    """The tiny VAE trained on four samples (shared: it is the slow part).
+
+    Trained gently (lr 3e-3, 1000 steps) so that it converges under any seed and kernel set:
+    at lr 1e-2 and 400 steps its IoU ranged from 0.55 to 0.93 over three seeds.
+    """
     before = torch.get_num_threads()
     torch.set_num_threads(1)
-    torch.manual_seed(0)
+    torch.manual_seed(test_seed)
     config = tiny_config
     samples = make_samples(4)
     masks = slot_masks(samples)
-    res = train_vae(masks, masks, config, iters=400, batch_size=16, lr=1e-2, progress=False)
+    res = train_vae(masks, masks, config, iters=1000, batch_size=16, lr=3e-3, seed=test_seed,
+                    progress=False)
     torch.set_num_threads(before)
     return config, samples, res
+
+
+def test_tiny_vae_reconstructs_its_training_masks(trained_vae):
+    assert trained_vae[2].iou > 0.9               # measured 0.96-1.0 (3 seeds x 3 kernel sets)
+
+
+def _fixed_loss(dit: ForestDiT, config, stows, vae) -> float:
+    """The training loss of dit on every stow at fixed timesteps and noise (no sampling luck):
+    the mean over t in {5, 25, 50, 75, 95} % of T, four noise draws each."""
+    schedule = DiffusionSchedule(config.diffusion_steps, config.schedule)
+    loss_fn = DenoiseLoss(dit, schedule, vae=vae if config.mask_loss > 0 else None)
+    g = torch.Generator().manual_seed(123)
+    values = []
+    dit.eval()
+    with torch.no_grad():
+        for frac in (0.05, 0.25, 0.5, 0.75, 0.95):
+            for _ in range(4):
+                batch = collate(stows, max_slots=config.max_slots, generator=g)
+                noise = torch.randn(batch.post.shape, generator=g)
+                t = torch.full((batch.size,), int(frac * config.diffusion_steps))
+                values.append(float(loss_fn(batch, t, noise)))
+    return float(np.mean(values))
 
 
 class ZeroResidualDiT(ForestDiT):
@@ -47,6 +75,20 @@ class ZeroResidualDiT(ForestDiT):
         return x_t / noise_std
 
 
+#: N-IoU and O-IoU floors of a gently trained tiny model, by prediction target.
+N_FLOOR = {'v': 0.9, 'epsilon': 0.85}
+O_FLOOR = {'v': 0.9, 'epsilon': 0.8}
+
+
+def _train(trained_vae, test_seed, iters: int, lr: float, **changes):
+    config, samples, vae_res = trained_vae
+    config = config.with_(**changes)
+    stows = encode_stows(vae_res.vae, samples, geometry=config.geometry_map)
+    res = train_world(stows, [], config, vae_res.vae, iters=iters, batch_size=4, lr=lr,
+                      seed=test_seed, eval_every=0, progress=False, ema_decay=0.9)
+    return config, stows, res
+
+
 @pytest.mark.parametrize('residual,prediction,weighting,mask_loss,geometry', [
     (False, 'epsilon', 'uniform', 0.0, False),
     (True, 'epsilon', 'uniform', 0.0, False),
@@ -56,18 +98,35 @@ class ZeroResidualDiT(ForestDiT):
     (True, 'v', 'uniform', 0.2, False),
     (True, 'v', 'uniform', 0.0, True),
 ])
-def test_tiny_model_overfits(trained_vae, residual, prediction, weighting, mask_loss, geometry):
-    config, samples, vae_res = trained_vae
-    config = config.with_(residual_prior=residual, prediction=prediction,
-                          loss_weighting=weighting, mask_loss=mask_loss, geometry_map=geometry,
-                          min_snr_gamma=5.0 if weighting == 'min_snr' else 0.0)
-    assert vae_res.iou > 0.9
-    stows = encode_stows(vae_res.vae, samples, geometry=geometry)
-    res = train_world(stows, [], config, vae_res.vae, iters=500, batch_size=4, lr=3e-3,
-                      eval_every=0, progress=False, ema_decay=0.9)
-    assert res.loss_history[-1][1] < 0.1 * res.loss_history[0][1]
-    niou, oiou = evaluate_world(WorldModel(config, res.ema, vae_res.vae), samples, steps=20)
-    assert niou > 0.8 and oiou > 0.75, (niou, oiou)
+def test_tiny_model_fits_its_training_stows(trained_vae, test_seed, residual, prediction,
+                                            weighting, mask_loss, geometry):
+    """Every objective learns: 500 steps cut its own loss on its four training stows (fixed
+    timesteps and noise) to a small fraction of the same initial model's, in the same run.
+    Measured 0.003-0.096 over 3 seeds x 2 kernel sets; the bound leaves a 2x margin."""
+    config, stows, res = _train(trained_vae, test_seed, 500, 3e-3, residual_prior=residual,
+                                prediction=prediction, loss_weighting=weighting,
+                                mask_loss=mask_loss, geometry_map=geometry,
+                                min_snr_gamma=5.0 if weighting == 'min_snr' else 0.0)
+    vae = trained_vae[2].vae
+    torch.manual_seed(test_seed)                              # train_world's initial model
+    initial = _fixed_loss(ForestDiT(config), config, stows, vae)
+    assert _fixed_loss(res.ema, config, stows, vae) < 0.2 * initial
+
+
+@pytest.mark.parametrize('objective', [
+    {'prediction': 'v', 'residual_prior': True},                 # the cpu preset's
+    {'prediction': 'epsilon', 'residual_prior': False},          # the paper's as written
+])
+def test_tiny_model_reproduces_its_training_stows(trained_vae, test_seed, objective):
+    """Trained gently to convergence, the sampler draws the training stows' post states back.
+    The floors lie below the minimum over 3 seeds x 3 kernel sets by a margin
+    (docs/experiments/2026-12-15-portable-tests.md)."""
+    config, stows, res = _train(trained_vae, test_seed, 1000, 1e-3, **objective)
+    samples, vae = trained_vae[1], trained_vae[2].vae
+    niou, oiou = evaluate_world(WorldModel(config, res.ema, vae), samples, steps=20,
+                                seed=test_seed)
+    assert niou > N_FLOOR[objective['prediction']] and oiou > O_FLOOR[objective['prediction']], \
+        (niou, oiou)
 
 
 @pytest.mark.parametrize('prediction', ['v', 'epsilon'])
@@ -98,7 +157,11 @@ def test_mask_loss_scores_the_decoded_x0_estimate(trained_vae, prediction):
                 + dice_loss(logits, target)) * 0.75
     got = loss_fn.mask_loss(batch, t, x_t, exact, counts)
     torch.testing.assert_close(got, expected, atol=1e-3, rtol=1e-3)
-    assert float(loss_fn.mask_loss(batch, t, x_t, torch.zeros_like(exact), counts)) > float(got)
+    # a wrong model output (the exact one pushed far off) decodes to wrong masks: with the
+    # residual prior a merely small output would decode to the slot prior, which is close to
+    # the truth on these stows, so only a clear error makes a clear margin
+    wrong = exact + 3.0 * torch.randn(exact.shape, generator=torch.Generator().manual_seed(2))
+    assert float(loss_fn.mask_loss(batch, t, x_t, wrong, counts)) > float(got) + 0.1
     clean = torch.full((4,), big_t // 10)                          # every stow below t_min
     assert float(loss_fn.mask_loss(batch, clean, x_t, exact, counts)) == 0.0
     vae.zero_grad(set_to_none=True)              # (the fixture's own training left grads)
@@ -118,7 +181,6 @@ def test_zero_residual_predicts_the_prior(trained_vae, sampler):
     vae = vae_res.vae.eval()
     model = WorldModel(config, ZeroResidualDiT(config), vae, sampler=sampler)
     plain = WorldModel(config.with_(prior_decode=False), model.dit, vae, sampler=sampler)
-    ious = []
     for s in samples:
         intent = StowIntent.from_vector(s.intent)
         pred, decoded = (m.predict(s.pre_slots, s.pre_rgb, s.item, s.props, [intent], steps=10,
@@ -126,16 +188,22 @@ def test_zero_residual_predicts_the_prior(trained_vae, sampler):
         prior = np.concatenate([new_item_prior(s.pre_slots, s.item, s.intent)[None],
                                 s.pre_slots[1:]]).astype(np.float32)     # (S, R, R)
         with torch.no_grad():
-            recon = torch.sigmoid(vae.decode(vae.encode(torch.from_numpy(prior)))).numpy()
-        # prior-corrected decoding: the prior masks themselves; plain: the decoded prior
+            recon = torch.sigmoid(vae.decode(vae.encode(torch.from_numpy(prior))))
+        # prior-corrected decoding: the prior masks themselves (a copy, bit for bit)
         np.testing.assert_array_equal(pred.prob, prior)
-        np.testing.assert_allclose(decoded.prob, recon, atol=1e-4)
         target = copy_paste_gravity(s.pre_slots, s.item, s.intent)
-        ious.append((n_iou(decoded.slots, target), o_iou(decoded.slots, target)))
         assert n_iou(pred.slots, target) == 1.0      # the new item's slot wins its overlaps
-    n, o = np.array(ious).T
-    # up to the 16 x 16 tiny VAE (mask IoU > 0.9), which may lose a row of a thin mask
-    assert n.mean() > 0.85 and o.mean() > 0.85 and min(n.min(), o.min()) > 0.75, ious
+        # plain decoding: the VAE's decoding of the prior latents. The sampler's x_0 is the
+        # prior up to float32 rounding of (x_t - sqrt(1 - abar) eps) / sqrt(abar) over 10
+        # steps; through the decoder that moves a probability by far less than 1e-4.
+        np.testing.assert_allclose(decoded.prob, recon.numpy(), atol=1e-4)
+        # and its masks are those of the reconstruction, whatever the VAE's quality; only a
+        # pixel within that 1e-4 of the 0.5 threshold or of a tie between two slots may flip
+        expected = resolve_labels(recon).numpy()
+        top2 = recon.topk(2, dim=0).values.numpy()                     # (2, R, R)
+        near = (np.abs(recon.numpy() - 0.5) < 1e-4).any(0) | (top2[0] - top2[1] < 2e-4)
+        flipped = decoded.labels != expected
+        assert not (flipped & ~near).any(), (s.stow_id, int(flipped.sum()), int(near.sum()))
 
 
 def test_geometry_masks_are_the_same_in_training_and_inference(trained_vae):

@@ -31,10 +31,10 @@ def _inputs(n_pre=3):
 
 
 @pytest.fixture
-def model(tiny_config):
-    torch.manual_seed(0)
+def model(tiny_config, test_seed):
+    torch.manual_seed(test_seed)
     dit, vae = ForestDiT(tiny_config), MaskVAE(tiny_config)
-    perturb(dit, std=0.02)
+    perturb(dit, seed=test_seed, std=0.02)
     return WorldModel(tiny_config, dit, vae)
 
 
@@ -58,8 +58,10 @@ def test_predict_shapes_and_dtypes(model):
         assert (p.slots.sum(0) <= 1).all()                       # overlaps resolved
         for k in range(4):
             assert np.array_equal(p.labels == k + 1, p.slots[k])
+    # seeded: the same call twice in one process on one machine is the same computation,
+    # so it gives the same bits (across machines and kernel sets it need not)
     again = model.predict(pre, rgb, item, props, INTENTS, steps=4, samples=3, seed=1)
-    assert np.array_equal(again[1].prob, preds[1].prob)          # seeded
+    assert np.array_equal(again[1].prob, preds[1].prob)
     assert model.resolution == R and model.max_slots == 8 and model.name.startswith('FOREST-J')
 
 
@@ -132,7 +134,9 @@ def test_checkpoint_round_trip(model, tmp_path, half):
     if half:
         assert np.abs(a.prob - b.prob).max() < 0.05
     else:
-        assert np.array_equal(a.prob, b.prob)
+        for name, value in model.dit.state_dict().items():     # the weights, bit for bit
+            assert torch.equal(loaded.dit.state_dict()[name], value), name
+        np.testing.assert_allclose(a.prob, b.prob, atol=1e-5, rtol=0)
 
 
 def test_checkpoint_errors(model, tmp_path):
@@ -184,9 +188,13 @@ def test_each_stow_samples_at_its_modes_strength(model):
         return torch.split(z, split)
 
     mixed, same, full = run((0.5, 1.0)), run(0.5), run(1.0)
-    assert torch.equal(mixed[direct], same[direct])
-    assert torch.equal(mixed[1 - direct], full[1 - direct])
-    assert not torch.allclose(mixed[1 - direct], same[1 - direct])
+    # The runs pack the same stows but start them at other timesteps, so the GEMMs compose
+    # differently and the kernels (MKL's AVX-512 ones, for one) may round differently: equal
+    # up to float32 rounding carried through 10 DDIM steps of latents of order 1.
+    close = {'atol': 1e-4, 'rtol': 1e-4}
+    torch.testing.assert_close(mixed[direct], same[direct], **close)
+    torch.testing.assert_close(mixed[1 - direct], full[1 - direct], **close)
+    assert float((mixed[1 - direct] - same[1 - direct]).abs().max()) > 0.1
     assert model.config.with_(sweep_strength=0.8).strengths == (1.0, 0.8)
     assert model.config.strengths == (1.0, 1.0)
 
