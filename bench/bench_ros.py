@@ -7,8 +7,15 @@ planner. Latency: median and p95 of --calls round trips per setting, measured si
 one run. Soak: stows published onto the /stow topics at --soak-rate per second for
 --soak-minutes (predict + self-score each), the node's RSS sampled every 10 s.
 
+Backlog (--backlog N): N stows are published onto the topics at once (the node predicts them at
+its topic settings, steps and samples as for the soak), then --calls PredictStow calls of the
+planner's default size (K = positions + sweeps candidates, its samples and steps) are timed
+while that backlog is being worked off; prints their median, the node's backlog seen in
+/diagnostics, and the machine's load (os.getloadavg).
+
 Usage: python bench/bench_ros.py [--calls 20] [--settings K:SAMPLES:STEPS ...]
                                  [--soak-minutes 10] [--soak-rate 2]
+       python bench/bench_ros.py --backlog 100 [--calls 10]
 """
 
 from __future__ import annotations
@@ -61,7 +68,11 @@ def main(argv=None) -> int:
                             (1, 16, 10), (8, 4, 10)],
                    help='candidates:samples:steps of each latency row (default 1:1:50 8:1:50 '
                         '1:1:10 8:1:10 1:8:10 1:16:10 8:4:10)')
-    p.add_argument('--soak-steps', type=int, default=10, help='steps of the soak predictions')
+    p.add_argument('--soak-steps', type=int, default=10,
+                   help='steps of the soak (and backlog) topic predictions')
+    p.add_argument('--backlog', type=int, default=0, metavar='N',
+                   help='time planner-size calls behind N queued topic stows (0 = latency table '
+                        'and soak instead)')
     args = p.parse_args(argv)
 
     env = local_ros_env(log_dir=tempfile.mkdtemp(prefix='forest-bench-ros-'))
@@ -80,6 +91,8 @@ def main(argv=None) -> int:
     log = Path(env['ROS_LOG_DIR']) / 'foresight_node.log'
     node = NodeProcess('foresight_node', {'model_path': args.checkpoint,
                                           'steps': args.soak_steps, 'max_pending': 64,
+                                          'max_backlog': max(64, args.backlog),
+                                          'status_period_s': 0.5,
                                           'torch_threads': args.torch_threads},
                        env=env, log_path=log)
     rclpy.init()
@@ -104,6 +117,8 @@ def main(argv=None) -> int:
             return (time.perf_counter() - t0) * 1e3, resp.latency_ms
 
         call(request(events[0], 1, 1, 10))   # warm-up
+        if args.backlog:
+            return _backlog_bench(args, client_node, node, events, request, call)
         rows = {s: [] for s in args.settings}
         for i in range(args.calls):       # interleaved: settings share the machine's noise
             for k, n, steps in args.settings:
@@ -175,6 +190,64 @@ def main(argv=None) -> int:
         client_node.destroy_node()
         rclpy.try_shutdown()
         node.stop()
+    return 0
+
+
+def _backlog_bench(args, client_node, node, events, request, call) -> int:
+    """Planner-size PredictStow calls while the topics carry args.backlog stows."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from forest_interfaces.msg import StowContext
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Image
+    from std_msgs.msg import Header
+
+    from forest_ros import convert
+    from forest_ros.params import PARAMETERS
+
+    planner = PARAMETERS['planner']
+    k = planner['positions'].default + planner['sweeps'].default
+    samples, steps = planner['samples'].default, planner['steps'].default
+    qos = QoSProfile(depth=max(100, args.backlog), reliability=ReliabilityPolicy.RELIABLE)
+    pubs = {t: client_node.create_publisher(c, t, qos) for t, c in (
+        ('stow/context', StowContext), ('stow/pre/image', Image), ('stow/pre/masks', Image),
+        ('stow/induct/image', Image))}
+    backlog = []
+
+    def status(array):
+        for st in array.status:
+            for kv in st.values:
+                if kv.key == 'backlog':
+                    backlog.append(int(kv.value))
+    client_node.create_subscription(DiagnosticArray, '/diagnostics', status, 10)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not all(p.get_subscription_count()
+                                                  for p in pubs.values()):
+        rclpy.spin_once(client_node, timeout_sec=0.1)
+    base = time.time_ns()
+    for i in range(args.backlog):
+        e = events[i % len(events)]
+        hdr = Header(stamp=convert.ns_to_stamp(base + i), frame_id='bin_camera')
+        pubs['stow/context'].publish(StowContext(
+            header=hdr, stow_id=f'backlog-{i}', bin_id=e.bin_id,
+            intent=convert.intent_to_msg(e.intent), item=convert.props_to_msg(e.props),
+            bin_width_m=e.bin_width_m, bin_height_m=e.bin_height_m))
+        pubs['stow/pre/image'].publish(convert.array_to_image(e.pre_rgb, 'rgb8', hdr))
+        pubs['stow/pre/masks'].publish(convert.array_to_image(e.pre_labels, 'mono16', hdr))
+        pubs['stow/induct/image'].publish(convert.array_to_image(e.induct_rgb, 'rgb8', hdr))
+    deadline = time.monotonic() + 30   # wait until the node reports the queue
+    while time.monotonic() < deadline and not (backlog and backlog[-1] >= args.backlog // 2):
+        rclpy.spin_once(client_node, timeout_sec=0.1)
+    seen_before = backlog[-1] if backlog else -1
+    times = [call(request(events[i % len(events)], k, samples, steps))[0]
+             for i in range(args.calls)]
+    rclpy.spin_once(client_node, timeout_sec=0.6)
+    print(f'PredictStow K={k} samples={samples} steps={steps} (the planner default) behind a '
+          f'topic backlog of {args.backlog} stows (topic predictions at steps '
+          f'{args.soak_steps}, samples 16): median {np.median(times):.0f} ms, max '
+          f'{np.max(times):.0f} ms over {args.calls} calls; node backlog {seen_before} before '
+          f'the calls, {backlog[-1] if backlog else -1} after; load average (1, 5, 15 min) '
+          f'{", ".join(f"{v:.2f}" for v in os.getloadavg())} on {os.cpu_count()} CPUs')
     return 0
 
 

@@ -13,6 +13,10 @@ foresight_node:
     max_candidates: 16
     sync_timeout_s: 5.0
     max_pending: 32
+    max_backlog: 64
+    max_work: 3200
+    max_image_pixels: 4194304
+    max_response_mb: 256
     queue_depth: 100
     image_qos: reliable
     service_name: forest/predict_stow
@@ -29,7 +33,7 @@ planner_node:
     steps: 2
     samples: 4
     confidence_weight: 0.02
-    timeout_s: 10.0
+    deadline_s: 5.0
     sync_timeout_s: 5.0
     choices_path: ''
 bag_replay:

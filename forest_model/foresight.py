@@ -21,10 +21,9 @@ import cv2
 import numpy as np
 import torch
 
+from forest_model.dlo import DloPredictor
 from forest_model.errors import InvalidInputError
-from forest_model.evaluation.baselines import copy_paste_gravity
-from forest_model.evaluation.metrics import n_iou, o_iou
-from forest_model.lo import lo_from_masks
+from forest_model.geometry import copy_paste_gravity, lo_from_masks, n_iou, o_iou
 from forest_model.stage1.build import (
     Stage1Config,
     induct_px_per_m,
@@ -34,6 +33,7 @@ from forest_model.stage1.build import (
 from forest_model.stage1.canonical import item_from_mask, item_mask_from_induct, segment_induct
 from forest_model.stage1.filtering import Rejection
 from forest_model.types import ItemProps, StowIntent
+from forest_model.world.model import WorldModel
 
 __all__ = ['AUTO_ONE_THREAD_UP_TO', 'Foresight', 'ForesightEngine', 'SelfScore', 'StowQuery',
            'check_induct', 'check_item_fits', 'overlay_path']
@@ -139,9 +139,6 @@ class ForesightEngine:
     def load(cls, model_path, *, dlo_path=None, device: str = 'cpu',
              threads: int = 0) -> ForesightEngine:
         """Load the world model (and the DLO predictor when dlo_path names a file)."""
-        from forest_model.evaluation.dlo import DloPredictor
-        from forest_model.world.model import WorldModel
-
         model = WorldModel.load(model_path, device=device)
         dlo = DloPredictor.load(dlo_path, device=device) if dlo_path else None
         return cls(model, dlo, device=device, threads=threads)

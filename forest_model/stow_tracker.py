@@ -38,7 +38,8 @@ class Action:
 
     kind: 'predict' (parts = the complete pre set), 'score' (parts = the post set,
     prediction = what :meth:`StowTracker.predicted` stored), 'reject' (the part is refused:
-    warn with message), 'conflict' (a duplicate stamp: warn; the stows in ``stow_ids`` get no
+    warn with message), 'unscored' (a complete post phase that must not be scored: tell the
+    stow_id why), 'conflict' (a duplicate stamp: warn; the stows in ``stow_ids`` get no
     prediction), 'notice' (accepted, but worth a warning), 'held' (accepted and kept until its
     counterpart arrives: warn).
     """
@@ -141,9 +142,9 @@ class StowTracker:
             if key in self._predicted:
                 return self._score_action(key, complete)
             if key in self._failed:
-                return Action('reject', key, self._failed[key], message=(
+                return Action('unscored', key, self._failed[key], message=(
                     f'post phase at stamp {key} (stow {self._failed[key]!r}): its prediction '
-                    'failed, not scored'))
+                    'failed or was withdrawn, not scored'))
             self._held[key] = (now, complete)
             self._bound(self._held, self.max_pending)
             stow = self._queued.get(key) or self._pre_stow_id(key)
@@ -193,13 +194,22 @@ class StowTracker:
                 return Action('stored', key, stow_id)
             return self._score_action(key, held[1])
 
-    def failed(self, key: int) -> None:
-        """The prediction of a queued stow failed (or was dropped): its post phase is refused."""
+    def failed(self, key: int) -> Action | None:
+        """The prediction of a queued stow failed (or was dropped): its post phase is refused.
+
+        :returns: an 'unscored' action when its post phase was held waiting for it.
+        """
         with self._lock:
             stow_id = self._queued.pop(key, None)
-            if stow_id is not None:
-                self._failed[key] = stow_id
-                self._bound(self._failed, self.max_kept)
+            if stow_id is None:
+                return None
+            self._failed[key] = stow_id
+            self._bound(self._failed, self.max_kept)
+            if self._held.pop(key, None) is None:
+                return None
+            return Action('unscored', key, stow_id, message=(
+                f'post phase at stamp {key} (stow {stow_id!r}): its prediction failed, not '
+                'scored'))
 
     def stow_id_at(self, key: int) -> str:
         """The stow_id filed for a stamp (queued, predicted, scored or pending), or ''."""
@@ -243,7 +253,7 @@ class StowTracker:
         self._bound(self._scored, self.max_kept)
         entry = self._outcomes.get(key)
         if entry is not None and entry[1] and entry[1] != stow_id:
-            return Action('reject', key, stow_id, message=(
+            return Action('unscored', key, stow_id, message=(
                 f'post phase at stamp {key} belongs to stow {entry[1]!r} (its outcome), the '
                 f'prediction to stow {stow_id!r}: not scored'))
         return Action('score', key, stow_id, parts=parts, prediction=prediction)

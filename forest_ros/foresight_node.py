@@ -179,13 +179,25 @@ class ForesightNode(Node):
                 self.foresight_pub.publish(msg)
         elif action.kind == 'reject':
             self._reject(action.message)
+        elif action.kind == 'unscored':
+            self._unscored(action)
         elif action.kind in ('notice', 'held'):
             self._count('notices')
             self._error(action.message)
 
+    def _unscored(self, action: Action) -> None:
+        """A complete post phase that is not scored: warn and publish why."""
+        self._reject(action.message)
+        score = ForesightScore(stow_id=action.stow_id, success=False, message=action.message)
+        score.header.stamp = convert.ns_to_stamp(action.key)
+        self.score_pub.publish(score)
+
     def expire_callback(self) -> None:
         for d in self.tracker.expire(time.monotonic()):
             self._count('dropped')
+            if d.missing == PRE_PARTS:   # a held post phase whose pre phase never came
+                self.get_logger().warning(f'dropped the post phase at stamp {d.key}: {d.reason}')
+                continue
             self.get_logger().warning(
                 f'dropped incomplete stow at stamp {d.key}{_of(self.tracker.stow_id_at(d.key))}'
                 f': {d.reason}; have {list(d.present)}, missing {list(d.missing)}')
@@ -213,13 +225,15 @@ class ForesightNode(Node):
     def _failed(self, kind: str, key: int, parts: dict, reason: str) -> None:
         """Warn, and tell subscribers that this stow got no prediction (and why)."""
         if kind == 'predict':
-            self.tracker.failed(key)
+            held = self.tracker.failed(key)
             context = parts['context'][0]
             self._error(f'stamp {key}{_of(context.stow_id)}: {reason}')
             msg = ForesightResult(header=context.header, stow_id=context.stow_id,
                                   success=False, message=reason, model=self.engine.name)
             self.foresight_pub.publish(msg)
             self._record_msg('/forest/foresight', 'forest_interfaces/msg/ForesightResult', msg)
+            if held is not None:
+                self._unscored(held)
         else:
             self._error(f'stamp {key}{_of(self.tracker.stow_id_at(key))}: not scored: {reason}')
 
@@ -269,8 +283,8 @@ class ForesightNode(Node):
         self._flush()
         if after.kind == 'score':   # its post phase came first
             self._run_job('score', key, after.parts, after.prediction)
-        elif after.kind == 'reject':
-            self._reject(after.message)
+        elif after.kind == 'unscored':
+            self._unscored(after)
 
     def _score_event(self, key: int, parts: dict, prediction) -> None:
         query, intent, result, context = prediction

@@ -74,7 +74,7 @@ def test_post_phase_scored_only_against_its_own_stow():
     assert notice.kind == 'notice' and "'other'" in notice.message
     t.add_post(7, 'post_image', 'p', 0.2)
     refused = t.add_post(7, 'post_masks', 'm', 0.2)
-    assert refused.kind == 'reject' and "'other'" in refused.message
+    assert refused.kind == 'unscored' and "'other'" in refused.message
 
 
 def test_post_before_pre_is_held_and_scored_when_predicted():
@@ -99,9 +99,13 @@ def test_failed_predictions_refuse_their_post_phase_and_stores_stay_bounded():
     pre(t, 11, 'f')
     t.failed(11)
     t.add_post(11, 'post_image', 'p', 0.0)
-    assert t.add_post(11, 'post_masks', 'm', 0.0).kind == 'reject'
+    assert t.add_post(11, 'post_masks', 'm', 0.0).kind == 'unscored'
     for key in range(100, 200):
         pre(t, key, f's{key}')
         t.predicted(key, key)
     assert len(t._predicted) <= t.max_kept
+    pre(t, 13, 'h')
+    t.add_post(13, 'post_image', 'p', 0.0)
+    assert t.add_post(13, 'post_masks', 'm', 0.0).kind == 'held'
+    assert t.failed(13).kind == 'unscored' and t.counts()['held_posts'] == 0
     assert t.stow_id_at(199) == 's199' and t.stow_id_at(12345) == ''

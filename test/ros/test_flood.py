@@ -24,7 +24,13 @@ BASE = 1_980_000_000_000_000_000
 
 
 def _bad_messages(events, count: int, rng: random.Random):
-    """count (part, bytes or message) of undecodable and malformed messages."""
+    """count (part, bytes or message) of undecodable and malformed messages.
+
+    No empty payloads: Fast DDS 2.14 never delivers a zero-length serialized sample across
+    processes, and the reliable writer that sent one delivers nothing after it (the stall is
+    that writer's own: other writers on the topic still get through), so the node never sees
+    it and the test's own later stows would be lost with it.
+    """
     e = events[0]
     parts = list(TOPIC_TYPES)
     out = []
@@ -34,10 +40,10 @@ def _bad_messages(events, count: int, rng: random.Random):
         msgs = stow_messages(e, stamp, f'bad-{i}')
         kind = i // len(parts) % 5
         if kind == 0:      # random bytes
-            out.append((part, bytes(rng.randrange(256) for _ in range(rng.randrange(0, 200)))))
+            out.append((part, bytes(rng.randrange(256) for _ in range(rng.randrange(1, 200)))))
         elif kind == 1:    # a valid message cut short
             data = serialized(msgs[part])
-            out.append((part, data[:rng.randrange(0, max(1, len(data) // 2))]))
+            out.append((part, data[:rng.randrange(1, max(2, len(data) // 2))]))
         elif kind == 2:    # another topic's message
             other = 'outcome' if part != 'outcome' else 'pre_image'
             out.append((part, serialized(msgs[other])))
