@@ -33,8 +33,8 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from forest_model.checkpoints import default_dlo_path
-    from forest_model.evaluation.baselines import copy_paste, copy_paste_gravity
-    from forest_model.evaluation.dlo import DloPredictor
+    from forest_model.dlo import DloPredictor
+    from forest_model.geometry import copy_paste, copy_paste_gravity
     from forest_model.stage1.cache import SampleCache
     from forest_model.stage1.dataset import build_dataset
 

@@ -13,8 +13,7 @@ import time
 import cv2
 import numpy as np
 
-from forest_model.evaluation.baselines import copy_paste_gravity
-from forest_model.evaluation.metrics import iou
+from forest_model.geometry import copy_paste_gravity, iou
 from forest_model.sim import SimConfig, generate_events, phenomenon_rates
 from forest_model.stage1.canonical import canonicalize_item
 from forest_model.types import StowEvent

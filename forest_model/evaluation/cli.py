@@ -10,7 +10,19 @@ from pathlib import Path
 import sys
 import time
 
+import torch
+
+from forest_model.checkpoints import default_dlo_path
+from forest_model.dlo import DloPredictor
 from forest_model.errors import InvalidInputError
+from forest_model.evaluation.multistow import MODES, build_chains, run_multistow
+from forest_model.evaluation.predictors import baseline_predictors, forest_predictor
+from forest_model.evaluation.report import write_plots, write_report
+from forest_model.evaluation.runner import dlo_table, per_event_records, score_events
+from forest_model.stage1.build import Stage1Config
+from forest_model.stage1.cache import SampleCache
+from forest_model.stage1.dataset import build_dataset
+from forest_model.world.model import WorldModel
 
 __all__ = ['add_arguments', 'evaluate', 'run']
 
@@ -49,24 +61,12 @@ def _dlo_path(args: argparse.Namespace) -> Path | None:
         return None
     if args.dlo:
         return Path(args.dlo)
-    from forest_model.checkpoints import default_dlo_path
     path = default_dlo_path()
     return path if path.is_file() else None
 
 
 def evaluate(args: argparse.Namespace) -> dict:
     """Run the whole evaluation; returns the metrics dict (also written to DIR)."""
-    import torch
-
-    from forest_model.evaluation.dlo import DloPredictor
-    from forest_model.evaluation.multistow import MODES, build_chains, run_multistow
-    from forest_model.evaluation.predictors import baseline_predictors, forest_predictor
-    from forest_model.evaluation.report import write_plots, write_report
-    from forest_model.evaluation.runner import dlo_table, per_event_records, score_events
-    from forest_model.stage1.build import Stage1Config
-    from forest_model.stage1.cache import SampleCache
-    from forest_model.stage1.dataset import build_dataset
-
     t0 = time.perf_counter()
     if args.threads < 0:
         raise InvalidInputError(f'--threads: expected >= 0, got {args.threads}')
@@ -77,7 +77,6 @@ def evaluate(args: argparse.Namespace) -> dict:
     predictors = baseline_predictors()
     model = None
     if args.checkpoint:
-        from forest_model.world.model import WorldModel
         model = WorldModel.load(args.checkpoint)
         predictors['forest'] = forest_predictor(model, steps=args.steps, samples=args.samples,
                                                 seed=args.seed)

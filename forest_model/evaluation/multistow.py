@@ -26,8 +26,8 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 
-from forest_model.evaluation.metrics import iou_matrix, n_iou
 from forest_model.evaluation.predictors import Predictor
+from forest_model.geometry import iou_matrix, n_iou
 from forest_model.stage1.canonical import canonical_affine
 from forest_model.stage1.sample import Sample
 

@@ -7,7 +7,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from forest_model.evaluation.baselines import copy_paste, copy_paste_gravity
+from forest_model.geometry import copy_paste, copy_paste_gravity
 from forest_model.stage1.sample import Sample
 from forest_model.types import StowIntent
 

@@ -7,6 +7,8 @@ from collections.abc import Mapping, Sequence
 import math
 from pathlib import Path
 
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 import numpy as np
 
 from forest_model.evaluation.metrics import DIFFICULTY_BUCKETS, MODE_NAMES, SIZE_BUCKETS
@@ -189,6 +191,12 @@ _PALETTE = np.array([[230, 40, 40], [40, 170, 80], [60, 110, 220], [240, 180, 30
                     dtype=np.uint8)
 
 
+def _subplots(*grid: int, figsize: tuple[float, float], **kwargs):
+    """A figure and its axes without pyplot's global state (freed with the figure object)."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*grid, **kwargs)
+
+
 def colorize_slots(slots: np.ndarray) -> np.ndarray:
     """(S, R, R) bool -> (R, R, 3) uint8: new item (slot 0) red on top, others by slot."""
     r = slots.shape[-1]
@@ -198,9 +206,9 @@ def colorize_slots(slots: np.ndarray) -> np.ndarray:
     return img
 
 
-def _plot_buckets(plt, table: Mapping, methods: Sequence[str], path: Path) -> None:
+def _plot_buckets(table: Mapping, methods: Sequence[str], path: Path) -> None:
     modes = list(table)
-    fig, axes = plt.subplots(len(modes), 2, figsize=(11, 3.6 * len(modes)), squeeze=False)
+    fig, axes = _subplots(len(modes), 2, figsize=(11, 3.6 * len(modes)), squeeze=False)
     width = 0.8 / len(methods)
     for row, mode in enumerate(modes):
         entry = table[mode]
@@ -221,12 +229,11 @@ def _plot_buckets(plt, table: Mapping, methods: Sequence[str], path: Path) -> No
     axes[0][0].legend(loc='upper left')
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
-def _plot_dlo(plt, dlo: Mapping, methods: Sequence[str], path: Path) -> None:
+def _plot_dlo(dlo: Mapping, methods: Sequence[str], path: Path) -> None:
     modes = list(dlo)
-    fig, axes = plt.subplots(len(modes), len(methods), figsize=(4.6 * len(methods),
+    fig, axes = _subplots(len(modes), len(methods), figsize=(4.6 * len(methods),
                                                                 4.2 * len(modes)),
                              squeeze=False)
     for row, mode in enumerate(modes):
@@ -250,11 +257,10 @@ def _plot_dlo(plt, dlo: Mapping, methods: Sequence[str], path: Path) -> None:
             ax.legend(fontsize=8, loc='upper left')
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
-def _plot_multistow(plt, ms: Mapping, methods: Sequence[str], path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+def _plot_multistow(ms: Mapping, methods: Sequence[str], path: Path) -> None:
+    fig, ax = _subplots(figsize=(7, 4.5))
     steps = [r['step'] for r in ms['steps']]
     styles = {'teacher': '--', 'rollout': '-', 'rollout_real_rgb': ':'}
     for m in methods:
@@ -278,7 +284,6 @@ def _plot_multistow(plt, ms: Mapping, methods: Sequence[str], path: Path) -> Non
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _representatives(rows: Sequence[Mapping], mode: str, limit: int) -> list[int]:
@@ -292,17 +297,15 @@ def _representatives(rows: Sequence[Mapping], mode: str, limit: int) -> list[int
     return picked[:limit]
 
 
-def _plot_qualitative(plt, samples: Sequence[Sample], rows: Sequence[Mapping],
+def _plot_qualitative(samples: Sequence[Sample], rows: Sequence[Mapping],
                       preds: Mapping[str, Mapping[str, np.ndarray]], mode: str,
                       path: Path, limit: int) -> bool:
-    from matplotlib.patches import Rectangle
-
     idx = _representatives(rows, mode, limit)
     if not idx:
         return False
     cols = ['pre RGB', 'pre masks + intent', 'new item', 'ground truth'] + \
         [LABELS.get(m, m) for m in ('cp_gravity', 'forest') if m in preds]
-    fig, axes = plt.subplots(len(idx), len(cols), figsize=(2.1 * len(cols), 2.2 * len(idx)),
+    fig, axes = _subplots(len(idx), len(cols), figsize=(2.1 * len(cols), 2.2 * len(idx)),
                              squeeze=False)
     for r, i in enumerate(idx):
         s = samples[i]
@@ -334,7 +337,6 @@ def _plot_qualitative(plt, samples: Sequence[Sample], rows: Sequence[Mapping],
                  'red = new item', fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return True
 
 
@@ -342,29 +344,25 @@ def write_plots(out_dir: str | Path, metrics: Mapping, samples: Sequence[Sample]
                 preds: Mapping[str, Mapping[str, np.ndarray]], *,
                 qualitative_rows: int = 6) -> list[str]:
     """Write the PNG plots into out_dir; returns their paths."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
     out = Path(out_dir)
     methods = list(metrics['methods'])
     written = []
     path = out / 'niou_by_bucket.png'
-    _plot_buckets(plt, metrics['post_iou'], methods, path)
+    _plot_buckets(metrics['post_iou'], methods, path)
     written.append(str(path))
     swapped = [m for m in methods if m != 'copy_paste']
     if metrics.get('dlo'):
         path = out / 'dlo_regression.png'
-        _plot_dlo(plt, metrics['dlo'], swapped, path)
+        _plot_dlo(metrics['dlo'], swapped, path)
         written.append(str(path))
     ms = metrics.get('multistow')
     if ms and ms['steps']:
         path = out / 'multistow.png'
-        _plot_multistow(plt, ms, swapped, path)
+        _plot_multistow(ms, swapped, path)
         written.append(str(path))
     for mode in MODE_NAMES:
         path = out / f'qualitative_{mode}.png'
-        if _plot_qualitative(plt, samples, metrics['per_event'], preds, mode, path,
+        if _plot_qualitative(samples, metrics['per_event'], preds, mode, path,
                              qualitative_rows):
             written.append(str(path))
     return written

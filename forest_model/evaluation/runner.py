@@ -9,19 +9,17 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
-from forest_model.evaluation.dlo import DloPredictor
-from forest_model.evaluation.dlo_train import encode_samples
+from forest_model.dlo import DloPredictor, encode_samples
 from forest_model.evaluation.metrics import (
     MODE_NAMES,
     difficulty_bucket,
     linear_fit,
-    n_iou,
-    o_iou,
     post_iou_table,
     size_buckets,
     size_ratio,
 )
 from forest_model.evaluation.predictors import Predictor
+from forest_model.geometry import n_iou, o_iou
 from forest_model.stage1.sample import Sample
 
 __all__ = ['Scored', 'dlo_table', 'per_event_records', 'score_events']

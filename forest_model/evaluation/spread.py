@@ -27,8 +27,8 @@ import multiprocessing as mp
 import numpy as np
 from tqdm import tqdm
 
-from forest_model.evaluation.baselines import copy_paste_gravity
-from forest_model.evaluation.metrics import MODE_NAMES, n_iou, o_iou
+from forest_model.evaluation.metrics import MODE_NAMES
+from forest_model.geometry import copy_paste_gravity, n_iou, o_iou
 from forest_model.sim.generate import SimConfig, branch_outcomes, simulate_bin
 from forest_model.stage1.build import Stage1Config, build_sample
 from forest_model.stage1.sample import Sample

@@ -14,6 +14,7 @@ import math
 import numpy as np
 import pymunk
 
+from forest_model.geometry import lo_from_state
 from forest_model.sim.catalogue import BinSpec, ItemSpec
 from forest_model.types import StowIntent, StowMode
 
@@ -332,7 +333,6 @@ class StowWorld:
     def execute(self, intent: StowIntent, spec: ItemSpec, rng: np.random.Generator
                 ) -> tuple[StowOutcome, Item]:
         """Run one stow: optional sweep, then insertion at the placement box, then settle."""
-        from forest_model.lo import lo_from_state
         cfg = self.config
         lo_before = lo_from_state(self)
         before = {it.uid: self.pose(it) for it in self.items}

@@ -33,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.epilog = __doc__.split('\n', 2)[2]
     parser.add_argument('--stage', required=True, choices=('vae', 'world', 'dlo'),
                         help='vae: mask autoencoder; world: the diffusion world model; '
-                             'dlo: the DLO predictor (forest_model.evaluation.dlo_train)')
+                             'dlo: the DLO predictor (forest_model.train.dlo_train)')
     parser.add_argument('--cache', required=True, help='sample cache of forest build-dataset')
     parser.add_argument('--out', required=True, help='checkpoint to write (.pt); training '
                         'curves go next to it (.png)')
@@ -258,5 +258,5 @@ def run(args: argparse.Namespace) -> int:
         return _run_vae(args)
     if args.stage == 'world':
         return _run_world(args)
-    from forest_model.evaluation import dlo_train
+    from forest_model.train import dlo_train
     return int(dlo_train.run(args) or 0)

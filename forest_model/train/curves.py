@@ -6,22 +6,26 @@ from __future__ import annotations
 from collections.abc import Sequence
 import os
 
+from matplotlib.figure import Figure
+import numpy as np
+
 __all__ = ['save_curves']
+
+
+def _subplots(*grid: int, figsize: tuple[float, float], **kwargs):
+    """A figure and its axes without pyplot's global state (freed with the figure object)."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*grid, **kwargs)
 
 
 def save_curves(path: str | os.PathLike, loss: Sequence[Sequence[float]],
                 evals: Sequence[Sequence[float]] = (), *, title: str = '',
                 baseline: float | None = None) -> None:
     """Loss (log scale, with a running mean) and, when given, held-out N-IoU/O-IoU by step."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    import numpy as np
-
     steps = np.array([s for s, _ in loss], dtype=float)
     values = np.array([v for _, v in loss], dtype=float)
     cols = 2 if evals else 1
-    fig, axes = plt.subplots(1, cols, figsize=(5 * cols, 3.6), squeeze=False)
+    fig, axes = _subplots(1, cols, figsize=(5 * cols, 3.6), squeeze=False)
     ax = axes[0, 0]
     ax.plot(steps, values, lw=0.6, alpha=0.4, label='loss')
     k = max(1, len(values) // 30)
@@ -45,4 +49,3 @@ def save_curves(path: str | os.PathLike, loss: Sequence[Sequence[float]],
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)

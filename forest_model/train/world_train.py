@@ -16,8 +16,7 @@ import torch.nn.functional as F
 from torch.nn.parallel import DistributedDataParallel
 from tqdm import tqdm
 
-from forest_model.evaluation.baselines import copy_paste_gravity
-from forest_model.evaluation.metrics import n_iou, o_iou
+from forest_model.geometry import copy_paste_gravity, n_iou, o_iou
 from forest_model.stage1.sample import Sample
 from forest_model.train.distributed import DistInfo
 from forest_model.types import StowIntent

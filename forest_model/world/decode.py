@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from forest_model.evaluation.metrics import iou_matrix
+from forest_model.geometry import iou_matrix
 
 __all__ = ['confidence', 'medoid_sample', 'resolve_labels']
 

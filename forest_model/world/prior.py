@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from forest_model.evaluation.baselines import copy_paste_gravity
+from forest_model.geometry import copy_paste_gravity
 
 __all__ = ['geometry_masks', 'new_item_prior']
 

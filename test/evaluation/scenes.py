@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from forest_model.lo import lo_from_masks
+from forest_model.geometry import lo_from_masks
 from forest_model.stage1.canonical import canonicalize_item
 from forest_model.stage1.sample import Sample
 

@@ -8,12 +8,12 @@ import cv2
 import numpy as np
 
 from forest_model.cli import main
-from forest_model.evaluation.dlo import PoolMaskEncoder
-from forest_model.evaluation.dlo_train import train_dlo
+from forest_model.dlo import PoolMaskEncoder
 from forest_model.evaluation.multistow import build_chains, run_multistow
 from forest_model.evaluation.predictors import baseline_predictors
 from forest_model.evaluation.report import write_plots, write_report
 from forest_model.evaluation.runner import dlo_table, per_event_records, score_events
+from forest_model.train.dlo_train import train_dlo
 
 from .scenes import make_chain
 

@@ -6,8 +6,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from forest_model.evaluation.baselines import copy_paste_gravity
-from forest_model.evaluation.metrics import n_iou
+from forest_model.geometry import copy_paste_gravity, n_iou
 from forest_model.train.data import encode_stows, slot_masks
 from forest_model.train.vae_train import train_vae
 from forest_model.train.world_train import DenoiseLoss, evaluate_world, train_world

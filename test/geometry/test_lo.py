@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from forest_model.errors import InvalidInputError
-from forest_model.lo import lo_from_gaps, lo_from_masks
+from forest_model.geometry import lo_from_gaps, lo_from_masks
 from forest_model.sim import SimConfig, generate_events
 
 

@@ -14,22 +14,23 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from forest_model.errors import InvalidInputError
-from forest_model.evaluation.dlo import (
+from forest_model.dlo import (
     DloConfig,
-    DloInputs,
     DloNet,
     DloPredictor,
     MaskEncoder,
     PoolMaskEncoder,
     collate,
     encode_inputs,
+    encode_samples,
     load_vae_encoder,
 )
+from forest_model.errors import InvalidInputError
+from forest_model.stage1.cache import SampleCache
 from forest_model.stage1.sample import Sample
 from forest_model.train.data import split_holdout
 
-__all__ = ['TrainResult', 'encode_samples', 'run', 'train_dlo']
+__all__ = ['TrainResult', 'run', 'train_dlo']
 
 
 @dataclass(frozen=True)
@@ -42,17 +43,6 @@ class TrainResult:
     n_train: int
     n_val: int
     seconds: float
-
-
-def encode_samples(samples: Sequence[Sample], encoder: MaskEncoder, cfg: DloConfig,
-                   post: Sequence[np.ndarray] | None = None, *,
-                   progress: bool = False) -> list[DloInputs]:
-    """Frozen-encode samples; ``post`` replaces their ground-truth post slots when given."""
-    posts = [s.post_slots for s in samples] if post is None else post
-    it = zip(samples, posts)
-    if progress:
-        it = tqdm(it, total=len(samples), desc='dlo encode', unit='ev', leave=False)
-    return [encode_inputs(encoder, cfg, s.pre_rgb, s.pre_slots, p) for s, p in it]
 
 
 def _mae(pred_frac: np.ndarray, samples: Sequence[Sample]) -> float:
@@ -130,8 +120,6 @@ def _encoder(args: argparse.Namespace, resolution: int) -> tuple[MaskEncoder, di
 def run(args: argparse.Namespace) -> int:
     """`forest train --stage dlo`: args.cache, args.out, args.vae, args.iters, args.seed,
     args.batch_size, args.device."""
-    from forest_model.stage1.cache import SampleCache
-
     # One thread: the net is small and the 2 shared cores are oversubscribed otherwise.
     torch.set_num_threads(1)
     cache = SampleCache(args.cache)

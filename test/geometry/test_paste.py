@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from forest_model.errors import InvalidInputError
-from forest_model.evaluation.baselines import copy_paste, copy_paste_gravity, drop_distance
+from forest_model.geometry import copy_paste, copy_paste_gravity, drop_distance
 
 R = 16
 

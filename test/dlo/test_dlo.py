@@ -1,17 +1,16 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
 """The DLO predictor: training on GT post masks, checkpoint round trip, VAE backbone."""
 
+from evaluation.scenes import make_chain
 import numpy as np
 import pytest
 import torch
 
+from forest_model.dlo import DloPredictor, PoolMaskEncoder, load_vae_encoder
 from forest_model.errors import CheckpointError, InvalidInputError
-from forest_model.evaluation.dlo import DloPredictor, PoolMaskEncoder, load_vae_encoder
-from forest_model.evaluation.dlo_train import train_dlo
+from forest_model.train.dlo_train import train_dlo
 from forest_model.world.config import WorldConfig
 from forest_model.world.vae import MaskVAE
-
-from .scenes import make_chain
 
 R = 32
 
@@ -71,7 +70,7 @@ def test_vae_backbone_is_frozen_and_stored(samples, tmp_path):
     cfg = WorldConfig(resolution=R, vae_widths=(4, 8, 8), patch=1, rgb_patch=16,
                       width=32, heads=2)
     torch.manual_seed(0)
-    vae = MaskVAE(cfg)
+    vae = MaskVAE(cfg.vae)
     vae_path = tmp_path / 'vae.pt'
     torch.save({'format': 'forest-vae', 'version': 1, 'config': cfg.to_dict(),
                 'vae': vae.state_dict()}, vae_path)

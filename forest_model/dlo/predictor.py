@@ -1,0 +1,96 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""A trained DLO predictor: its plain-dict checkpoint, loading, and scoring candidate posts."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from forest_model.dlo.encoders import MaskEncoder, PoolMaskEncoder, VaeMaskEncoder, vae_from_state
+from forest_model.dlo.model import DloConfig, DloInputs, DloNet, collate, encode_inputs
+from forest_model.errors import CheckpointError, InvalidInputError
+
+__all__ = ['CHECKPOINT_KIND', 'DloPredictor']
+
+CHECKPOINT_KIND = 'forest_dlo'
+
+
+def _encoder_from_state(cfg: DloConfig, state: dict) -> MaskEncoder:
+    if cfg.encoder == 'pool':
+        return PoolMaskEncoder(cfg.resolution, int(state.get('grid', 16)))
+    if cfg.encoder == 'vae':
+        return VaeMaskEncoder(vae_from_state(state), cfg.resolution)
+    raise CheckpointError(f'encoder: unknown kind {cfg.encoder!r}')
+
+
+class DloPredictor:
+    """A trained DLO predictor: frozen encoders + DloNet, ready to score candidate posts."""
+
+    def __init__(self, net: DloNet, encoder: MaskEncoder, *, bin_width_m: float,
+                 device: str = 'cpu', meta: dict | None = None):
+        self.net = net.to(device).eval()
+        self.encoder = encoder
+        self.cfg = net.cfg
+        self.bin_width_m = float(bin_width_m)
+        self.device = device
+        self.meta = dict(meta or {})
+
+    @property
+    def resolution(self) -> int:
+        return self.cfg.resolution
+
+    def checkpoint(self, encoder_state: dict, **extra) -> dict:
+        """The plain-dict checkpoint (loadable with torch.load(weights_only=True))."""
+        return {'kind': CHECKPOINT_KIND, 'config': asdict(self.cfg),
+                'model': {k: v.detach().cpu() for k, v in self.net.state_dict().items()},
+                'encoder': encoder_state, 'bin_width_m': self.bin_width_m,
+                'meta': {**self.meta, **extra}}
+
+    @classmethod
+    def load(cls, path: str | Path, device: str = 'cpu') -> DloPredictor:
+        path = Path(path)
+        if not path.is_file():
+            raise CheckpointError(f'DLO checkpoint: no file at {path}')
+        try:
+            ckpt = torch.load(path, map_location='cpu', weights_only=True)
+        except Exception as exc:  # truncated or not a torch file
+            raise CheckpointError(f'DLO checkpoint: cannot read {path}: {exc}') from exc
+        if not isinstance(ckpt, dict) or ckpt.get('kind') != CHECKPOINT_KIND:
+            raise CheckpointError(f'DLO checkpoint: {path} is not a {CHECKPOINT_KIND} file')
+        cfg = DloConfig(**ckpt['config'])
+        net = DloNet(cfg)
+        net.load_state_dict(ckpt['model'])
+        encoder = _encoder_from_state(cfg, ckpt.get('encoder', {}))
+        return cls(net, encoder, bin_width_m=ckpt['bin_width_m'], device=device,
+                   meta=ckpt.get('meta', {}))
+
+    @torch.no_grad()
+    def predict_fraction(self, inputs: Sequence[DloInputs]) -> np.ndarray:
+        """DLO / bin width for pre-encoded inputs, (N,) float64."""
+        out = []
+        for i in range(0, len(inputs), 256):
+            batch = {k: v.to(self.device) for k, v in collate(inputs[i:i + 256]).items()}
+            out.append(self.net(batch).cpu().numpy())
+        return np.concatenate(out).astype(np.float64) if out else np.zeros(0)
+
+    def predict_batch(self, pre_rgb: Sequence[np.ndarray], pre_slots: Sequence[np.ndarray],
+                      post_slots: Sequence[np.ndarray],
+                      bin_width_m: float | Sequence[float] | None = None) -> np.ndarray:
+        """DLO in meters for N examples (e.g. one pre state with N candidate posts), (N,)."""
+        if not (len(pre_rgb) == len(pre_slots) == len(post_slots)):
+            raise InvalidInputError('predict_batch: pre_rgb, pre_slots, post_slots lengths '
+                                    f'differ: {len(pre_rgb)}, {len(pre_slots)}, '
+                                    f'{len(post_slots)}')
+        inputs = [encode_inputs(self.encoder, self.cfg, r, p, q)
+                  for r, p, q in zip(pre_rgb, pre_slots, post_slots)]
+        width = self.bin_width_m if bin_width_m is None else bin_width_m
+        return self.predict_fraction(inputs) * np.asarray(width, dtype=np.float64)
+
+    def predict(self, pre_rgb: np.ndarray, pre_slots: np.ndarray, post_slots: np.ndarray,
+                *, bin_width_m: float | None = None) -> float:
+        """DLO in meters for one pre state and one candidate post state."""
+        return float(self.predict_batch([pre_rgb], [pre_slots], [post_slots], bin_width_m)[0])

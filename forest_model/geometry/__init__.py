@@ -1,0 +1,24 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Mask geometry, the bottom layer: IoU (overlap), copy-paste (+ gravity) (paste), LO (lo).
+
+Plain numpy; imports nothing of forest_model but ``errors``, so every layer above may use it.
+"""
+
+from forest_model.geometry.lo import MIN_GAP_M, lo_from_gaps, lo_from_masks, lo_from_state
+from forest_model.geometry.overlap import iou, iou_matrix, n_iou, o_iou
+from forest_model.geometry.paste import copy_paste, copy_paste_gravity, drop_distance, paste_in_box
+
+__all__ = [
+    'MIN_GAP_M',
+    'copy_paste',
+    'copy_paste_gravity',
+    'drop_distance',
+    'iou',
+    'iou_matrix',
+    'lo_from_gaps',
+    'lo_from_masks',
+    'lo_from_state',
+    'n_iou',
+    'o_iou',
+    'paste_in_box',
+]
