@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
+from forest_model.bag import BagWriter
 from forest_model.errors import InvalidInputError
 from forest_model.types import PROPERTY_NAMES, ItemProps, StowEvent, StowIntent, StowMode
 
@@ -145,8 +146,6 @@ class ConvertReport:
 def convert(armbench_dir: str | Path, out: str | Path, *, progress: bool = True
             ) -> ConvertReport:
     """Convert every Stows/<stow-id>/ folder into one bag; broken folders are reported."""
-    from forest_model.bag import BagWriter  # local: keep --help fast
-
     stows = Path(armbench_dir) / 'Stows'
     if not stows.is_dir():
         raise InvalidInputError(f'{stows}: missing folder (expected ARMBENCH_DIR/Stows/)')

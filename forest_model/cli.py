@@ -34,7 +34,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 def _load(name: str):
     module_name = SUBCOMMANDS[name][0]
     try:
-        return importlib.import_module(module_name)
+        return importlib.import_module(module_name)  # lazy: --help never imports torch
     except ModuleNotFoundError as exc:
         if exc.name and module_name.startswith(exc.name):
             return None

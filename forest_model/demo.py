@@ -15,10 +15,13 @@ import argparse
 import json
 import math
 from pathlib import Path
+import shutil
 import subprocess
 import time
 
+import cv2
 import numpy as np
+from tqdm import tqdm
 
 from forest_model.bag import bag_info, forest_typestore, iter_raw
 from forest_model.checkpoints import default_world_model_path
@@ -141,7 +144,6 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     recording = out / 'recording'
     if recording.exists():
-        import shutil
         shutil.rmtree(recording)
     out.mkdir(parents=True, exist_ok=True)
     choices = out / 'planner_choices.jsonl'
@@ -192,8 +194,6 @@ def run(args: argparse.Namespace) -> int:
 def write_montage(folder: Path, path: Path, *, count: int = 12, cols: int = 4,
                   height: int = 256) -> Path | None:
     """The first overlays of a run side by side, scaled to a viewable height (PNG)."""
-    import cv2
-
     files = sorted(folder.glob('*.png'))[:count]
     if not files:
         return None
@@ -219,8 +219,6 @@ def _wait_done(replay: NodeProcess, foresight: NodeProcess, recording: Path, eve
     """Wait for the replay to finish, every event to be scored and, with the planner
     (choices: its JSON-lines file), every event to have a planner answer (or the deadline;
     30 s without progress once the replay is over)."""
-    from tqdm import tqdm
-
     idle_since, planned = None, 0
     with tqdm(total=events, desc='scored', unit='stow') as bar:
         while time.monotonic() < deadline:

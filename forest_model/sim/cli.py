@@ -7,7 +7,10 @@ import argparse
 from collections import Counter
 from pathlib import Path
 
+from forest_model.armbench import write_stow_dir
+from forest_model.bag import BagWriter
 from forest_model.errors import InvalidInputError
+from forest_model.sim.generate import SimConfig, generate_events, phenomenon_rates
 
 __all__ = ['add_arguments', 'run']
 
@@ -39,10 +42,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of `forest sim`."""
-    from forest_model.armbench import write_stow_dir
-    from forest_model.bag import BagWriter
-    from forest_model.sim.generate import SimConfig, generate_events, phenomenon_rates
-
     if args.events < 1:
         raise InvalidInputError(f'--events: must be >= 1, got {args.events}')
     if not 1 <= args.chain_min <= args.chain_max:

@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 
 from forest_model.errors import ConfigError, InvalidInputError
+from forest_model.sim.render import INDUCT_PX_PER_M
 from forest_model.stage1.canonical import canonicalize_item, item_from_induct, slot_states
 from forest_model.stage1.embed import Embedder, make_embedder
 from forest_model.stage1.filtering import (
@@ -89,11 +90,6 @@ def induct_px_per_m(config: Stage1Config) -> float:
     """The induct image scale: the config's, else the simulator's constant."""
     if config.induct_px_per_m is not None:
         return float(config.induct_px_per_m)
-    try:
-        from forest_model.sim.render import INDUCT_PX_PER_M
-    except ImportError as exc:
-        raise ConfigError('induct_px_per_m: not configured and forest_model.sim.render '
-                          'does not provide INDUCT_PX_PER_M') from exc
     return float(INDUCT_PX_PER_M)
 
 

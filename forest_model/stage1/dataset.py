@@ -10,10 +10,13 @@ import multiprocessing as mp
 import os
 from pathlib import Path
 import queue
+import time
 
+import cv2
 import numpy as np
 from tqdm import tqdm
 
+from forest_model.bag import bag_info, iter_events
 from forest_model.errors import ForestError, InvalidInputError
 from forest_model.stage1.build import Stage1Config, build_sample
 from forest_model.stage1.cache import (
@@ -61,15 +64,11 @@ _progress: mp.Queue | None = None
 def _init_worker(progress) -> None:
     global _progress
     _progress = progress
-    import cv2
-
     cv2.setNumThreads(1)  # one process per core: no nested thread pools
 
 
 def _process_bag(task: tuple[int, str, str, dict, int]) -> dict:
     """Worker: stream one bag, write its shards, return the per-event metadata."""
-    from forest_model.bag import iter_events
-
     task_id, bag, out, config_dict, shard_size = task
     config = Stage1Config.from_dict(config_dict)
     shards: list[dict] = []
@@ -113,8 +112,6 @@ def _process_bag(task: tuple[int, str, str, dict, int]) -> dict:
 
 
 def _expected_events(bags: Sequence[str]) -> int | None:
-    from forest_model.bag import bag_info
-
     try:
         return sum(bag_info(b).events for b in bags)
     except Exception:  # noqa: BLE001 - the progress total is only a hint
@@ -144,8 +141,6 @@ def build_dataset(bags: Sequence[str | os.PathLike], out: str | os.PathLike,
                   shard_size: int = 256, force: bool = False,
                   progress: bool = True) -> BuildSummary:
     """Run stage 1 over bags into a sharded cache at ``out``; reuse it when inputs match."""
-    import time
-
     t0 = time.perf_counter()
     config = config if config is not None else Stage1Config()
     bags = [str(Path(b).resolve()) for b in bags]
@@ -167,8 +162,6 @@ def build_dataset(bags: Sequence[str | os.PathLike], out: str | os.PathLike,
                disable=not progress)
     results: list[dict] = []
     if workers == 1:
-        import cv2
-
         threads = cv2.getNumThreads()
         _init_worker(None)
         try:

@@ -170,9 +170,9 @@ class DinoV2Embedder:
             raise CheckpointError(
                 f'DINOv2 weights not found at {path}; place dinov2_vits14_pretrain.pth there '
                 f'or set {DINOV2_ENV} to its path (weights are never downloaded)')
-        import torch
+        import torch  # optional: only the DINOv2 embedder needs torch; stage 1 runs without it
 
-        from forest_model.stage1.dinov2 import vit_small_14
+        from forest_model.stage1.dinov2 import vit_small_14  # optional: imports torch
 
         self._torch = torch
         self.device = torch.device(device)
