@@ -15,12 +15,17 @@ __all__ = [
     'Box',
     'GroundTruth',
     'ItemProps',
+    'NS_PER_S',
     'PROPERTY_NAMES',
     'StowEvent',
     'StowIntent',
     'StowMode',
+    'ns_to_sec_nanosec',
+    'stamp_to_ns',
     'validate_box',
 ]
+
+NS_PER_S = 1_000_000_000
 
 #: x1, y1, x2, y2 in normalized bin coordinates (x right from the left wall, y down from the
 #: top of the bin opening), all in [0, 1].
@@ -35,6 +40,17 @@ class StowMode(IntEnum):
 
     DIRECT_INSERT = 0
     SWEEP_INSERT = 1
+
+
+def stamp_to_ns(stamp) -> int:
+    """A builtin_interfaces/Time (rclpy's or a rosbags typestore's: anything with ``sec`` and
+    ``nanosec``) -> integer nanoseconds, the key of a stow event's parts."""
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+def ns_to_sec_nanosec(ns: int) -> tuple[int, int]:
+    """Integer nanoseconds -> (sec, nanosec) of a builtin_interfaces/Time."""
+    return int(ns // NS_PER_S), int(ns % NS_PER_S)
 
 
 def validate_box(box, name: str) -> Box:

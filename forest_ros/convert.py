@@ -15,7 +15,14 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
 from forest_model.errors import InvalidInputError
-from forest_model.types import PROPERTY_NAMES, ItemProps, StowIntent, StowMode
+from forest_model.types import (
+    PROPERTY_NAMES,
+    ItemProps,
+    StowIntent,
+    StowMode,
+    ns_to_sec_nanosec,
+    stamp_to_ns,
+)
 
 __all__ = [
     'decode_message',
@@ -45,14 +52,10 @@ _ENCODINGS = {
 }
 
 
-def stamp_to_ns(stamp) -> int:
-    """builtin_interfaces/Time -> integer nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
 def ns_to_stamp(ns: int) -> Time:
     """Integer nanoseconds -> builtin_interfaces/Time."""
-    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+    sec, nanosec = ns_to_sec_nanosec(ns)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def raw_stamp_ns(data: bytes) -> int | None:

@@ -9,7 +9,15 @@ from typing import Any
 import numpy as np
 
 from forest_model.errors import BagFormatError
-from forest_model.types import PROPERTY_NAMES, GroundTruth, ItemProps, StowEvent, StowIntent
+from forest_model.types import (
+    PROPERTY_NAMES,
+    GroundTruth,
+    ItemProps,
+    StowEvent,
+    StowIntent,
+    ns_to_sec_nanosec,
+    stamp_to_ns,
+)
 
 __all__ = [
     'BIN_FRAME',
@@ -61,14 +69,14 @@ _KEY_OF = {t.name: k for k, t in TOPICS.items()}
 
 def _header(store, stamp_ns: int, frame_id: str):
     t = store.types
-    stamp = t['builtin_interfaces/msg/Time'](sec=stamp_ns // 1_000_000_000,
-                                             nanosec=stamp_ns % 1_000_000_000)
+    sec, nanosec = ns_to_sec_nanosec(stamp_ns)
+    stamp = t['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec)
     return t['std_msgs/msg/Header'](stamp=stamp, frame_id=frame_id)
 
 
 def stamp_of(msg) -> int:
     """Return header.stamp of a message in nanoseconds."""
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+    return stamp_to_ns(msg.header.stamp)
 
 
 def image_to_msg(store, image: np.ndarray, stamp_ns: int, frame_id: str):

@@ -26,10 +26,10 @@ from forest_model.stage1.filtering import (
 from forest_model.stage1.masks import (
     MaskSource,
     label_ids,
+    labels_or_segment,
     mask_boxes,
     masks_from_labels,
     resize_masks,
-    resolve_labels,
 )
 from forest_model.stage1.matching import MatchConfig, MatchResult, box_centres, match_items
 from forest_model.stage1.sample import Sample
@@ -176,8 +176,8 @@ def build_sample(event: StowEvent, config: Stage1Config = Stage1Config(), *,
 
     if event.post_rgb is None:
         return tag(Rejection(RejectReason.NO_POST_IMAGE, 'post_rgb: missing'))
-    pre_labels = resolve_labels(event.pre_rgb, event.pre_labels, segmenter, 'pre_labels')
-    post_labels = resolve_labels(event.post_rgb, event.post_labels, segmenter, 'post_labels')
+    pre_labels = labels_or_segment(event.pre_rgb, event.pre_labels, segmenter, 'pre_labels')
+    post_labels = labels_or_segment(event.post_rgb, event.post_labels, segmenter, 'post_labels')
     slots = match_post_to_pre(event.pre_rgb, pre_labels, event.post_rgb, post_labels,
                               event.intent, config, embedder=embedder)
     if isinstance(slots, Rejection):

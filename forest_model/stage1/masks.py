@@ -13,10 +13,10 @@ from forest_model.errors import InvalidInputError
 __all__ = [
     'MaskSource',
     'label_ids',
+    'labels_or_segment',
     'mask_boxes',
     'masks_from_labels',
     'resize_masks',
-    'resolve_labels',
 ]
 
 
@@ -54,7 +54,7 @@ def masks_from_labels(labels: np.ndarray, ids: np.ndarray | None = None) -> np.n
     return labels[None, :, :] == ids[:, None, None]  # (N, H, W)
 
 
-def resolve_labels(rgb: np.ndarray, labels: np.ndarray | None, segmenter: MaskSource | None,
+def labels_or_segment(rgb: np.ndarray, labels: np.ndarray | None, segmenter: MaskSource | None,
                    field: str) -> np.ndarray:
     """Return the label map for an image: the given one, else the segmenter's.
 
