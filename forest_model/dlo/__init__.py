@@ -31,7 +31,7 @@ from forest_model.dlo.model import (
     DloConfig,
     DloInputs,
     DloNet,
-    collate,
+    collate_inputs,
     encode_inputs,
     encode_samples,
 )
@@ -46,7 +46,7 @@ __all__ = [
     'MaskEncoder',
     'PoolMaskEncoder',
     'VaeMaskEncoder',
-    'collate',
+    'collate_inputs',
     'encode_inputs',
     'encode_samples',
     'load_vae_encoder',

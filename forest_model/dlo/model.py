@@ -20,7 +20,7 @@ __all__ = [
     'DloConfig',
     'DloInputs',
     'DloNet',
-    'collate',
+    'collate_inputs',
     'encode_inputs',
     'encode_samples',
 ]
@@ -107,7 +107,7 @@ def encode_samples(samples: Sequence[Sample], encoder: MaskEncoder, cfg: DloConf
     return [encode_inputs(encoder, cfg, s.pre_rgb, s.pre_slots, p) for s, p in it]
 
 
-def collate(batch: Sequence[DloInputs]) -> dict[str, torch.Tensor]:
+def collate_inputs(batch: Sequence[DloInputs]) -> dict[str, torch.Tensor]:
     """Pad a list of examples into tensors with validity masks."""
     def pad(arrays, roles):
         n = max(a.shape[0] for a in arrays)

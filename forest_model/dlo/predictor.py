@@ -11,7 +11,13 @@ import numpy as np
 import torch
 
 from forest_model.dlo.encoders import MaskEncoder, PoolMaskEncoder, VaeMaskEncoder, vae_from_state
-from forest_model.dlo.model import DloConfig, DloInputs, DloNet, collate, encode_inputs
+from forest_model.dlo.model import (
+    DloConfig,
+    DloInputs,
+    DloNet,
+    collate_inputs,
+    encode_inputs,
+)
 from forest_model.errors import CheckpointError, InvalidInputError
 
 __all__ = ['CHECKPOINT_KIND', 'DloPredictor']
@@ -73,7 +79,8 @@ class DloPredictor:
         """DLO / bin width for pre-encoded inputs, (N,) float64."""
         out = []
         for i in range(0, len(inputs), 256):
-            batch = {k: v.to(self.device) for k, v in collate(inputs[i:i + 256]).items()}
+            chunk = collate_inputs(inputs[i:i + 256])
+            batch = {k: v.to(self.device) for k, v in chunk.items()}
             out.append(self.net(batch).cpu().numpy())
         return np.concatenate(out).astype(np.float64) if out else np.zeros(0)
 

@@ -20,7 +20,7 @@ from forest_model.dlo import (
     DloPredictor,
     MaskEncoder,
     PoolMaskEncoder,
-    collate,
+    collate_inputs,
     encode_inputs,
     encode_samples,
     load_vae_encoder,
@@ -92,7 +92,7 @@ def train_dlo(samples: Sequence[Sample], encoder: MaskEncoder, encoder_state: di
     bar = tqdm(range(iters), desc='dlo train', unit='it', disable=not progress)
     for _ in bar:
         idx = torch.randint(len(inputs), (min(batch_size, len(inputs)),), generator=gen)
-        batch = {k: v.to(device) for k, v in collate([inputs[i] for i in idx]).items()}
+        batch = {k: v.to(device) for k, v in collate_inputs([inputs[i] for i in idx]).items()}
         loss = torch.nn.functional.smooth_l1_loss(net(batch), targets[idx].to(device),
                                                   beta=0.01)
         opt.zero_grad(set_to_none=True)
