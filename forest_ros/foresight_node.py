@@ -25,6 +25,7 @@ from forest_interfaces.msg import (
     StowOutcome,
 )
 from forest_interfaces.srv import PredictStow
+import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
@@ -360,7 +361,7 @@ class ForesightNode(Node):
                                          max_pixels=pixels)
         pre_labels = convert.image_to_array(request.pre_masks, field='pre_masks',
                                             encodings=_LABELS, max_pixels=pixels)
-        slots = len(set(pre_labels.ravel().tolist()) - {0}) + 1
+        slots = int(np.count_nonzero(np.bincount(pre_labels.ravel())[1:])) + 1
         mb = k * (slots + 6) * pre_labels.size / 1e6   # slot masks, label (2), probability (4)
         if mb > self._param('max_response_mb'):
             raise InvalidInputError(f'response: K = {k} x {slots} slots x {pre_labels.size} '
