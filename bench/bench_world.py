@@ -1,5 +1,5 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""Benchmark the world model on CPU: prediction latency, training samples/s packed vs padded,
+"""Benchmark the world model on CPU: prediction latency, training samples/s of the packed
 attention variants, achieved FLOP/s during sampling against a measured fp32 matmul peak.
 
   .venv/bin/python bench/bench_world.py [--checkpoint PT] [--cache CACHE] [--threads N]
@@ -9,7 +9,6 @@ attention variants, achieved FLOP/s during sampling against a measured fp32 matm
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
 import statistics
 import time
 
@@ -97,35 +96,6 @@ def _random_stows(cfg, counts: dict[int, int], n: int, seed: int) -> list[Latent
             for s in sizes]
 
 
-def _pad(stows: list[LatentStow]) -> tuple[list[LatentStow], list[int]]:
-    """Every stow padded with empty slots to the longest of the batch."""
-    n_max = max(s.n_slots for s in stows)
-    out = []
-    for s in stows:
-        extra = n_max - s.n_slots
-        z = np.zeros((extra, *s.item.shape), np.float32)
-        out.append(replace(s, pre=np.concatenate([s.pre, z]), post=np.concatenate([s.post, z])))
-    return out, [s.n_slots for s in stows]
-
-
-def padded_loss(dit: ForestDiT, batch: StowBatch, real: list[int], schedule, t, noise):
-    """The baseline: padded sequences, key-padding masks, masked MSE."""
-    cfg = dit.config
-    tps = cfg.tokens_per_slot
-    n_max = batch.n_slots[0]
-    x_t = schedule.add_noise(batch.post, noise, t.repeat_interleave(n_max))
-    ctx = dit.context(batch, 'grouped')
-    real_t = torch.tensor([real[i] for i in batch.order])                 # (B,)
-    q_valid = torch.arange(n_max * tps)[None] < (real_t * tps)[:, None]   # (B, Lq)
-    lk = ctx.layout.kv_lens[0]
-    pos = torch.arange(lk)[None]
-    kv_valid = (pos < ((real_t - 1) * tps)[:, None]) | (pos >= (n_max - 1) * tps)
-    ctx.layout = replace(ctx.layout, q_valid=q_valid, kv_valid=kv_valid)
-    eps = dit(x_t, t, ctx)
-    slot_valid = (torch.arange(n_max)[None] < real_t[:, None]).flatten()   # (B * n_max,)
-    return F.mse_loss(eps[slot_valid], noise[slot_valid])
-
-
 def packed_loss(dit: ForestDiT, batch: StowBatch, schedule, t, noise, mode='grouped'):
     x_t = schedule.add_noise(batch.post, noise,
                              t.repeat_interleave(torch.tensor(batch.n_slots)))
@@ -136,24 +106,17 @@ def bench_training(cfg, counts, batch_size: int, steps: int) -> dict[str, float]
     torch.manual_seed(0)
     dit = ForestDiT(cfg)
     opt = torch.optim.AdamW(dit.parameters(), lr=1e-4)
-    schedule = DiffusionSchedule(cfg.diffusion_steps, cfg.schedule)
+    schedule = DiffusionSchedule(cfg.diffusion_steps)
     pools = [_random_stows(cfg, counts, batch_size, seed) for seed in range(steps)]
     g = torch.Generator().manual_seed(0)
     results = {}
 
     def run(kind):
         def one(stows):
-            if kind == 'padded':
-                padded, real = _pad(stows)
-                batch = collate(padded, max_slots=cfg.max_slots, generator=g)
-                t = torch.randint(0, cfg.diffusion_steps, (batch.size,), generator=g)
-                noise = torch.randn(batch.post.shape, generator=g)
-                loss = padded_loss(dit, batch, real, schedule, t, noise)
-            else:
-                batch = collate(stows, max_slots=cfg.max_slots, generator=g)
-                t = torch.randint(0, cfg.diffusion_steps, (batch.size,), generator=g)
-                noise = torch.randn(batch.post.shape, generator=g)
-                loss = packed_loss(dit, batch, schedule, t, noise, kind)
+            batch = collate(stows, max_slots=cfg.max_slots, generator=g)
+            t = torch.randint(0, cfg.diffusion_steps, (batch.size,), generator=g)
+            noise = torch.randn(batch.post.shape, generator=g)
+            loss = packed_loss(dit, batch, schedule, t, noise, kind)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -165,7 +128,7 @@ def bench_training(cfg, counts, batch_size: int, steps: int) -> dict[str, float]
             times.append(time.perf_counter() - t0)
         return batch_size / statistics.median(times)
 
-    for kind in ('grouped', 'padded', 'mask', 'loop'):
+    for kind in ('grouped', 'mask', 'loop'):
         results[kind] = run(kind)
     return results
 
@@ -175,7 +138,8 @@ def main(argv=None) -> int:
     parser.add_argument('--checkpoint', help='world checkpoint (default: random cpu preset; '
                         'timings do not depend on the weights)')
     parser.add_argument('--cache', help='sample cache for the slot-count distribution')
-    parser.add_argument('--threads', type=int, default=2)
+    parser.add_argument('--threads', type=int, default=0,
+                        help="torch threads (default 0: torch's own, one per core)")
     parser.add_argument('--repeats', type=int, default=7)
     parser.add_argument('--latency-only', action='store_true',
                         help='only the prediction latency rows (no training benchmark)')
@@ -192,13 +156,14 @@ def main(argv=None) -> int:
                         help='pre-existing items in the latency request (default 3, the '
                              'median of the sim cache)')
     args = parser.parse_args(argv)
-    torch.set_num_threads(args.threads)
+    if args.threads:
+        torch.set_num_threads(args.threads)
     if args.checkpoint:
         model = WorldModel.load(args.checkpoint)
     else:
         cfg = preset('cpu')
         torch.manual_seed(0)
-        model = WorldModel(cfg, ForestDiT(cfg), MaskVAE(cfg))
+        model = WorldModel(cfg, ForestDiT(cfg), MaskVAE(cfg.vae))
     cfg = model.config
     print(f'# bench_world: {model.name}, threads={args.threads}, '
           f'DiT {sum(p.numel() for p in model.dit.parameters()) / 1e6:.2f} M params')
@@ -225,9 +190,8 @@ def main(argv=None) -> int:
     mean_s = sum(k * v for k, v in counts.items()) / sum(counts.values())
     res = bench_training(cfg, counts, args.batch_size, args.train_steps)
     print(f'training, batch {args.batch_size}, slot counts of the sim cache (mean '
-          f'{mean_s:.2f}), median samples/s: packed (grouped) {res["grouped"]:.1f}, '
-          f'padded {res["padded"]:.1f} -> {res["grouped"] / res["padded"]:.2f}x; packed with '
-          f'block-diagonal mask {res["mask"]:.1f}, per-stow loop {res["loop"]:.1f}')
+          f'{mean_s:.2f}), median samples/s: packed (grouped) {res["grouped"]:.1f}, packed '
+          f'with block-diagonal mask {res["mask"]:.1f}, per-stow loop {res["loop"]:.1f}')
     return 0
 
 

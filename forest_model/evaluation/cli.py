@@ -14,7 +14,7 @@ import torch
 
 from forest_model.checkpoints import default_dlo_path
 from forest_model.dlo import DloPredictor
-from forest_model.errors import InvalidInputError
+from forest_model.errors import ConfigError, InvalidInputError
 from forest_model.evaluation.multistow import MODES, build_chains, run_multistow
 from forest_model.evaluation.predictors import baseline_predictors, forest_predictor
 from forest_model.evaluation.report import write_plots, write_report
@@ -23,6 +23,7 @@ from forest_model.stage1.build import Stage1Config
 from forest_model.stage1.cache import SampleCache
 from forest_model.stage1.dataset import build_dataset
 from forest_model.world.model import WorldModel
+from forest_model.world.sampling import SAMPLERS, SamplingConfig
 
 __all__ = ['add_arguments', 'evaluate', 'run']
 
@@ -44,6 +45,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--samples', type=int, default=1, metavar='N',
                         help='samples per prediction (default 1)')
     parser.add_argument('--seed', type=int, default=0, help='sampling seed (default 0)')
+    parser.add_argument('--sampler', choices=SAMPLERS, help="default: the checkpoint's")
+    parser.add_argument('--direct-strength', type=float, metavar='S',
+                        help="SDEdit strength of direct inserts in (0, 1] (1: from pure noise, "
+                             "the paper; default: the checkpoint's)")
+    parser.add_argument('--sweep-strength', type=float, metavar='S',
+                        help="the same for sweep inserts (default: the checkpoint's)")
+    parser.add_argument('--prior-decode', choices=('on', 'off'),
+                        help="prior-corrected decoding (default: the checkpoint's)")
+    parser.add_argument('--snap-iou', type=float, metavar='IOU',
+                        help="keep-in-place threshold, 0 = off (default: the checkpoint's)")
     parser.add_argument('--threads', type=int, default=0, metavar='N',
                         help="torch CPU threads (default 0: torch's own choice, one per core)")
     parser.add_argument('--max-events', type=int, metavar='N',
@@ -65,6 +76,18 @@ def _dlo_path(args: argparse.Namespace) -> Path | None:
     return path if path.is_file() else None
 
 
+def sampling_of(args: argparse.Namespace, model: WorldModel) -> SamplingConfig:
+    """The checkpoint's sampling config with the command line's settings."""
+    prior = None if args.prior_decode is None else args.prior_decode == 'on'
+    try:
+        return model.sampling.with_(steps=args.steps, samples=args.samples, seed=args.seed,
+                                    sampler=args.sampler, direct_strength=args.direct_strength,
+                                    sweep_strength=args.sweep_strength, prior_decode=prior,
+                                    snap_iou=args.snap_iou)
+    except ConfigError as exc:
+        raise InvalidInputError(f'sampling: {exc}') from exc
+
+
 def evaluate(args: argparse.Namespace) -> dict:
     """Run the whole evaluation; returns the metrics dict (also written to DIR)."""
     t0 = time.perf_counter()
@@ -75,11 +98,11 @@ def evaluate(args: argparse.Namespace) -> dict:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     predictors = baseline_predictors()
-    model = None
+    model = sampling = None
     if args.checkpoint:
         model = WorldModel.load(args.checkpoint)
-        predictors['forest'] = forest_predictor(model, steps=args.steps, samples=args.samples,
-                                                seed=args.seed)
+        sampling = sampling_of(args, model)
+        predictors['forest'] = forest_predictor(model, sampling)
     resolution = model.resolution if model is not None else 64
     cache_dir = Path(args.cache) if args.cache else out / 'cache'
     summary = build_dataset(args.bags, cache_dir, Stage1Config(resolution=resolution))
@@ -107,6 +130,8 @@ def evaluate(args: argparse.Namespace) -> dict:
             'skipped_failed_stows': failed, 'skipped_too_many_slots': skipped,
             'checkpoint': args.checkpoint, 'model': model.name if model else None,
             'steps': args.steps, 'samples': args.samples, 'seed': args.seed,
+            'sampling': sampling.to_dict() if model else None,
+            'protocol': sampling.describe() if model else None,
         },
         'methods': methods,
         'post_iou': scored.table(),

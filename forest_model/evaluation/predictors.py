@@ -10,6 +10,7 @@ import numpy as np
 from forest_model.geometry import copy_paste, copy_paste_gravity
 from forest_model.stage1.sample import Sample
 from forest_model.types import StowIntent
+from forest_model.world.sampling import SamplingConfig
 
 __all__ = ['Predictor', 'Request', 'baseline_predictors', 'forest_predictor']
 
@@ -29,13 +30,15 @@ def baseline_predictors() -> dict[str, Predictor]:
     }
 
 
-def forest_predictor(model, *, steps: int = 50, samples: int = 1, seed: int = 0,
+def forest_predictor(model, sampling: SamplingConfig | None = None, *,
                      chunk: int = 16) -> Predictor:
-    """Wrap forest_model.world.model.WorldModel.predict_many (packed batches of stows)."""
+    """Wrap forest_model.world.model.WorldModel.predict_many (packed batches of stows).
+
+    :param sampling: default the model's (its checkpoint's).
+    """
     def predict(reqs: Sequence[Request]) -> list[np.ndarray]:
         batch = [(np.asarray(p, dtype=bool), rgb, s.item, s.props,
                   StowIntent.from_vector(s.intent)) for p, rgb, s in reqs]
-        preds = model.predict_many(batch, steps=steps, samples=samples, seed=seed,
-                                   chunk=chunk)
+        preds = model.predict_many(batch, sampling=sampling, chunk=chunk)
         return [np.asarray(pred.slots, dtype=bool) for pred in preds]
     return predict

@@ -167,8 +167,7 @@ def write_report(out_dir: str | Path, metrics: Mapping, plots: Sequence[str] = (
              f'{info["sweep_insert"]} sweep insert; successful stows only, '
              f'{info.get("skipped_failed_stows", 0)} failed stows left out)',
              f'- checkpoint: {info.get("checkpoint") or "none (baselines only)"}'
-             + (f', {info["steps"]} steps, {info["samples"]} sample(s)'
-                if info.get('checkpoint') else ''),
+             + (f'; sampling: {info["protocol"]}' if info.get('protocol') else ''),
              f'- DLO predictor: {info.get("dlo") or "none"}',
              f'- wall time: {info["seconds"]:.1f} s', '']
     lines += _post_iou_md(metrics['post_iou'], methods)

@@ -1,12 +1,15 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""`forest train`: the mask VAE, the world model (FOREST-J/DI/SI) or the DLO predictor.
+"""`forest train`: one stage of a training recipe (train/recipes.py): the mask VAE, the world
+model (FOREST-J/DI/SI) or the DLO predictor.
 
-Recipe of the shipped checkpoints (forest_model/checkpoints/): one command,
-forest_model/train/make_checkpoint.sh [WORK_DIR] (simulated stows at fixed seeds, stage 1,
-the mask VAE, the world model on 2 DDP processes, the DLO predictor).
+The shipped checkpoints (forest_model/checkpoints/) come from the recipe cpu:
+forest_model/train/make_checkpoint.sh [WORK_DIR] simulates its data, builds the sample
+cache and runs `forest train --recipe cpu` for each stage (the world stage on 2 DDP
+processes). Flags override single values of the recipe; the checkpoint stores the recipe
+it was trained with and the sampling config it will predict with.
 
 Multi-process (DDP) training: torchrun --nproc-per-node N -m forest_model.cli train ...
-(gloo on CPU, nccl with --device cuda); --batch-size is per process.
+(gloo on CPU, nccl with --device cuda); --batch-size is over all processes.
 """
 
 from __future__ import annotations
@@ -20,12 +23,24 @@ import time
 import torch
 
 from forest_model.errors import ConfigError, InvalidInputError
-from forest_model.world.config import LOSS_WEIGHTINGS
+from forest_model.stage1.cache import SampleCache
+from forest_model.train import distributed, dlo_train
+from forest_model.train.curves import save_curves
+from forest_model.train.data import encode_samples, select_samples, slot_masks, split_holdout
+from forest_model.train.recipes import RECIPES, Recipe, recipe
+from forest_model.train.vae_train import train_vae
+from forest_model.train.world_train import export_checkpoint, train_world
+from forest_model.world.checkpoint import (
+    FORMAT_VAE,
+    FORMAT_WORLD,
+    VERSION,
+    load_checkpoint,
+    save_checkpoint,
+)
+from forest_model.world.config import WorldConfig
+from forest_model.world.vae import MaskVAE
 
-__all__ = ['add_arguments', 'run']
-
-_DEFAULT_ITERS = {'vae': 1500, 'world': 3000}
-_DEFAULT_BATCH = {'vae': 64, 'world': 32}
+__all__ = ['add_arguments', 'auto_threads', 'run']
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -34,82 +49,51 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--stage', required=True, choices=('vae', 'world', 'dlo'),
                         help='vae: mask autoencoder; world: the diffusion world model; '
                              'dlo: the DLO predictor (forest_model.train.dlo_train)')
+    parser.add_argument('--recipe', default='cpu', choices=sorted(RECIPES),
+                        help='training recipe (default cpu, the shipped checkpoints: '
+                             '2-core CPU; paper: the ~50M model for a GPU)')
     parser.add_argument('--cache', required=True, help='sample cache of forest build-dataset')
     parser.add_argument('--out', required=True, help='checkpoint to write (.pt); training '
                         'curves go next to it (.png)')
-    parser.add_argument('--preset', default='cpu', choices=('cpu', 'paper'),
-                        help='model size: cpu (default, 2-core CPU) or paper (~50M, GPU)')
-    parser.add_argument('--depth', type=int, help="world: DiT blocks (default: the preset's)")
-    parser.add_argument('--width', type=int, help="world: DiT token width (default: the "
-                        "preset's; a multiple of its heads)")
-    parser.add_argument('--patch', type=int, help="world: patch size on the latent grid "
-                        "(default: the preset's; must divide R / 8)")
-    parser.add_argument('--geometry-map', action='store_true',
-                        help='world: pixel-level geometry conditioning (WorldConfig.geometry_map)')
     parser.add_argument('--vae', help='mask VAE checkpoint (required for --stage world/dlo)')
-    parser.add_argument('--iters', type=int, help='optimizer steps (default: vae 1500, '
-                        'world 3000; dlo: its own)')
-    parser.add_argument('--batch-size', type=int, help='masks (vae) or stows (world) per '
-                        'step and process (default: vae 64, world 32)')
-    parser.add_argument('--lr', type=float, help='peak learning rate (default: vae 2e-3, '
-                        'world 5e-4); warm-up then cosine decay')
-    parser.add_argument('--variant', default='J', choices=('J', 'DI', 'SI'),
-                        help='FOREST-J trains on both modes, DI on direct, SI on sweep '
-                             'inserts (default J)')
-    parser.add_argument('--no-rgb', action='store_true', help='ablation: no pre-stow RGB tokens')
-    parser.add_argument('--no-props', action='store_true', help='ablation: no property token')
-    parser.add_argument('--sample-strength', type=float, default=1.0,
-                        help='world: sampling strength stored in the checkpoint (1 = from pure '
-                        'noise as in the paper; < 1 = SDEdit from the noised slot prior)')
-    parser.add_argument('--sweep-strength', type=float, default=None,
-                        help='world: sampling strength of sweep inserts (default: '
-                        '--sample-strength)')
-    parser.add_argument('--train-t-max', type=float, default=1.0,
-                        help='world: train on timesteps below this fraction of the chain '
-                        '(>= the sampling strengths; default 1 = all)')
-    parser.add_argument('--train-t-power', type=float,
-                        help="world: training timestep density ~ t^(power - 1) (default: the "
-                        "preset's; 1 = uniform, the paper's; 2 favours the noisy end)")
-    parser.add_argument('--mask-loss', type=float,
-                        help="world: weight of the decoded new-item mask loss (BCE + Dice of "
-                        "the VAE-decoded x_0 estimate; default: the preset's, 0 = the paper's "
-                        'plain denoising MSE)')
-    parser.add_argument('--mask-loss-t-min', type=float,
-                        help='world: apply --mask-loss on timesteps from this fraction of the '
-                        "chain up (default: the preset's)")
-    parser.add_argument('--snap-iou', type=float, default=0.0,
-                        help='world: keep-in-place threshold stored in the checkpoint: a '
-                        'pre-existing item predicted with IoU >= this to its pre-stow mask is '
-                        'returned unmoved (default 0 = off)')
-    parser.add_argument('--no-residual-prior', action='store_true',
-                        help='ablation: diffuse the post latent itself, as the paper does, '
-                        'instead of its residual to the slot prior')
-    parser.add_argument('--prediction', choices=('epsilon', 'v'),
-                        help="world: what the denoiser predicts (default: the preset's; cpu v, "
-                        'paper epsilon as in the paper)')
-    parser.add_argument('--loss-weighting', choices=LOSS_WEIGHTINGS,
-                        help="world: timestep weighting of the denoising MSE (default: the "
-                        "preset's: uniform, the paper's)")
-    parser.add_argument('--min-snr-gamma', type=float,
-                        help='world: gamma of --loss-weighting min_snr')
-    parser.add_argument('--mirror', action='store_true',
-                        help='world: also train on the left-right mirror image of every '
-                        'training stow (twice the stows; the held-out ones stay as they are)')
+    over = parser.add_argument_group('overrides of the recipe (default: its values)')
+    over.add_argument('--iters', type=int, help='optimizer steps of the stage')
+    over.add_argument('--batch-size', type=int, help='masks (vae), stows (world, over all '
+                      'processes) or events (dlo) per step')
+    over.add_argument('--lr', type=float, help='peak learning rate; warm-up then cosine decay')
+    over.add_argument('--seed', type=int, help='random seed')
+    over.add_argument('--eval-every', type=int,
+                      help='world: steps between held-out evaluations and checkpoints')
+    over.add_argument('--holdout', type=int, help='world: held-out stows for them')
+    over.add_argument('--variant', choices=('J', 'DI', 'SI'),
+                      help='FOREST-J trains on both modes, DI on direct, SI on sweep inserts')
+    over.add_argument('--no-rgb', action='store_true', help='ablation: no pre-stow RGB tokens')
+    over.add_argument('--no-props', action='store_true', help='ablation: no property token')
+    over.add_argument('--no-residual-prior', action='store_true',
+                      help='ablation: diffuse the post latent itself, as the paper does, '
+                           'instead of its residual to the slot prior')
+    over.add_argument('--prediction', choices=('epsilon', 'v'),
+                      help='world: what the denoiser predicts (the paper: epsilon)')
+    over.add_argument('--depth', type=int, help='world: DiT blocks')
+    over.add_argument('--width', type=int, help='world: DiT token width (a multiple of heads)')
+    over.add_argument('--patch', type=int, help='world: patch size on the latent grid (must '
+                      'divide R / 8)')
+    over.add_argument('--direct-strength', type=float,
+                      help='world: SDEdit strength of direct inserts stored in the checkpoint '
+                           '(1 = from pure noise, the paper)')
+    over.add_argument('--sweep-strength', type=float,
+                      help='world: the same for sweep inserts')
+    over.add_argument('--snap-iou', type=float,
+                      help='world: keep-in-place threshold stored in the checkpoint (0 = off)')
     parser.add_argument('--resume', action='store_true',
-                        help='continue from --out if it exists (same config and --iters)')
-    parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
-    parser.add_argument('--eval-every', type=int, default=500,
-                        help='steps between held-out evaluations and checkpoints (default '
-                             '500; world only)')
-    parser.add_argument('--holdout', type=int, default=48,
-                        help='held-out samples for the periodic evaluation (default 48)')
+                        help='continue from --out if it exists (same recipe and --iters)')
     parser.add_argument('--export', help='world only: also write the slim shipped file '
                         '(EMA weights fp16 + VAE) here')
     parser.add_argument('--device', default='cpu', choices=('cpu', 'cuda'))
     parser.add_argument('--threads', type=int, default=0,
                         help='torch CPU threads per process (default 0: the cores of this '
                              'machine shared among the processes torchrun starts on it, at '
-                             'least 1; make_checkpoint.sh uses 1 per DDP process)')
+                             'least 1)')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
 
 
@@ -120,27 +104,27 @@ def auto_threads() -> int:
     return max(1, (cores or 1) // max(1, int(os.environ.get('LOCAL_WORLD_SIZE', '1'))))
 
 
-def _config(args):
-    from forest_model.world.config import preset
-    changes = {k: v for k, v in (('prediction', args.prediction),
-                                 ('loss_weighting', args.loss_weighting),
-                                 ('min_snr_gamma', args.min_snr_gamma),
-                                 ('mask_loss', args.mask_loss),
-                                 ('train_t_power', args.train_t_power),
-                                 ('mask_loss_t_min', args.mask_loss_t_min),
-                                 ('depth', args.depth), ('width', args.width),
-                                 ('patch', args.patch),
-                                 ('geometry_map', args.geometry_map or None)) if v is not None}
-    return preset(args.preset, variant=args.variant, use_rgb=not args.no_rgb,
-                  use_props=not args.no_props, residual_prior=not args.no_residual_prior,
-                  sample_strength=args.sample_strength,
-                  sweep_strength=args.sweep_strength, snap_iou=args.snap_iou,
-                  train_t_max=args.train_t_max, **changes)
+def resolve_recipe(args: argparse.Namespace) -> Recipe:
+    """The recipe named by --recipe with the command line's overrides applied."""
+    base = recipe(args.recipe)
+    model = base.model.with_(**{k: v for k, v in (
+        ('variant', args.variant), ('prediction', args.prediction), ('depth', args.depth),
+        ('width', args.width), ('patch', args.patch)) if v is not None})
+    model = model.with_(use_rgb=model.use_rgb and not args.no_rgb,
+                        use_props=model.use_props and not args.no_props,
+                        residual_prior=model.residual_prior and not args.no_residual_prior)
+    stage = {'vae': 'vae', 'world': 'world', 'dlo': 'dlo'}[args.stage]
+    out = base.with_(model=model, seed=args.seed,
+                     sampling=base.sampling.with_(direct_strength=args.direct_strength,
+                                                  sweep_strength=args.sweep_strength,
+                                                  snap_iou=args.snap_iou))
+    out = out.with_(stage, iters=args.iters, batch_size=args.batch_size)
+    if args.lr is not None and stage != 'dlo':
+        out = out.with_(stage, lr=args.lr)
+    return out.with_('world', eval_every=args.eval_every, holdout=args.holdout)
 
 
-def _load_samples(args, config):
-    from forest_model.stage1.cache import SampleCache
-    from forest_model.train.data import select_samples
+def _load_samples(args, config: WorldConfig):
     if not Path(args.cache).is_dir():
         raise InvalidInputError(f'--cache: no such directory {args.cache!r}')
     samples = select_samples(SampleCache(args.cache), resolution=config.resolution,
@@ -151,91 +135,70 @@ def _load_samples(args, config):
     return samples
 
 
-def _run_vae(args) -> int:
-    from forest_model.train.data import slot_masks, split_holdout
-    from forest_model.train.vae_train import train_vae
-    from forest_model.world.checkpoint import FORMAT_VAE, VERSION, save_checkpoint
-
-    config = _config(args).with_(variant='J')
+def _run_vae(args, rec: Recipe) -> int:
+    config = rec.model.with_(variant='J')
     samples = _load_samples(args, config)
-    train, held = split_holdout(samples, max(args.holdout, len(samples) // 10), args.seed)
-    res = train_vae(slot_masks(train), slot_masks(held), config,
-                    iters=args.iters or _DEFAULT_ITERS['vae'],
-                    batch_size=args.batch_size or _DEFAULT_BATCH['vae'],
-                    lr=args.lr or 2e-3, seed=args.seed, device=args.device,
-                    progress=not args.no_progress)
+    train, held = split_holdout(samples, max(rec.world.holdout, len(samples) // 10), rec.seed)
+    res = train_vae(slot_masks(train), slot_masks(held), config.vae, rec.vae, seed=rec.seed,
+                    device=args.device, progress=not args.no_progress)
     save_checkpoint({'format': FORMAT_VAE, 'version': VERSION, 'config': config.to_dict(),
-                     'vae': res.vae.state_dict(), 'iou': res.iou, 'iou_small': res.iou_small,
-                     'history': [list(h) for h in res.history], 'seconds': res.seconds},
-                    args.out)
-    from forest_model.train.curves import save_curves
+                     'recipe': rec.to_dict(), 'vae': res.vae.state_dict(), 'iou': res.iou,
+                     'iou_small': res.iou_small, 'history': [list(h) for h in res.history],
+                     'seconds': res.seconds}, args.out)
     save_curves(Path(args.out).with_suffix('.png'), res.history,
                 title=f'mask VAE: held-out IoU {res.iou:.3f} (small items {res.iou_small:.3f})')
-    print(json.dumps({'stage': 'vae', 'out': args.out, 'iou': round(res.iou, 4),
-                      'iou_small': round(res.iou_small, 4), 'seconds': round(res.seconds, 1)}))
+    print(json.dumps({'stage': 'vae', 'recipe': rec.name, 'out': args.out,
+                      'iou': round(res.iou, 4), 'iou_small': round(res.iou_small, 4),
+                      'seconds': round(res.seconds, 1)}))
     return 0
 
 
-def _load_vae(path, config):
-    from forest_model.world.checkpoint import FORMAT_VAE, load_checkpoint
-    from forest_model.world.config import WorldConfig
-    from forest_model.world.vae import MaskVAE
-
+def load_vae(path, config: WorldConfig) -> MaskVAE:
+    """The mask VAE of a `forest train --stage vae` checkpoint, checked against config."""
     if not path:
-        raise InvalidInputError('--vae: required for --stage world')
+        raise InvalidInputError('--vae: required for --stage world and dlo')
     data = load_checkpoint(path, FORMAT_VAE, required=('vae',))
-    vae_cfg = WorldConfig.from_dict(data['config'])
-    keys = ('resolution', 'latent_channels', 'vae_widths')
-    if any(getattr(vae_cfg, k) != getattr(config, k) for k in keys):
-        raise ConfigError(f'--vae: {path} was trained for '
-                          f'{ {k: getattr(vae_cfg, k) for k in keys} }, the preset needs '
-                          f'{ {k: getattr(config, k) for k in keys} }')
-    vae = MaskVAE(config)
+    got = WorldConfig.from_dict(data['config']).vae
+    if got != config.vae:
+        raise ConfigError(f'--vae: {path} was trained for {got}, the recipe needs '
+                          f'{config.vae}')
+    vae = MaskVAE(config.vae)
     vae.load_state_dict(data['vae'])
     return vae.eval()
 
 
-def _run_world(args) -> int:
-    from forest_model.train import distributed
-    from forest_model.train.data import encode_stows, mirror_sample, split_holdout
-    from forest_model.train.world_train import export_checkpoint, train_world
-    from forest_model.world.checkpoint import FORMAT_WORLD, load_checkpoint
-    from forest_model.world.config import WorldConfig
-
+def _run_world(args, rec: Recipe) -> int:
     info = distributed.setup(args.device)
     try:
-        config = _config(args)
-        vae = _load_vae(args.vae, config)
+        config = rec.model
+        vae = load_vae(args.vae, config)
         samples = _load_samples(args, config)
-        train, held = split_holdout(samples, args.holdout, args.seed)
-        if args.mirror:
-            train = train + [mirror_sample(s) for s in train]
+        train, held = split_holdout(samples, rec.world.holdout, rec.seed)
         t0 = time.perf_counter()
-        stows = encode_stows(vae, train, geometry=config.geometry_map)
+        stows = encode_samples(vae, train)
         if info.is_main:
-            print(f'{config.model_name}: {len(train)} train / {len(held)} held-out stows '
-                  f'encoded in {time.perf_counter() - t0:.1f} s')
+            print(f'{config.model_name} (recipe {rec.name}): {len(train)} train / '
+                  f'{len(held)} held-out stows encoded in {time.perf_counter() - t0:.1f} s')
         resume = None
         if args.resume and Path(args.out).is_file():
             resume = load_checkpoint(args.out, FORMAT_WORLD, required=('model', 'optimizer'))
-            if WorldConfig.from_dict(resume['config']) != config:
-                raise ConfigError(f'--resume: {args.out} was trained with another config')
-        res = train_world(stows, held, config, vae, iters=args.iters or _DEFAULT_ITERS['world'],
-                          batch_size=args.batch_size or _DEFAULT_BATCH['world'],
-                          lr=args.lr or 5e-4, seed=args.seed, device=args.device,
-                          eval_every=args.eval_every, out=args.out if info.is_main else None,
-                          resume=resume, dist=info, progress=not args.no_progress)
+            if _without_iters(resume.get('recipe')) != _without_iters(rec.to_dict()):
+                raise ConfigError(f'--resume: {args.out} was trained with another recipe '
+                                  f'(only --iters may change)')
+        res = train_world(stows, held, rec, vae, device=args.device,
+                          out=args.out if info.is_main else None, resume=resume, dist=info,
+                          progress=not args.no_progress)
         if info.is_main:
             if args.export:
                 full = load_checkpoint(args.out, FORMAT_WORLD, required=('ema',))
                 export_checkpoint(full, args.export)
-            from forest_model.train.curves import save_curves
             save_curves(Path(args.out).with_suffix('.png'), res.loss_history,
                         res.eval_history, title=config.model_name,
                         baseline=res.baseline_n_iou)
             last = res.eval_history[-1] if res.eval_history else (res.step, None, None)
-            print(json.dumps({'stage': 'world', 'model': config.model_name, 'out': args.out,
-                              'steps': res.step, 'samples_per_s': round(res.samples_per_s, 1),
+            print(json.dumps({'stage': 'world', 'recipe': rec.name, 'model': config.model_name,
+                              'out': args.out, 'steps': res.step,
+                              'samples_per_s': round(res.samples_per_s, 1),
                               'seconds': round(res.seconds, 1), 'held_out_n_iou': last[1],
                               'held_out_o_iou': last[2],
                               'cp_gravity_n_iou': res.baseline_n_iou}))
@@ -244,19 +207,25 @@ def _run_world(args) -> int:
     return 0
 
 
+def _without_iters(data: dict | None) -> dict | None:
+    if data is None:
+        return None
+    return {**data, 'world': {k: v for k, v in data['world'].items() if k != 'iters'}}
+
+
 def run(args: argparse.Namespace) -> int:
     if args.threads < 0:
         raise InvalidInputError(f'--threads: expected >= 0 (0 = auto), got {args.threads}')
     torch.set_num_threads(args.threads or auto_threads())
-    for name in ('iters', 'batch_size', 'eval_every'):
+    for name in ('iters', 'batch_size', 'eval_every', 'holdout'):
         value = getattr(args, name)
-        if value is not None and value < (0 if name == 'eval_every' else 1):
+        if value is not None and value < (0 if name in ('eval_every', 'holdout') else 1):
             raise InvalidInputError(f'--{name.replace("_", "-")}: must be positive, got {value}')
     if args.device == 'cuda' and not torch.cuda.is_available():
         raise InvalidInputError('--device: cuda requested but no CUDA device is available')
+    rec = resolve_recipe(args)
     if args.stage == 'vae':
-        return _run_vae(args)
+        return _run_vae(args, rec)
     if args.stage == 'world':
-        return _run_world(args)
-    from forest_model.train import dlo_train
-    return int(dlo_train.run(args) or 0)
+        return _run_world(args, rec)
+    return int(dlo_train.run(args, rec) or 0)

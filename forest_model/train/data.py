@@ -4,18 +4,16 @@
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from dataclasses import replace
 
 import numpy as np
-import torch
 
 from forest_model.errors import InvalidInputError
 from forest_model.stage1.sample import Sample
 from forest_model.world.batch import LatentStow
-from forest_model.world.prior import geometry_masks, new_item_prior
+from forest_model.world.encode import StowMasks, encode_stows
 from forest_model.world.vae import MaskVAE
 
-__all__ = ['encode_stows', 'mirror_sample', 'select_samples', 'slot_masks', 'split_holdout']
+__all__ = ['encode_samples', 'select_samples', 'slot_masks', 'split_holdout']
 
 
 def select_samples(samples: Iterable[Sample], *, resolution: int, max_slots: int,
@@ -77,51 +75,10 @@ def slot_masks(samples: Iterable[Sample]) -> np.ndarray:
     return np.stack(masks)
 
 
-def mirror_sample(s: Sample) -> Sample:
-    """The left-right mirror image of a stow: masks, images and boxes flipped about the bin's
-    vertical centre line (x -> 1 - x). Gravity, the walls, the packing rule of the simulated
-    robot and the sweep are symmetric under it, so the mirror is a stow that could happen.
-    """
-    intent = s.intent.astype(np.float32).copy()
-    for x1, x2 in ((1, 3), (5, 7)):
-        if intent[x1] != 0.0 or intent[x2] != 0.0:          # (all zeros: no sweep box)
-            intent[x1], intent[x2] = 1.0 - intent[x2], 1.0 - intent[x1]
-    return replace(
-        s, stow_id=f'{s.stow_id}-mirror', chain_prev='', intent=intent,
-        pre_slots=np.ascontiguousarray(s.pre_slots[:, :, ::-1]),
-        post_slots=np.ascontiguousarray(s.post_slots[:, :, ::-1]),
-        pre_rgb=np.ascontiguousarray(s.pre_rgb[:, ::-1]),
-        item=np.ascontiguousarray(s.item[:, ::-1]),
-        induct_rgb=np.ascontiguousarray(s.induct_rgb[:, ::-1]))
-
-
-@torch.no_grad()
-def encode_stows(vae: MaskVAE, samples: Sequence[Sample], *, with_post: bool = True,
-                 geometry: bool = False, chunk: int = 64) -> list[LatentStow]:
-    """Encode every mask of every sample once (the VAE is frozen while the DiT trains).
-
-    :param geometry: also attach the pixel maps of config.geometry_map (LatentStow.geometry).
-    """
-    vae.eval()
-    out: list[LatentStow] = []
-    for start in range(0, len(samples), chunk):
-        part = samples[start:start + chunk]
-        priors = [new_item_prior(s.pre_slots, s.item, s.intent) for s in part]
-        masks = np.concatenate([np.concatenate([
-            s.pre_slots[1:], s.item[None], prior[None], s.post_slots])
-            for s, prior in zip(part, priors)]).astype(np.float32)
-        z = vae.encode(torch.from_numpy(masks)).numpy()            # (sum, c, h, w)
-        k = 0
-        for s, prior in zip(part, priors):
-            n = s.n_slots
-            pre, item, prior0 = z[k:k + n - 1], z[k + n - 1], z[k + n]
-            post = z[k + n + 1:k + 2 * n + 1]
-            k += 2 * n + 1
-            out.append(LatentStow(pre, item, s.pre_rgb, s.props.astype(np.float32),
-                                  s.intent.astype(np.float32), post if with_post else None,
-                                  prior0=prior0,
-                                  post_mask0=s.post_slots[0].astype(bool) if with_post
-                                  else None,
-                                  geometry=geometry_masks(s.pre_slots, prior) if geometry
-                                  else None))
-    return out
+def encode_samples(vae: MaskVAE, samples: Sequence[Sample], *, with_post: bool = True,
+                   chunk: int = 64) -> list[LatentStow]:
+    """The latent stows of stage-1 samples (world/encode.py; the VAE is frozen while the DiT
+    trains, so every mask is encoded once)."""
+    return encode_stows(vae, [StowMasks(s.pre_slots, s.pre_rgb, s.item, s.props, s.intent,
+                                        s.post_slots if with_post else None)
+                              for s in samples], chunk=chunk)

@@ -29,6 +29,7 @@ from forest_model.errors import InvalidInputError
 from forest_model.stage1.cache import SampleCache
 from forest_model.stage1.sample import Sample
 from forest_model.train.data import split_holdout
+from forest_model.train.recipes import Recipe
 
 __all__ = ['TrainResult', 'run', 'train_dlo']
 
@@ -117,9 +118,9 @@ def _encoder(args: argparse.Namespace, resolution: int) -> tuple[MaskEncoder, di
     return encoder, {'grid': encoder.grid}
 
 
-def run(args: argparse.Namespace) -> int:
-    """`forest train --stage dlo`: args.cache, args.out, args.vae, args.iters, args.seed,
-    args.batch_size, args.device."""
+def run(args: argparse.Namespace, recipe: Recipe) -> int:
+    """`forest train --stage dlo`: args.cache, args.out, args.vae, args.device; iterations,
+    batch and seed from recipe (train/recipes.py, with the command line's overrides)."""
     # One thread: the net is small and the 2 shared cores are oversubscribed otherwise.
     torch.set_num_threads(1)
     cache = SampleCache(args.cache)
@@ -127,10 +128,8 @@ def run(args: argparse.Namespace) -> int:
     if not samples:
         raise InvalidInputError(f'--cache: no samples in {args.cache}')
     encoder, state = _encoder(args, int(samples[0].pre_slots.shape[1]))
-    iters = getattr(args, 'iters', None) or 2000
-    batch = getattr(args, 'batch_size', None) or 64
-    result = train_dlo(samples, encoder, state, iters=int(iters), batch_size=int(batch),
-                       seed=int(getattr(args, 'seed', 0) or 0),
+    result = train_dlo(samples, encoder, state, iters=recipe.dlo.iters,
+                       batch_size=recipe.dlo.batch_size, seed=recipe.seed,
                        device=getattr(args, 'device', None) or 'cpu')
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

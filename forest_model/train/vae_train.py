@@ -11,7 +11,8 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from forest_model.world.config import WorldConfig
+from forest_model.train.recipes import VAERecipe
+from forest_model.world.config import VAEConfig
 from forest_model.world.vae import MaskVAE, mask_iou, vae_loss
 
 __all__ = ['VAEResult', 'evaluate_vae', 'train_vae']
@@ -43,19 +44,22 @@ def evaluate_vae(vae: MaskVAE, masks: np.ndarray, batch: int = 256) -> tuple[flo
     return float(iou.mean()), float(iou[small].mean()) if small.any() else float('nan')
 
 
-def train_vae(train_masks: np.ndarray, val_masks: np.ndarray, config: WorldConfig, *,
-              iters: int = 1500, batch_size: int = 64, lr: float = 2e-3, seed: int = 0,
-              device: str = 'cpu', progress: bool = True) -> VAEResult:
-    """Train a MaskVAE; returns it with its held-out IoU and fitted latent statistics.
+def train_vae(train_masks: np.ndarray, val_masks: np.ndarray, config: VAEConfig,
+              recipe: VAERecipe | None = None, *, seed: int = 0, device: str = 'cpu',
+              progress: bool = True) -> VAEResult:
+    """Train a MaskVAE with recipe's settings (default VAERecipe()); returns it with its
+    held-out IoU and fitted latent statistics.
 
     :param train_masks: (N, R, R) bool slot masks; augmented with horizontal flips.
     """
+    recipe = recipe or VAERecipe()
+    iters, batch_size = recipe.iters, recipe.batch_size
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
     vae = MaskVAE(config).to(device)
-    opt = torch.optim.Adam(vae.parameters(), lr=lr)
+    opt = torch.optim.Adam(vae.parameters(), lr=recipe.lr)
     sched = torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda s: min(1.0, (s + 1) / 50) * (0.05 + 0.95 * 0.5 * (1 + math.cos(
+        opt, lambda s: min(1.0, (s + 1) / recipe.warmup) * (0.05 + 0.95 * 0.5 * (1 + math.cos(
             math.pi * min(s, iters) / iters))))
     data = torch.from_numpy(train_masks)
     history: list[tuple[int, float]] = []
@@ -68,7 +72,7 @@ def train_vae(train_masks: np.ndarray, val_masks: np.ndarray, config: WorldConfi
         flip = torch.rand(batch_size, generator=gen) < 0.5
         x = torch.where(flip[:, None, None], x.flip(-1), x).to(device)    # (B, R, R)
         logits, mean, logvar = vae(x, generator=None)
-        loss, parts = vae_loss(logits, x, mean, logvar, config.kl_weight)
+        loss, parts = vae_loss(logits, x, mean, logvar, recipe.kl_weight)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()

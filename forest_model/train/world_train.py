@@ -16,89 +16,47 @@ import torch.nn.functional as F
 from torch.nn.parallel import DistributedDataParallel
 from tqdm import tqdm
 
+from forest_model.errors import ConfigError
 from forest_model.geometry import copy_paste_gravity, n_iou, o_iou
 from forest_model.stage1.sample import Sample
 from forest_model.train.distributed import DistInfo
+from forest_model.train.recipes import Recipe
 from forest_model.types import StowIntent
 from forest_model.world.batch import LatentStow, StowBatch, collate
 from forest_model.world.checkpoint import FORMAT_WORLD, VERSION, half_state, save_checkpoint
-from forest_model.world.config import WorldConfig
 from forest_model.world.diffusion import DiffusionSchedule
 from forest_model.world.dit import ForestDiT
 from forest_model.world.model import WorldModel
-from forest_model.world.vae import MaskVAE, dice_loss
+from forest_model.world.sampling import SamplingConfig
+from forest_model.world.vae import MaskVAE
 
 __all__ = ['DenoiseLoss', 'WorldResult', 'evaluate_world', 'export_checkpoint', 'train_world']
 
 
 class DenoiseLoss(nn.Module):
-    """L = E w(t) ||f_theta(x_t, t | context) - target||^2 over every post-stow slot latent.
+    """L = E ||f_theta(x_t, t | context) - target||^2 over every post-stow slot latent.
 
-    target is eps (the paper) or v (config.prediction); w(t) = 1 (the paper), min-SNR-gamma
-    or flat in x_0 terms (config.loss_weighting, DiffusionSchedule.loss_weight).
-
-    x_0 is the post latent (the paper) or, with config.residual_prior (our deviation, see
-    world/config.py), the residual post - slot prior: noise is added to what the model
-    must change relative to "nothing moves / copy-paste+gravity".
+    target is eps (the paper) or v (config.prediction). x_0 is the post latent (the paper)
+    or, with config.residual_prior, the residual post - slot prior: noise is added to what
+    the model must change relative to "nothing moves / copy-paste+gravity".
     """
 
-    def __init__(self, dit: ForestDiT, schedule: DiffusionSchedule, attention: str = 'grouped',
-                 vae: MaskVAE | None = None):
+    def __init__(self, dit: ForestDiT, schedule: DiffusionSchedule, attention: str = 'grouped'):
         super().__init__()
         self.dit = dit
         self.schedule = schedule
         self.attention = attention
-        # The frozen VAE of config.mask_loss, kept out of the module's parameters and
-        # buffers (DDP syncs only the DiT).
-        object.__setattr__(self, 'vae', vae)
 
     def forward(self, batch: StowBatch, t: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
         counts = torch.tensor(batch.n_slots, device=t.device)
         t_slot = t.repeat_interleave(counts)                              # (sum S,)
         x0 = batch.post                                                   # (sum S, c, h, w)
-        prior = batch.slot_prior() if self.dit.config.residual_prior else None
-        if prior is not None:
-            x0 = x0 - prior
+        if self.dit.config.residual_prior:
+            x0 = x0 - batch.slot_prior()
         x_t = self.schedule.add_noise(x0, noise, t_slot)                  # (sum S, c, h, w)
         ctx = self.dit.context(batch, self.attention)
-        cfg = self.dit.config
-        target = self.schedule.target(x0, noise, t_slot, cfg.prediction)
-        out = self.dit(x_t, t, ctx)
-        weight = self.schedule.loss_weight(t_slot, cfg.prediction, cfg.loss_weighting,
-                                           cfg.min_snr_gamma)
-        if weight is None:
-            loss = F.mse_loss(out, target)
-        else:
-            per_slot = (out - target).pow(2).flatten(1).mean(1)           # (sum S,)
-            loss = (weight * per_slot).mean()
-        if cfg.mask_loss > 0:
-            loss = loss + cfg.mask_loss * self.mask_loss(batch, t, x_t, out, counts, prior)
-        return loss
-
-    def mask_loss(self, batch: StowBatch, t: torch.Tensor, x_t: torch.Tensor,
-                  out: torch.Tensor, counts: torch.Tensor,
-                  prior: torch.Tensor | None = None) -> torch.Tensor:
-        """BCE + Dice of the decoded x_0 estimate of each new item against its post mask,
-        over the stows with t >= mask_loss_t_min * T, scaled by their share of the batch.
-
-        :param prior: batch.slot_prior(), when the caller already has it.
-        """
-        cfg = self.dit.config
-        if self.vae is None or batch.post_mask0 is None:
-            raise ValueError('mask_loss: needs the VAE and the post masks of the new items '
-                             '(LatentStow.post_mask0)')
-        sel = t >= int(cfg.mask_loss_t_min * self.schedule.num_train_timesteps)   # (B,)
-        if not bool(sel.any()):
-            return out.sum() * 0.0
-        rows = (torch.cumsum(counts, 0) - counts)[sel]                     # slot 0 rows
-        x0 = self.schedule.predict_x0(out[rows], x_t[rows], t[sel], cfg.prediction)
-        x0 = x0.clamp(-cfg.clip_sample, cfg.clip_sample)
-        if cfg.residual_prior:
-            x0 = x0 + (batch.slot_prior() if prior is None else prior)[rows]
-        logits = self.vae.decode(x0)                                       # (n, R, R)
-        target = batch.post_mask0[sel].to(logits.dtype)
-        value = F.binary_cross_entropy_with_logits(logits, target) + dice_loss(logits, target)
-        return value * sel.float().mean()
+        target = self.schedule.target(x0, noise, t_slot, self.dit.config.prediction)
+        return F.mse_loss(self.dit(x_t, t, ctx), target)
 
 
 @dataclass
@@ -119,10 +77,11 @@ def _requests(samples: list[Sample]):
             for s in samples]
 
 
-def evaluate_world(model: WorldModel, held: list[Sample], steps: int = 25,
-                   seed: int = 0) -> tuple[float, float]:
-    """Mean N-IoU and O-IoU of model predictions on held-out samples."""
-    preds = model.predict_many(_requests(held), steps=steps, seed=seed, chunk=32)
+def evaluate_world(model: WorldModel, held: list[Sample],
+                   sampling: SamplingConfig | None = None) -> tuple[float, float]:
+    """Mean N-IoU and O-IoU of model predictions on held-out samples (sampling: default the
+    model's)."""
+    preds = model.predict_many(_requests(held), sampling=sampling, chunk=32)
     n = [n_iou(p.slots, s.post_slots) for p, s in zip(preds, held)]
     o = [o_iou(p.slots, s.post_slots) for p, s in zip(preds, held)]
     return float(np.mean(n)), float(np.nanmean(o)) if np.isfinite(o).any() else float('nan')
@@ -133,17 +92,18 @@ def baseline_n_iou(held: list[Sample]) -> float:
                                 s.post_slots) for s in held]))
 
 
-def _lr_lambda(warmup: int, iters: int):
+def _lr_lambda(warmup: int, iters: int, final: float):
     def f(step: int) -> float:
         cos = 0.5 * (1 + math.cos(math.pi * min(step, iters) / max(iters, 1)))
-        return min(1.0, (step + 1) / warmup) * (0.1 + 0.9 * cos)
+        return min(1.0, (step + 1) / max(warmup, 1)) * (final + (1 - final) * cos)
     return f
 
 
-def checkpoint_dict(config: WorldConfig, model: ForestDiT, ema: ForestDiT, vae: MaskVAE,
+def checkpoint_dict(recipe: Recipe, model: ForestDiT, ema: ForestDiT, vae: MaskVAE,
                     step: int, optimizer=None, result: WorldResult | None = None
                     ) -> dict[str, Any]:
-    data = {'format': FORMAT_WORLD, 'version': VERSION, 'config': config.to_dict(),
+    data = {'format': FORMAT_WORLD, 'version': VERSION, 'config': recipe.model.to_dict(),
+            'recipe': recipe.to_dict(), 'sampling': recipe.sampling.to_dict(),
             'model': model.state_dict(), 'ema': ema.state_dict(), 'vae': vae.state_dict(),
             'step': int(step)}
     if optimizer is not None:
@@ -164,23 +124,30 @@ def export_checkpoint(full: dict[str, Any], path) -> None:
     save_checkpoint(slim, path)
 
 
-def train_world(train: list[LatentStow], held: list[Sample], config: WorldConfig,
-                vae: MaskVAE, *, iters: int, batch_size: int = 32, lr: float = 5e-4,
-                seed: int = 0, device: str = 'cpu', eval_every: int = 500,
-                eval_steps: int = 25, out=None, resume: dict[str, Any] | None = None,
-                dist: DistInfo | None = None, ema_decay: float = 0.999,
+def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae: MaskVAE, *,
+                seed: int | None = None, device: str = 'cpu', out=None,
+                resume: dict[str, Any] | None = None, dist: DistInfo | None = None,
                 progress: bool = True) -> WorldResult:
-    """Train ForestDiT on latent stows; rank 0 evaluates on held and writes out.
+    """Train ForestDiT (recipe.model) on latent stows with recipe.world's settings; rank 0
+    evaluates on held (recipe.sampling, one sample) and writes out.
 
-    :param batch_size: stows per process and step.
+    :param seed: default recipe.seed.
     :param resume: a checkpoint dict of a previous run to continue from.
     """
     dist = dist or DistInfo()
+    config, opt_cfg = recipe.model, recipe.world
+    seed = recipe.seed if seed is None else int(seed)
+    if opt_cfg.batch_size % dist.world_size:
+        raise ConfigError(f'batch_size: {opt_cfg.batch_size} does not divide over '
+                          f'{dist.world_size} processes')
+    batch_size = opt_cfg.batch_size // dist.world_size
+    iters = opt_cfg.iters
     torch.manual_seed(seed)
     model = ForestDiT(config).to(device)
     ema = copy.deepcopy(model).eval().requires_grad_(False)
-    schedule = DiffusionSchedule(config.diffusion_steps, config.schedule)
-    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=0.0)
+    schedule = DiffusionSchedule(config.diffusion_steps)
+    opt = torch.optim.AdamW(model.parameters(), lr=opt_cfg.lr,
+                            weight_decay=opt_cfg.weight_decay)
     start = 0
     result = WorldResult(ema, 0)
     if resume is not None:
@@ -191,16 +158,15 @@ def train_world(train: list[LatentStow], held: list[Sample], config: WorldConfig
         hist = resume.get('history', {})
         result.loss_history = [tuple(x) for x in hist.get('loss', [])]
         result.eval_history = [tuple(x) for x in hist.get('eval', [])]
-    lr_at = _lr_lambda(100, iters)
+    lr_at = _lr_lambda(opt_cfg.warmup, iters, opt_cfg.final_lr)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_at(s + start))
-    if config.mask_loss > 0:
-        vae = vae.to(device).eval().requires_grad_(False)
-    loss_fn: nn.Module = DenoiseLoss(model, schedule, vae=vae if config.mask_loss > 0 else None)
+    loss_fn: nn.Module = DenoiseLoss(model, schedule)
     if dist.enabled:
         loss_fn = DistributedDataParallel(loss_fn)
     gen = torch.Generator().manual_seed(seed * 1000 + dist.rank + 7919 * start)
     if dist.is_main and held:
         result.baseline_n_iou = baseline_n_iou(held)
+    eval_sampling = recipe.sampling.with_(steps=opt_cfg.eval_steps, samples=1)
     t0 = time.perf_counter()
     seen = 0
     bar = tqdm(range(start, iters), desc='world', disable=not (progress and dist.is_main),
@@ -210,16 +176,15 @@ def train_world(train: list[LatentStow], held: list[Sample], config: WorldConfig
         idx = torch.randint(0, len(train), (batch_size,), generator=gen).tolist()
         batch = collate([train[i] for i in idx], max_slots=config.max_slots,
                         generator=gen).to(device)
-        t = schedule.sample_timesteps(batch.size, gen, config.train_t_max,
-                                      config.train_t_power).to(device)
+        t = schedule.sample_timesteps(batch.size, gen).to(device)
         noise = torch.randn(batch.post.shape, generator=gen).to(device)
         loss = loss_fn(batch, t, noise)
         opt.zero_grad(set_to_none=True)
         loss.backward()
-        nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        nn.utils.clip_grad_norm_(model.parameters(), opt_cfg.grad_clip)
         opt.step()
         sched.step()
-        decay = min(ema_decay, (1 + step) / (10 + step))
+        decay = min(opt_cfg.ema_decay, (1 + step) / (10 + step))
         with torch.no_grad():
             for pe, pm in zip(ema.parameters(), model.parameters()):
                 pe.lerp_(pm, 1 - decay)
@@ -230,17 +195,20 @@ def train_world(train: list[LatentStow], held: list[Sample], config: WorldConfig
             result.samples_per_s = seen / (time.perf_counter() - t0)
             bar.set_postfix(loss=f'{value:.4f}', samples_s=f'{result.samples_per_s:.1f}')
         last = step == iters - 1
-        if dist.is_main and ((eval_every and (step + 1) % eval_every == 0) or last):
+        every = opt_cfg.eval_every
+        if dist.is_main and ((every and (step + 1) % every == 0) or last):
             if held:
-                wm = WorldModel(config, copy.deepcopy(ema).cpu(), vae)
-                niou, oiou = evaluate_world(wm, held, steps=eval_steps)
+                wm = WorldModel(config, copy.deepcopy(ema).cpu(), copy.deepcopy(vae).cpu(),
+                                sampling=eval_sampling)
+                niou, oiou = evaluate_world(wm, held)
                 result.eval_history.append((step + 1, niou, oiou))
                 tqdm.write(f'step {step + 1}: held-out N-IoU {niou:.3f} O-IoU {oiou:.3f} '
-                           f'(cp+gravity N-IoU {result.baseline_n_iou:.3f})')
+                           f'(cp+gravity N-IoU {result.baseline_n_iou:.3f}; '
+                           f'{eval_sampling.describe()})')
             result.step = step + 1
             result.seconds = time.perf_counter() - t0
             if out is not None:
-                save_checkpoint(checkpoint_dict(config, model, ema, vae, step + 1, opt,
+                save_checkpoint(checkpoint_dict(recipe, model, ema, vae, step + 1, opt,
                                                 result), out)
     result.step = iters
     result.seconds = time.perf_counter() - t0

@@ -48,18 +48,13 @@ class PackedLayout:
     #: (Nk,) stow index of each condition token.
     kv_seg: torch.Tensor
     groups: tuple[_Group, ...]
-    #: padded layout only: (B, Lq) / (B, Lk) bool, True for real (not padding) tokens.
-    q_valid: torch.Tensor | None = None
-    kv_valid: torch.Tensor | None = None
 
     @property
     def n_stows(self) -> int:
         return len(self.q_lens)
 
     @classmethod
-    def build(cls, q_lens, kv_lens, mode: str = 'grouped', device=None,
-              q_valid: torch.Tensor | None = None,
-              kv_valid: torch.Tensor | None = None) -> PackedLayout:
+    def build(cls, q_lens, kv_lens, mode: str = 'grouped', device=None) -> PackedLayout:
         """Layout of stows with q_lens noisy and kv_lens condition tokens, in this order."""
         if mode not in ATTENTION_MODES:
             raise ValueError(f'attention mode: expected one of {ATTENTION_MODES}, got {mode!r}')
@@ -78,7 +73,7 @@ class PackedLayout:
         seg = torch.arange(len(q_lens), device=device)
         q_seg = torch.repeat_interleave(seg, torch.tensor(q_lens, device=device))
         kv_seg = torch.repeat_interleave(seg, torch.tensor(kv_lens, device=device))
-        return cls(q_lens, kv_lens, mode, q_seg, kv_seg, tuple(groups), q_valid, kv_valid)
+        return cls(q_lens, kv_lens, mode, q_seg, kv_seg, tuple(groups))
 
 
 def _sdpa_heads(q, k, v, mask=None):
@@ -102,7 +97,6 @@ def packed_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor,
     if layout.mode == 'mask':
         mask = layout.q_seg[:, None] == k_seg[None, :]                  # (Nq, Nk)
         return _sdpa_heads(q[None], k[None], v[None], mask[None, None])[0]
-    valid = layout.kv_valid if cross else layout.q_valid
     outs = []
     for g in layout.groups:
         lk = g.kv_len if cross else g.q_len
@@ -110,8 +104,5 @@ def packed_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor,
         qg = q[g.q_start:g.q_start + g.n * g.q_len].unflatten(0, (g.n, g.q_len))
         kg = k[ks:ks + g.n * lk].unflatten(0, (g.n, lk))                # (n, Lk, H, dh)
         vg = v[ks:ks + g.n * lk].unflatten(0, (g.n, lk))
-        mask = None
-        if valid is not None:                                           # padded baseline
-            mask = valid[:, None, None, :]                              # (B, 1, 1, Lk)
-        outs.append(_sdpa_heads(qg, kg, vg, mask).flatten(0, 1))
+        outs.append(_sdpa_heads(qg, kg, vg).flatten(0, 1))
     return outs[0] if len(outs) == 1 else torch.cat(outs)

@@ -30,10 +30,6 @@ class LatentStow:
     #: (S, R, R) bool, inference only: the slot priors as masks (slot 0 the new item's
     #: prior placement, slot k its pre-stow mask), for prior-corrected decoding (model.py).
     prior_masks: np.ndarray | None = None
-    #: (R, R) bool, training only: the new item's post-stow mask (config.mask_loss).
-    post_mask0: np.ndarray | None = None
-    #: (2, R, R) bool: world/prior.geometry_masks (config.geometry_map).
-    geometry: np.ndarray | None = None
 
     @property
     def n_slots(self) -> int:
@@ -57,8 +53,6 @@ class StowBatch:
     pre_ids: torch.Tensor      # (sum(S) - B,) the same indexes for the pre slots
     post: torch.Tensor | None = None   # (sum(S), c, h, w)
     prior0: torch.Tensor | None = None  # (B, c, h, w)
-    post_mask0: torch.Tensor | None = None  # (B, R, R) bool: the new item's post mask
-    geometry: torch.Tensor | None = None    # (B, 2, R, R) float: LatentStow.geometry
     #: order[j] = index, in the stows given to collate, of the batch's stow j.
     order: tuple[int, ...] = ()
 
@@ -110,8 +104,6 @@ def collate(stows: Sequence[LatentStow], *, max_slots: int,
         post_ids.append(torch.cat([torch.zeros(1, dtype=torch.long), ids]))
     has_post = all(s.post is not None for s in stows)
     has_prior = all(s.prior0 is not None for s in stows)
-    has_mask0 = all(s.post_mask0 is not None for s in stows)
-    has_geometry = all(s.geometry is not None for s in stows)
     c_shape = stows[0].item.shape
     pre = [s.pre for s in stows if len(s.pre)]
     return StowBatch(
@@ -126,9 +118,5 @@ def collate(stows: Sequence[LatentStow], *, max_slots: int,
         pre_ids=torch.cat(pre_ids),
         post=torch.from_numpy(np.concatenate([s.post for s in stows])) if has_post else None,
         prior0=torch.from_numpy(np.stack([s.prior0 for s in stows])) if has_prior else None,
-        post_mask0=torch.from_numpy(np.stack([s.post_mask0 for s in stows]))
-        if has_mask0 else None,
-        geometry=torch.from_numpy(np.stack([s.geometry for s in stows])).float()
-        if has_geometry else None,
         order=tuple(order),
     )

@@ -18,7 +18,9 @@ __all__ = ['FORMAT_VAE', 'FORMAT_WORLD', 'VERSION', 'half_state', 'load_checkpoi
 
 FORMAT_VAE = 'forest-vae'
 FORMAT_WORLD = 'forest-world'
-VERSION = 1
+#: 2: the model config holds architecture only; world checkpoints carry 'sampling' (and
+#: 'recipe', the training recipe) beside it. Version 1 still loads (_from_v1).
+VERSION = 2
 
 
 def save_checkpoint(data: dict[str, Any], path: str | os.PathLike) -> None:
@@ -45,12 +47,32 @@ def load_checkpoint(path: str | os.PathLike, fmt: str, required: tuple[str, ...]
     if not isinstance(data, dict) or data.get('format') != fmt:
         got = data.get('format') if isinstance(data, dict) else type(data).__name__
         raise CheckpointError(f'checkpoint: {str(path)!r} has format {got!r}, expected {fmt!r}')
-    if data.get('version') != VERSION:
+    if data.get('version') not in (1, VERSION):
         raise CheckpointError(f'checkpoint: {str(path)!r} has version {data.get("version")!r}, '
-                              f'expected {VERSION}')
+                              f'expected 1 or {VERSION}')
     missing = [k for k in ('config', *required) if k not in data]
     if missing:
         raise CheckpointError(f'checkpoint: {str(path)!r} lacks {missing}')
+    if data['version'] == 1:
+        data = _from_v1(data, fmt)
+    return data
+
+
+def _from_v1(data: dict[str, Any], fmt: str) -> dict[str, Any]:
+    """A version-1 checkpoint as version 2: its config's sampling fields become 'sampling'
+    (steps and samples as version 1's predict defaulted: 50 and 1); WorldConfig.from_dict
+    drops its training fields."""
+    data = dict(data, version=VERSION)
+    cfg = data['config']
+    if fmt == FORMAT_WORLD and 'sampling' not in data:
+        direct = float(cfg.get('sample_strength', 1.0))
+        sweep = cfg.get('sweep_strength')
+        data['sampling'] = {'steps': 50, 'samples': 1, 'seed': 0, 'sampler': 'ddim',
+                            'direct_strength': direct,
+                            'sweep_strength': direct if sweep is None else float(sweep),
+                            'prior_decode': bool(cfg.get('prior_decode', True)),
+                            'snap_iou': float(cfg.get('snap_iou', 0.0))}
+        data.setdefault('recipe', None)
     return data
 
 

@@ -10,15 +10,16 @@ import os
 import numpy as np
 import torch
 
-from forest_model.errors import CheckpointError, InvalidInputError
+from forest_model.errors import CheckpointError, ConfigError, InvalidInputError
 from forest_model.types import StowIntent
 from forest_model.world.batch import LatentStow, StowBatch, collate
 from forest_model.world.checkpoint import FORMAT_WORLD, load_checkpoint
 from forest_model.world.config import WorldConfig
 from forest_model.world.decode import confidence, medoid_sample, resolve_labels
-from forest_model.world.diffusion import DiffusionSchedule, Sampler
+from forest_model.world.diffusion import DiffusionSchedule, Scheduler
 from forest_model.world.dit import ForestDiT
-from forest_model.world.prior import geometry_masks, new_item_prior
+from forest_model.world.encode import StowMasks, encode_stows
+from forest_model.world.sampling import PAPER_SAMPLING, SamplingConfig
 from forest_model.world.vae import MaskVAE
 
 __all__ = ['Prediction', 'WorldModel']
@@ -48,33 +49,33 @@ class WorldModel:
     """A trained FOREST world model (DiT + mask VAE) ready to predict."""
 
     def __init__(self, config: WorldConfig, dit: ForestDiT, vae: MaskVAE, *,
-                 device: str | torch.device = 'cpu', sampler: str = 'ddim',
+                 sampling: SamplingConfig = PAPER_SAMPLING, device: str | torch.device = 'cpu',
                  attention: str = 'grouped'):
+        """:param sampling: the default of predict (a checkpoint's: its recipe's choice)."""
         self.config = config
+        self.sampling = sampling
         self.device = torch.device(device)
         self.dit = dit.to(self.device).eval()
         self.vae = vae.to(self.device).eval()
-        self.schedule = DiffusionSchedule(config.diffusion_steps, config.schedule)
-        self.sampler_kind = sampler
+        self.schedule = DiffusionSchedule(config.diffusion_steps)
         self.attention = attention
-        #: SDEdit strengths (direct, sweep) used by predict (config.strengths; settable for
-        #: tuning).
-        self.strengths = config.strengths
 
     @classmethod
     def load(cls, path: str | os.PathLike, device: str | torch.device = 'cpu') -> WorldModel:
-        """Load a world checkpoint (EMA weights); CheckpointError when missing or broken."""
+        """Load a world checkpoint (EMA weights) with its sampling config; CheckpointError
+        when missing or broken."""
         data = load_checkpoint(path, FORMAT_WORLD, required=('ema', 'vae'))
         try:
             config = WorldConfig.from_dict(data['config'])
+            sampling = SamplingConfig.from_dict(data['sampling'])
             dit = ForestDiT(config)
             dit.load_state_dict(_float_state(data['ema']))
-            vae = MaskVAE(config)
+            vae = MaskVAE(config.vae)
             vae.load_state_dict(_float_state(data['vae']))
         except (RuntimeError, ValueError, TypeError, KeyError) as exc:
             raise CheckpointError(f'checkpoint: {str(path)!r} does not match its config '
                                   f'({exc})') from exc
-        return cls(config, dit, vae, device=device)
+        return cls(config, dit, vae, sampling=sampling, device=device)
 
     @property
     def resolution(self) -> int:
@@ -89,73 +90,57 @@ class WorldModel:
         return self.config.model_name
 
     # -- building blocks -------------------------------------------------------------------
-    @torch.no_grad()
     def encode(self, pre_slots: np.ndarray, pre_rgb: np.ndarray, item: np.ndarray,
                props: np.ndarray, intents: Sequence[StowIntent]) -> list[LatentStow]:
-        """One LatentStow per intent (VAE latents of the pre slots, item, slot-0 prior)."""
-        vecs = [intent.as_vector() for intent in intents]
-        priors = [new_item_prior(pre_slots, item, v) for v in vecs]
-        masks = np.concatenate([pre_slots[1:], item[None], np.stack(priors)]).astype(np.float32)
-        z = self.vae.encode(torch.from_numpy(masks).to(self.device)).cpu().numpy()
-        n = pre_slots.shape[0] - 1
-        use_prior = self.config.slot_prior or self.config.residual_prior
-        return [LatentStow(z[:n], z[n], pre_rgb, props, v,
-                           prior0=z[n + 1 + i] if use_prior else None,
-                           prior_masks=np.concatenate([prior[None], pre_slots[1:]])
-                           if use_prior else None,
-                           geometry=geometry_masks(pre_slots, prior)
-                           if self.config.geometry_map else None)
-                for i, (v, prior) in enumerate(zip(vecs, priors))]
+        """One LatentStow per intent (world/encode.py, the encoder training uses too); a
+        model with neither slot prior nor residual prior gets no priors (the paper's)."""
+        stows = encode_stows(self.vae, [StowMasks(pre_slots, pre_rgb, item, props,
+                                                  intent.as_vector()) for intent in intents],
+                             prior_masks=True)
+        if not (self.config.slot_prior or self.config.residual_prior):
+            for s in stows:
+                s.prior0 = s.prior_masks = None
+        return stows
 
     @torch.no_grad()
-    def sample_latents(self, batch: StowBatch, steps: int, generator: torch.Generator,
-                       strength: float | tuple[float, float] | None = None) -> torch.Tensor:
+    def sample_latents(self, batch: StowBatch, generator: torch.Generator,
+                       sampling: SamplingConfig | None = None) -> torch.Tensor:
         """Reverse diffusion for a packed batch -> post-stow latents (sum S, c, h, w).
 
         With config.residual_prior the chain denoises the residual post - prior and the
-        slot prior (batch.slot_prior()) is added back before decoding.
-
-        :param strength: SDEdit strength, one for all stows or (direct, sweep); default
-            ``self.strengths``. A stow of strength s < 1 starts from its slot prior noised to
-            the timestep at fraction s of the chain and runs only the last s of the steps;
-            stows that start later wait (their slots are left untouched until then).
+        slot prior (batch.slot_prior()) is added back before decoding. Each stow joins the
+        chain at the step of its mode's SDEdit strength (Scheduler.first_steps), from its
+        slot prior noised to that step; until then its slots are left untouched.
         """
-        cfg = self.config
+        cfg, sampling = self.config, sampling or self.sampling
         batch = batch.to(self.device)
-        sampler = Sampler(self.schedule, self.sampler_kind, clip_sample=cfg.clip_sample,
-                          prediction=cfg.prediction)
-        sampler.set_timesteps(steps)
-        n_steps = len(sampler.timesteps)
-        n = sum(batch.n_slots)
-        shape = (n, cfg.latent_channels, cfg.latent_size, cfg.latent_size)
-        noise = torch.randn(shape, generator=generator).to(self.device)
-        strength = self.strengths if strength is None else strength
-        if not isinstance(strength, tuple):
-            strength = (float(strength), float(strength))
-        starts = [min(n_steps - 1, int(round(n_steps * (1.0 - s)))) for s in strength]
-        sweep = batch.intent[:, 0] >= 0.5                                     # (B,)
-        first = torch.where(sweep, starts[1], starts[0])                     # (B,)
+        scheduler = Scheduler(self.schedule, sampling.sampler, cfg.prediction, cfg.clip_sample)
+        scheduler.set_timesteps(sampling.steps)
         counts = torch.tensor(batch.n_slots, device=self.device)
+        sweep = batch.intent[:, 0] >= 0.5                                     # (B,)
+        direct_s, sweep_s = (torch.tensor(s, dtype=torch.float64) for s in sampling.strengths)
+        first = scheduler.first_steps(torch.where(sweep.cpu(), sweep_s, direct_s))   # (B,)
+        first = first.to(self.device)
         first_slot = first.repeat_interleave(counts)                          # (sum S,)
+        shape = (int(counts.sum()), cfg.latent_channels, cfg.latent_size, cfg.latent_size)
+        noise = torch.randn(shape, generator=generator).to(self.device)
         x0 = (torch.zeros_like(noise) if cfg.residual_prior
               else batch.slot_prior().to(self.device))
-        x = noise
         ctx = self.dit.context(batch, self.attention)
-        ts = torch.tensor(sampler.timesteps, device=self.device)             # (steps,)
         begin = int(first.min())
+        ts = torch.tensor(scheduler.timesteps[begin:], device=self.device)   # (steps,)
         t_all = ts[:, None].expand(-1, batch.size)                           # (steps, B)
-        mods_all = self.dit.modulations(t_all[begin:], ctx.psi_intent[None])  # [(n, B, .)]
-        mixed = bool((first != begin).any())
-        for i in range(begin, n_steps):
+        mods = self.dit.modulations(t_all, ctx.psi_intent[None])             # [(steps, B, .)]
+        x = noise
+        for j, t in enumerate(scheduler.timesteps[begin:]):
+            i = begin + j
             starting = first_slot == i
             if i > 0 and bool(starting.any()):                               # SDEdit start
-                t0 = torch.full((int(starting.sum()),), sampler.timesteps[i],
-                                device=self.device)
                 x = x.clone()
-                x[starting] = self.schedule.add_noise(x0[starting], noise[starting], t0)
-            out = self.dit(x, t_all[i], ctx, [m[i - begin] for m in mods_all])
-            step = sampler.step(out, i, x, generator=generator).prev_sample
-            x = torch.where((first_slot <= i)[:, None, None, None], step, x) if mixed else step
+                x[starting] = scheduler.add_noise(x0[starting], noise[starting], t)
+            out = self.dit(x, t_all[j], ctx, [m[j] for m in mods])
+            step = scheduler.step(out, t, x, generator=generator).prev_sample
+            x = torch.where((first_slot <= i)[:, None, None, None], step, x)
         if cfg.residual_prior:
             x = x + batch.slot_prior()
         return x
@@ -167,25 +152,26 @@ class WorldModel:
 
     @torch.no_grad()
     def decode_batch(self, latents: torch.Tensor, batch: StowBatch,
-                     stows: Sequence[LatentStow]) -> torch.Tensor:
+                     stows: Sequence[LatentStow], prior_decode: bool) -> torch.Tensor:
         """Sampled latents of a packed batch -> (sum S, R, R) slot probabilities.
 
-        With config.prior_decode (and slot priors), prior-corrected decoding:
+        With prior_decode (SamplingConfig; the stows need slot priors), prior-corrected
+        decoding:
         p = clip(prior mask + sigmoid(D(z)) - sigmoid(D(z_prior)), 0, 1). A slot sampled at
         its prior returns its prior mask exactly; a moved slot keeps the decoder's change.
         """
         prob = self.decode_prob(latents)
         ordered = [stows[i] for i in batch.order]
-        if not self.config.prior_decode or any(s.prior_masks is None for s in ordered):
+        if not prior_decode or any(s.prior_masks is None for s in ordered):
             return prob
         prior = self.decode_prob(batch.slot_prior().to(self.device))
         masks = torch.from_numpy(np.concatenate([s.prior_masks for s in ordered]))
         return (masks.to(self.device, prob.dtype) + (prob - prior)).clamp_(0.0, 1.0)
 
-    def _keep_in_place(self, prob: torch.Tensor, prior_masks: np.ndarray | None) -> None:
-        """config.snap_iou: a pre-existing slot (k >= 1) predicted close to its pre-stow mask
-        becomes that mask (in place on the (S, R, R) probabilities)."""
-        snap = float(self.config.snap_iou)
+    @staticmethod
+    def keep_in_place(prob: torch.Tensor, prior_masks: np.ndarray | None, snap: float) -> None:
+        """SamplingConfig.snap_iou: a pre-existing slot (k >= 1) predicted with IoU >= snap to
+        its pre-stow mask becomes that mask (in place on the (S, R, R) probabilities)."""
         if snap <= 0.0 or prior_masks is None or prob.shape[0] < 2:
             return
         prior = torch.from_numpy(np.asarray(prior_masks[1:], dtype=bool))   # (S - 1, R, R)
@@ -195,13 +181,14 @@ class WorldModel:
         keep = (union > 0) & (inter >= snap * union)
         prob[1:][keep] = prior[keep].to(prob.dtype)
 
-    def _predict_batch(self, stows: list[LatentStow], groups: int, samples: int, steps: int,
-                       seed: int) -> list[Prediction]:
-        """stows = groups x samples (group-major); one packed sampling call."""
-        generator = torch.Generator().manual_seed(int(seed))
+    def _predict_batch(self, stows: list[LatentStow], groups: int,
+                       sampling: SamplingConfig) -> list[Prediction]:
+        """stows = groups x sampling.samples (group-major); one packed sampling call."""
+        samples = sampling.samples
+        generator = torch.Generator().manual_seed(int(sampling.seed))
         batch = collate(stows, max_slots=self.max_slots)
-        prob = self.decode_batch(self.sample_latents(batch, steps, generator), batch,
-                                 stows).cpu()
+        latents = self.sample_latents(batch, generator, sampling)
+        prob = self.decode_batch(latents, batch, stows, sampling.prior_decode).cpu()
         per_stow = list(torch.split(prob, list(batch.n_slots)))           # [(S, R, R)]
         restored: list[torch.Tensor] = [None] * len(stows)                # type: ignore
         for j, i in enumerate(batch.order):
@@ -210,7 +197,7 @@ class WorldModel:
         for g in range(groups):
             p = torch.stack(restored[g * samples:(g + 1) * samples])         # (n, S, R, R)
             for one in p:
-                self._keep_in_place(one, stows[g * samples].prior_masks)
+                self.keep_in_place(one, stows[g * samples].prior_masks, sampling.snap_iou)
             labels = resolve_labels(p)                                       # (n, R, R)
             slots = labels[:, None] == torch.arange(1, p.shape[1] + 1)[:, None, None]
             best = medoid_sample(slots)
@@ -221,9 +208,17 @@ class WorldModel:
         return out
 
     # -- the public API ----------------------------------------------------------------------
+    def resolve(self, sampling: SamplingConfig | None = None, **changes) -> SamplingConfig:
+        """sampling (default: the model's) with the given fields changed (None: kept)."""
+        try:
+            return (sampling or self.sampling).with_(**changes)
+        except ConfigError as exc:
+            raise InvalidInputError(str(exc)) from exc
+
     def predict(self, pre_slots: np.ndarray, pre_rgb: np.ndarray, item: np.ndarray,
-                props, intents: Sequence[StowIntent], *, steps: int = 50, samples: int = 1,
-                seed: int = 0) -> list[Prediction]:
+                props, intents: Sequence[StowIntent], *, sampling: SamplingConfig | None = None,
+                steps: int | None = None, samples: int | None = None,
+                seed: int | None = None) -> list[Prediction]:
         """Predict the post-stow state for each intent, all intents x samples in one call.
 
         :param pre_slots: (S, R, R) bool; slot 0 is the new item and must be empty.
@@ -231,34 +226,41 @@ class WorldModel:
         :param item: (R, R) bool canonical new-item mask.
         :param props: 6 item property bits (ItemProps.as_array()).
         :param intents: one or more StowIntent candidates.
+        :param sampling: steps, samples, seed, strengths and decoding switches (default: the
+            model's, ``self.sampling``); steps, samples and seed override its fields.
         :returns: one Prediction per intent, in order.
         """
+        sampling = self.resolve(sampling, steps=steps, samples=samples, seed=seed)
         pre_slots, pre_rgb, item, props = self._validate(pre_slots, pre_rgb, item, props,
-                                                         intents, steps, samples)
+                                                         intents, sampling)
         stows = [s for s in self.encode(pre_slots, pre_rgb, item, props, intents)
-                 for _ in range(samples)]
-        return self._predict_batch(stows, len(intents), samples, steps, seed)
+                 for _ in range(sampling.samples)]
+        return self._predict_batch(stows, len(intents), sampling)
 
-    def predict_many(self, requests: Sequence[tuple], *, steps: int = 50, samples: int = 1,
-                     seed: int = 0, chunk: int = 32) -> list[Prediction]:
+    def predict_many(self, requests: Sequence[tuple], *, sampling: SamplingConfig | None = None,
+                     steps: int | None = None, samples: int | None = None,
+                     seed: int | None = None, chunk: int = 32) -> list[Prediction]:
         """Predict many different stows, packed chunk stows per call (for evaluation).
 
         :param requests: (pre_slots, pre_rgb, item, props, intent) tuples.
+        :param sampling: as for predict; chunk i is sampled with seed ``sampling.seed + i``.
         """
+        sampling = self.resolve(sampling, steps=steps, samples=samples, seed=seed)
+        n = sampling.samples
         stows = []
         for pre_slots, pre_rgb, item, props, intent in requests:
             pre_slots, pre_rgb, item, props = self._validate(pre_slots, pre_rgb, item, props,
-                                                             [intent], steps, samples)
-            stows += self.encode(pre_slots, pre_rgb, item, props, [intent]) * samples
-        per_call = max(1, chunk // samples)
+                                                             [intent], sampling)
+            stows += self.encode(pre_slots, pre_rgb, item, props, [intent]) * n
+        per_call = max(1, chunk // n)
         out: list[Prediction] = []
         for start in range(0, len(requests), per_call):
-            part = stows[start * samples:(start + per_call) * samples]
-            out += self._predict_batch(part, len(part) // samples, samples, steps,
-                                       seed + start)
+            part = stows[start * n:(start + per_call) * n]
+            out += self._predict_batch(part, len(part) // n,
+                                       sampling.with_(seed=sampling.seed + start))
         return out
 
-    def _validate(self, pre_slots, pre_rgb, item, props, intents, steps, samples):
+    def _validate(self, pre_slots, pre_rgb, item, props, intents, sampling: SamplingConfig):
         r = self.resolution
         if not isinstance(pre_slots, np.ndarray) or pre_slots.dtype != bool \
                 or pre_slots.ndim != 3 or pre_slots.shape[1:] != (r, r):
@@ -289,11 +291,9 @@ class WorldModel:
             if not isinstance(intent, StowIntent):
                 raise InvalidInputError(f'intents[{i}]: expected StowIntent, got '
                                         f'{type(intent).__name__}')
-        if not 1 <= int(steps) <= self.config.diffusion_steps:
+        if not 1 <= int(sampling.steps) <= self.config.diffusion_steps:
             raise InvalidInputError(f'steps: expected 1..{self.config.diffusion_steps}, '
-                                    f'got {steps}')
-        if int(samples) < 1:
-            raise InvalidInputError(f'samples: expected >= 1, got {samples}')
+                                    f'got {sampling.steps}')
         return pre_slots, pre_rgb, item, props
 
 

@@ -13,16 +13,9 @@ import numpy as np
 
 from forest_model.geometry import copy_paste_gravity
 
-__all__ = ['geometry_masks', 'new_item_prior']
+__all__ = ['new_item_prior']
 
 
 def new_item_prior(pre_slots: np.ndarray, item: np.ndarray, intent: np.ndarray) -> np.ndarray:
     """(R, R) bool: the canonical item pasted into the placement box and dropped."""
     return copy_paste_gravity(pre_slots, item, intent)[0]
-
-
-def geometry_masks(pre_slots: np.ndarray, prior0: np.ndarray) -> np.ndarray:
-    """(2, R, R) bool pixel maps of config.geometry_map: the union of the pre-existing items
-    (the surfaces the new item can land on or push) and the new item's prior placement."""
-    pre_slots = np.asarray(pre_slots, dtype=bool)
-    return np.stack([pre_slots[1:].any(axis=0), np.asarray(prior0, dtype=bool)])

@@ -13,9 +13,6 @@ These prior tokens stay as conditioning under ``residual_prior``, where the diff
 runs on post - prior (world/diffusion.py, world/config.py).
 With ``intent_map`` (default) the placement and sweep boxes, rasterized on the latent grid,
 are embedded per token and added to the noisy and bin-state tokens (world/config.py).
-With ``geometry_map`` (off by default) a conv net over pixel maps of the bin (pre-existing
-items, the new item's prior placement, the intent boxes) adds one feature per token position
-to the same tokens (GeometryEncoder).
 The pre-stow RGB is embedded by a conv patch encoder trained end to end with the DiT
 (our documented alternative to a second KL autoencoder).
 """
@@ -30,8 +27,8 @@ from forest_model.world.batch import StowBatch
 from forest_model.world.config import WorldConfig
 from forest_model.world.embeddings import PropertyEmbedder, box_coverage, sincos_2d
 
-__all__ = ['BIN_STATE', 'CONDITION_TYPES', 'GeometryEncoder', 'ITEM', 'PROPERTY', 'RGB',
-           'RGBPatchEncoder', 'StowTokenizer', 'patchify', 'unpatchify']
+__all__ = ['BIN_STATE', 'CONDITION_TYPES', 'ITEM', 'PROPERTY', 'RGB', 'RGBPatchEncoder',
+           'StowTokenizer', 'patchify', 'unpatchify']
 
 #: condition-type embedding indexes
 BIN_STATE, RGB, ITEM, PROPERTY = range(4)
@@ -66,27 +63,6 @@ class RGBPatchEncoder(nn.Module):
         return self.net(rgb * 2 - 1).flatten(2).transpose(1, 2)     # (B, T_rgb, d)
 
 
-class GeometryEncoder(nn.Module):
-    """(B, 4, R, R) pixel maps -> (B, T, d), one feature per token position.
-
-    Three stride-2 3x3 convs bring R to the latent grid R/8, a conv of kernel and stride p to
-    the token grid. The last conv starts at zero, so the maps start with no effect.
-    """
-
-    def __init__(self, d: int, patch: int, channels: tuple[int, int, int] = (16, 32, 64)):
-        super().__init__()
-        c1, c2, c3 = channels
-        self.net = nn.Sequential(nn.Conv2d(4, c1, 3, 2, 1), nn.SiLU(),
-                                 nn.Conv2d(c1, c2, 3, 2, 1), nn.SiLU(),
-                                 nn.Conv2d(c2, c3, 3, 2, 1), nn.SiLU(),
-                                 nn.Conv2d(c3, d, patch, patch))
-        nn.init.zeros_(self.net[-1].weight)
-        nn.init.zeros_(self.net[-1].bias)
-
-    def forward(self, maps: torch.Tensor) -> torch.Tensor:
-        return self.net(maps * 2 - 1).flatten(2).transpose(1, 2)       # (B, T, d)
-
-
 class StowTokenizer(nn.Module):
     """Builds the noisy post-stow tokens and the packed condition tokens of a StowBatch."""
 
@@ -100,7 +76,6 @@ class StowTokenizer(nn.Module):
         #: placement + sweep box coverage maps, patchified like a latent (2 channels).
         self.intent_map_embed = (nn.Linear(2 * config.patch ** 2, d) if config.intent_map
                                  else None)
-        self.geometry = GeometryEncoder(d, config.patch) if config.geometry_map else None
         grid = config.latent_size // config.patch
         self.register_buffer('pos', sincos_2d(d, grid), persistent=False)      # (T, d)
         rgb_grid = config.resolution // config.rgb_patch
@@ -134,21 +109,12 @@ class StowTokenizer(nn.Module):
 
     def spatial_tokens(self, batch: StowBatch) -> torch.Tensor | None:
         """(B, T, d) per-position conditioning added to the noisy and bin-state tokens: the
-        embedded placement/sweep box coverage (config.intent_map) plus the geometry
-        encoder's features (config.geometry_map); None when both are off."""
+        embedded placement/sweep box coverage (config.intent_map); None when it is off."""
+        if self.intent_map_embed is None:
+            return None
         boxes = batch.intent[:, 1:9].unflatten(1, (2, 4))                 # (B, 2, 4)
-        out = None
-        if self.intent_map_embed is not None:
-            maps = box_coverage(boxes, self.config.latent_size)           # (B, 2, h, w)
-            out = self.intent_map_embed(patchify(maps, self.config.patch))
-        if self.geometry is not None:
-            if batch.geometry is None:
-                raise ValueError('geometry_map: the batch has no geometry masks '
-                                 '(LatentStow.geometry)')
-            pixels = box_coverage(boxes, self.config.resolution)          # (B, 2, R, R)
-            geo = self.geometry(torch.cat([batch.geometry, pixels], dim=1))
-            out = geo if out is None else out + geo
-        return out
+        maps = box_coverage(boxes, self.config.latent_size)               # (B, 2, h, w)
+        return self.intent_map_embed(patchify(maps, self.config.patch))
 
     def noisy_tokens(self, x_t: torch.Tensor, slot_tokens: torch.Tensor) -> torch.Tensor:
         """(sum S, c, h, w) noisy post latents + slot_tokens -> (sum S * T, d) tokens."""

@@ -14,7 +14,7 @@ import torch
 from torch import nn
 import torch.nn.functional as F
 
-from forest_model.world.config import WorldConfig
+from forest_model.world.config import VAEConfig
 
 __all__ = ['MaskVAE', 'dice_loss', 'mask_iou', 'vae_loss']
 
@@ -22,10 +22,10 @@ __all__ = ['MaskVAE', 'dice_loss', 'mask_iou', 'vae_loss']
 class MaskVAE(nn.Module):
     """KL autoencoder for one slot mask at a time."""
 
-    def __init__(self, config: WorldConfig):
+    def __init__(self, config: VAEConfig):
         super().__init__()
         c = config.latent_channels
-        w1, w2, w3 = config.vae_widths
+        w1, w2, w3 = config.widths
         self.encoder = nn.Sequential(
             nn.Conv2d(1, w1, 4, 2, 1), nn.SiLU(),    # R/2
             nn.Conv2d(w1, w2, 4, 2, 1), nn.SiLU(),   # R/4

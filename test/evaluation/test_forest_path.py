@@ -10,6 +10,7 @@ from forest_model.evaluation.runner import score_events
 from forest_model.world.config import WorldConfig
 from forest_model.world.dit import ForestDiT
 from forest_model.world.model import WorldModel
+from forest_model.world.sampling import SamplingConfig
 from forest_model.world.vae import MaskVAE
 
 from .scenes import make_chain
@@ -19,11 +20,11 @@ def test_world_model_predictions_are_scored_and_rolled_out():
     cfg = WorldConfig(resolution=32, vae_widths=(4, 8, 8), patch=2, rgb_patch=16, width=32,
                       depth=1, heads=2, diffusion_steps=50)
     torch.manual_seed(0)
-    model = WorldModel(cfg, ForestDiT(cfg), MaskVAE(cfg))
+    model = WorldModel(cfg, ForestDiT(cfg), MaskVAE(cfg.vae))
     rng = np.random.default_rng(0)
     samples = make_chain(rng, r=32, length=3, n0=1, bin_id='a') + \
         make_chain(rng, r=32, length=2, n0=2, bin_id='b', mode=1)
-    preds = {**baseline_predictors(), 'forest': forest_predictor(model, steps=2)}
+    preds = {**baseline_predictors(), 'forest': forest_predictor(model, SamplingConfig(steps=2))}
     scored = score_events(samples, preds, progress=False)
     assert len(scored.preds['forest']) == len(samples)
     for s in samples:

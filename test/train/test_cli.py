@@ -5,6 +5,7 @@ import numpy as np
 import torch
 
 from forest_model.cli import main
+from forest_model.train.recipes import recipe
 from forest_model.types import StowIntent
 from forest_model.world.model import WorldModel
 
@@ -18,25 +19,33 @@ def test_forest_train_vae_world_export(tmp_path):
     common = ['--cache', str(cache), '--no-progress', '--threads', '1']
     assert main(['train', '--stage', 'vae', '--out', str(vae), '--iters', '2',
                  '--batch-size', '8', *common]) == 0
-    # stored in the config, so resume needs them
+    # stored in the recipe, so resume needs them
     arch = ['--depth', '2', '--patch', '2', '--snap-iou', '0.5']
     assert main(['train', '--stage', 'world', '--vae', str(vae), '--out', str(world),
                  '--iters', '2', '--batch-size', '4', '--eval-every', '0', '--holdout', '2',
-                 '--export', str(ship), '--mirror', *arch, *common]) == 0
+                 '--export', str(ship), *arch, *common]) == 0
     assert (tmp_path / 'vae.png').is_file() and (tmp_path / 'world.png').is_file()
     full = torch.load(world, weights_only=True)
-    assert full['step'] == 2 and {'model', 'ema', 'optimizer', 'vae', 'config'} <= set(full)
+    assert full['step'] == 2
+    assert {'model', 'ema', 'optimizer', 'vae', 'config', 'recipe', 'sampling'} <= set(full)
+    assert full['recipe']['name'] == 'cpu' and full['recipe']['world']['batch_size'] == 4
+    assert full['recipe']['world']['lr'] == recipe('cpu').world.lr          # not overridden
+    # another recipe than the checkpoint's cannot be resumed
+    assert main(['train', '--stage', 'world', '--vae', str(vae), '--out', str(world),
+                 '--iters', '3', '--batch-size', '4', '--eval-every', '0', '--holdout', '2',
+                 '--resume', '--lr', '1e-3', *arch, *common]) == 1
     # resume continues to a larger --iters from the saved step
     assert main(['train', '--stage', 'world', '--vae', str(vae), '--out', str(world),
                  '--iters', '3', '--batch-size', '4', '--eval-every', '0', '--holdout', '2',
                  '--resume', *arch, *common]) == 0
     assert torch.load(world, weights_only=True)['step'] == 3
     slim = torch.load(ship, weights_only=True)
-    assert slim['config']['depth'] == 2 and slim['config']['snap_iou'] == 0.5
-    assert slim['config']['patch'] == 2
+    assert slim['config']['depth'] == 2 and slim['config']['patch'] == 2
+    assert slim['sampling'] == recipe('cpu').sampling.with_(snap_iou=0.5).to_dict()
     assert 'model' not in slim and next(iter(slim['ema'].values())).dtype == torch.float16
     model = WorldModel.load(ship)
     assert model.name == 'FOREST-J (cpu)' and model.resolution == 64
+    assert model.sampling.snap_iou == 0.5 and model.sampling.strengths == (0.8, 0.8)
     pre = np.zeros((2, 64, 64), bool)
     pre[1, 30:, 5:20] = True
     item = np.zeros((64, 64), bool)

@@ -8,7 +8,8 @@ import torch
 import torch.multiprocessing as mp
 
 from forest_model.train import distributed
-from forest_model.train.data import encode_stows
+from forest_model.train.data import encode_samples
+from forest_model.train.recipes import Recipe, WorldRecipe
 from forest_model.train.world_train import train_world
 from forest_model.world.vae import MaskVAE
 
@@ -24,10 +25,11 @@ def _free_port() -> int:
 def _step(config, world_size: int, dist_info, out_path: str) -> None:
     torch.set_num_threads(1)
     torch.manual_seed(0)
-    vae = MaskVAE(config)
-    stows = encode_stows(vae, make_samples(6))
-    res = train_world(stows, [], config, vae, iters=1, batch_size=4, eval_every=0,
-                      progress=False, dist=dist_info)
+    vae = MaskVAE(config.vae)
+    stows = encode_samples(vae, make_samples(6))
+    recipe = Recipe('tiny', config, world=WorldRecipe(iters=1, batch_size=4 * world_size,
+                                                      eval_every=0))
+    res = train_world(stows, [], recipe, vae, progress=False, dist=dist_info)
     flat = torch.cat([p.detach().flatten() for p in res.ema.parameters()])
     torch.save(flat, out_path)
 

@@ -5,12 +5,15 @@ import numpy as np
 import pytest
 import torch
 
-from forest_model.errors import CheckpointError, InvalidInputError
+from forest_model.errors import CheckpointError, ConfigError, InvalidInputError
 from forest_model.types import StowIntent, StowMode
+from forest_model.world.batch import collate
 from forest_model.world.checkpoint import FORMAT_WORLD, VERSION, half_state, save_checkpoint
+from forest_model.world.config import WorldConfig, preset
 from forest_model.world.decode import medoid_sample, resolve_labels
 from forest_model.world.dit import ForestDiT
 from forest_model.world.model import WorldModel
+from forest_model.world.sampling import SamplingConfig
 from forest_model.world.vae import MaskVAE
 
 from .world_fixtures import perturb
@@ -18,6 +21,9 @@ from .world_fixtures import perturb
 R = 32
 INTENTS = [StowIntent(StowMode.DIRECT_INSERT, (0.1, 0.2, 0.4, 1.0)),
            StowIntent(StowMode.SWEEP_INSERT, (0.5, 0.2, 0.8, 1.0), (0.4, 0.3, 1.0, 1.0))]
+#: a product-like sampling config: SDEdit, prior-corrected decoding, keep-in-place.
+SNAPPY = SamplingConfig(steps=4, samples=2, direct_strength=0.8, sweep_strength=0.9,
+                        prior_decode=True, snap_iou=0.6)
 
 
 def _inputs(n_pre=3):
@@ -33,7 +39,7 @@ def _inputs(n_pre=3):
 @pytest.fixture
 def model(tiny_config, test_seed):
     torch.manual_seed(test_seed)
-    dit, vae = ForestDiT(tiny_config), MaskVAE(tiny_config)
+    dit, vae = ForestDiT(tiny_config), MaskVAE(tiny_config.vae)
     perturb(dit, seed=test_seed, std=0.02)
     return WorldModel(tiny_config, dit, vae)
 
@@ -41,7 +47,7 @@ def model(tiny_config, test_seed):
 def _world_ckpt(model, path, half=False):
     ema = model.dit.state_dict()
     save_checkpoint({'format': FORMAT_WORLD, 'version': VERSION,
-                     'config': model.config.to_dict(),
+                     'config': model.config.to_dict(), 'sampling': SNAPPY.to_dict(),
                      'ema': half_state(ema) if half else ema,
                      'vae': model.vae.state_dict(), 'step': 1}, path)
 
@@ -128,8 +134,9 @@ def test_checkpoint_round_trip(model, tmp_path, half):
     raw = torch.load(path, weights_only=True)
     assert raw['format'] == FORMAT_WORLD
     loaded = WorldModel.load(path)
+    assert loaded.sampling == SNAPPY                   # the checkpoint's sampling config
     pre, rgb, item, props = _inputs()
-    a = model.predict(pre, rgb, item, props, INTENTS[:1], steps=3)[0]
+    a = model.predict(pre, rgb, item, props, INTENTS[:1], sampling=SNAPPY, steps=3)[0]
     b = loaded.predict(pre, rgb, item, props, INTENTS[:1], steps=3)[0]
     if half:
         assert np.abs(a.prob - b.prob).max() < 0.05
@@ -156,38 +163,55 @@ def test_checkpoint_errors(model, tmp_path):
 
 
 def test_config_of_an_older_checkpoint_loads_with_the_paper_defaults(tiny_config):
-    """Checkpoints written before residual_prior / prediction / min_snr_gamma existed were
+    """Checkpoints written before residual_prior / prediction / intent_map existed were
     epsilon models on the post latent: from_dict must read them as such."""
-    from forest_model.world.config import WorldConfig, preset
-
     old = {k: v for k, v in tiny_config.to_dict().items()
-           if k not in ('residual_prior', 'prediction', 'min_snr_gamma', 'intent_map',
-                        'loss_weighting')}
+           if k not in ('residual_prior', 'prediction', 'intent_map')}
     cfg = WorldConfig.from_dict(old)
-    assert (cfg.residual_prior, cfg.prediction, cfg.min_snr_gamma) == (False, 'epsilon', 0.0)
-    assert not cfg.intent_map and cfg.loss_weighting == 'uniform'
-    gamma5 = WorldConfig.from_dict({**old, 'prediction': 'v', 'min_snr_gamma': 5.0})
-    assert gamma5.loss_weighting == 'min_snr'                  # the previous cpu preset
+    assert (cfg.residual_prior, cfg.prediction, cfg.intent_map) == (False, 'epsilon', False)
     assert WorldConfig.from_dict(preset('cpu').to_dict()) == preset('cpu')
     assert (preset('cpu').prediction, preset('paper').prediction) == ('v', 'epsilon')
+
+
+def test_version_1_checkpoint_loads_with_its_sampling_settings(model, tmp_path):
+    """Version 1 kept sampling and training fields in the model config: the sampling ones
+    become the checkpoint's SamplingConfig, the training ones are dropped; a model that
+    used an option since removed fails with a message naming it."""
+    v1 = {**model.config.to_dict(), 'kl_weight': 1e-5, 'schedule': 'linear',
+          'loss_weighting': 'uniform', 'min_snr_gamma': 0.0, 'geometry_map': False,
+          'train_t_max': 1.0, 'train_t_power': 1.0, 'mask_loss': 0.0, 'mask_loss_t_min': 0.0,
+          'sample_strength': 0.8, 'sweep_strength': None, 'prior_decode': True,
+          'snap_iou': 0.6}
+    path = tmp_path / 'v1.pt'
+    save_checkpoint({'format': FORMAT_WORLD, 'version': 1, 'config': v1,
+                     'ema': model.dit.state_dict(), 'vae': model.vae.state_dict(),
+                     'step': 1}, path)
+    loaded = WorldModel.load(path)
+    assert loaded.config == model.config
+    assert loaded.sampling == SamplingConfig(direct_strength=0.8, sweep_strength=0.8,
+                                             prior_decode=True, snap_iou=0.6)
+    for removed in ({'geometry_map': True}, {'schedule': 'cosine'}):
+        save_checkpoint({'format': FORMAT_WORLD, 'version': 1, 'config': {**v1, **removed},
+                         'ema': model.dit.state_dict(), 'vae': model.vae.state_dict()}, path)
+        with pytest.raises(CheckpointError, match=next(iter(removed))):
+            WorldModel.load(path)
 
 
 def test_each_stow_samples_at_its_modes_strength(model):
     """(direct, sweep) strengths in one packed batch: a stow's latents do not depend on the
     strength of the other stows (packed attention, deterministic DDIM), and a sweep at
     strength 1 differs from the same sweep started from its prior."""
-    from forest_model.world.batch import collate
-
     pre, rgb, item, props = _inputs()
     batch = collate(model.encode(pre, rgb, item, props, INTENTS), max_slots=model.max_slots)
     direct = batch.order.index(0)
     split = list(batch.n_slots)
 
-    def run(strength):
-        z = model.sample_latents(batch, 10, torch.Generator().manual_seed(3), strength)
+    def run(direct, sweep):
+        sampling = SamplingConfig(steps=10, direct_strength=direct, sweep_strength=sweep)
+        z = model.sample_latents(batch, torch.Generator().manual_seed(3), sampling)
         return torch.split(z, split)
 
-    mixed, same, full = run((0.5, 1.0)), run(0.5), run(1.0)
+    mixed, same, full = run(0.5, 1.0), run(0.5, 0.5), run(1.0, 1.0)
     # The runs pack the same stows but start them at other timesteps, so the GEMMs compose
     # differently and the kernels (MKL's AVX-512 ones, for one) may round differently: equal
     # up to float32 rounding carried through 10 DDIM steps of latents of order 1.
@@ -195,33 +219,31 @@ def test_each_stow_samples_at_its_modes_strength(model):
     torch.testing.assert_close(mixed[direct], same[direct], **close)
     torch.testing.assert_close(mixed[1 - direct], full[1 - direct], **close)
     assert float((mixed[1 - direct] - same[1 - direct]).abs().max()) > 0.1
-    assert model.config.with_(sweep_strength=0.8).strengths == (1.0, 0.8)
-    assert model.config.strengths == (1.0, 1.0)
+    assert SamplingConfig(sweep_strength=0.8).strengths == (1.0, 0.8)
+    assert model.sampling.strengths == (1.0, 1.0)
 
 
 def test_prior_corrected_decoding_returns_unmoved_slots_exactly(model):
     """A slot sampled at its prior latent decodes to its prior mask pixel for pixel; with
     prior_decode off it comes back through the VAE."""
-    from forest_model.world.batch import collate
-
     pre, rgb, item, props = _inputs()
     stows = model.encode(pre, rgb, item, props, INTENTS)
     batch = collate(stows, max_slots=model.max_slots)
-    prob = model.decode_batch(batch.slot_prior(), batch, stows)
+    prob = model.decode_batch(batch.slot_prior(), batch, stows, prior_decode=True)
     masks = np.concatenate([stows[i].prior_masks for i in batch.order])
     assert np.array_equal(prob.numpy(), masks.astype(np.float32))
     assert masks[0].any() and not masks[0][pre[1:].any(0)].all()   # slot 0: the placed item
-    plain = WorldModel(model.config.with_(prior_decode=False), model.dit, model.vae)
-    assert not np.array_equal(plain.decode_batch(batch.slot_prior(), batch, stows).numpy(),
-                              masks.astype(np.float32))
+    plain = model.decode_batch(batch.slot_prior(), batch, stows, prior_decode=False)
+    assert not np.array_equal(plain.numpy(), masks.astype(np.float32))
 
 
+@pytest.mark.parametrize('field', ['direct_strength', 'sweep_strength'])
 @pytest.mark.parametrize('bad', [0.0, 1.5, -1.0])
-def test_sweep_strength_is_validated(tiny_config, bad):
-    from forest_model.errors import ConfigError
-
-    with pytest.raises(ConfigError, match='sweep_strength'):
-        tiny_config.with_(sweep_strength=bad)
+def test_strengths_are_validated(field, bad):
+    with pytest.raises(ConfigError, match=field):
+        SamplingConfig(**{field: bad})
+    with pytest.raises(ConfigError, match='snap_iou'):
+        SamplingConfig(snap_iou=1.5)
 
 
 def test_keep_in_place_snaps_only_slots_near_their_pre_stow_mask(model):
@@ -233,19 +255,14 @@ def test_keep_in_place_snaps_only_slots_near_their_pre_stow_mask(model):
     prob[1, 13:32, 6:11] = 0.9              # slot 1: one row shorter (IoU 19/20)
     prob[2, 0:10, 0:10] = 0.9               # slot 2: moved far away (IoU 0)
     prob[3, 12:32, 18:23] = 0.6             # slot 3: exactly in place
-    snapped = WorldModel(model.config.with_(snap_iou=0.9), model.dit, model.vae)
     out = prob.clone()
-    snapped._keep_in_place(out, prior_masks)
+    WorldModel.keep_in_place(out, prior_masks, 0.9)
     assert torch.equal(out[1], torch.from_numpy(pre[1].astype(np.float32)))
     assert torch.equal(out[2], prob[2]) and torch.equal(out[0], prob[0])
     assert torch.equal(out[3], torch.from_numpy(pre[3].astype(np.float32)))
     off = prob.clone()
-    model._keep_in_place(off, prior_masks)          # snap_iou 0: off
+    WorldModel.keep_in_place(off, prior_masks, 0.0)          # snap_iou 0: off
     assert torch.equal(off, prob)
-    strict = WorldModel(model.config.with_(snap_iou=0.97), model.dit, model.vae)
     out = prob.clone()
-    strict._keep_in_place(out, prior_masks)
+    WorldModel.keep_in_place(out, prior_masks, 0.97)
     assert torch.equal(out[1], prob[1])             # 0.95 < 0.97: kept as predicted
-    from forest_model.errors import ConfigError
-    with pytest.raises(ConfigError, match='snap_iou'):
-        model.config.with_(snap_iou=1.5)

@@ -1,8 +1,6 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
 """Shapes and masks of every token stream, slot shuffling, intent and position embeddings."""
 
-import numpy as np
-import pytest
 import torch
 
 from forest_model.world.batch import collate
@@ -10,7 +8,7 @@ from forest_model.world.dit import ForestDiT
 from forest_model.world.embeddings import IntentEmbedder, box_coverage, sincos_2d, sincos_features
 from forest_model.world.tokens import StowTokenizer, patchify, unpatchify
 
-from .world_fixtures import perturb, random_stows
+from .world_fixtures import random_stows
 
 
 def test_patchify_round_trip(tiny_config):
@@ -114,37 +112,6 @@ def test_intent_map_reaches_noisy_and_bin_state_tokens(tiny_config):
         assert torch.equal(a, b) != on
         assert torch.equal(ca[:n_pre], cb[:n_pre]) != on
         assert torch.equal(ca[n_pre:ca.shape[0] // 2], cb[n_pre:cb.shape[0] // 2])
-
-
-def test_geometry_map_reaches_noisy_and_bin_state_tokens(tiny_config):
-    """With geometry_map, changing the pixel maps changes the slot and bin-state tokens (not
-    the RGB/item/property tokens) once the encoder's zero-initialized output layer has moved
-    off zero; at initialization and without the option, nothing changes."""
-    cfg = tiny_config
-    stows = random_stows(cfg, [3, 3])
-    rng = np.random.default_rng(0)
-    for s in stows:
-        s.geometry = rng.random((2, cfg.resolution, cfg.resolution)) > 0.5
-    batch = collate(stows, max_slots=cfg.max_slots)
-    assert batch.geometry.shape == (2, 2, cfg.resolution, cfg.resolution)
-    moved = collate(stows, max_slots=cfg.max_slots)
-    moved.geometry[0, 0, 5:10, 5:10] = 1 - moved.geometry[0, 0, 5:10, 5:10]
-    n_pre = (3 - 1) * cfg.tokens_per_slot                   # stow 0's bin-state tokens
-    for on, trained in ((True, False), (True, True), (False, True)):
-        torch.manual_seed(0)
-        tok = StowTokenizer(cfg.with_(geometry_map=on))
-        if trained:
-            perturb(tok)
-        a, b = tok.slot_tokens(batch), tok.slot_tokens(moved)
-        (ca, _), (cb, _) = tok.condition_tokens(batch), tok.condition_tokens(moved)
-        changes = on and trained
-        assert torch.equal(a[:3], b[:3]) != changes            # stow 0's slots
-        assert torch.equal(a[3:], b[3:])                        # stow 1 untouched
-        assert torch.equal(ca[:n_pre], cb[:n_pre]) != changes
-        assert torch.equal(ca[n_pre:], cb[n_pre:])             # RGB, item, props, stow 1
-    missing = collate(random_stows(cfg, [2]), max_slots=cfg.max_slots)
-    with pytest.raises(ValueError, match='geometry'):
-        StowTokenizer(cfg.with_(geometry_map=True)).slot_tokens(missing)
 
 
 def test_intent_no_sweep_embedding():

@@ -1,0 +1,150 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Training recipes as data: the model, the data, every stage's optimisation settings and the
+sampling config the shipped checkpoint carries. `forest train --recipe NAME` runs one stage of
+a recipe; flags override single values; a checkpoint stores the recipe it was trained with.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+from forest_model.errors import ConfigError
+from forest_model.world.config import WorldConfig, preset
+from forest_model.world.sampling import SamplingConfig
+
+__all__ = ['DataRecipe', 'DloRecipe', 'RECIPES', 'Recipe', 'VAERecipe', 'WorldRecipe', 'recipe']
+
+
+@dataclass(frozen=True)
+class DataRecipe:
+    """Simulated training stows (`forest sim --events N --seed S --height H` per seed)."""
+
+    seeds: tuple[int, ...] = (101, 102, 103, 104)
+    events_per_seed: int = 2500
+    height_px: int = 64
+
+
+@dataclass(frozen=True)
+class VAERecipe:
+    """Mask VAE: Adam, linear warm-up then cosine decay to 5 % of lr; BCE + Dice + KL."""
+
+    iters: int = 800
+    batch_size: int = 48
+    lr: float = 3e-3
+    warmup: int = 50
+    kl_weight: float = 1e-5
+
+
+@dataclass(frozen=True)
+class WorldRecipe:
+    """World model: AdamW, linear warm-up then cosine decay to final_lr of lr, EMA weights."""
+
+    iters: int = 8000
+    #: stows per step over all processes (each of P processes takes batch_size / P).
+    batch_size: int = 64
+    lr: float = 2e-3
+    warmup: int = 100
+    #: the learning rate at the end of the cosine, as a fraction of lr.
+    final_lr: float = 0.1
+    weight_decay: float = 0.0
+    grad_clip: float = 1.0
+    ema_decay: float = 0.999
+    #: steps between held-out evaluations and checkpoints.
+    eval_every: int = 1000
+    #: held-out stows (whole bins, train/data.split_holdout) for those evaluations.
+    holdout: int = 48
+    #: DDIM steps of each held-out evaluation (one sample).
+    eval_steps: int = 25
+
+
+@dataclass(frozen=True)
+class DloRecipe:
+    """DLO predictor on ground-truth post masks (train/dlo_train.py)."""
+
+    iters: int = 2000
+    batch_size: int = 64
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """Everything that makes a checkpoint, apart from the code."""
+
+    name: str
+    model: WorldConfig
+    data: DataRecipe = field(default_factory=DataRecipe)
+    vae: VAERecipe = field(default_factory=VAERecipe)
+    world: WorldRecipe = field(default_factory=WorldRecipe)
+    dlo: DloRecipe = field(default_factory=DloRecipe)
+    #: the sampling config written into the world checkpoint (its predict default).
+    sampling: SamplingConfig = field(default_factory=SamplingConfig)
+    #: DDP processes the world stage is meant to run on (torchrun --nproc-per-node).
+    processes: int = 1
+    seed: int = 0
+
+    def __post_init__(self):
+        for stage in (self.vae, self.world, self.dlo):
+            for name in ('iters', 'batch_size'):
+                if int(getattr(stage, name)) < 1:
+                    raise ConfigError(f'recipe {self.name}: {type(stage).__name__}.{name} '
+                                      f'must be >= 1, got {getattr(stage, name)}')
+        if self.world.batch_size % max(1, self.processes):
+            raise ConfigError(f'recipe {self.name}: world batch {self.world.batch_size} does '
+                              f'not divide over {self.processes} processes')
+
+    def with_(self, stage: str | None = None, **changes) -> Recipe:
+        """A copy with fields of one stage (vae, world, dlo, data) or of the recipe changed;
+        None values are left as they are."""
+        changes = {k: v for k, v in changes.items() if v is not None}
+        if stage is None:
+            return replace(self, **changes)
+        return replace(self, **{stage: replace(getattr(self, stage), **changes)})
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain builtins (for weights_only checkpoints)."""
+        out = asdict(self)
+        out['model'] = self.model.to_dict()
+        out['data']['seeds'] = list(self.data.seeds)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Recipe:
+        parts = {'data': DataRecipe, 'vae': VAERecipe, 'world': WorldRecipe, 'dlo': DloRecipe}
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ConfigError(f'recipe: unknown fields {unknown}')
+        data = dict(data)
+        data['model'] = WorldConfig.from_dict(data['model'])
+        data['sampling'] = SamplingConfig.from_dict(data['sampling'])
+        for name, kind in parts.items():
+            if name in data:
+                data[name] = kind(**data[name])
+        if 'data' in data:
+            data['data'] = replace(data['data'], seeds=tuple(data['data'].seeds))
+        return cls(**data)
+
+
+RECIPES: dict[str, Recipe] = {
+    # The shipped checkpoint (forest_model/checkpoints/forest_cpu_j.pt, docs/model.md): 10,000
+    # simulated stows, the world model on 2 DDP processes of one thread, 46.5 min end to end
+    # on a 2-core CPU. The sampling strengths and the keep-in-place threshold were chosen on
+    # validation seed 6000 (docs/experiments/).
+    'cpu': Recipe(
+        name='cpu', model=preset('cpu'), processes=2,
+        sampling=SamplingConfig(steps=10, samples=16, direct_strength=0.8,
+                                sweep_strength=0.8, prior_decode=True, snap_iou=0.6)),
+    # The paper's model size for a GPU, trained like the cpu recipe for longer at a lower
+    # learning rate (not yet trained by this project: the settings are a starting point).
+    'paper': Recipe(
+        name='paper', model=preset('paper'), processes=1,
+        world=WorldRecipe(iters=100_000, batch_size=64, lr=1e-4, warmup=1000, eval_every=5000),
+        vae=VAERecipe(iters=5000, batch_size=64, lr=2e-3)),
+}
+
+
+def recipe(name: str) -> Recipe:
+    """The named recipe; ConfigError naming the known ones otherwise."""
+    if name not in RECIPES:
+        raise ConfigError(f'recipe: expected one of {sorted(RECIPES)}, got {name!r}')
+    return RECIPES[name]
