@@ -65,7 +65,8 @@ def _param_text(value) -> str:
 class NodeProcess:
     """One node in its own process, its output in a log file; stop() ends it cleanly."""
 
-    def __init__(self, name: str, params: dict | None = None, *, env: dict, log_path,
+    def __init__(self, name: str, params: dict | None = None, *, env: dict,
+                 log_path: str | os.PathLike,
                  extra_args: list[str] | None = None):
         self.name = name
         self.log_path = Path(log_path)

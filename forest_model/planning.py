@@ -9,6 +9,7 @@ the side with more free room, the placement box at the sweep's start side.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,7 +100,8 @@ class Choice:
     reason: str
 
 
-def choose(intents, dlo_m, confidence, *, confidence_weight: float = 0.02) -> Choice:
+def choose(intents: Sequence[StowIntent], dlo_m: Sequence[float], confidence: Sequence[float],
+           *, confidence_weight: float = 0.02) -> Choice:
     """Pick the candidate that keeps the most linear space, trading DLO for confidence.
 
     score = DLO (m, higher = less space used) + confidence_weight * confidence.

@@ -3,9 +3,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum
 import math
+from typing import Any
 
 import numpy as np
 
@@ -42,7 +44,7 @@ class StowMode(IntEnum):
     SWEEP_INSERT = 1
 
 
-def stamp_to_ns(stamp) -> int:
+def stamp_to_ns(stamp: Any) -> int:
     """A builtin_interfaces/Time (rclpy's or a rosbags typestore's: anything with ``sec`` and
     ``nanosec``) -> integer nanoseconds, the key of a stow event's parts."""
     return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
@@ -53,7 +55,7 @@ def ns_to_sec_nanosec(ns: int) -> tuple[int, int]:
     return int(ns // NS_PER_S), int(ns % NS_PER_S)
 
 
-def validate_box(box, name: str) -> Box:
+def validate_box(box: Sequence[float], name: str) -> Box:
     """Return box as a tuple of 4 floats or raise InvalidInputError naming the field."""
     try:
         values = tuple(float(v) for v in box)
@@ -87,7 +89,7 @@ class ItemProps:
         return np.array([getattr(self, n) for n in PROPERTY_NAMES], dtype=np.float32)
 
     @classmethod
-    def from_array(cls, bits) -> ItemProps:
+    def from_array(cls, bits: Sequence[Any]) -> ItemProps:
         """Build from a 6-element sequence of truthy values."""
         bits = list(bits)
         if len(bits) != 6:
@@ -120,7 +122,7 @@ class StowIntent:
         return np.array([float(self.mode), *self.placement_box, *sweep], dtype=np.float32)
 
     @classmethod
-    def from_vector(cls, vec) -> StowIntent:
+    def from_vector(cls, vec: Sequence[float]) -> StowIntent:
         """Inverse of as_vector."""
         vec = [float(v) for v in vec]
         mode = StowMode(int(round(vec[0])))

@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -49,7 +50,7 @@ class DloPredictor:
     def resolution(self) -> int:
         return self.cfg.resolution
 
-    def checkpoint(self, encoder_state: dict, **extra) -> dict:
+    def checkpoint(self, encoder_state: dict, **extra: Any) -> dict:
         """The plain-dict checkpoint (loadable with torch.load(weights_only=True))."""
         return {'kind': CHECKPOINT_KIND, 'config': asdict(self.cfg),
                 'model': {k: v.detach().cpu() for k, v in self.net.state_dict().items()},

@@ -10,6 +10,7 @@ import numpy as np
 from forest_model.geometry import copy_paste, copy_paste_gravity
 from forest_model.stage1.sample import Sample
 from forest_model.types import StowIntent
+from forest_model.world.model import WorldModel
 from forest_model.world.sampling import SamplingConfig
 
 __all__ = ['Predictor', 'Request', 'baseline_predictors', 'forest_predictor']
@@ -30,7 +31,7 @@ def baseline_predictors() -> dict[str, Predictor]:
     }
 
 
-def forest_predictor(model, sampling: SamplingConfig | None = None, *,
+def forest_predictor(model: WorldModel, sampling: SamplingConfig | None = None, *,
                      chunk: int = 16) -> Predictor:
     """Wrap forest_model.world.model.WorldModel.predict_many (packed batches of stows).
 

@@ -17,9 +17,12 @@ a neighbour still falls until its underside meets something.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from forest_model.errors import InvalidInputError
+from forest_model.types import StowIntent
 
 __all__ = ['copy_paste', 'copy_paste_gravity', 'drop_distance', 'paste_in_box']
 
@@ -34,7 +37,7 @@ def _check(pre_slots: np.ndarray, item: np.ndarray) -> tuple[int, int]:
     return int(pre_slots.shape[0]), int(pre_slots.shape[1])
 
 
-def paste_in_box(item: np.ndarray, placement_box, resolution: int) -> np.ndarray:
+def paste_in_box(item: np.ndarray, placement_box: Sequence[float], resolution: int) -> np.ndarray:
     """Translate ``item`` so its bounding-box centre sits on the placement-box centre.
 
     :param item: (R, R) bool canonical new-item mask.
@@ -77,7 +80,8 @@ def drop_distance(mask: np.ndarray, obstacles: np.ndarray) -> int:
     return int(max(0, (first_hit - bottom - 1).min()))
 
 
-def copy_paste(pre_slots: np.ndarray, item: np.ndarray, intent) -> np.ndarray:
+def copy_paste(pre_slots: np.ndarray, item: np.ndarray, intent: StowIntent | np.ndarray
+               ) -> np.ndarray:
     """Copy-paste: (S, R, R) bool post state, slot 0 = item pasted in the placement box.
 
     :param pre_slots: (S, R, R) bool pre-stow slots (slot 0 empty).
@@ -91,7 +95,8 @@ def copy_paste(pre_slots: np.ndarray, item: np.ndarray, intent) -> np.ndarray:
     return post
 
 
-def copy_paste_gravity(pre_slots: np.ndarray, item: np.ndarray, intent) -> np.ndarray:
+def copy_paste_gravity(pre_slots: np.ndarray, item: np.ndarray,
+                       intent: StowIntent | np.ndarray) -> np.ndarray:
     """Copy-paste + gravity: the pasted item dropped until it rests on the floor or an item."""
     post = copy_paste(pre_slots, item, intent)
     obstacles = post[1:].any(axis=0)  # (R, R)

@@ -9,6 +9,7 @@ the placement or the sweep box.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
 
@@ -93,7 +94,7 @@ class RejectionCounter(Counter):
         return {r.value: int(self.get(r.value, 0)) for r in RejectReason}
 
 
-def coerce_intent(intent) -> StowIntent | Rejection:
+def coerce_intent(intent: StowIntent | Sequence[float]) -> StowIntent | Rejection:
     """A StowIntent from a StowIntent or its 9-vector; BAD_INTENT for NaN or invalid boxes."""
     try:
         if isinstance(intent, StowIntent):

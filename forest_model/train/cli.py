@@ -153,7 +153,7 @@ def _run_vae(args, rec: Recipe) -> int:
     return 0
 
 
-def load_vae(path, config: WorldConfig) -> MaskVAE:
+def load_vae(path: str | os.PathLike | None, config: WorldConfig) -> MaskVAE:
     """The mask VAE of a `forest train --stage vae` checkpoint, checked against config."""
     if not path:
         raise InvalidInputError('--vae: required for --stage world and dlo')

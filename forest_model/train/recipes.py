@@ -92,7 +92,7 @@ class Recipe:
             raise ConfigError(f'recipe {self.name}: world batch {self.world.batch_size} does '
                               f'not divide over {self.processes} processes')
 
-    def with_(self, stage: str | None = None, **changes) -> Recipe:
+    def with_(self, stage: str | None = None, **changes: Any) -> Recipe:
         """A copy with fields of one stage (vae, world, dlo, data) or of the recipe changed;
         None values are left as they are."""
         changes = {k: v for k, v in changes.items() if v is not None}

@@ -6,6 +6,7 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass, field
 import math
+import os
 import time
 from typing import Any
 
@@ -100,7 +101,8 @@ def _lr_lambda(warmup: int, iters: int, final: float):
 
 
 def checkpoint_dict(recipe: Recipe, model: ForestDiT, ema: ForestDiT, vae: MaskVAE,
-                    step: int, optimizer=None, result: WorldResult | None = None
+                    step: int, optimizer: torch.optim.Optimizer | None = None,
+                    result: WorldResult | None = None
                     ) -> dict[str, Any]:
     data = {'format': FORMAT_WORLD, 'version': VERSION, 'config': recipe.model.to_dict(),
             'recipe': recipe.to_dict(), 'sampling': recipe.sampling.to_dict(),
@@ -117,7 +119,7 @@ def checkpoint_dict(recipe: Recipe, model: ForestDiT, ema: ForestDiT, vae: MaskV
     return data
 
 
-def export_checkpoint(full: dict[str, Any], path) -> None:
+def export_checkpoint(full: dict[str, Any], path: str | os.PathLike) -> None:
     """The shipped file: EMA weights in float16, the VAE in float32, config and history."""
     slim = {k: v for k, v in full.items() if k not in ('model', 'optimizer', 'ema')}
     slim['ema'] = half_state(full['ema'])
@@ -125,7 +127,8 @@ def export_checkpoint(full: dict[str, Any], path) -> None:
 
 
 def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae: MaskVAE, *,
-                seed: int | None = None, device: str = 'cpu', out=None,
+                seed: int | None = None, device: str = 'cpu',
+                out: str | os.PathLike | None = None,
                 resume: dict[str, Any] | None = None, dist: DistInfo | None = None,
                 progress: bool = True) -> WorldResult:
     """Train ForestDiT (recipe.model) on latent stows with recipe.world's settings; rank 0

@@ -17,6 +17,7 @@ key-padding mask) exists only as the benchmark's baseline.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -54,7 +55,8 @@ class PackedLayout:
         return len(self.q_lens)
 
     @classmethod
-    def build(cls, q_lens, kv_lens, mode: str = 'grouped', device=None) -> PackedLayout:
+    def build(cls, q_lens: Sequence[int], kv_lens: Sequence[int], mode: str = 'grouped',
+              device: torch.device | str | None = None) -> PackedLayout:
         """Layout of stows with q_lens noisy and kv_lens condition tokens, in this order."""
         if mode not in ATTENTION_MODES:
             raise ValueError(f'attention mode: expected one of {ATTENTION_MODES}, got {mode!r}')

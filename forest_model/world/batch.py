@@ -76,7 +76,7 @@ class StowBatch:
             prior[first] = self.prior0                                    # new-item placement
         return prior
 
-    def to(self, device) -> StowBatch:
+    def to(self, device: torch.device | str) -> StowBatch:
         moved = {k: (v.to(device) if isinstance(v, torch.Tensor) else v)
                  for k, v in self.__dict__.items()}
         return replace(self, **moved)

@@ -33,7 +33,7 @@ def save_checkpoint(data: dict[str, Any], path: str | os.PathLike) -> None:
 
 
 def load_checkpoint(path: str | os.PathLike, fmt: str, required: tuple[str, ...] = (),
-                    map_location='cpu') -> dict[str, Any]:
+                    map_location: str | torch.device = 'cpu') -> dict[str, Any]:
     """Load and validate a checkpoint of format fmt; CheckpointError on any defect."""
     path = Path(path)
     if not path.is_file():

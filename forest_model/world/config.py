@@ -160,7 +160,7 @@ class WorldConfig:
             data['vae_widths'] = tuple(int(w) for w in data['vae_widths'])
         return cls(**data)
 
-    def with_(self, **changes) -> WorldConfig:
+    def with_(self, **changes: Any) -> WorldConfig:
         return replace(self, **changes)
 
 
@@ -174,7 +174,7 @@ PRESETS: dict[str, WorldConfig] = {
 }
 
 
-def preset(name: str, **changes) -> WorldConfig:
+def preset(name: str, **changes: Any) -> WorldConfig:
     """Return the named preset with changes applied."""
     if name not in PRESETS:
         raise ConfigError(f'preset: expected one of {sorted(PRESETS)}, got {name!r}')

@@ -54,7 +54,8 @@ class PackedCrossAttention(nn.Module):
         k, v = self.kv(cond).unflatten(-1, (2, self.heads, -1)).unbind(1)
         return k, v
 
-    def forward(self, x, kv: tuple[torch.Tensor, torch.Tensor], layout: PackedLayout):
+    def forward(self, x: torch.Tensor, kv: tuple[torch.Tensor, torch.Tensor],
+                layout: PackedLayout) -> torch.Tensor:
         q = self.q(x).unflatten(-1, (self.heads, -1))                       # (Nq, H, dh)
         return self.proj(packed_attention(q, *kv, layout, cross=True).flatten(1))
 
@@ -74,7 +75,8 @@ class DiTBlock(nn.Module):
                                  nn.Linear(hidden, d))
         self.adaLN_modulation = nn.Sequential(nn.SiLU(), nn.Linear(d, 9 * d))
 
-    def forward(self, x, mod, kv, layout: PackedLayout) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, mod: torch.Tensor,
+                kv: tuple[torch.Tensor, torch.Tensor], layout: PackedLayout) -> torch.Tensor:
         """x (Nq, d) tokens; mod (B, 9d) = adaLN_modulation(xi), one row per stow."""
         mod = torch.index_select(mod, 0, layout.q_seg)                   # (Nq, 9d)
         sh1, sc1, g1, sh2, sc2, g2, sh3, sc3, g3 = mod.chunk(9, dim=-1)   # (Nq, d) each
@@ -92,7 +94,7 @@ class FinalLayer(nn.Module):
         self.linear = nn.Linear(d, patch_dim)
         self.adaLN_modulation = nn.Sequential(nn.SiLU(), nn.Linear(d, 2 * d))
 
-    def forward(self, x, mod, layout: PackedLayout):
+    def forward(self, x: torch.Tensor, mod: torch.Tensor, layout: PackedLayout) -> torch.Tensor:
         """x (Nq, d); mod (B, 2d) = adaLN_modulation(xi)."""
         shift, scale = torch.index_select(mod, 0, layout.q_seg).chunk(2, dim=-1)  # (Nq, d)
         return self.linear(modulate(self.norm(x), shift, scale))          # (Nq, c p p)

@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 import os
+from typing import Any
 
 import numpy as np
 import torch
@@ -208,7 +209,7 @@ class WorldModel:
         return out
 
     # -- the public API ----------------------------------------------------------------------
-    def resolve(self, sampling: SamplingConfig | None = None, **changes) -> SamplingConfig:
+    def resolve(self, sampling: SamplingConfig | None = None, **changes: Any) -> SamplingConfig:
         """sampling (default: the model's) with the given fields changed (None: kept)."""
         try:
             return (sampling or self.sampling).with_(**changes)
@@ -216,7 +217,8 @@ class WorldModel:
             raise InvalidInputError(str(exc)) from exc
 
     def predict(self, pre_slots: np.ndarray, pre_rgb: np.ndarray, item: np.ndarray,
-                props, intents: Sequence[StowIntent], *, sampling: SamplingConfig | None = None,
+                props: np.ndarray | Sequence[float], intents: Sequence[StowIntent], *,
+                sampling: SamplingConfig | None = None,
                 steps: int | None = None, samples: int | None = None,
                 seed: int | None = None) -> list[Prediction]:
         """Predict the post-stow state for each intent, all intents x samples in one call.

@@ -61,7 +61,7 @@ class SamplingConfig:
         """SDEdit strength of (direct, sweep) inserts."""
         return float(self.direct_strength), float(self.sweep_strength)
 
-    def with_(self, **changes) -> SamplingConfig:
+    def with_(self, **changes: Any) -> SamplingConfig:
         """A copy with the given fields changed; None values are left as they are."""
         return replace(self, **{k: v for k, v in changes.items() if v is not None})
 

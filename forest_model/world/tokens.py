@@ -19,6 +19,8 @@ The pre-stow RGB is embedded by a conv patch encoder trained end to end with the
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import torch
 from torch import nn
 
@@ -162,7 +164,8 @@ class StowTokenizer(nn.Module):
         per_stow = torch.bincount(seg, minlength=b).tolist()
         return self.norm(tokens[order]), per_stow
 
-    def layout(self, n_slots, kv_lens, mode: str = 'grouped') -> PackedLayout:
+    def layout(self, n_slots: Sequence[int], kv_lens: Sequence[int], mode: str = 'grouped'
+               ) -> PackedLayout:
         t = self.config.tokens_per_slot
         return PackedLayout.build([s * t for s in n_slots], kv_lens, mode,
                                   device=self.pos.device)

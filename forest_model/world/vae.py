@@ -58,7 +58,8 @@ class MaskVAE(nn.Module):
         """Unnormalized latents (N, c, h, w) -> mask logits (N, R, R)."""
         return self.decoder(z).squeeze(1)
 
-    def forward(self, masks: torch.Tensor, generator: torch.Generator | None = None):
+    def forward(self, masks: torch.Tensor, generator: torch.Generator | None = None
+                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Reconstruct: returns logits (N, R, R), mean and logvar."""
         mean, logvar = self.posterior(masks)
         eps = torch.randn(mean.shape, generator=generator, device=mean.device)
@@ -98,7 +99,8 @@ def dice_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return (1 - (2 * inter + 1) / (denom + 1)).mean()
 
 
-def vae_loss(logits, target, mean, logvar, kl_weight: float) -> tuple[torch.Tensor, dict]:
+def vae_loss(logits: torch.Tensor, target: torch.Tensor, mean: torch.Tensor,
+             logvar: torch.Tensor, kl_weight: float) -> tuple[torch.Tensor, dict]:
     """BCE + Dice + kl_weight * KL (per latent element); Dice keeps small items weighty."""
     bce = F.binary_cross_entropy_with_logits(logits, target.float())
     dice = dice_loss(logits, target)
