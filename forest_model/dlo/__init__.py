@@ -35,10 +35,9 @@ from forest_model.dlo.model import (
     encode_inputs,
     encode_samples,
 )
-from forest_model.dlo.predictor import CHECKPOINT_KIND, DloPredictor
+from forest_model.dlo.predictor import DloPredictor
 
 __all__ = [
-    'CHECKPOINT_KIND',
     'DloConfig',
     'DloInputs',
     'DloNet',

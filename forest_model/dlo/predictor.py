@@ -20,10 +20,9 @@ from forest_model.dlo.model import (
     encode_inputs,
 )
 from forest_model.errors import CheckpointError, InvalidInputError
+from forest_model.world.checkpoint import FORMAT_DLO, VERSION, load_checkpoint
 
-__all__ = ['CHECKPOINT_KIND', 'DloPredictor']
-
-CHECKPOINT_KIND = 'forest_dlo'
+__all__ = ['DloPredictor']
 
 
 def _encoder_from_state(cfg: DloConfig, state: dict) -> MaskEncoder:
@@ -51,26 +50,23 @@ class DloPredictor:
         return self.cfg.resolution
 
     def checkpoint(self, encoder_state: dict, **extra: Any) -> dict:
-        """The plain-dict checkpoint (loadable with torch.load(weights_only=True))."""
-        return {'kind': CHECKPOINT_KIND, 'config': asdict(self.cfg),
+        """The plain-dict checkpoint (world/checkpoint.py: save_checkpoint, load_checkpoint)."""
+        return {'format': FORMAT_DLO, 'version': VERSION, 'config': asdict(self.cfg),
                 'model': {k: v.detach().cpu() for k, v in self.net.state_dict().items()},
                 'encoder': encoder_state, 'bin_width_m': self.bin_width_m,
                 'meta': {**self.meta, **extra}}
 
     @classmethod
     def load(cls, path: str | Path, device: str = 'cpu') -> DloPredictor:
-        path = Path(path)
-        if not path.is_file():
-            raise CheckpointError(f'DLO checkpoint: no file at {path}')
+        """Load a DLO checkpoint; CheckpointError when missing, broken or mismatched."""
+        ckpt = load_checkpoint(path, FORMAT_DLO, required=('model', 'bin_width_m'))
         try:
-            ckpt = torch.load(path, map_location='cpu', weights_only=True)
-        except Exception as exc:  # truncated or not a torch file
-            raise CheckpointError(f'DLO checkpoint: cannot read {path}: {exc}') from exc
-        if not isinstance(ckpt, dict) or ckpt.get('kind') != CHECKPOINT_KIND:
-            raise CheckpointError(f'DLO checkpoint: {path} is not a {CHECKPOINT_KIND} file')
-        cfg = DloConfig(**ckpt['config'])
-        net = DloNet(cfg)
-        net.load_state_dict(ckpt['model'])
+            cfg = DloConfig(**ckpt['config'])
+            net = DloNet(cfg)
+            net.load_state_dict(ckpt['model'])
+        except (RuntimeError, TypeError, ValueError) as exc:
+            raise CheckpointError(f'checkpoint: {str(path)!r} does not match its config '
+                                  f'({exc})') from exc
         encoder = _encoder_from_state(cfg, ckpt.get('encoder', {}))
         return cls(net, encoder, bin_width_m=ckpt['bin_width_m'], device=device,
                    meta=ckpt.get('meta', {}))

@@ -30,6 +30,7 @@ from forest_model.stage1.cache import SampleCache
 from forest_model.stage1.sample import Sample
 from forest_model.train.data import split_holdout
 from forest_model.train.recipes import Recipe
+from forest_model.world.checkpoint import save_checkpoint
 
 __all__ = ['TrainResult', 'run', 'train_dlo']
 
@@ -133,8 +134,8 @@ def run(args: argparse.Namespace, recipe: Recipe) -> int:
                        device=getattr(args, 'device', None) or 'cpu')
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(result.predictor.checkpoint(state, train_mae_m=result.train_mae_m,
-                                           val_mae_m=result.val_mae_m), out)
+    save_checkpoint(result.predictor.checkpoint(state, train_mae_m=result.train_mae_m,
+                                                val_mae_m=result.val_mae_m), out)
     size_kb = out.stat().st_size / 1024
     print(f'dlo: {result.n_train} train / {result.n_val} held-out events, '
           f'MAE train {result.train_mae_m:.4f} m, held-out {result.val_mae_m:.4f} m, '

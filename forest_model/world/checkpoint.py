@@ -13,11 +13,14 @@ import torch
 
 from forest_model.errors import CheckpointError
 
-__all__ = ['FORMAT_VAE', 'FORMAT_WORLD', 'VERSION', 'half_state', 'load_checkpoint',
-           'save_checkpoint']
+__all__ = ['FORMAT_DLO', 'FORMAT_VAE', 'FORMAT_WORLD', 'VERSION', 'half_state',
+           'load_checkpoint', 'save_checkpoint']
 
 FORMAT_VAE = 'forest-vae'
 FORMAT_WORLD = 'forest-world'
+FORMAT_DLO = 'forest-dlo'
+#: how DLO checkpoints were marked before they shared this module ({'kind': ...}).
+_LEGACY_DLO_KIND = 'forest_dlo'
 #: 2: the model config holds architecture only; world checkpoints carry 'sampling' (and
 #: 'recipe', the training recipe) beside it. Version 1 still loads (_from_v1).
 VERSION = 2
@@ -34,7 +37,8 @@ def save_checkpoint(data: dict[str, Any], path: str | os.PathLike) -> None:
 
 def load_checkpoint(path: str | os.PathLike, fmt: str, required: tuple[str, ...] = (),
                     map_location: str | torch.device = 'cpu') -> dict[str, Any]:
-    """Load and validate a checkpoint of format fmt; CheckpointError on any defect."""
+    """Load and validate a checkpoint of format fmt (world, VAE or DLO); CheckpointError on
+    any defect, naming the file and what is wrong."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f'checkpoint: no such file {str(path)!r}')
@@ -44,6 +48,9 @@ def load_checkpoint(path: str | os.PathLike, fmt: str, required: tuple[str, ...]
             zipfile.BadZipFile) as exc:
         raise CheckpointError(f'checkpoint: {str(path)!r} is truncated or not a torch '
                               f'checkpoint ({exc})') from exc
+    if fmt == FORMAT_DLO and isinstance(data, dict) and 'format' not in data \
+            and data.get('kind') == _LEGACY_DLO_KIND:
+        data = {**data, 'format': FORMAT_DLO, 'version': 1}
     if not isinstance(data, dict) or data.get('format') != fmt:
         got = data.get('format') if isinstance(data, dict) else type(data).__name__
         raise CheckpointError(f'checkpoint: {str(path)!r} has format {got!r}, expected {fmt!r}')

@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 import torch
 
+from forest_model.checkpoints import default_dlo_path
 from forest_model.dlo import DloPredictor, PoolMaskEncoder, load_vae_encoder
 from forest_model.errors import CheckpointError, InvalidInputError
 from forest_model.train.dlo_train import train_dlo
+from forest_model.world.checkpoint import FORMAT_DLO
 from forest_model.world.config import WorldConfig
 from forest_model.world.vae import MaskVAE
 
@@ -43,7 +45,7 @@ def test_training_beats_the_mean_and_round_trips(trained, samples, tmp_path):
     torch.save(trained.predictor.checkpoint({'grid': 8}), path)
     assert path.stat().st_size < 2 * 1024 * 1024
     raw = torch.load(path, weights_only=True)
-    assert raw['kind'] == 'forest_dlo' and raw['config']['encoder'] == 'pool'
+    assert raw['format'] == FORMAT_DLO and raw['config']['encoder'] == 'pool'
     loaded = DloPredictor.load(path)
     s = samples[5]
     a = trained.predictor.predict(s.pre_rgb, s.pre_slots, s.post_slots,
@@ -56,7 +58,7 @@ def test_training_beats_the_mean_and_round_trips(trained, samples, tmp_path):
 
 
 def test_bad_inputs_and_files(trained, tmp_path):
-    with pytest.raises(CheckpointError, match='no file'):
+    with pytest.raises(CheckpointError, match='no such file'):
         DloPredictor.load(tmp_path / 'missing.pt')
     bad = tmp_path / 'bad.pt'
     bad.write_bytes(b'not a checkpoint')
@@ -86,3 +88,10 @@ def test_vae_backbone_is_frozen_and_stored(samples, tmp_path):
     s = samples[0]
     assert loaded.predict(s.pre_rgb, s.pre_slots, s.post_slots) == pytest.approx(
         result.predictor.predict(s.pre_rgb, s.pre_slots, s.post_slots), abs=1e-6)
+
+
+def test_shipped_predictor_in_the_earlier_format_loads():
+    """dlo_cpu.pt was written before DLO checkpoints carried format and version."""
+    raw = torch.load(default_dlo_path(), weights_only=True)
+    assert raw.get('kind') == 'forest_dlo' and 'format' not in raw
+    assert DloPredictor.load(default_dlo_path()).resolution == 64
