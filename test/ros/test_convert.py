@@ -82,3 +82,30 @@ def test_props_and_stamps():
     assert convert.props_from_msg(convert.props_to_msg(props)) == props
     ns = 1_700_000_000_123_456_789
     assert convert.stamp_to_ns(convert.ns_to_stamp(ns)) == ns
+
+
+def test_decode_message_turns_every_failure_into_a_named_error():
+    from forest_interfaces.msg import StowContext, StowOutcome
+    from rclpy.serialization import serialize_message
+
+    ctx = StowContext(stow_id='s')
+    ctx.header.stamp = convert.ns_to_stamp(1_234_000_000_005)
+    data = serialize_message(ctx)
+    assert convert.decode_message(data, StowContext, topic='/stow/context').stow_id == 's'
+    assert convert.raw_stamp_ns(data) == 1_234_000_000_005
+    for bad in (data[:10], b'\x00\x01\x00\x00garb', bytes(range(8)),
+                serialize_message(StowOutcome(stow_id='x' * 50))[:30]):
+        with pytest.raises(InvalidInputError, match='/stow/context: cannot decode') as info:
+            convert.decode_message(bad, StowContext, topic='/stow/context')
+        assert f'{len(bad)} bytes' in str(info.value)
+    with pytest.raises(InvalidInputError, match='stamp 1234000000005 as read'):
+        convert.decode_message(data[:14], StowContext, topic='/stow/context')
+    assert convert.raw_stamp_ns(b'\x07garbage-garbage') is None
+
+
+def test_image_pixel_limit_names_the_parameter():
+    msg = convert.array_to_image(np.zeros((20, 30), np.uint16), 'mono16')
+    assert convert.image_to_array(msg, field='f', encodings=('mono16',), max_pixels=600).shape \
+        == (20, 30)
+    with pytest.raises(InvalidInputError, match='600 pixels, max_image_pixels = 599'):
+        convert.image_to_array(msg, field='f', encodings=('mono16',), max_pixels=599)

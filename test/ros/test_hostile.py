@@ -56,6 +56,12 @@ def _results(collector, stow_id=None, topic='forest/foresight'):
     return [m for m in collector.messages[topic] if stow_id is None or m.stow_id == stow_id]
 
 
+def _most(collector, key: str) -> int:
+    """The largest value of a /diagnostics key seen so far (0 when never seen)."""
+    return max((int(kv.value) for array in collector.messages['/diagnostics']
+                for status in array.status for kv in status.values if kv.key == key), default=0)
+
+
 def _call(collector, request, timeout=120.0):
     client = collector.node.create_client(PredictStow, 'forest/predict_stow')
     assert client.wait_for_service(timeout_sec=60)
@@ -134,14 +140,16 @@ def test_service_calls_do_not_wait_behind_a_topic_backlog(harness, events):
     for i in range(30):
         sender.send(events[i % len(events)], BASE + 100 + i, f'backlog-{i}',
                     parts=('context', 'pre_image', 'pre_masks', 'induct_image'))
-    # (on a node without a backlog report this waits the full minute: the stows queue anyway)
-    saw_backlog = collector.spin_until(
-        lambda: int(collector.status_value('backlog') or 0) >= 4, 60)
+    # the first topic prediction is out: the rest of the stows wait in the node's queue
+    assert collector.spin_until(lambda: _results(collector, 'backlog-0'), 60), \
+        node.output()[-3000:]
     request = convert.predict_request(events[0], [events[0].intent] * 2, steps=2, samples=1)
     response, seconds = _call(collector, request)
+    print(f'\nPredictStow behind the backlog: {seconds:.2f} s')
     assert response.success, response.message
     assert seconds < 8.0, f'PredictStow took {seconds:.1f} s behind the backlog'
-    assert saw_backlog, node.output()[-3000:]
+    assert collector.spin_until(lambda: _most(collector, 'backlog') >= 2, 10), \
+        node.output()[-3000:]
     # a legal but too expensive request is refused at once, naming the limit
     heavy = convert.predict_request(events[0], [events[0].intent] * 2, steps=1000, samples=16)
     response, seconds = _call(collector, heavy)
@@ -151,7 +159,7 @@ def test_service_calls_do_not_wait_behind_a_topic_backlog(harness, events):
     # the backlog is bounded: the oldest topic stows were dropped with a warning
     assert collector.spin_until(lambda: warnings(node, 'backlog full'), 30), node.output()[-2000:]
     assert warnings(node, r"backlog full.*stow 'backlog-\d+'")
-    assert int(collector.status_value('backlog') or 0) <= 8
+    assert _most(collector, 'backlog') <= 8
     assert node.running()
 
 
