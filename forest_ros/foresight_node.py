@@ -210,7 +210,10 @@ class ForesightNode(Node):
             if job is None:
                 return
             with self.gate.hold(urgent=False):
-                self._run_job(*job)
+                try:
+                    self._run_job(*job)
+                except Exception as exc:  # noqa: BLE001 - e.g. publishing during shutdown
+                    self.get_logger().error(f'inference worker: {type(exc).__name__}: {exc}')
 
     def _run_job(self, kind: str, key: int, parts: dict, prediction) -> None:
         try:
