@@ -12,7 +12,10 @@ do next (predict, score, or warn), and refuses the joins that would mix two stow
   stamp names another stow_id, the score is refused;
 - a post phase before its pre phase is held (bounded, expiring) and scored when the
   prediction arrives; an outcome for a stamp nobody announced is kept the same way, with a
-  notice.
+  notice;
+- a complete post phase waits up to ``outcome_grace_s`` for the outcome of its stamp (another
+  topic, so it may come a little later), so that the stow_id check and the DLO error have it;
+  :meth:`StowTracker.release` hands out the ones whose outcome did not come.
 
 Pure Python, thread-safe, no ROS: the node turns the returned :class:`Action` into messages.
 """
@@ -60,8 +63,9 @@ class StowTracker:
     """
 
     def __init__(self, *, timeout_s: float, max_pending: int, max_kept: int | None = None,
-                 stow_id_of=lambda context: context.stow_id):
+                 outcome_grace_s: float = 1.0, stow_id_of=lambda context: context.stow_id):
         self.timeout_s = float(timeout_s)
+        self.outcome_grace_s = float(outcome_grace_s)
         self.max_pending = int(max_pending)
         self.max_kept = int(max_kept or 4 * max_pending)
         self._stow_id_of = stow_id_of
@@ -75,6 +79,7 @@ class StowTracker:
         self._conflicted: OrderedDict[int, float] = OrderedDict()   # key -> since
         self._held: OrderedDict[int, tuple[float, dict]] = OrderedDict()   # posts before pre
         self._outcomes: OrderedDict[int, tuple[float, str, Any]] = OrderedDict()
+        self._awaiting: OrderedDict[int, tuple[float, dict]] = OrderedDict()   # post, no outcome
 
     # -- filing ------------------------------------------------------------------------------
     def add_pre(self, key: int, part: str, value, now: float) -> Action:
@@ -125,7 +130,7 @@ class StowTracker:
             if key in self._conflicted:
                 return Action('reject', key, message=f'stamp {key}: {part} refused, the stamp is '
                               'used by two stows (duplicate stamp)')
-            if key in self._scored or key in self._held:
+            if key in self._scored or key in self._held or key in self._awaiting:
                 stow = self._scored.get(key, '')
                 return Action('reject', key, stow, message=(
                     f'duplicate {part} at stamp {key} (stow {stow!r}): its post phase is '
@@ -140,7 +145,7 @@ class StowTracker:
             if complete is None:
                 return Action('pending', key)
             if key in self._predicted:
-                return self._score_action(key, complete)
+                return self._score_action(key, complete, now)
             if key in self._failed:
                 return Action('unscored', key, self._failed[key], message=(
                     f'post phase at stamp {key} (stow {self._failed[key]!r}): its prediction '
@@ -159,6 +164,9 @@ class StowTracker:
         with self._lock:
             self._outcomes[key] = (now, stow_id, outcome)
             self._bound(self._outcomes, self.max_kept)
+            waiting = self._awaiting.pop(key, None)
+            if waiting is not None:   # its post phase was waiting for it
+                return self._score_action(key, waiting[1], now)
             known = self._known_stow(key) or self._scored.get(key) or self._pre_stow_id(key)
             if not known and key not in self._pre and key not in self._held \
                     and key not in self._post:
@@ -177,7 +185,7 @@ class StowTracker:
         with self._lock:
             return key in self._queued
 
-    def predicted(self, key: int, prediction) -> Action:
+    def predicted(self, key: int, prediction, now: float = 0.0) -> Action:
         """Store the prediction of a queued stow.
 
         :returns: 'stored'; 'score' when its post phase waits; 'withdrawn' when the stow was
@@ -192,7 +200,8 @@ class StowTracker:
             held = self._held.pop(key, None)
             if held is None:
                 return Action('stored', key, stow_id)
-            return self._score_action(key, held[1])
+            action = self._score_action(key, held[1], now)
+            return Action('stored', key, stow_id) if action.kind == 'pending' else action
 
     def failed(self, key: int) -> Action | None:
         """The prediction of a queued stow failed (or was dropped): its post phase is refused.
@@ -223,6 +232,12 @@ class StowTracker:
             entry = self._outcomes.get(key)
             return None if entry is None else entry[2]
 
+    def release(self, now: float) -> list[Action]:
+        """'score' actions for the post phases that waited outcome_grace_s for no outcome."""
+        with self._lock:
+            late = [k for k, (t, _) in self._awaiting.items() if now - t >= self.outcome_grace_s]
+            return [self._scored_now(k, self._awaiting.pop(k)[1]) for k in late]
+
     def expire(self, now: float) -> list[Dropped]:
         """Drop incomplete sets, held post phases and conflicts older than the timeout."""
         dropped = self._pre.expire(now) + self._post.expire(now)
@@ -244,10 +259,22 @@ class StowTracker:
         with self._lock:
             return {'pending_sets': len(self._pre) + len(self._post),
                     'held_posts': len(self._held), 'conflicted_stamps': len(self._conflicted),
-                    'outcomes': len(self._outcomes)}
+                    'outcomes': len(self._outcomes), 'awaiting_outcome': len(self._awaiting)}
 
     # -- internals (lock held) -------------------------------------------------------------------
-    def _score_action(self, key: int, parts: dict) -> Action:
+    def _score_action(self, key: int, parts: dict, now: float) -> Action:
+        """Score now when the outcome is known (or no grace is given), else wait for it."""
+        stow_id = self._predicted[key][0]
+        if key not in self._outcomes and self.outcome_grace_s > 0:
+            self._awaiting[key] = (now, parts)
+            self._bound(self._awaiting, self.max_pending)
+            return Action('pending', key, stow_id)
+        return self._scored_now(key, parts)
+
+    def _scored_now(self, key: int, parts: dict) -> Action:
+        if key not in self._predicted:    # evicted or withdrawn meanwhile
+            return Action('reject', key, message=f'post phase at stamp {key}: its prediction '
+                          'is no longer kept, not scored')
         stow_id, prediction = self._predicted[key]
         self._scored[key] = stow_id
         self._bound(self._scored, self.max_kept)

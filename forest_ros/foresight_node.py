@@ -99,7 +99,7 @@ class ForesightNode(Node):
         self.status_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_service(PredictStow, p('service_name'), self.predict_stow_callback,
                             callback_group=self.service_group)
-        self.create_timer(0.5, self.expire_callback, callback_group=self.io_group)
+        self.create_timer(0.25, self.expire_callback, callback_group=self.io_group)
         self.create_timer(p('status_period_s'), self.status_callback, callback_group=self.io_group)
         self.add_on_set_parameters_callback(self.parameters_callback)
         self._worker = threading.Thread(target=self._work_loop, name='foresight-inference',
@@ -194,7 +194,10 @@ class ForesightNode(Node):
         self.score_pub.publish(score)
 
     def expire_callback(self) -> None:
-        for d in self.tracker.expire(time.monotonic()):
+        now = time.monotonic()
+        for action in self.tracker.release(now):   # post phases whose outcome did not come
+            self._act(action)
+        for d in self.tracker.expire(now):
             self._count('dropped')
             if d.missing == PRE_PARTS:   # a held post phase whose pre phase never came
                 self.get_logger().warning(f'dropped the post phase at stamp {d.key}: {d.reason}')
@@ -263,7 +266,7 @@ class ForesightNode(Node):
         intent = convert.intent_from_msg(context.intent)
         result = self.engine.predict(query, [intent], steps=steps, samples=samples,
                                      seed=self._param('seed'))[0]
-        after = self.tracker.predicted(key, (query, intent, result, context))
+        after = self.tracker.predicted(key, (query, intent, result, context), time.monotonic())
         if after.kind == 'withdrawn':
             self._error(f'stamp {key}{_of(context.stow_id)}: prediction withdrawn before it was '
                         'published (duplicate stamp)')
@@ -414,6 +417,7 @@ class ForesightNode(Node):
                   'pending_sets': str(tracked['pending_sets']),
                   'held_posts': str(tracked['held_posts']),
                   'conflicted_stamps': str(tracked['conflicted_stamps']),
+                  'awaiting_outcome': str(tracked['awaiting_outcome']),
                   **{k: str(v) for k, v in self.counts.items()}}
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         array = DiagnosticArray(status=[status])

@@ -109,3 +109,28 @@ def test_failed_predictions_refuse_their_post_phase_and_stores_stay_bounded():
     assert t.add_post(13, 'post_masks', 'm', 0.0).kind == 'held'
     assert t.failed(13).kind == 'unscored' and t.counts()['held_posts'] == 0
     assert t.stow_id_at(199) == 's199' and t.stow_id_at(12345) == ''
+
+
+def test_a_post_phase_waits_briefly_for_its_outcome():
+    t = StowTracker(timeout_s=5.0, max_pending=4, outcome_grace_s=1.0)
+    pre(t, 20, 'w')
+    t.predicted(20, 'prediction-w')
+    t.add_post(20, 'post_image', 'p', 0.0)
+    assert t.add_post(20, 'post_masks', 'm', 0.0).kind == 'pending'
+    assert t.counts()['awaiting_outcome'] == 1 and t.release(0.5) == []
+    assert t.add_post(20, 'post_image', 'again', 0.6).kind == 'reject'   # a duplicate
+    score = t.add_outcome(20, 'w', 'outcome-w', 0.7)
+    assert score.kind == 'score' and score.prediction == 'prediction-w'
+    # no outcome at all: released after the grace, scored without it
+    pre(t, 21, 'x')
+    t.predicted(21, 'prediction-x')
+    t.add_post(21, 'post_image', 'p', 0.0)
+    t.add_post(21, 'post_masks', 'm', 0.0)
+    released = t.release(1.0)
+    assert [a.kind for a in released] == ['score'] and t.outcome(21) is None
+    # an outcome naming another stow, arriving late, still refuses the score
+    pre(t, 22, 'y')
+    t.predicted(22, 'prediction-y')
+    t.add_post(22, 'post_image', 'p', 0.0)
+    t.add_post(22, 'post_masks', 'm', 0.0)
+    assert t.add_outcome(22, 'z', 'outcome-z', 0.2).kind == 'unscored'
