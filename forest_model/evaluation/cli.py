@@ -23,7 +23,7 @@ from forest_model.stage1.build import Stage1Config
 from forest_model.stage1.cache import SampleCache
 from forest_model.stage1.dataset import build_dataset
 from forest_model.world.model import WorldModel
-from forest_model.world.sampling import SAMPLERS, SamplingConfig
+from forest_model.world.sampling import PAPER_SAMPLING, SAMPLERS, SamplingConfig
 
 __all__ = ['add_arguments', 'evaluate', 'run']
 
@@ -40,21 +40,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='FOREST world-model checkpoint (omit: baselines only)')
     parser.add_argument('--cache', metavar='DIR',
                         help='stage-1 sample cache to build or reuse (default DIR/cache)')
-    parser.add_argument('--steps', type=int, default=50, metavar='N',
-                        help='denoising steps of the world model (default 50)')
-    parser.add_argument('--samples', type=int, default=1, metavar='N',
-                        help='samples per prediction (default 1)')
+    parser.add_argument('--protocol', choices=('both', 'product', 'paper'), default='both',
+                        help="with --checkpoint: score FOREST at the product's protocol (the "
+                             "checkpoint's sampling config, which foresight_node uses; method "
+                             "'forest'), at the paper's (1 sample of 50 DDIM steps from pure "
+                             "noise, plain decoding, no keep-in-place; method 'forest_paper'), "
+                             'or both side by side (default)')
     parser.add_argument('--seed', type=int, default=0, help='sampling seed (default 0)')
-    parser.add_argument('--sampler', choices=SAMPLERS, help="default: the checkpoint's")
-    parser.add_argument('--direct-strength', type=float, metavar='S',
-                        help="SDEdit strength of direct inserts in (0, 1] (1: from pure noise, "
-                             "the paper; default: the checkpoint's)")
-    parser.add_argument('--sweep-strength', type=float, metavar='S',
-                        help="the same for sweep inserts (default: the checkpoint's)")
-    parser.add_argument('--prior-decode', choices=('on', 'off'),
-                        help="prior-corrected decoding (default: the checkpoint's)")
-    parser.add_argument('--snap-iou', type=float, metavar='IOU',
-                        help="keep-in-place threshold, 0 = off (default: the checkpoint's)")
+    prod = parser.add_argument_group(
+        "the product protocol's settings (default: the checkpoint's sampling config)")
+    prod.add_argument('--steps', type=int, metavar='N', help='denoising steps')
+    prod.add_argument('--samples', type=int, metavar='N',
+                      help='samples per prediction (the medoid sample is scored)')
+    prod.add_argument('--sampler', choices=SAMPLERS)
+    prod.add_argument('--direct-strength', type=float, metavar='S',
+                      help='SDEdit strength of direct inserts in (0, 1] (1: from pure noise)')
+    prod.add_argument('--sweep-strength', type=float, metavar='S',
+                      help='the same for sweep inserts')
+    prod.add_argument('--prior-decode', choices=('on', 'off'),
+                      help='prior-corrected decoding')
+    prod.add_argument('--snap-iou', type=float, metavar='IOU',
+                      help='keep-in-place threshold, 0 = off')
     parser.add_argument('--threads', type=int, default=0, metavar='N',
                         help="torch CPU threads (default 0: torch's own choice, one per core)")
     parser.add_argument('--max-events', type=int, metavar='N',
@@ -98,11 +104,17 @@ def evaluate(args: argparse.Namespace) -> dict:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     predictors = baseline_predictors()
-    model = sampling = None
+    model = None
+    protocols: dict[str, dict] = {}
     if args.checkpoint:
         model = WorldModel.load(args.checkpoint)
-        sampling = sampling_of(args, model)
-        predictors['forest'] = forest_predictor(model, sampling)
+        chosen = {'paper': ('forest_paper', PAPER_SAMPLING.with_(seed=args.seed)),
+                  'product': ('forest', sampling_of(args, model))}
+        for name in (('paper', 'product') if args.protocol == 'both' else (args.protocol,)):
+            method, sampling = chosen[name]
+            predictors[method] = forest_predictor(model, sampling)
+            protocols[method] = {'protocol': name, 'sampling': sampling.to_dict(),
+                                 'describe': sampling.describe()}
     resolution = model.resolution if model is not None else 64
     cache_dir = Path(args.cache) if args.cache else out / 'cache'
     summary = build_dataset(args.bags, cache_dir, Stage1Config(resolution=resolution))
@@ -129,9 +141,7 @@ def evaluate(args: argparse.Namespace) -> dict:
             'sweep_insert': sum(s.mode == 1 for s in scored.samples),
             'skipped_failed_stows': failed, 'skipped_too_many_slots': skipped,
             'checkpoint': args.checkpoint, 'model': model.name if model else None,
-            'steps': args.steps, 'samples': args.samples, 'seed': args.seed,
-            'sampling': sampling.to_dict() if model else None,
-            'protocol': sampling.describe() if model else None,
+            'protocols': protocols,
         },
         'methods': methods,
         'post_iou': scored.table(),

@@ -55,7 +55,8 @@ PAPER = {
     ],
 }
 
-LABELS = {'copy_paste': 'Copy-Paste', 'cp_gravity': 'CP+G', 'forest': 'FOREST', 'gt': 'GT'}
+LABELS = {'copy_paste': 'Copy-Paste', 'cp_gravity': 'CP+G', 'forest': 'FOREST',
+          'forest_paper': 'FOREST (paper protocol)', 'gt': 'GT'}
 MODE_TITLES = {'direct_insert': 'Direct insert', 'sweep_insert': 'Sweep insert'}
 
 
@@ -166,8 +167,9 @@ def write_report(out_dir: str | Path, metrics: Mapping, plots: Sequence[str] = (
              f'- events: {info["events"]} scored ({info["direct_insert"]} direct insert, '
              f'{info["sweep_insert"]} sweep insert; successful stows only, '
              f'{info.get("skipped_failed_stows", 0)} failed stows left out)',
-             f'- checkpoint: {info.get("checkpoint") or "none (baselines only)"}'
-             + (f'; sampling: {info["protocol"]}' if info.get('protocol') else ''),
+             f'- checkpoint: {info.get("checkpoint") or "none (baselines only)"}',
+             *[f'- {LABELS.get(m, m)}: {p["describe"]}'
+               for m, p in info.get('protocols', {}).items()],
              f'- DLO predictor: {info.get("dlo") or "none"}',
              f'- wall time: {info["seconds"]:.1f} s', '']
     lines += _post_iou_md(metrics['post_iou'], methods)

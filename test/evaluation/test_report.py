@@ -81,3 +81,33 @@ def test_forest_eval_reports_a_bad_bag(tmp_path, capsys):
     rc = main(['eval', '--bags', str(tmp_path / 'nope'), '--out', str(tmp_path / 'o')])
     assert rc == 1
     assert 'forest eval: error' in capsys.readouterr().err
+
+
+def test_forest_eval_scores_both_protocols_side_by_side(tmp_path, capsys, world_checkpoint):
+    """With a checkpoint: FOREST at the product's protocol (the checkpoint's sampling config,
+    here with 2 samples to stay quick) and at the paper's (1 x 50 from pure noise, plain
+    decoding), each naming its settings in metrics.json and report.md."""
+    out = tmp_path / 'eval'
+    rc = main(['eval', '--bags', str(SAMPLE_TEST), '--out', str(out), '--max-events', '6',
+               '--no-dlo', '--qualitative', '0', '--checkpoint', str(world_checkpoint),
+               '--samples', '2'])
+    assert rc == 0
+    metrics = json.loads((out / 'metrics.json').read_text())
+    assert metrics['methods'] == ['copy_paste', 'cp_gravity', 'forest_paper', 'forest']
+    protocols = metrics['inputs']['protocols']
+    paper, product = protocols['forest_paper']['sampling'], protocols['forest']['sampling']
+    assert (paper['steps'], paper['samples'], paper['direct_strength'], paper['prior_decode'],
+            paper['snap_iou']) == (50, 1, 1.0, False, 0.0)
+    assert (product['steps'], product['samples'], product['direct_strength'],
+            product['prior_decode'], product['snap_iou']) == (10, 2, 0.8, True, 0.6)
+    report = (out / 'report.md').read_text()
+    assert protocols['forest']['describe'] in report
+    assert protocols['forest_paper']['describe'] in report
+    for entry in metrics['post_iou'].values():
+        assert 0 <= entry['methods']['forest_paper']['n_iou'] <= 1
+    capsys.readouterr()
+    only = tmp_path / 'paper'
+    assert main(['eval', '--bags', str(SAMPLE_TEST), '--out', str(only), '--max-events', '3',
+                 '--no-dlo', '--qualitative', '0', '--checkpoint', str(world_checkpoint),
+                 '--protocol', 'paper']) == 0
+    assert json.loads((only / 'metrics.json').read_text())['methods'][-1] == 'forest_paper'
