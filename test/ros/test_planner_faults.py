@@ -61,7 +61,10 @@ def test_every_stow_gets_a_choice_within_its_deadline_when_foresight_dies(
             send(i)
         assert collector.spin_until(lambda: set(sent) <= set(choices()),
                                     DEADLINE_S + 2), planner.output()[-3000:]
-        late = {s: answered[s] - sent[s] for s in sent if answered[s] - sent[s] > DEADLINE_S + 1}
+        delays = {s: answered[s] - sent[s] for s in sent}
+        print(f'\nplanner/choice delays after the kill (s): '
+              f'{ {s: round(d, 2) for s, d in delays.items() if s >= "plan-3"} }')
+        late = {s: d for s, d in delays.items() if d > DEADLINE_S + 1}
         assert not late, f'answered after deadline + 1 s: {late}\n{planner.output()[-3000:]}'
         by_id = {m.stow_id: m for m in collector.messages['planner/choice']}
         assert all(by_id[f'plan-{i}'].success for i in range(3))
