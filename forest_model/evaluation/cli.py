@@ -61,6 +61,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help='prior-corrected decoding')
     prod.add_argument('--snap-iou', type=float, metavar='IOU',
                       help='keep-in-place threshold, 0 = off')
+    parser.add_argument('--induct-px-per-m', type=float, metavar='PX',
+                        help="induct camera scale in pixels per meter (default: the "
+                             "simulator's, 400)")
     parser.add_argument('--threads', type=int, default=0, metavar='N',
                         help="torch CPU threads (default 0: torch's own choice, one per core)")
     parser.add_argument('--max-events', type=int, metavar='N',
@@ -117,7 +120,8 @@ def evaluate(args: argparse.Namespace) -> dict:
                                  'describe': sampling.describe()}
     resolution = model.resolution if model is not None else 64
     cache_dir = Path(args.cache) if args.cache else out / 'cache'
-    summary = build_dataset(args.bags, cache_dir, Stage1Config(resolution=resolution))
+    summary = build_dataset(args.bags, cache_dir, Stage1Config(
+        resolution=resolution, induct_px_per_m=args.induct_px_per_m))
     cached = list(SampleCache(cache_dir))
     samples = [s for s in cached if s.success]  # the paper keeps successful stows only
     failed = len(cached) - len(samples)

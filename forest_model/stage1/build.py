@@ -62,6 +62,9 @@ class Stage1Config:
     def __post_init__(self):
         if not 8 <= int(self.resolution) <= 1024:
             raise ConfigError(f'resolution: expected 8..1024, got {self.resolution}')
+        if self.induct_px_per_m is not None and not float(self.induct_px_per_m) > 0:
+            raise ConfigError(f'induct_px_per_m: expected > 0 pixels per meter, got '
+                              f'{self.induct_px_per_m}')
 
     def to_dict(self) -> dict:
         return asdict(self)

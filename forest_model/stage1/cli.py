@@ -24,6 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--embedder', choices=EMBEDDERS, default='opencv',
                         help='visual embedding for matching: opencv descriptor (default) or '
                              'dinov2 (local weights, $FOREST_DINOV2_WEIGHTS)')
+    parser.add_argument('--induct-px-per-m', type=float, metavar='PX',
+                        help="induct camera scale in pixels per meter at the tray (default: "
+                             "the simulator's, 400); a real cell's induct camera sets its own")
     parser.add_argument('--shard-size', type=int, default=256, metavar='N',
                         help='samples per shard file (default 256)')
     parser.add_argument('--force', action='store_true',
@@ -31,7 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    config = Stage1Config(resolution=args.resolution, embedder=args.embedder)
+    config = Stage1Config(resolution=args.resolution, embedder=args.embedder,
+                          induct_px_per_m=args.induct_px_per_m)
     summary = build_dataset(args.bags, args.out, config, workers=args.workers,
                             shard_size=args.shard_size, force=args.force)
     if summary.reused:
