@@ -2,7 +2,7 @@
 """foresight_node: predicts post-stow bin states, serves PredictStow, scores itself online.
 
 Threads: subscriptions and timers run on the executor (reentrant group) and only decode,
-validate and file parts (forest_model.stow_tracker); complete topic stows go to a bounded
+validate and file parts (forest_model.online.tracker); complete topic stows go to a bounded
 backlog served by one inference worker thread woken by a condition. PredictStow runs in its own
 callback group and takes the model before any queued topic work (PriorityGate), so a call waits
 at most for the one topic prediction in progress.
@@ -37,9 +37,9 @@ from sensor_msgs.msg import Image
 from forest_model.bag import BagWriter
 from forest_model.bag.schema import TOPICS
 from forest_model.errors import ForestError, InvalidInputError
-from forest_model.foresight import ForesightEngine, StowQuery, overlay_path
-from forest_model.stow_tracker import POST_PARTS, PRE_PARTS, Action, StowTracker
-from forest_model.sync import Backlog, LatencyStats, PriorityGate
+from forest_model.online.engine import ForesightEngine, StowQuery, overlay_path
+from forest_model.online.sync import Backlog, LatencyStats, PriorityGate
+from forest_model.online.tracker import POST_PARTS, PRE_PARTS, Action, StowTracker
 from forest_ros import convert
 from forest_ros.lifecycle import run_node
 from forest_ros.params import declare_parameters, model_paths, validate_parameter

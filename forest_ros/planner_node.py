@@ -26,10 +26,10 @@ from sensor_msgs.msg import Image
 
 from forest_model.bag.schema import TOPICS
 from forest_model.errors import ForestError, InvalidInputError
+from forest_model.online.sync import EventSynchronizer
 from forest_model.planning import choose, propose_candidates
 from forest_model.stage1.build import Stage1Config, induct_px_per_m, prepare_pre_state
 from forest_model.stage1.canonical import item_mask_from_induct
-from forest_model.sync import EventSynchronizer
 from forest_ros import convert
 from forest_ros.lifecycle import run_node
 from forest_ros.params import declare_parameters

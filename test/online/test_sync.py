@@ -5,7 +5,7 @@ import math
 import threading
 import time
 
-from forest_model.sync import Backlog, EventSynchronizer, LatencyStats, PriorityGate
+from forest_model.online.sync import Backlog, EventSynchronizer, LatencyStats, PriorityGate
 
 
 def test_complete_set_is_returned_once_all_parts_arrived():

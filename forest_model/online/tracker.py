@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import threading
 from typing import Any
 
-from forest_model.sync import Dropped, EventSynchronizer
+from forest_model.online.sync import Dropped, EventSynchronizer
 
 __all__ = ['POST_PARTS', 'PRE_PARTS', 'Action', 'StowTracker']
 

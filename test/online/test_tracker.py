@@ -3,7 +3,7 @@
 
 from types import SimpleNamespace
 
-from forest_model.stow_tracker import StowTracker
+from forest_model.online.tracker import StowTracker
 
 
 def ctx(stow_id):

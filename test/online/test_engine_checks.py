@@ -6,7 +6,7 @@ import pytest
 
 from forest_model.bag import iter_events
 from forest_model.errors import InvalidInputError
-from forest_model.foresight import check_induct, check_item_fits, overlay_path
+from forest_model.online.engine import check_induct, check_item_fits, overlay_path
 
 
 @pytest.mark.parametrize('stow_id', ['../x', '/etc/passwd', 'a/b/c', 'L' * 300, 'ünï/cødé ✓',

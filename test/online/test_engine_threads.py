@@ -6,7 +6,7 @@ import torch
 
 from forest_model.bag import iter_events
 from forest_model.errors import InvalidInputError
-from forest_model.foresight import AUTO_ONE_THREAD_UP_TO, ForesightEngine, StowQuery
+from forest_model.online.engine import AUTO_ONE_THREAD_UP_TO, ForesightEngine, StowQuery
 
 
 @pytest.fixture
