@@ -9,6 +9,11 @@ foresight_node:
     steps: 10
     samples: 16
     seed: 0
+    sampler: ''
+    direct_strength: 0.0
+    sweep_strength: 0.0
+    prior_decode: checkpoint
+    snap_iou: -1.0
     torch_threads: 0
     max_candidates: 16
     sync_timeout_s: 5.0

@@ -40,6 +40,7 @@ from forest_model.errors import ForestError, InvalidInputError
 from forest_model.online.engine import ForesightEngine, StowQuery, overlay_path
 from forest_model.online.sync import Backlog, LatencyStats, PriorityGate
 from forest_model.online.tracker import POST_PARTS, PRE_PARTS, Action, StowTracker
+from forest_model.world.sampling import SamplingConfig
 from forest_ros import convert
 from forest_ros.lifecycle import run_node
 from forest_ros.params import declare_parameters, model_paths, validate_parameter
@@ -251,6 +252,16 @@ class ForesightNode(Node):
             raise InvalidInputError(f'work K x samples x steps = {k} x {samples} x {steps} = '
                                     f'{work} exceeds max_work = {limit}')
 
+    def _sampling(self, **changes) -> SamplingConfig:
+        """The checkpoint's sampling config with the node's sampling parameters (those left at
+        their 'checkpoint' value keep the checkpoint's) and the call's steps, samples, seed."""
+        p = self._param
+        return self.engine.model.sampling.with_(
+            sampler=p('sampler') or None, direct_strength=p('direct_strength') or None,
+            sweep_strength=p('sweep_strength') or None,
+            prior_decode={'on': True, 'off': False}.get(p('prior_decode')),
+            snap_iou=None if p('snap_iou') < 0 else p('snap_iou'), **changes)
+
     def _predict_event(self, key: int, parts: dict) -> None:
         context: StowContext = parts['context'][0]
         if not self.tracker.wanted(key):
@@ -264,8 +275,8 @@ class ForesightNode(Node):
             props=convert.props_from_msg(context.item),
             bin_width_m=float(context.bin_width_m), bin_height_m=float(context.bin_height_m))
         intent = convert.intent_from_msg(context.intent)
-        result = self.engine.predict(query, [intent], steps=steps, samples=samples,
-                                     seed=self._param('seed'))[0]
+        result = self.engine.predict(query, [intent], sampling=self._sampling(
+            steps=steps, samples=samples, seed=self._param('seed')))[0]
         after = self.tracker.predicted(key, (query, intent, result, context), time.monotonic())
         if after.kind == 'withdrawn':
             self._error(f'stamp {key}{_of(context.stow_id)}: prediction withdrawn before it was '
@@ -323,8 +334,8 @@ class ForesightNode(Node):
         try:
             query, intents, steps, samples, seed = self._request_query(request)
             with self.gate.hold(urgent=True):   # before any queued topic work
-                results = self.engine.predict(query, intents, steps=steps, samples=samples,
-                                              seed=seed)
+                results = self.engine.predict(query, intents, sampling=self._sampling(
+                    steps=steps, samples=samples, seed=seed))
         except ForestError as exc:
             self._error(f'PredictStow {request.stow_id!r}: {exc}')
             response.success, response.message = False, str(exc)

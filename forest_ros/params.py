@@ -37,6 +37,11 @@ def _one_of(*choices):
     return lambda v: None if v in choices else f'must be one of {choices}'
 
 
+def _strength(v):
+    return None if isinstance(v, float) and 0.0 <= v <= 1.0 else 'must be in [0, 1] (0 = ' \
+        "the checkpoint's)"
+
+
 def _dlo_file(v):
     return None if v == 'off' else _optional_file(v)
 
@@ -61,6 +66,20 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
                         'come from all (16 at 10 steps: about the latency of 1 at 50 steps)',
                         _int_range(1, 16)),
         'seed': Spec(0, 'sampling seed', _int_range(0, 2**31 - 1)),
+        'sampler': Spec('', "'ddim' or 'ddpm'; '' = the checkpoint's sampling config",
+                        _one_of('', 'ddim', 'ddpm')),
+        'direct_strength': Spec(0.0, "SDEdit strength of direct inserts in (0, 1] (1 = from "
+                                "pure noise, the paper); 0 = the checkpoint's (0.8 shipped)",
+                                _strength),
+        'sweep_strength': Spec(0.0, "the same for sweep inserts; 0 = the checkpoint's",
+                               _strength),
+        'prior_decode': Spec('checkpoint', "prior-corrected decoding: 'on', 'off' or "
+                             "'checkpoint' (on in the shipped one)",
+                             _one_of('checkpoint', 'on', 'off')),
+        'snap_iou': Spec(-1.0, 'keep-in-place threshold in [0, 1] (0 = off); -1 = the '
+                         "checkpoint's (0.6 shipped)",
+                         lambda v: None if isinstance(v, float) and (v == -1.0 or 0 <= v <= 1)
+                         else 'must be -1 or in [0, 1]'),
         'torch_threads': Spec(0, 'torch threads per prediction; 0 = auto (one thread for a '
                               'single candidate sample, where it is faster, else all)',
                               _int_range(0, 1024), read_only=True),

@@ -11,6 +11,7 @@ gravity baseline.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +35,7 @@ from forest_model.stage1.canonical import item_from_mask, item_mask_from_induct,
 from forest_model.stage1.filtering import Rejection
 from forest_model.types import ItemProps, StowIntent
 from forest_model.world.model import WorldModel
+from forest_model.world.sampling import SamplingConfig
 
 __all__ = ['AUTO_ONE_THREAD_UP_TO', 'Foresight', 'ForesightEngine', 'SelfScore', 'StowQuery',
            'check_induct', 'check_item_fits', 'overlay_path']
@@ -209,18 +211,25 @@ class ForesightEngine:
         return _Prepared(pre_slots, pre_rgb, item)
 
     # -- prediction --------------------------------------------------------------------------
-    def predict(self, query: StowQuery, intents, *, steps: int = 50, samples: int = 1,
-                seed: int = 0) -> list[Foresight]:
-        """Predict every intent of the query in one batched world-model call."""
+    def predict(self, query: StowQuery, intents: Sequence[StowIntent], *,
+                sampling: SamplingConfig | None = None, steps: int | None = None,
+                samples: int | None = None, seed: int | None = None) -> list[Foresight]:
+        """Predict every intent of the query in one batched world-model call.
+
+        :param sampling: default the model's (its checkpoint's); steps, samples and seed
+            override its fields.
+        """
         start = time.perf_counter()
         intents = list(intents)
         if not intents:
             raise InvalidInputError('intents: none given')
+        sampling = self.model.resolve(sampling, steps=steps, samples=samples, seed=seed)
+        steps, samples = sampling.steps, sampling.samples
         prep = self.prepare(query)
         with self._threads(len(intents) * int(samples)):
             predictions = self.model.predict(prep.pre_slots, prep.pre_rgb, prep.item,
-                                             query.props.as_array(), intents, steps=steps,
-                                             samples=samples, seed=seed)
+                                             query.props.as_array(), intents,
+                                             sampling=sampling)
         posts = [np.asarray(p.slots, dtype=bool) for p in predictions]
         lo_pre = lo_from_masks(prep.pre_slots, query.bin_width_m)
         geometric = [lo_from_masks(post, query.bin_width_m) - lo_pre for post in posts]
