@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from forest_model.geometry import copy_paste_gravity, n_iou
+from forest_model.geometry import copy_paste_gravity, n_iou, o_iou
 from forest_model.train.data import encode_samples, slot_masks
 from forest_model.train.recipes import Recipe, VAERecipe, WorldRecipe
 from forest_model.train.vae_train import train_vae
@@ -73,11 +73,6 @@ class ZeroResidualDiT(ForestDiT):
         return x_t / noise_std
 
 
-#: N-IoU and O-IoU floors of a gently trained tiny model, by prediction target.
-N_FLOOR = {'v': 0.9, 'epsilon': 0.85}
-O_FLOOR = {'v': 0.9, 'epsilon': 0.8}
-
-
 def _train(trained_vae, test_seed, iters: int, lr: float, **changes):
     config, samples, vae_res = trained_vae
     config = config.with_(**changes)
@@ -101,20 +96,39 @@ def test_tiny_model_fits_its_training_stows(trained_vae, test_seed, residual, pr
     assert _fixed_loss(res.ema, config, stows) < 0.2 * initial
 
 
+def _vae_ceiling(vae, samples) -> tuple[float, float]:
+    """N-IoU and O-IoU of the VAE's own reconstruction of the true post slots: what a world
+    model that samples the exact post latents would score (the VAE caps every prediction)."""
+    n, o = [], []
+    with torch.no_grad():
+        for s in samples:
+            post = torch.from_numpy(s.post_slots.astype(np.float32))
+            labels = resolve_labels(torch.sigmoid(vae.decode(vae.encode(post)))).numpy()
+            slots = labels[None] == np.arange(1, len(post) + 1)[:, None, None]
+            n.append(n_iou(slots, s.post_slots))
+            o.append(o_iou(slots, s.post_slots))
+    return float(np.mean(n)), float(np.nanmean(o))
+
+
 @pytest.mark.parametrize('objective', [
     {'prediction': 'v', 'residual_prior': True},                 # the cpu preset's
     {'prediction': 'epsilon', 'residual_prior': False},          # the paper's as written
 ])
 def test_tiny_model_reproduces_its_training_stows(trained_vae, test_seed, objective):
-    """Trained gently to convergence, the sampler draws the training stows' post states back.
-    The floors lie below the minimum over 3 seeds x 3 kernel sets by a margin
-    (docs/experiments/2026-12-15-portable-tests.md)."""
+    """Trained gently to convergence, the sampler draws the training stows' post states back
+    nearly as well as the VAE itself can represent them (computed in the same run): a weak
+    fixture VAE caps N-IoU (0.867 at one seed and kernel set), not the world model. Mean
+    over three sampling seeds; measured gaps to that ceiling at most 0.025 (N) and 0.06 (O)
+    over 3 seeds x 3 kernel sets (docs/experiments/2026-12-15-portable-tests.md)."""
     config, stows, res = _train(trained_vae, test_seed, 1000, 1e-3, **objective)
     samples, vae = trained_vae[1], trained_vae[2].vae
-    sampling = SamplingConfig(steps=20, seed=test_seed)
-    niou, oiou = evaluate_world(WorldModel(config, res.ema, vae), samples, sampling)
-    assert niou > N_FLOOR[objective['prediction']] and oiou > O_FLOOR[objective['prediction']], \
-        (niou, oiou)
+    model = WorldModel(config, res.ema, vae)
+    scores = [evaluate_world(model, samples, SamplingConfig(steps=20, seed=test_seed + k))
+              for k in range(3)]
+    niou, oiou = np.mean(scores, axis=0)
+    ceiling_n, ceiling_o = _vae_ceiling(vae, samples)
+    assert niou > ceiling_n - 0.1 and oiou > ceiling_o - 0.15, (niou, oiou, ceiling_n, ceiling_o)
+    assert niou > 0.7 and oiou > 0.7, (niou, oiou)         # and the fixture is not degenerate
 
 
 @pytest.mark.parametrize('sampler', ['ddim', 'ddpm'])
