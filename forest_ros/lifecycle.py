@@ -16,7 +16,8 @@ __all__ = ['run_node']
 
 def run_node(name: str, make_node: Callable, argv=None, *, threads: int = 2,
              spin: bool = True) -> int:
-    """init -> build node -> spin (or node.run()) -> close, destroy, shut down.
+    """init -> build node -> spin (or node.run()) -> shut the executor down, close, destroy,
+    shut rclpy down (as ros2/examples does, in ``finally``).
 
     SIGINT and SIGTERM end the spin through rclpy's signal handlers, including the race in
     which the context is shut down while the executor builds its wait set; the node's
@@ -25,7 +26,7 @@ def run_node(name: str, make_node: Callable, argv=None, *, threads: int = 2,
     returns 1.
     """
     rclpy.init(args=argv if argv is not None else sys.argv)
-    node = None
+    node = executor = None
     try:
         node = make_node()
         if spin:
@@ -46,6 +47,8 @@ def run_node(name: str, make_node: Callable, argv=None, *, threads: int = 2,
         if rclpy.ok():
             raise
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             if hasattr(node, 'close'):
                 node.close()
