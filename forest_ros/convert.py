@@ -14,6 +14,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
+from forest_model.bag.image import MAX_IMAGE_PIXELS, decode_image, encode_image
 from forest_model.errors import InvalidInputError
 from forest_model.types import (
     PROPERTY_NAMES,
@@ -38,19 +39,6 @@ __all__ = [
     'MAX_IMAGE_PIXELS',
     'predict_request',
 ]
-
-#: Largest image accepted (pixels): bounds memory per message.
-MAX_IMAGE_PIXELS = 4096 * 4096
-
-_ENCODINGS = {
-    # encoding: (numpy dtype, channels)
-    'rgb8': (np.uint8, 3),
-    'bgr8': (np.uint8, 3),
-    'mono8': (np.uint8, 1),
-    'mono16': (np.uint16, 1),
-    '32FC1': (np.float32, 1),
-}
-
 
 def ns_to_stamp(ns: int) -> Time:
     """Integer nanoseconds -> builtin_interfaces/Time."""
@@ -82,65 +70,24 @@ def decode_message(data: bytes, cls, *, topic: str):
 
 def image_to_array(msg: Image, *, field: str, encodings: tuple[str, ...],
                    max_pixels: int = MAX_IMAGE_PIXELS) -> np.ndarray:
-    """Decode a sensor_msgs/Image into an array (HxW or HxWx3; bgr8 is converted to RGB).
+    """Decode a sensor_msgs/Image into an array (forest_model.bag.image.decode_image).
 
     :param field: the name used in error messages (e.g. 'pre_image').
     :param encodings: the encodings accepted for this field.
     :param max_pixels: largest width x height accepted (the nodes' max_image_pixels).
     :raises InvalidInputError: wrong encoding, zero or inconsistent sizes, short data.
     """
-    if msg.encoding not in encodings:
-        raise InvalidInputError(
-            f'{field}: encoding {msg.encoding!r} not accepted (expected one of {encodings})')
-    height, width = int(msg.height), int(msg.width)
-    if height <= 0 or width <= 0:
-        raise InvalidInputError(f'{field}: empty image ({width}x{height})')
-    if height * width > min(max_pixels, MAX_IMAGE_PIXELS):
-        raise InvalidInputError(f'{field}: image too large: {width}x{height} = '
-                                f'{width * height} pixels, max_image_pixels = '
-                                f'{min(max_pixels, MAX_IMAGE_PIXELS)}')
-    dtype, channels = _ENCODINGS[msg.encoding]
-    itemsize = np.dtype(dtype).itemsize
-    row = width * channels * itemsize
-    step = int(msg.step)
-    if step < row:
-        raise InvalidInputError(f'{field}: step {step} < width*channels*bytes = {row}')
-    data = bytes(msg.data) if not isinstance(msg.data, bytes) else msg.data
-    if len(data) < step * height:
-        raise InvalidInputError(
-            f'{field}: {len(data)} data bytes for {height} rows of step {step} '
-            f'(need {step * height})')
-    rows = np.frombuffer(data, dtype=np.uint8, count=step * height).reshape(height, step)
-    pixels = rows[:, :row].copy().view(dtype)
-    big_endian = bool(msg.is_bigendian)
-    if itemsize > 1 and big_endian != (np.little_endian is False):
-        pixels = pixels.byteswap()
-    array = pixels.reshape(height, width, channels) if channels > 1 else pixels.reshape(
-        height, width)
-    if msg.encoding == 'bgr8':
-        array = array[:, :, ::-1].copy()
-    if array.dtype == np.float32 and not np.all(np.isfinite(array)):
-        raise InvalidInputError(f'{field}: non-finite pixel values')
-    return array
+    return decode_image(msg, field=field, encodings=encodings, max_pixels=max_pixels)
 
 
 def array_to_image(array: np.ndarray, encoding: str, header: Header | None = None) -> Image:
     """Encode an array as a sensor_msgs/Image (little endian, tightly packed)."""
-    dtype, channels = _ENCODINGS[encoding]
-    array = np.ascontiguousarray(array, dtype=dtype)
-    if encoding == 'bgr8':
-        array = np.ascontiguousarray(array[:, :, ::-1])
-    expected_ndim = 3 if channels > 1 else 2
-    if array.ndim != expected_ndim:
-        raise InvalidInputError(f'{encoding}: expected {expected_ndim}-D array, got {array.shape}')
     msg = Image()
     if header is not None:
         msg.header = header
-    msg.height, msg.width = int(array.shape[0]), int(array.shape[1])
+    msg.height, msg.width, msg.step, msg.data = encode_image(array, encoding)
     msg.encoding = encoding
     msg.is_bigendian = 0
-    msg.step = int(array.shape[1] * channels * array.dtype.itemsize)
-    msg.data = array.tobytes()
     return msg
 
 

@@ -8,7 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from forest_model.errors import BagFormatError
+from forest_model.bag.image import decode_image, encode_image
+from forest_model.errors import BagFormatError, InvalidInputError
 from forest_model.types import (
     PROPERTY_NAMES,
     GroundTruth,
@@ -74,46 +75,31 @@ def _header(store, stamp_ns: int, frame_id: str):
     return t['std_msgs/msg/Header'](stamp=stamp, frame_id=frame_id)
 
 
-def stamp_of(msg) -> int:
+def stamp_of(msg: Any) -> int:
     """Return header.stamp of a message in nanoseconds."""
     return stamp_to_ns(msg.header.stamp)
 
 
-def image_to_msg(store, image: np.ndarray, stamp_ns: int, frame_id: str):
-    """HxWx3 uint8 -> rgb8 Image, HxW uint16 -> mono16 Image (little endian)."""
+def image_to_msg(store: Any, image: np.ndarray, stamp_ns: int, frame_id: str) -> Any:
+    """HxWx3 uint8 -> rgb8 Image, HxW uint16 -> mono16 Image (bag/image.py, little endian)."""
     if image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3:
-        encoding, channels, itemsize = 'rgb8', 3, 1
+        encoding = 'rgb8'
     elif image.dtype == np.uint16 and image.ndim == 2:
-        encoding, channels, itemsize = 'mono16', 1, 2
+        encoding = 'mono16'
     else:
         raise BagFormatError(f'image: unsupported dtype/shape {image.dtype} {image.shape}')
-    h, w = image.shape[:2]
-    data = np.ascontiguousarray(image, dtype=image.dtype.newbyteorder('<')).view(np.uint8)
+    h, w, step, data = encode_image(image, encoding)
     return store.types[_IMAGE](
         header=_header(store, stamp_ns, frame_id), height=h, width=w, encoding=encoding,
-        is_bigendian=0, step=w * channels * itemsize, data=data.reshape(-1))
+        is_bigendian=0, step=step, data=np.frombuffer(data, dtype=np.uint8))
 
 
-def image_from_msg(msg, topic: str = 'image') -> np.ndarray:
-    """Inverse of image_to_msg (also accepts mono8 and bgr8)."""
-    h, w, enc, step = int(msg.height), int(msg.width), msg.encoding, int(msg.step)
-    layouts = {'rgb8': (3, np.uint8), 'bgr8': (3, np.uint8), 'mono8': (1, np.uint8),
-               'mono16': (1, np.dtype('>u2') if msg.is_bigendian else np.dtype('<u2'))}
-    if enc not in layouts:
-        raise BagFormatError(f'{topic}: unsupported encoding {enc!r}')
-    channels, dtype = layouts[enc]
-    row = w * channels * np.dtype(dtype).itemsize
-    data = np.asarray(msg.data, dtype=np.uint8)
-    if step < row or data.size < step * h:
-        raise BagFormatError(f'{topic}: data size {data.size} too small for {h}x{w} {enc} '
-                             f'step {step}')
-    rows = data[:step * h].reshape(h, step)[:, :row]
-    arr = np.ascontiguousarray(rows).view(dtype).reshape(h, w, channels)
-    if enc == 'bgr8':
-        arr = arr[..., ::-1]
-    if channels == 1:
-        arr = arr[..., 0]
-    return np.ascontiguousarray(arr.astype(np.uint16 if enc == 'mono16' else np.uint8))
+def image_from_msg(msg: Any, topic: str = 'image') -> np.ndarray:
+    """Inverse of image_to_msg (also accepts mono8 and bgr8); BagFormatError naming the topic."""
+    try:
+        return decode_image(msg, field=topic, encodings=('rgb8', 'bgr8', 'mono8', 'mono16'))
+    except InvalidInputError as exc:
+        raise BagFormatError(str(exc)) from exc
 
 
 def event_to_messages(store, event: StowEvent, *,
