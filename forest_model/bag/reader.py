@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import logging
 import os
 from pathlib import Path
+from typing import Any
 
 from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Schema
@@ -50,7 +51,8 @@ class Skipped:
         return f'{self.topic} ({stamp}, log time {self.log_time_ns}): {self.reason}'
 
 
-def check_message(store, topic: str, msgtype: str, data: bytes):
+def check_message(store: Any, topic: str, msgtype: str, data: bytes
+                  ) -> tuple[Any, str | None, int | None]:
     """Decode one CDR message and check that an image's data fits its sizes.
 
     :returns: (message, None, stamp), or (None, reason, stamp or None) when it is unusable.

@@ -102,7 +102,7 @@ def image_from_msg(msg: Any, topic: str = 'image') -> np.ndarray:
         raise BagFormatError(str(exc)) from exc
 
 
-def event_to_messages(store, event: StowEvent, *,
+def event_to_messages(store: Any, event: StowEvent, *,
                       duration_ns: int = STOW_DURATION_NS) -> list[tuple[str, str, Any, int]]:
     """Return (topic, msgtype, message, log_time_ns) for every message of one event."""
     t = store.types

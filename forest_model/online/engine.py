@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
+import os
 from pathlib import Path
 import re
 import time
@@ -120,7 +121,8 @@ class _Prepared:
 class ForesightEngine:
     """World model + DLO predictor + stage 1, for one query at a time (not thread-safe)."""
 
-    def __init__(self, model, dlo=None, *, stage1: Stage1Config | None = None,
+    def __init__(self, model: WorldModel, dlo: DloPredictor | None = None, *,
+                 stage1: Stage1Config | None = None,
                  device: str = 'cpu', threads: int = 0):
         """:param threads: torch threads per prediction; 0 = auto: one thread for requests of
             at most AUTO_ONE_THREAD_UP_TO candidate samples, else the threads torch had when
@@ -138,7 +140,8 @@ class ForesightEngine:
                                     f'resolution {model.resolution}')
 
     @classmethod
-    def load(cls, model_path, *, dlo_path=None, device: str = 'cpu',
+    def load(cls, model_path: str | os.PathLike, *,
+             dlo_path: str | os.PathLike | None = None, device: str = 'cpu',
              threads: int = 0) -> ForesightEngine:
         """Load the world model (and the DLO predictor when dlo_path names a file)."""
         model = WorldModel.load(model_path, device=device)
@@ -278,7 +281,7 @@ class ForesightEngine:
         return render_overlay(query.pre_rgb, foresight.label_image, foresight.intent)
 
     @staticmethod
-    def save_overlay(path, overlay: np.ndarray) -> None:
+    def save_overlay(path: str | os.PathLike, overlay: np.ndarray) -> None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         cv2.imwrite(str(path), cv2.cvtColor(overlay, cv2.COLOR_RGB2BGR))
 
@@ -317,7 +320,7 @@ def check_item_fits(mask: np.ndarray, px_per_m: float, bin_width_m: float,
                                 f'({bin_width_m:.3f} x {bin_height_m:.3f} m)')
 
 
-def overlay_path(folder, stamp_ns: int, stow_id: str) -> Path:
+def overlay_path(folder: str | os.PathLike, stamp_ns: int, stow_id: str) -> Path:
     """The overlay file of a stow in folder: the name never comes from the stow_id alone.
 
     ``{stamp_ns}_{stow_id sanitized to [A-Za-z0-9._-], at most OVERLAY_ID_CHARS}.png``; the

@@ -4,9 +4,11 @@
 from __future__ import annotations
 
 from collections import OrderedDict, deque
+from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 import threading
+from typing import Any
 
 import numpy as np
 
@@ -32,14 +34,15 @@ class EventSynchronizer:
     earlier one.
     """
 
-    def __init__(self, required, *, timeout_s: float, max_pending: int):
+    def __init__(self, required: Iterable[str], *, timeout_s: float, max_pending: int):
         self.required = tuple(required)
         self.timeout_s = float(timeout_s)
         self.max_pending = int(max_pending)
         self._pending: OrderedDict[int, tuple[float, dict]] = OrderedDict()
         self._lock = threading.Lock()
 
-    def add(self, key: int, name: str, value, now: float) -> tuple[dict | None, list[Dropped]]:
+    def add(self, key: int, name: str, value: Any, now: float
+            ) -> tuple[dict | None, list[Dropped]]:
         """Add one part; return (the complete set or None, sets dropped to stay bounded)."""
         if name not in self.required:
             raise KeyError(f'unknown part {name!r}; expected one of {self.required}')
@@ -103,7 +106,7 @@ class LatencyStats:
         with self._lock:
             self._values.append(float(latency_ms))
 
-    def percentiles(self, qs=(50, 90, 99)) -> dict[int, float]:
+    def percentiles(self, qs: Sequence[int] = (50, 90, 99)) -> dict[int, float]:
         """Return {q: value}; NaN when empty."""
         with self._lock:
             values = np.array(self._values, dtype=np.float64)
@@ -129,7 +132,7 @@ class Backlog:
         self._cond = threading.Condition()
         self._closed = False
 
-    def put(self, job) -> list:
+    def put(self, job: Any) -> list:
         """Queue a job; return the jobs dropped to stay within max_len (oldest first)."""
         with self._cond:
             self._jobs.append(job)
@@ -139,7 +142,7 @@ class Backlog:
             self._cond.notify()
             return dropped
 
-    def get(self, timeout: float | None = None):
+    def get(self, timeout: float | None = None) -> Any:
         """The oldest job; None after close() or when timeout passes with nothing queued."""
         with self._cond:
             self._cond.wait_for(lambda: self._jobs or self._closed, timeout)
@@ -170,7 +173,7 @@ class PriorityGate:
         self._urgent = 0
 
     @contextmanager
-    def hold(self, *, urgent: bool):
+    def hold(self, *, urgent: bool) -> Iterator[None]:
         with self._cond:
             self._urgent += urgent
             try:

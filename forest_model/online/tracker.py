@@ -23,6 +23,7 @@ Pure Python, thread-safe, no ROS: the node turns the returned :class:`Action` in
 from __future__ import annotations
 
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 import threading
 from typing import Any
@@ -63,7 +64,8 @@ class StowTracker:
     """
 
     def __init__(self, *, timeout_s: float, max_pending: int, max_kept: int | None = None,
-                 outcome_grace_s: float = 1.0, stow_id_of=lambda context: context.stow_id):
+                 outcome_grace_s: float = 1.0,
+                 stow_id_of: Callable[[Any], str] = lambda context: context.stow_id):
         self.timeout_s = float(timeout_s)
         self.outcome_grace_s = float(outcome_grace_s)
         self.max_pending = int(max_pending)
@@ -82,7 +84,7 @@ class StowTracker:
         self._awaiting: OrderedDict[int, tuple[float, dict]] = OrderedDict()   # post, no outcome
 
     # -- filing ------------------------------------------------------------------------------
-    def add_pre(self, key: int, part: str, value, now: float) -> Action:
+    def add_pre(self, key: int, part: str, value: Any, now: float) -> Action:
         """File a pre-stow part; 'predict' once the set is complete."""
         with self._lock:
             new = self._stow_id_of(value) if part == 'context' else ''
@@ -124,7 +126,7 @@ class StowTracker:
             self._queued[key] = stow_id
             return Action('predict', key, stow_id, parts=complete)
 
-    def add_post(self, key: int, part: str, value, now: float) -> Action:
+    def add_post(self, key: int, part: str, value: Any, now: float) -> Action:
         """File a post-stow part; 'score' once the set is complete and its prediction known."""
         with self._lock:
             if key in self._conflicted:
@@ -159,7 +161,7 @@ class StowTracker:
                 f'post-stow images without a pre-stow prediction at stamp {key}'
                 f'{f" (stow {stow!r})" if stow else ""}: {waiting}'))
 
-    def add_outcome(self, key: int, stow_id: str, outcome, now: float) -> Action:
+    def add_outcome(self, key: int, stow_id: str, outcome: Any, now: float) -> Action:
         """File a StowOutcome; a 'notice' when its stamp is unknown or names another stow."""
         with self._lock:
             self._outcomes[key] = (now, stow_id, outcome)
@@ -185,7 +187,7 @@ class StowTracker:
         with self._lock:
             return key in self._queued
 
-    def predicted(self, key: int, prediction, now: float = 0.0) -> Action:
+    def predicted(self, key: int, prediction: Any, now: float = 0.0) -> Action:
         """Store the prediction of a queued stow.
 
         :returns: 'stored'; 'score' when its post phase waits; 'withdrawn' when the stow was
@@ -226,7 +228,7 @@ class StowTracker:
             return (self._known_stow(key) or self._scored.get(key) or self._pre_stow_id(key)
                     or '')
 
-    def outcome(self, key: int):
+    def outcome(self, key: int) -> Any:
         """The outcome filed for a stamp, or None."""
         with self._lock:
             entry = self._outcomes.get(key)
