@@ -12,7 +12,7 @@ from forest_model.sim.generate import (
 )
 from forest_model.sim.planner import plan_intent
 from forest_model.sim.render import INDUCT_PX_PER_M, TRAY_RGB
-from forest_model.sim.world import StowOutcome, StowWorld, WorldConfig
+from forest_model.sim.world import PhysicsConfig, StowOutcome, StowWorld
 
 __all__ = [
     'BinSpec',
@@ -23,7 +23,7 @@ __all__ = [
     'StowOutcome',
     'StowWorld',
     'TRAY_RGB',
-    'WorldConfig',
+    'PhysicsConfig',
     'branch_outcomes',
     'generate_events',
     'phenomenon_rates',

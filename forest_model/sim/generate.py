@@ -14,7 +14,7 @@ from tqdm import tqdm
 from forest_model.sim.catalogue import sample_bin, sample_item
 from forest_model.sim.planner import plan_intent
 from forest_model.sim.render import render_bin, render_induct
-from forest_model.sim.world import CM, StowWorld, WorldConfig
+from forest_model.sim.world import CM, PhysicsConfig, StowWorld
 from forest_model.types import GroundTruth, StowEvent
 
 __all__ = ['PHENOMENA', 'SimConfig', 'branch_outcomes', 'generate_events', 'phenomenon_rates',
@@ -33,7 +33,7 @@ class SimConfig:
     height_px: int = 256
     chain_min: int = 1
     chain_max: int = 5
-    world: WorldConfig = WorldConfig()
+    world: PhysicsConfig = PhysicsConfig()
 
 
 def world_pieces(world: StowWorld) -> list[tuple[int, object, list]]:

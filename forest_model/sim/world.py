@@ -18,14 +18,14 @@ from forest_model.geometry import lo_from_state
 from forest_model.sim.catalogue import BinSpec, ItemSpec
 from forest_model.types import StowIntent, StowMode
 
-__all__ = ['Item', 'StowOutcome', 'StowWorld', 'WorldConfig']
+__all__ = ['Item', 'StowOutcome', 'StowWorld', 'PhysicsConfig']
 
 CM = 100.0  # physics units per meter
 _ITEM_CAT, _WALL_CAT, _PLANK_CAT = 0b001, 0b010, 0b100
 
 
 @dataclass(frozen=True)
-class WorldConfig:
+class PhysicsConfig:
     """Physics and actuation settings."""
 
     dt: float = 1.0 / 120.0
@@ -73,7 +73,7 @@ def _ignore_gravity(body, gravity, damping, dt):
 class StowWorld:
     """A bin and its items; ``snapshot``/``restore`` give plain-data state for closed loop."""
 
-    def __init__(self, bin_spec: BinSpec, *, config: WorldConfig = WorldConfig()) -> None:
+    def __init__(self, bin_spec: BinSpec, *, config: PhysicsConfig = PhysicsConfig()) -> None:
         self.bin = bin_spec
         self.config = config
         self.W = bin_spec.width_m * CM
@@ -209,7 +209,7 @@ class StowWorld:
                            'bodies': [st(b) for b in it.bodies]} for it in self.items]}
 
     @classmethod
-    def from_snapshot(cls, snap: dict, *, config: WorldConfig = WorldConfig()) -> StowWorld:
+    def from_snapshot(cls, snap: dict, *, config: PhysicsConfig = PhysicsConfig()) -> StowWorld:
         """Build a world in the state of a snapshot."""
         b = dict(snap['bin'])
         b['color'] = tuple(b['color'])
