@@ -12,6 +12,9 @@ import numpy as np
 import pytest
 
 from forest_model.bag import TOPICS, BagWriter, bag_info, iter_events, iter_raw, mcap_file, recover
+from forest_model.bag.schema import event_to_messages
+from forest_model.bag.typestore import forest_typestore
+from forest_model.cli import main
 from forest_model.sim import SimConfig, generate_events
 
 
@@ -156,3 +159,22 @@ def test_bad_messages_are_skipped_and_reported_not_fatal(events, tmp_path):
                           '--out', str(tmp_path / 'cache')], capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
     assert 'skipped: 4' in out.stdout, out.stdout
+
+
+def test_an_out_of_range_placement_box_costs_only_its_event(events, tmp_path):
+    """A stow whose StowContext has a placement box outside [0, 1] (another world's
+    conventions) is skipped and reported; the rest of the bag reads, builds and evaluates."""
+    store = forest_typestore()
+    bag = tmp_path / 'odd'
+    with BagWriter(bag) as w:
+        for i, e in enumerate(events):
+            for topic, msgtype, msg, log_time in event_to_messages(store, e):
+                if i == 2 and topic == TOPICS['context'].name:
+                    msg.intent.placement_box[2] = 1.3
+                w.write_raw(topic, msgtype, store.serialize_cdr(msg, msgtype), log_time)
+    skipped = []
+    back = list(iter_events(bag, skipped=skipped))
+    assert [e.stow_id for e in back] == [e.stow_id for i, e in enumerate(events) if i != 2]
+    assert len(skipped) == 1 and 'placement_box' in str(skipped[0])
+    assert main(['eval', '--bags', str(bag), '--out', str(tmp_path / 'eval'), '--no-dlo',
+                 '--qualitative', '0']) == 0
