@@ -72,6 +72,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     over.add_argument('--no-residual-prior', action='store_true',
                       help='ablation: diffuse the post latent itself, as the paper does, '
                            'instead of its residual to the slot prior')
+    over.add_argument('--no-slot-prior', action='store_true',
+                      help='ablation: no slot-prior latent on the noisy tokens (the paper)')
+    over.add_argument('--no-intent-map', action='store_true',
+                      help='ablation: intents through AdaLN only, no intent map (the paper)')
     over.add_argument('--prediction', choices=('epsilon', 'v'),
                       help='world: what the denoiser predicts (the paper: epsilon)')
     over.add_argument('--depth', type=int, help='world: DiT blocks')
@@ -112,7 +116,9 @@ def resolve_recipe(args: argparse.Namespace) -> Recipe:
         ('width', args.width), ('patch', args.patch)) if v is not None})
     model = model.with_(use_rgb=model.use_rgb and not args.no_rgb,
                         use_props=model.use_props and not args.no_props,
-                        residual_prior=model.residual_prior and not args.no_residual_prior)
+                        residual_prior=model.residual_prior and not args.no_residual_prior,
+                        slot_prior=model.slot_prior and not args.no_slot_prior,
+                        intent_map=model.intent_map and not args.no_intent_map)
     stage = {'vae': 'vae', 'world': 'world', 'dlo': 'dlo'}[args.stage]
     out = base.with_(model=model, seed=args.seed,
                      sampling=base.sampling.with_(direct_strength=args.direct_strength,

@@ -11,7 +11,7 @@ from typing import Any
 
 from forest_model.errors import ConfigError
 from forest_model.world.config import WorldConfig, preset
-from forest_model.world.sampling import SamplingConfig
+from forest_model.world.sampling import PAPER_SAMPLING, SamplingConfig
 
 __all__ = ['DataRecipe', 'DloRecipe', 'RECIPES', 'Recipe', 'VAERecipe', 'WorldRecipe', 'recipe']
 
@@ -134,6 +134,13 @@ RECIPES: dict[str, Recipe] = {
         name='cpu', model=preset('cpu'), processes=2,
         sampling=SamplingConfig(steps=10, samples=16, direct_strength=0.8,
                                 sweep_strength=0.8, prior_decode=True, snap_iou=0.6)),
+    # The paper's architecture as written (no slot prior, no intent map, no residual prior,
+    # epsilon prediction) at the cpu recipe's size and budget, sampled at the paper's
+    # protocol: the baseline the cpu recipe's deviations are measured against.
+    'cpu-paper-arch': Recipe(
+        name='cpu-paper-arch', processes=2, sampling=PAPER_SAMPLING,
+        model=preset('cpu').with_(name='cpu-paper-arch', prediction='epsilon',
+                                  slot_prior=False, residual_prior=False, intent_map=False)),
     # The paper's model size for a GPU, trained like the cpu recipe for longer at a lower
     # learning rate (not yet trained by this project: the settings are a starting point).
     'paper': Recipe(

@@ -83,14 +83,16 @@ def _train(trained_vae, test_seed, iters: int, lr: float, **changes):
     return config, stows, res
 
 
-@pytest.mark.parametrize('residual,prediction', [
-    (False, 'epsilon'), (True, 'epsilon'), (True, 'v'), (False, 'v')])
-def test_tiny_model_fits_its_training_stows(trained_vae, test_seed, residual, prediction):
+@pytest.mark.parametrize('residual,prediction,priors', [
+    (False, 'epsilon', True), (True, 'epsilon', True), (True, 'v', True), (False, 'v', True),
+    (False, 'epsilon', False)])                 # the last: the paper's architecture as written
+def test_tiny_model_fits_its_training_stows(trained_vae, test_seed, residual, prediction,
+                                            priors):
     """Every objective learns: 500 steps cut its own loss on its four training stows (fixed
     timesteps and noise) to a small fraction of the same initial model's, in the same run.
     Measured 0.003-0.096 over 3 seeds x 2 kernel sets; the bound leaves a 2x margin."""
     config, stows, res = _train(trained_vae, test_seed, 500, 3e-3, residual_prior=residual,
-                                prediction=prediction)
+                                prediction=prediction, slot_prior=priors, intent_map=priors)
     torch.manual_seed(test_seed)                              # train_world's initial model
     initial = _fixed_loss(ForestDiT(config), config, stows)
     assert _fixed_loss(res.ema, config, stows) < 0.2 * initial
