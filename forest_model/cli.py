@@ -26,6 +26,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
               'predictor'),
     'eval': ('forest_model.evaluation.cli', 'score baselines and a checkpoint: tables, '
              'metrics.json, plots'),
+    'plan-eval': ('forest_model.evaluation.plan_cli', 'closed-loop planning in the simulator: '
+                  'FOREST vs heuristics and an oracle'),
     'demo': ('forest_model.demo', 'the main job: bag replay -> foresight_node -> planner_node'),
     'bench': ('forest_model.bench_cli', 'run the benchmarks under bench/'),
 }

@@ -1,0 +1,252 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Closed-loop planning figures: per-policy metrics with 95% bootstrap intervals over bins,
+the share of the oracle's gain over random, the first-stow regret, report.md and the plot.
+
+Every policy runs on the same bins, so intervals of differences and of gain shares come from
+a paired bootstrap: one resample of bin indices is applied to every policy at once.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable, Mapping, Sequence
+import math
+from pathlib import Path
+
+from matplotlib.figure import Figure
+import numpy as np
+from scipy.stats import spearmanr
+
+from forest_model.evaluation.closed_loop import StowRecord
+
+__all__ = ['BIN_METRICS', 'closed_loop_metrics', 'plot_closed_loop', 'write_closed_loop_report']
+
+#: Per-bin metric -> (label, unit). Means over bins; DLO and score are per-stow means of a bin.
+BIN_METRICS = {
+    'items_per_bin': ('items stowed per bin', ''),
+    'failed_per_bin': ('failed stows per bin', ''),
+    'dlo_per_stow_m': ('realized DLO per stow', 'm'),
+    'score_per_stow_m': ('score per stow (failed: -LO before)', 'm'),
+    'lo_end_m': ('LO left at the end', 'm'),
+    'stows_per_bin': ('stows per bin', ''),
+}
+_LABELS = {'random': 'random', 'heuristic': 'heuristic (leftmost)', 'cp_gravity': 'CP+G DLO',
+           'dlo_cpg': 'DLO predictor on CP+G', 'forest': 'FOREST (planner 2 x 4)',
+           'forest_node': 'FOREST (node sampling)', 'oracle': 'oracle'}
+
+
+def _interval(stat: Callable[[np.ndarray], float], n: int, resamples: int,
+              rng: np.random.Generator) -> dict:
+    """Point value and 95% percentile bootstrap interval of stat(bin indices)."""
+    point = stat(np.arange(n))
+    boot = np.array([stat(rng.integers(n, size=n)) for _ in range(resamples)])
+    boot = boot[np.isfinite(boot)]
+    low, high = (np.percentile(boot, [2.5, 97.5]) if boot.size else (np.nan, np.nan))
+    return {'mean': float(point), 'low': float(low), 'high': float(high)}
+
+
+def _mean_interval(values: np.ndarray, resamples: int, rng: np.random.Generator) -> dict:
+    return _interval(lambda idx: _nanmean(values[idx]), len(values), resamples, rng)
+
+
+def _ratio_interval(num: np.ndarray, den: np.ndarray, resamples: int,
+                    rng: np.random.Generator) -> dict:
+    return _interval(lambda idx: num[idx].sum() / max(den[idx].sum(), 1), len(num), resamples,
+                     rng)
+
+
+def _median_interval(per_bin: Sequence[np.ndarray], resamples: int, rng: np.random.Generator
+                     ) -> dict:
+    def median(idx: np.ndarray) -> float:
+        pooled = np.concatenate([per_bin[i] for i in idx])
+        return float(np.median(pooled)) if pooled.size else np.nan
+    return _interval(median, len(per_bin), resamples, rng)
+
+
+def _per_bin(records: Sequence[StowRecord], summaries: Sequence[Mapping], policy: str,
+             bins: Sequence[int]) -> dict[str, np.ndarray]:
+    by_bin = {s['bin_index']: s for s in summaries if s['policy'] == policy}
+    stows: dict[int, list[StowRecord]] = {b: [] for b in bins}
+    for r in records:
+        if r.policy == policy:
+            stows[r.bin_index].append(r)
+
+    def mean(values: list[float]) -> float:
+        return float(np.mean(values)) if values else np.nan
+    return {
+        'items_per_bin': np.array([by_bin[b]['items'] for b in bins], float),
+        'failed_per_bin': np.array([by_bin[b]['failed'] for b in bins], float),
+        'dlo_per_stow_m': np.array([mean([r.dlo_m for r in stows[b]]) for b in bins]),
+        'score_per_stow_m': np.array([mean([r.score_m for r in stows[b]]) for b in bins]),
+        'lo_end_m': np.array([by_bin[b]['lo_end_m'] for b in bins], float),
+        'stows_per_bin': np.array([by_bin[b]['stows'] for b in bins], float),
+    }
+
+
+def _nanmean(a: np.ndarray) -> float:
+    return float(np.nanmean(a)) if np.isfinite(a).any() else np.nan
+
+
+def closed_loop_metrics(records: Sequence[StowRecord], summaries: Sequence[Mapping], *,
+                        resamples: int = 2000, seed: int = 0) -> dict:
+    """Per-policy metrics, oracle gain shares and first-stow regret (JSON-ready).
+
+    :returns: {'bins', 'policies': {name: {metric: {'mean', 'low', 'high'}, ...}},
+        'oracle_gain_share': {name: {'items_per_bin', 'dlo_per_stow_m': {...}}},
+        'first_stow': {name: {...}}}.
+    """
+    policies = list(dict.fromkeys(s['policy'] for s in summaries))
+    bins = sorted({s['bin_index'] for s in summaries})
+    n = len(bins)
+    rng = np.random.default_rng(seed)
+    per = {p: _per_bin(records, summaries, p, bins) for p in policies}
+    out: dict = {'bins': n, 'policies': {}, 'oracle_gain_share': {}, 'first_stow': {}}
+    pos = {b: i for i, b in enumerate(bins)}
+    for p in policies:
+        entry: dict = {k: _mean_interval(v, resamples, rng) for k, v in per[p].items()}
+        mine = [r for r in records if r.policy == p]
+        fails = np.array([sum(not r.success for r in mine if r.bin_index == b) for b in bins])
+        counts = np.array([sum(r.bin_index == b for r in mine) for b in bins])
+        entry['failure_rate'] = _ratio_interval(fails, counts, resamples, rng)
+        entry['decision_ms_median'] = _median_interval(
+            [np.array([r.decision_ms for r in mine if r.bin_index == b]) for b in bins],
+            resamples, rng)
+        entry['stows'] = len(mine)
+        entry['sweep_share'] = (sum(r.mode == 'sweep' for r in mine) / len(mine)
+                                if mine else np.nan)
+        entry['failure_reasons'] = dict(Counter(r.reason for r in mine if not r.success))
+        entry['end_reasons'] = dict(Counter(s['end'] for s in summaries if s['policy'] == p))
+        out['policies'][p] = entry
+    if 'random' in per and 'oracle' in per:
+        for p in policies:
+            out['oracle_gain_share'][p] = {
+                k: _interval(lambda idx, k=k, p=p: _share(per, p, k, idx), n, resamples, rng)
+                for k in ('items_per_bin', 'dlo_per_stow_m')}
+    if 'oracle' in per:
+        out['first_stow'] = _first_stow(records, policies, pos, n, resamples, rng)
+    return out
+
+
+def _share(per: Mapping, policy: str, key: str, idx: np.ndarray) -> float:
+    r, o, p = (_nanmean(per[name][key][idx]) for name in ('random', 'oracle', policy))
+    return (p - r) / (o - r) if abs(o - r) > 1e-12 else np.nan
+
+
+def _first_stow(records: Sequence[StowRecord], policies: Sequence[str], pos: Mapping,
+                n: int, resamples: int, rng: np.random.Generator) -> dict:
+    """Step 0 is the same state for every policy: score each pick by the oracle's values."""
+    oracle = {r.bin_index: r for r in records if r.policy == 'oracle' and r.step == 0}
+    out = {}
+    for p in policies:
+        firsts = [r for r in records if r.policy == p and r.step == 0 and r.bin_index in oracle]
+        if not firsts:
+            continue
+        regret = np.full(n, np.nan)
+        agree = np.full(n, np.nan)
+        rho = np.full(n, np.nan)
+        for r in firsts:
+            values = np.asarray(oracle[r.bin_index].values)
+            i = pos[r.bin_index]
+            regret[i] = values.max() - values[r.choice]
+            agree[i] = float(values[r.choice] >= values.max() - 1e-12)
+            if len(r.values) == len(values) and len(values) > 2 and np.ptp(values) > 0 \
+                    and np.ptp(r.values) > 0:
+                rho[i] = float(spearmanr(r.values, values).statistic)
+        out[p] = {'stows': len(firsts),
+                  'regret_m': _mean_interval(regret, resamples, rng),
+                  'picks_oracle_best': _mean_interval(agree, resamples, rng),
+                  'rank_correlation': _mean_interval(rho, resamples, rng),
+                  'sweep_share': float(np.mean([r.mode == 'sweep' for r in firsts]))}
+    return out
+
+
+def _f(v: object, digits: int = 3) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return '-'
+    return f'{v:.{digits}f}'
+
+
+def _ci(entry: Mapping, digits: int = 3) -> str:
+    return f'{_f(entry["mean"], digits)} [{_f(entry["low"], digits)}, {_f(entry["high"], digits)}]'
+
+
+def plot_closed_loop(metrics: Mapping, path: str | Path) -> Path:
+    """Per-policy bars with 95% intervals: items, failed stows, realized DLO, LO left."""
+    names = list(metrics['policies'])
+    keys = ('items_per_bin', 'failed_per_bin', 'dlo_per_stow_m', 'lo_end_m')
+    fig = Figure(figsize=(11, 7.5))
+    axes = fig.subplots(2, 2).ravel()
+    x = np.arange(len(names))
+    for ax, key in zip(axes, keys):
+        entries = [metrics['policies'][p][key] for p in names]
+        mean = np.array([e['mean'] for e in entries], float)
+        err = np.array([[e['mean'] - e['low'] for e in entries],
+                        [e['high'] - e['mean'] for e in entries]], float)
+        ax.bar(x, np.nan_to_num(mean), yerr=np.nan_to_num(err), capsize=3,
+               color=['tab:red' if p == 'oracle' else 'tab:green' if p.startswith('forest')
+                      else 'tab:gray' for p in names])
+        label, unit = BIN_METRICS[key]
+        ax.set_xticks(x, [_LABELS.get(p, p) for p in names], rotation=30, ha='right',
+                      fontsize=8)
+        ax.set_ylabel(f'{label} ({unit})' if unit else label)
+        ax.set_title(f'{label} (95% CI over {metrics["bins"]} bins)', fontsize=10)
+        ax.grid(axis='y', alpha=0.3)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def write_closed_loop_report(out_dir: str | Path, metrics: Mapping,
+                             plots: Sequence[str] = ()) -> Path:
+    """report.md: protocol, the per-policy table, oracle gain shares, first-stow regret."""
+    proto = metrics['protocol']
+    names = list(metrics['policies'])
+    lines = ['# Closed-loop planning in the simulator', '',
+             f'Command: `{proto["command"]}`', '',
+             f'Bins {proto["first_bin"]}..{proto["first_bin"] + proto["bins"] - 1} of seed '
+             f'{proto["seed"]} (the bins and fills of `forest sim --seed {proto["seed"]}`), '
+             f'stow budget {proto["budget"]}, candidates: {proto["positions"]} direct + '
+             f'{proto["sweeps"]} sweeps (`propose_candidates`), oracle over '
+             f'{proto["oracle_seeds"]} noise seeds of its own. FOREST: {proto["forest"]}. '
+             'Every policy sees the same bins, items and execution-noise seeds; a bin ends '
+             'when the item cannot fit even after a sweep, at the model capacity, after a '
+             'failed stow, or at the budget. Means over bins with 95% bootstrap intervals '
+             f'({metrics["seconds"]:.0f} s).', '',
+             '| policy | ' + ' | '.join(BIN_METRICS[k][0] + (f' ({BIN_METRICS[k][1]})'
+                                                         if BIN_METRICS[k][1] else '')
+                                         for k in BIN_METRICS)
+             + ' | failure rate per stow | sweep share | decision ms (median) |',
+             '|---' * (len(BIN_METRICS) + 4) + '|']
+    for p in names:
+        e = metrics['policies'][p]
+        lines.append(f'| {_LABELS.get(p, p)} | ' + ' | '.join(_ci(e[k]) for k in BIN_METRICS)
+                     + f' | {_ci(e["failure_rate"])} | {_f(e["sweep_share"], 2)} | '
+                     f'{_ci(e["decision_ms_median"], 1)} |')
+    if metrics['oracle_gain_share']:
+        lines += ['', "## Share of the oracle's gain over random", '',
+                  '(policy - random) / (oracle - random), paired bootstrap over bins.', '',
+                  '| policy | items per bin | realized DLO per stow |', '|---|---|---|']
+        for p, e in metrics['oracle_gain_share'].items():
+            lines.append(f'| {_LABELS.get(p, p)} | {_ci(e["items_per_bin"], 2)} | '
+                         f'{_ci(e["dlo_per_stow_m"], 2)} |')
+    if metrics['first_stow']:
+        lines += ['', '## First stow: the same state for every policy', '',
+                  "Each policy's first pick scored by the oracle's per-candidate mean score; "
+                  "rank correlation: Spearman between the policy's candidate values and the "
+                  "oracle's (policies that rank).", '',
+                  '| policy | regret (m) | picks the oracle best | rank correlation | '
+                  'sweep share |', '|---|---|---|---|---|']
+        for p, e in metrics['first_stow'].items():
+            lines.append(f'| {_LABELS.get(p, p)} | {_ci(e["regret_m"])} | '
+                         f'{_ci(e["picks_oracle_best"], 2)} | {_ci(e["rank_correlation"], 2)} '
+                         f'| {_f(e["sweep_share"], 2)} |')
+    lines += ['', '## How bins ended and why stows failed', '']
+    for p in names:
+        e = metrics['policies'][p]
+        lines.append(f'- {_LABELS.get(p, p)}: ends {e["end_reasons"]}; failures '
+                     f'{e["failure_reasons"] or "none"}')
+    lines += [''] + [f'![{Path(q).stem}]({Path(q).name})' for q in plots]
+    path = Path(out_dir) / 'report.md'
+    path.write_text('\n'.join(lines) + '\n')
+    return path

@@ -1,0 +1,157 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""`forest plan-eval`: closed-loop planning in the simulator, every policy on the same bins."""
+
+from __future__ import annotations
+
+import argparse
+from functools import partial
+import json
+from pathlib import Path
+import shlex
+import sys
+import time
+
+import torch
+
+from forest_model.checkpoints import default_dlo_path, default_world_model_path
+from forest_model.dlo import DloPredictor
+from forest_model.errors import InvalidInputError
+from forest_model.evaluation.cli import _finite
+from forest_model.evaluation.closed_loop import (
+    PLANNER_SAMPLES,
+    PLANNER_STEPS,
+    POLICIES,
+    ClosedLoopConfig,
+    Policy,
+    build_policies,
+    run_closed_loop,
+)
+from forest_model.evaluation.closed_loop_report import (
+    closed_loop_metrics,
+    plot_closed_loop,
+    write_closed_loop_report,
+)
+from forest_model.online.engine import ForesightEngine
+from forest_model.world.model import WorldModel
+
+__all__ = ['add_arguments', 'load_policies', 'run']
+
+DEFAULT_POLICIES = tuple(p for p in POLICIES if p != 'forest_node')
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.description = (
+        'Fill simulated bins stow by stow under each planning policy (random, leftmost '
+        'heuristic, CP+G DLO, the DLO predictor on CP+G, FOREST, an oracle that executes '
+        'every candidate): the same bins, items and execution-noise seeds for every policy. '
+        'Writes DIR/report.md, DIR/metrics.json (with every stow) and DIR/closed_loop.png.')
+    parser.add_argument('--out', required=True, metavar='DIR', help='output directory')
+    parser.add_argument('--seed', type=int, default=2000, metavar='S',
+                        help='simulator seed of the bins (default 2000, a test seed)')
+    parser.add_argument('--bins', type=int, default=30, metavar='N',
+                        help='number of bins (default 30)')
+    parser.add_argument('--first-bin', type=int, default=0, metavar='N',
+                        help='index of the first bin (default 0)')
+    parser.add_argument('--budget', type=int, default=8, metavar='N',
+                        help='stows per bin at most (default 8)')
+    parser.add_argument('--policies', default=','.join(DEFAULT_POLICIES), metavar='LIST',
+                        help=f'comma-separated, of {", ".join(POLICIES)} (default: all but '
+                             "forest_node, FOREST at the foresight node's sampling)")
+    parser.add_argument('--oracle-seeds', type=int, default=3, metavar='N',
+                        help="noise seeds the oracle executes each candidate with (its own, "
+                             "never the evaluation's; default 3)")
+    parser.add_argument('--positions', type=int, default=5, metavar='N',
+                        help="direct-insert candidates per stow (default 5, planner_node's)")
+    parser.add_argument('--sweeps', type=int, default=3, metavar='N',
+                        help="sweep candidates per stow (default 3, planner_node's)")
+    parser.add_argument('--steps', type=int, default=PLANNER_STEPS, metavar='N',
+                        help=f"FOREST's denoising steps (default {PLANNER_STEPS}, the planner's)")
+    parser.add_argument('--samples', type=int, default=PLANNER_SAMPLES, metavar='N',
+                        help=f"FOREST's samples per candidate (default {PLANNER_SAMPLES}, the "
+                             "planner's)")
+    parser.add_argument('--confidence-weight', type=float, default=0.02, metavar='M',
+                        help="meters of DLO traded for a confidence of 1 in FOREST's choice "
+                             "(default 0.02, the planner's)")
+    parser.add_argument('--checkpoint', metavar='CKPT',
+                        help='FOREST world-model checkpoint (default: the shipped one)')
+    parser.add_argument('--dlo', metavar='DLO.pt',
+                        help='DLO predictor (default: the shipped one)')
+    parser.add_argument('--height', type=int, default=64, metavar='PX',
+                        help="rendered image height (default 64, the cpu recipe's data)")
+    parser.add_argument('--workers', type=int, default=1, metavar='N',
+                        help='processes, each running whole bins (default 1)')
+    parser.add_argument('--threads', type=int, default=1, metavar='N',
+                        help='torch CPU threads with --workers 1 (default 1)')
+    parser.add_argument('--no-progress', action='store_true', help='no progress bar')
+
+
+def load_policies(names: tuple[str, ...], checkpoint: str, dlo_path: str, steps: int,
+                  samples: int, confidence_weight: float) -> dict[str, Policy]:
+    """Load the models the named policies need and build them (picklable via partial)."""
+    needs_model = any(n.startswith('forest') for n in names)
+    dlo = DloPredictor.load(dlo_path) if ('dlo_cpg' in names or needs_model) else None
+    engine = ForesightEngine(WorldModel.load(checkpoint), dlo) if needs_model else None
+    return build_policies(names, engine=engine, dlo=dlo, steps=steps, samples=samples,
+                          confidence_weight=confidence_weight)
+
+
+def _check(args: argparse.Namespace) -> tuple[str, ...]:
+    names = tuple(p.strip() for p in args.policies.split(',') if p.strip())
+    unknown = [p for p in names if p not in POLICIES]
+    if not names or unknown:
+        raise InvalidInputError(f'--policies: unknown {unknown or "(none given)"}; expected '
+                                f'a comma-separated list of {", ".join(POLICIES)}')
+    for flag, value, low in (('--steps', args.steps, 1), ('--samples', args.samples, 1),
+                             ('--workers', args.workers, 1), ('--threads', args.threads, 1)):
+        if value < low:
+            raise InvalidInputError(f'{flag}: expected >= {low}, got {value}')
+    if args.confidence_weight < 0:
+        raise InvalidInputError(f'--confidence-weight: expected >= 0, got '
+                                f'{args.confidence_weight}')
+    for flag, path in (('--checkpoint', args.checkpoint), ('--dlo', args.dlo)):
+        if path is not None and not Path(path).is_file():
+            raise InvalidInputError(f'{flag}: no such file: {path}')
+    return names
+
+
+def run(args: argparse.Namespace) -> int:
+    t0 = time.perf_counter()
+    names = _check(args)
+    cfg = ClosedLoopConfig(seed=args.seed, bins=args.bins, first_bin=args.first_bin,
+                           budget=args.budget, oracle_seeds=args.oracle_seeds,
+                           positions=args.positions, sweeps=args.sweeps,
+                           height_px=args.height)
+    cfg.validate()
+    torch.set_num_threads(args.threads)
+    checkpoint = args.checkpoint or str(default_world_model_path())
+    dlo_path = args.dlo or str(default_dlo_path())
+    make = partial(load_policies, names, checkpoint, dlo_path, args.steps, args.samples,
+                   args.confidence_weight)
+    records, summaries = run_closed_loop(cfg, make, workers=args.workers,
+                                         progress=not args.no_progress)
+    metrics = closed_loop_metrics(records, summaries)
+    metrics['protocol'] = {
+        'command': shlex.join(['forest', 'plan-eval', *sys.argv[2:]])
+        if Path(sys.argv[0]).name == 'forest' else 'forest plan-eval (called in process)',
+        **{k: v for k, v in cfg.__dict__.items() if k != 'physics'},
+        'policies': list(names), 'checkpoint': checkpoint, 'dlo': dlo_path,
+        'forest': f'{args.steps} steps x {args.samples} samples, seed 0, K candidates in one '
+                  f'batched call, planning.choose with confidence weight '
+                  f'{args.confidence_weight}',
+        'workers': args.workers}
+    metrics['seconds'] = time.perf_counter() - t0
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    plot = plot_closed_loop(metrics, out / 'closed_loop.png')
+    metrics['bin_summaries'] = summaries
+    metrics['stows'] = [r.to_dict() for r in records]
+    (out / 'metrics.json').write_text(json.dumps(_finite(metrics), indent=1))
+    write_closed_loop_report(out, metrics, [str(plot)])
+    for p, e in metrics['policies'].items():
+        items = e['items_per_bin']
+        print(f'{p}: items/bin {items["mean"]:.2f} [{items["low"]:.2f}, {items["high"]:.2f}], '
+              f'failed/bin {e["failed_per_bin"]["mean"]:.3f}, realized DLO/stow '
+              f'{e["dlo_per_stow_m"]["mean"]:+.4f} m')
+    print(f'wrote {out / "report.md"}, {out / "metrics.json"}, {plot} '
+          f'({metrics["seconds"]:.0f} s)')
+    return 0

@@ -1,0 +1,146 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""Closed-loop planning: every policy on 3 small bins, and the bookkeeping behind its table."""
+
+from collections import defaultdict
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from forest_model.checkpoints import default_dlo_path
+from forest_model.cli import main
+from forest_model.dlo import DloPredictor
+from forest_model.evaluation.cli import _finite
+from forest_model.evaluation.closed_loop import (
+    NOISE,
+    ORACLE,
+    POLICIES,
+    ClosedLoopConfig,
+    build_policies,
+    run_closed_loop,
+)
+from forest_model.evaluation.closed_loop_report import (
+    BIN_METRICS,
+    closed_loop_metrics,
+    plot_closed_loop,
+    write_closed_loop_report,
+)
+from forest_model.online.engine import ForesightEngine
+from forest_model.sim.catalogue import ItemSpec
+from forest_model.sim.world import StowWorld
+from forest_model.types import StowIntent
+from forest_model.world.config import WorldConfig
+from forest_model.world.dit import ForestDiT
+from forest_model.world.model import WorldModel
+from forest_model.world.vae import MaskVAE
+
+CFG = ClosedLoopConfig(seed=2000, bins=3, first_bin=1, budget=2, oracle_seeds=2)
+
+
+@pytest.fixture(scope='module')
+def run():
+    cfg = WorldConfig(resolution=32, vae_widths=(4, 8, 8), patch=2, rgb_patch=16, width=32,
+                      depth=1, heads=2, diffusion_steps=50)
+    torch.manual_seed(0)
+    engine = ForesightEngine(WorldModel(cfg, ForestDiT(cfg), MaskVAE(cfg.vae)))
+    policies = build_policies(POLICIES, engine=engine, dlo=DloPredictor.load(default_dlo_path()),
+                              steps=1, samples=1, node_steps=1, node_samples=1)
+    return run_closed_loop(CFG, lambda: policies, progress=False, keep_snapshots=True)
+
+
+def _rng(*entropy):
+    return np.random.default_rng(np.random.SeedSequence(list(entropy)))
+
+
+def test_every_policy_fills_every_bin_and_counts_each_item_once(run):
+    records, summaries = run
+    assert {(s['policy'], s['bin_index']) for s in summaries} == \
+        {(p, b) for p in POLICIES for b in (1, 2, 3)}
+    assert sum(s['stows'] for s in summaries) == len(records) > len(POLICIES)
+    for s in summaries:
+        mine = [r for r in records if (r.policy, r.bin_index) == (s['policy'], s['bin_index'])]
+        assert [r.step for r in mine] == list(range(len(mine))) and len(mine) <= CFG.budget
+        assert s['items'] == sum(r.success for r in mine)
+        assert s['failed'] == len(mine) - s['items'] <= 1
+        # The world holds the start items plus one more per executed stow, never counted twice.
+        assert [r.items_before for r in mine] == [s['start_items'] + k for k in range(len(mine))]
+
+
+def test_same_bins_items_and_noise_seeds_for_every_policy(run):
+    records, _ = run
+    by_step = defaultdict(list)
+    for r in records:
+        by_step[r.bin_index, r.step].append(r)
+    for (b, step), group in by_step.items():
+        assert len({r.item_hash for r in group}) == 1
+        assert all(r.noise_entropy == [CFG.seed, b, step, NOISE] for r in group)
+        if step == 0:
+            assert len(group) == len(POLICIES)
+            assert len({r.pre_hash for r in group}) == 1
+            assert len({json.dumps(r.intents) for r in group}) == 1
+
+
+def test_oracle_picks_the_best_mean_on_its_own_seeds_and_stows_replay(run):
+    records, _ = run
+    oracle = [r for r in records if r.policy == 'oracle']
+    assert oracle
+    for r in oracle:
+        spec = ItemSpec.from_dict(r.item)
+        world = StowWorld.from_snapshot(r.snapshot, config=CFG.physics)
+        means = []
+        for vec in r.intents:
+            scores = []
+            for j in range(CFG.oracle_seeds):
+                world.restore(r.snapshot)
+                out, _ = world.execute(StowIntent.from_vector(vec), spec,
+                                       _rng(CFG.seed, r.bin_index, r.step, ORACLE, j))
+                scores.append(out.lo_after_m - out.lo_before_m if out.success
+                              else -out.lo_before_m)
+            means.append(np.mean(scores))
+        np.testing.assert_allclose(r.values, means, atol=1e-9)
+        assert means[r.choice] == max(means)
+    for r in records:   # every recorded stow replays from its snapshot with its noise seed
+        world = StowWorld.from_snapshot(r.snapshot, config=CFG.physics)
+        out, _ = world.execute(StowIntent.from_vector(r.intents[r.choice]),
+                               ItemSpec.from_dict(r.item), _rng(*r.noise_entropy))
+        assert (out.success, out.lo_after_m) == (r.success, pytest.approx(r.lo_after_m))
+
+
+def test_metrics_json_shapes_and_report(run, tmp_path):
+    records, summaries = run
+    metrics = closed_loop_metrics(records, summaries, resamples=50)
+    assert metrics['bins'] == 3 and list(metrics['policies']) == list(POLICIES)
+    for entry in metrics['policies'].values():
+        for key in (*BIN_METRICS, 'failure_rate', 'decision_ms_median'):
+            e = entry[key]
+            assert set(e) == {'mean', 'low', 'high'}
+            if np.isfinite(e['low']):
+                assert e['low'] - 1e-9 <= e['mean'] <= e['high'] + 1e-9
+    share = metrics['oracle_gain_share']
+    assert set(share) == set(POLICIES)
+    for key in ('items_per_bin', 'dlo_per_stow_m'):
+        if np.isfinite(share['oracle'][key]['mean']):
+            assert share['oracle'][key]['mean'] == pytest.approx(1.0)
+            assert share['random'][key]['mean'] == pytest.approx(0.0)
+    assert metrics['first_stow']['oracle']['regret_m']['mean'] == 0.0
+    metrics['protocol'] = {'command': 'test', **{k: v for k, v in CFG.__dict__.items()
+                                                 if k != 'physics'}, 'forest': '1 x 1'}
+    metrics['seconds'] = 0.0
+    plot = plot_closed_loop(metrics, tmp_path / 'closed_loop.png')
+    metrics['stows'] = [r.to_dict() for r in records]
+    json.loads(json.dumps(_finite(metrics)))
+    report = write_closed_loop_report(tmp_path, metrics, [str(plot)]).read_text()
+    assert plot.stat().st_size > 0 and 'oracle' in report and 'closed_loop.png' in report
+
+
+def test_cli_writes_outputs_and_refuses_bad_input(tmp_path, capsys):
+    assert main(['plan-eval', '--out', str(tmp_path), '--bins', '1', '--first-bin', '1',
+                 '--budget', '1', '--steps', '1', '--samples', '1', '--no-progress']) == 0
+    for name in ('report.md', 'metrics.json', 'closed_loop.png'):
+        assert (tmp_path / name).is_file()
+    assert len(json.loads((tmp_path / 'metrics.json').read_text())['stows']) >= 6
+    capsys.readouterr()
+    assert main(['plan-eval', '--out', str(tmp_path), '--policies', 'forest,best']) == 1
+    err = capsys.readouterr().err.strip()
+    assert '\n' not in err and "--policies: unknown ['best']" in err
