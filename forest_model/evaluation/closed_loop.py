@@ -20,7 +20,9 @@ A stow's *realized DLO* is the simulator's LO after minus LO before; its *score*
 realized DLO, or minus the LO before when the stow failed (a failed stow ends the bin and
 so loses all its space). The oracle executes every candidate from the saved state with
 ``oracle_seeds`` noise seeds of its own (never the evaluation's) and picks the best mean
-score.
+score. With ``score_all`` every other policy's stows are judged the same way (the oracle's
+values of all candidates at that state, recorded, not used for the choice): the regret of
+each decision.
 """
 
 from __future__ import annotations
@@ -79,6 +81,7 @@ class ClosedLoopConfig:
     sweeps: int = 3              # sweep candidates
     height_px: int = 64          # rendered image height (the cpu recipe's data)
     max_items: int = 15          # items a bin may hold (the world model's capacity)
+    score_all: bool = True       # record the oracle's values of every policy's candidates
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
 
     def validate(self) -> None:
@@ -147,6 +150,7 @@ class StowRecord:
     choice: int
     mode: str
     values: list[float]
+    oracle_values: list[float]  # the oracle's mean score of every candidate (score_all)
     success: bool
     reason: str
     dlo_m: float
@@ -352,6 +356,10 @@ def run_bin(cfg: ClosedLoopConfig, bin_index: int, name: str, policy: Policy
         t0 = time.perf_counter()
         decision = policy(state)
         decision_ms = (time.perf_counter() - t0) * 1e3
+        if name == 'oracle':
+            judged = list(decision.values)
+        else:
+            judged = [float(v) for v in oracle_scores(state)] if cfg.score_all else []
         intent = state.candidates[decision.index]
         noise = [cfg.seed, bin_index, step, NOISE]
         outcome = execute_from(world, state.snapshot, intent, spec, _seq(*noise))
@@ -363,7 +371,8 @@ def run_bin(cfg: ClosedLoopConfig, bin_index: int, name: str, policy: Policy
             direct_candidates=sum(c.mode == StowMode.DIRECT_INSERT for c in state.candidates),
             choice=decision.index,
             mode='sweep' if intent.mode == StowMode.SWEEP_INSERT else 'direct',
-            values=list(decision.values), success=bool(outcome.success), reason=outcome.reason,
+            values=list(decision.values), oracle_values=judged,
+            success=bool(outcome.success), reason=outcome.reason,
             dlo_m=float(outcome.lo_after_m - outcome.lo_before_m),
             score_m=stow_score(outcome), lo_before_m=float(outcome.lo_before_m),
             lo_after_m=float(outcome.lo_after_m), moved=int(outcome.moved),

@@ -19,7 +19,8 @@ from scipy.stats import spearmanr
 
 from forest_model.evaluation.closed_loop import StowRecord
 
-__all__ = ['BIN_METRICS', 'closed_loop_metrics', 'plot_closed_loop', 'write_closed_loop_report']
+__all__ = ['BIN_METRICS', 'DIFFERENCE_METRICS', 'REFERENCES', 'closed_loop_metrics',
+           'plot_closed_loop', 'write_closed_loop_report']
 
 #: Per-bin metric -> (label, unit). Means over bins; DLO and score are per-stow means of a bin.
 BIN_METRICS = {
@@ -30,6 +31,9 @@ BIN_METRICS = {
     'lo_end_m': ('LO left at the end', 'm'),
     'stows_per_bin': ('stows per bin', ''),
 }
+#: Policies the others are compared with bin by bin (paired), and on what.
+REFERENCES = ('heuristic', 'cp_gravity', 'dlo_cpg')
+DIFFERENCE_METRICS = ('items_per_bin', 'failed_per_bin', 'dlo_per_stow_m', 'lo_end_m')
 _LABELS = {'random': 'random', 'heuristic': 'heuristic (leftmost)', 'cp_gravity': 'CP+G DLO',
            'dlo_cpg': 'DLO predictor on CP+G', 'forest': 'FOREST (planner 2 x 4)',
            'forest_node': 'FOREST (node sampling)', 'oracle': 'oracle'}
@@ -63,6 +67,11 @@ def _median_interval(per_bin: Sequence[np.ndarray], resamples: int, rng: np.rand
     return _interval(median, len(per_bin), resamples, rng)
 
 
+def _difference_interval(a: np.ndarray, b: np.ndarray, resamples: int,
+                         rng: np.random.Generator) -> dict:
+    return _interval(lambda idx: _nanmean(a[idx]) - _nanmean(b[idx]), len(a), resamples, rng)
+
+
 def _per_bin(records: Sequence[StowRecord], summaries: Sequence[Mapping], policy: str,
              bins: Sequence[int]) -> dict[str, np.ndarray]:
     by_bin = {s['bin_index']: s for s in summaries if s['policy'] == policy}
@@ -93,15 +102,15 @@ def closed_loop_metrics(records: Sequence[StowRecord], summaries: Sequence[Mappi
 
     :returns: {'bins', 'policies': {name: {metric: {'mean', 'low', 'high'}, ...}},
         'oracle_gain_share': {name: {'items_per_bin', 'dlo_per_stow_m': {...}}},
-        'first_stow': {name: {...}}}.
+        'paired_difference': {reference: {name: {metric: {...}}}},
+        'first_stow' and 'all_stows': {name: {'regret_m', ...}} (see _decisions)}.
     """
     policies = list(dict.fromkeys(s['policy'] for s in summaries))
     bins = sorted({s['bin_index'] for s in summaries})
     n = len(bins)
     rng = np.random.default_rng(seed)
     per = {p: _per_bin(records, summaries, p, bins) for p in policies}
-    out: dict = {'bins': n, 'policies': {}, 'oracle_gain_share': {}, 'first_stow': {}}
-    pos = {b: i for i, b in enumerate(bins)}
+    out: dict = {'bins': n, 'policies': {}, 'oracle_gain_share': {}}
     for p in policies:
         entry: dict = {k: _mean_interval(v, resamples, rng) for k, v in per[p].items()}
         mine = [r for r in records if r.policy == p]
@@ -122,8 +131,12 @@ def closed_loop_metrics(records: Sequence[StowRecord], summaries: Sequence[Mappi
             out['oracle_gain_share'][p] = {
                 k: _interval(lambda idx, k=k, p=p: _share(per, p, k, idx), n, resamples, rng)
                 for k in ('items_per_bin', 'dlo_per_stow_m')}
-    if 'oracle' in per:
-        out['first_stow'] = _first_stow(records, policies, pos, n, resamples, rng)
+    out['paired_difference'] = {
+        ref: {p: {k: _difference_interval(per[p][k], per[ref][k], resamples, rng)
+                  for k in DIFFERENCE_METRICS} for p in policies if p != ref}
+        for ref in REFERENCES if ref in per}
+    out['first_stow'] = _decisions(records, policies, bins, resamples, rng, first_only=True)
+    out['all_stows'] = _decisions(records, policies, bins, resamples, rng, first_only=False)
     return out
 
 
@@ -132,31 +145,49 @@ def _share(per: Mapping, policy: str, key: str, idx: np.ndarray) -> float:
     return (p - r) / (o - r) if abs(o - r) > 1e-12 else np.nan
 
 
-def _first_stow(records: Sequence[StowRecord], policies: Sequence[str], pos: Mapping,
-                n: int, resamples: int, rng: np.random.Generator) -> dict:
-    """Step 0 is the same state for every policy: score each pick by the oracle's values."""
-    oracle = {r.bin_index: r for r in records if r.policy == 'oracle' and r.step == 0}
+def _decisions(records: Sequence[StowRecord], policies: Sequence[str], bins: Sequence[int],
+               resamples: int, rng: np.random.Generator, *, first_only: bool) -> dict:
+    """Every pick judged by the oracle's values at its own state (StowRecord.oracle_values).
+
+    Per bin the mean over its stows (step 0 only with first_only: the same state for every
+    policy), then means over bins with intervals. A wrong pick is classed by the modes of
+    the pick and of the oracle's best ('sweep instead of direct', ...), with its mean regret.
+    """
+    pos = {b: i for i, b in enumerate(bins)}
     out = {}
     for p in policies:
-        firsts = [r for r in records if r.policy == p and r.step == 0 and r.bin_index in oracle]
-        if not firsts:
+        mine = [r for r in records if r.policy == p and r.oracle_values
+                and (r.step == 0 or not first_only)]
+        if not mine:
             continue
-        regret = np.full(n, np.nan)
-        agree = np.full(n, np.nan)
-        rho = np.full(n, np.nan)
-        for r in firsts:
-            values = np.asarray(oracle[r.bin_index].values)
-            i = pos[r.bin_index]
-            regret[i] = values.max() - values[r.choice]
-            agree[i] = float(values[r.choice] >= values.max() - 1e-12)
-            if len(r.values) == len(values) and len(values) > 2 and np.ptp(values) > 0 \
-                    and np.ptp(r.values) > 0:
-                rho[i] = float(spearmanr(r.values, values).statistic)
-        out[p] = {'stows': len(firsts),
-                  'regret_m': _mean_interval(regret, resamples, rng),
-                  'picks_oracle_best': _mean_interval(agree, resamples, rng),
-                  'rank_correlation': _mean_interval(rho, resamples, rng),
-                  'sweep_share': float(np.mean([r.mode == 'sweep' for r in firsts]))}
+        per: dict[str, list[list[float]]] = {k: [[] for _ in bins]
+                                             for k in ('regret', 'agree', 'rho', 'bias')}
+        kinds: dict[str, list[float]] = {}
+        for r in mine:
+            values = np.asarray(r.oracle_values)
+            i, best = pos[r.bin_index], int(np.argmax(values))
+            regret = float(values.max() - values[r.choice])
+            per['regret'][i].append(regret)
+            per['agree'][i].append(float(regret <= 1e-12))
+            if r.values and p != 'oracle':
+                per['bias'][i].append(r.values[r.choice] - r.dlo_m)
+            if len(r.values) == len(values) > 2 and np.ptp(values) > 0 and np.ptp(r.values) > 0:
+                per['rho'][i].append(float(spearmanr(r.values, values).statistic))
+            if regret > 1e-12:
+                their = 'sweep' if r.intents[best][0] > 0.5 else 'direct'
+                kind = (f'wrong {their}' if their == r.mode else f'{r.mode} instead of {their}')
+                kinds.setdefault(kind, []).append(regret)
+        bin_means = {k: np.array([np.mean(v) if v else np.nan for v in lists])
+                     for k, lists in per.items()}
+        out[p] = {'stows': len(mine),
+                  'regret_m': _mean_interval(bin_means['regret'], resamples, rng),
+                  'picks_oracle_best': _mean_interval(bin_means['agree'], resamples, rng),
+                  'rank_correlation': _mean_interval(bin_means['rho'], resamples, rng),
+                  'chosen_value_minus_realized_m': _mean_interval(bin_means['bias'],
+                                                                  resamples, rng),
+                  'sweep_share': float(np.mean([r.mode == 'sweep' for r in mine])),
+                  'wrong': {k: {'count': len(v), 'mean_regret_m': float(np.mean(v))}
+                            for k, v in sorted(kinds.items())}}
     return out
 
 
@@ -197,6 +228,25 @@ def plot_closed_loop(metrics: Mapping, path: str | Path) -> Path:
     return path
 
 
+def _decisions_md(table: Mapping, title: str) -> list[str]:
+    lines = ['', f'## {title}', '',
+             "Each pick scored by the oracle's mean score of every candidate at that state "
+             '(its own noise seeds). Regret: best minus picked (m); rank correlation: Spearman '
+             "between the policy's candidate values and the oracle's; value - realized: the "
+             "policy's value of its pick minus the realized DLO (m, > 0: optimistic).", '',
+             '| policy | stows | regret (m) | picks the best | rank correlation | '
+             'value - realized (m) | sweep share | wrong picks (count, mean regret m) |',
+             '|---|---|---|---|---|---|---|---|']
+    for p, e in table.items():
+        wrong = '; '.join(f'{k} {v["count"]} ({v["mean_regret_m"]:.3f})'
+                          for k, v in e['wrong'].items()) or '-'
+        lines.append(f'| {_LABELS.get(p, p)} | {e["stows"]} | {_ci(e["regret_m"])} | '
+                     f'{_ci(e["picks_oracle_best"], 2)} | {_ci(e["rank_correlation"], 2)} | '
+                     f'{_ci(e["chosen_value_minus_realized_m"])} | {_f(e["sweep_share"], 2)} '
+                     f'| {wrong} |')
+    return lines
+
+
 def write_closed_loop_report(out_dir: str | Path, metrics: Mapping,
                              plots: Sequence[str] = ()) -> Path:
     """report.md: protocol, the per-policy table, oracle gain shares, first-stow regret."""
@@ -230,17 +280,20 @@ def write_closed_loop_report(out_dir: str | Path, metrics: Mapping,
         for p, e in metrics['oracle_gain_share'].items():
             lines.append(f'| {_LABELS.get(p, p)} | {_ci(e["items_per_bin"], 2)} | '
                          f'{_ci(e["dlo_per_stow_m"], 2)} |')
-    if metrics['first_stow']:
-        lines += ['', '## First stow: the same state for every policy', '',
-                  "Each policy's first pick scored by the oracle's per-candidate mean score; "
-                  "rank correlation: Spearman between the policy's candidate values and the "
-                  "oracle's (policies that rank).", '',
-                  '| policy | regret (m) | picks the oracle best | rank correlation | '
-                  'sweep share |', '|---|---|---|---|---|']
-        for p, e in metrics['first_stow'].items():
-            lines.append(f'| {_LABELS.get(p, p)} | {_ci(e["regret_m"])} | '
-                         f'{_ci(e["picks_oracle_best"], 2)} | {_ci(e["rank_correlation"], 2)} '
-                         f'| {_f(e["sweep_share"], 2)} |')
+    if metrics.get('paired_difference'):
+        lines += ['', '## Paired differences (policy - reference, same bins)', '',
+                  '| policy | reference | ' + ' | '.join(BIN_METRICS[k][0]
+                                                       for k in DIFFERENCE_METRICS) + ' |',
+                  '|---|---|' + '---|' * len(DIFFERENCE_METRICS)]
+        for ref, table in metrics['paired_difference'].items():
+            for p, e in table.items():
+                if p.startswith('forest') or p == 'oracle':
+                    lines.append(f'| {_LABELS.get(p, p)} | {_LABELS.get(ref, ref)} | '
+                                 + ' | '.join(_ci(e[k]) for k in DIFFERENCE_METRICS) + ' |')
+    for scope, title in (('first_stow', 'First stow: the same state for every policy'),
+                         ('all_stows', 'Every stow, judged at its own state')):
+        if metrics.get(scope):
+            lines += _decisions_md(metrics[scope], title)
     lines += ['', '## How bins ended and why stows failed', '']
     for p in names:
         e = metrics['policies'][p]

@@ -22,6 +22,7 @@ from forest_model.evaluation.closed_loop import (
 )
 from forest_model.evaluation.closed_loop_report import (
     BIN_METRICS,
+    REFERENCES,
     closed_loop_metrics,
     plot_closed_loop,
     write_closed_loop_report,
@@ -81,25 +82,33 @@ def test_same_bins_items_and_noise_seeds_for_every_policy(run):
             assert len({json.dumps(r.intents) for r in group}) == 1
 
 
+def _oracle_means(r):
+    spec = ItemSpec.from_dict(r.item)
+    world = StowWorld.from_snapshot(r.snapshot, config=CFG.physics)
+    means = []
+    for vec in r.intents:
+        scores = []
+        for j in range(CFG.oracle_seeds):
+            world.restore(r.snapshot)
+            out, _ = world.execute(StowIntent.from_vector(vec), spec,
+                                   _rng(CFG.seed, r.bin_index, r.step, ORACLE, j))
+            scores.append(out.lo_after_m - out.lo_before_m if out.success
+                          else -out.lo_before_m)
+        means.append(np.mean(scores))
+    return means
+
+
 def test_oracle_picks_the_best_mean_on_its_own_seeds_and_stows_replay(run):
     records, _ = run
     oracle = [r for r in records if r.policy == 'oracle']
     assert oracle
     for r in oracle:
-        spec = ItemSpec.from_dict(r.item)
-        world = StowWorld.from_snapshot(r.snapshot, config=CFG.physics)
-        means = []
-        for vec in r.intents:
-            scores = []
-            for j in range(CFG.oracle_seeds):
-                world.restore(r.snapshot)
-                out, _ = world.execute(StowIntent.from_vector(vec), spec,
-                                       _rng(CFG.seed, r.bin_index, r.step, ORACLE, j))
-                scores.append(out.lo_after_m - out.lo_before_m if out.success
-                              else -out.lo_before_m)
-            means.append(np.mean(scores))
+        means = _oracle_means(r)
         np.testing.assert_allclose(r.values, means, atol=1e-9)
-        assert means[r.choice] == max(means)
+        assert r.oracle_values == r.values and means[r.choice] == max(means)
+    judged = [r for r in records if r.policy == 'forest']
+    for r in judged:   # the other policies' picks are judged on the same oracle seeds
+        np.testing.assert_allclose(r.oracle_values, _oracle_means(r), atol=1e-9)
     for r in records:   # every recorded stow replays from its snapshot with its noise seed
         world = StowWorld.from_snapshot(r.snapshot, config=CFG.physics)
         out, _ = world.execute(StowIntent.from_vector(r.intents[r.choice]),
@@ -123,7 +132,16 @@ def test_metrics_json_shapes_and_report(run, tmp_path):
         if np.isfinite(share['oracle'][key]['mean']):
             assert share['oracle'][key]['mean'] == pytest.approx(1.0)
             assert share['random'][key]['mean'] == pytest.approx(0.0)
-    assert metrics['first_stow']['oracle']['regret_m']['mean'] == 0.0
+    for scope in ('first_stow', 'all_stows'):
+        assert set(metrics[scope]) == set(POLICIES)
+        assert metrics[scope]['oracle']['regret_m']['mean'] == 0.0
+        assert all(e['regret_m']['mean'] >= 0 for e in metrics[scope].values())
+    diff = metrics['paired_difference']
+    assert set(diff) == set(REFERENCES)
+    assert all(set(diff[ref]) == set(POLICIES) - {ref} for ref in REFERENCES)
+    assert diff['heuristic']['random']['items_per_bin']['mean'] == pytest.approx(
+        metrics['policies']['random']['items_per_bin']['mean']
+        - metrics['policies']['heuristic']['items_per_bin']['mean'])
     metrics['protocol'] = {'command': 'test', **{k: v for k, v in CFG.__dict__.items()
                                                  if k != 'physics'}, 'forest': '1 x 1'}
     metrics['seconds'] = 0.0
