@@ -30,6 +30,12 @@ foresight_node:
     status_period_s: 2.0
     default_bin_width_m: 0.45
     default_bin_height_m: 0.32
+    induct_px_per_m: 0.0
+    fallback: 'off'
+    fallback_window: 50
+    fallback_min_count: 20
+    fallback_confidence: 0.95
+    fallback_margin: 0.0
 planner_node:
   ros__parameters:
     service_name: forest/predict_stow

@@ -36,10 +36,12 @@ from sensor_msgs.msg import Image
 
 from forest_model.bag import BagWriter
 from forest_model.bag.schema import TOPICS
-from forest_model.errors import ForestError, InvalidInputError
+from forest_model.errors import ConfigError, ForestError, InvalidInputError
 from forest_model.online.engine import ForesightEngine, StowQuery, overlay_path
+from forest_model.online.fallback import FALLBACK_MODEL, FallbackMonitor, FallbackRule, mode_name
 from forest_model.online.sync import Backlog, LatencyStats, PriorityGate
 from forest_model.online.tracker import POST_PARTS, PRE_PARTS, Action, StowTracker
+from forest_model.types import StowMode
 from forest_model.world.sampling import SamplingConfig
 from forest_ros import convert
 from forest_ros.lifecycle import run_node
@@ -61,7 +63,8 @@ class ForesightNode(Node):
         p = self._param
         model_path, dlo_path = model_paths(self)
         self.engine = ForesightEngine.load(model_path, dlo_path=dlo_path, device=p('device'),
-                                           threads=p('torch_threads'))
+                                           threads=p('torch_threads'),
+                                           induct_px_per_m=p('induct_px_per_m') or None)
         self.get_logger().info(f'loaded {self.engine.describe()}')
 
         self.io_group = ReentrantCallbackGroup()
@@ -76,6 +79,7 @@ class ForesightNode(Node):
                                      'dropped', 'decode_errors', 'rejected', 'notices',
                                      'outcomes', 'backlog_dropped', 'over_budget'), 0)
         self._scores: deque[tuple[float, float]] = deque(maxlen=1000)
+        self.fallback = FallbackMonitor(_fallback_rule(p))
 
         self.writer = None
         self._writer_lock = threading.Lock()
@@ -117,7 +121,30 @@ class ForesightNode(Node):
             error = validate_parameter('foresight', param.name, param.value)
             if error:
                 return SetParametersResult(successful=False, reason=error)
+        changed = {param.name: param.value for param in params}
+        try:
+            rule = _fallback_rule(lambda name: changed.get(name, self._param(name)))
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=f'fallback_{exc}')
+        if rule != self.fallback.rule:
+            before = {mode: self.fallback.comparison(mode).state for mode in StowMode}
+            self.fallback.set_rule(rule)
+            for mode, state in before.items():
+                after = self.fallback.comparison(mode)
+                if after.state != state:
+                    self.get_logger().info(f'{mode_name(mode)}: self-score state {state} -> '
+                                           f'{after.state} under {rule}')
         return SetParametersResult(successful=True)
+
+    def _fallback_for(self, mode: StowMode) -> tuple[str, str] | None:
+        """(model, message) of a CP+G answer when mode is answered from CP+G now, else None."""
+        if self._param('fallback') != 'auto' or not self.fallback.falls_back(mode):
+            return None
+        what = mode_name(mode).replace('_', ' ') + 's'
+        comparison = self.fallback.comparison(mode)
+        return (f'{FALLBACK_MODEL} (fallback: FOREST measured worse on {what})',
+                f'answered from {FALLBACK_MODEL}, not {self.engine.name}: '
+                + comparison.reason(self.fallback.rule))
 
     # -- topic input -----------------------------------------------------------------------
     def part_callback(self, part: str, data: bytes) -> None:
@@ -275,9 +302,16 @@ class ForesightNode(Node):
             props=convert.props_from_msg(context.item),
             bin_width_m=float(context.bin_width_m), bin_height_m=float(context.bin_height_m))
         intent = convert.intent_from_msg(context.intent)
-        result = self.engine.predict(query, [intent], sampling=self._sampling(
+        fallback = self._fallback_for(intent.mode)
+        # FOREST predicts every stow, also on fallback: its self-score decides when to switch
+        # back. On fallback the CP+G answer is published instead.
+        forest = self.engine.predict(query, [intent], sampling=self._sampling(
             steps=steps, samples=samples, seed=self._param('seed')))[0]
-        after = self.tracker.predicted(key, (query, intent, result, context), time.monotonic())
+        result = forest
+        if fallback is not None:
+            result = self.engine.predict_baseline(query, [intent])[0]
+            result.latency_ms += forest.latency_ms
+        after = self.tracker.predicted(key, (query, intent, forest, context), time.monotonic())
         if after.kind == 'withdrawn':
             self._error(f'stamp {key}{_of(context.stow_id)}: prediction withdrawn before it was '
                         'published (duplicate stamp)')
@@ -286,7 +320,7 @@ class ForesightNode(Node):
         self._count('predictions')
         self._record_parts(parts)   # recorded once the model accepted them: they read back
         header = context.header
-        msg = self._result_msg(header, context.stow_id, result)
+        msg = self._result_msg(header, context.stow_id, result, fallback)
         self.foresight_pub.publish(msg)
         self._record_msg('/forest/foresight', 'forest_interfaces/msg/ForesightResult', msg)
         dlo = DloEstimate(header=header, stow_id=context.stow_id, dlo_m=result.dlo_m,
@@ -322,6 +356,12 @@ class ForesightNode(Node):
                                  if outcome is not None else math.nan)
             self._count('scores')
             self._scores.append((s.n_iou, s.baseline_n_iou))
+            before = self.fallback.comparison(intent.mode).state
+            after = self.fallback.add(intent.mode, s.n_iou, s.baseline_n_iou)
+            if after.state != before:
+                self.get_logger().info(
+                    f'{mode_name(intent.mode)}: self-score state {before} -> {after.state} '
+                    f'(fallback: {self._param("fallback")}): {after.reason(self.fallback.rule)}')
         self.score_pub.publish(score)
         self._record_msg('/forest/score', 'forest_interfaces/msg/ForesightScore', score)
         self._flush()
@@ -333,9 +373,17 @@ class ForesightNode(Node):
         self._count('requests')
         try:
             query, intents, steps, samples, seed = self._request_query(request)
+            fallbacks = [self._fallback_for(intent.mode) for intent in intents]
+            forest = [i for i, f in zip(intents, fallbacks) if f is None]
+            baseline = [i for i, f in zip(intents, fallbacks) if f is not None]
             with self.gate.hold(urgent=True):   # before any queued topic work
-                results = self.engine.predict(query, intents, sampling=self._sampling(
-                    steps=steps, samples=samples, seed=seed))
+                forest_results = iter(self.engine.predict(
+                    query, forest, sampling=self._sampling(steps=steps, samples=samples,
+                                                           seed=seed)) if forest else ())
+                baseline_results = iter(self.engine.predict_baseline(query, baseline)
+                                        if baseline else ())
+            results = [next(forest_results) if f is None else next(baseline_results)
+                       for f in fallbacks]
         except ForestError as exc:
             self._error(f'PredictStow {request.stow_id!r}: {exc}')
             response.success, response.message = False, str(exc)
@@ -346,8 +394,8 @@ class ForesightNode(Node):
             response.success = False
             response.message = f'internal error: {type(exc).__name__}: {exc}'
             return response
-        response.results = [self._result_msg(request.header, request.stow_id, r)
-                            for r in results]
+        response.results = [self._result_msg(request.header, request.stow_id, r, f)
+                            for r, f in zip(results, fallbacks)]
         response.success, response.message = True, f'{len(results)} predictions'
         response.latency_ms = (time.perf_counter() - start) * 1e3
         self.latency.add(response.latency_ms)
@@ -394,7 +442,9 @@ class ForesightNode(Node):
             bin_height_m=float(request.bin_height_m) or self._param('default_bin_height_m'))
         return query, intents, steps, samples, seed
 
-    def _result_msg(self, header, stow_id: str, result) -> ForesightResult:
+    def _result_msg(self, header, stow_id: str, result,
+                    fallback: tuple[str, str] | None = None) -> ForesightResult:
+        """A successful result; fallback: the (model, message) of a CP+G answer."""
         msg = ForesightResult(header=header, stow_id=stow_id, success=True)
         msg.intent = convert.intent_to_msg(result.intent)
         msg.slot_masks = [convert.array_to_image(m.astype('uint8') * 255, 'mono8', header)
@@ -405,6 +455,8 @@ class ForesightNode(Node):
         msg.dlo_m, msg.dlo_geometric_m = float(result.dlo_m), float(result.dlo_geometric_m)
         msg.confidence, msg.latency_ms = float(result.confidence), float(result.latency_ms)
         msg.steps, msg.samples, msg.model = result.steps, result.samples, self.engine.name
+        if fallback is not None:
+            msg.model, msg.message = fallback
         return msg
 
     # -- status, errors, recording ------------------------------------------------------------
@@ -429,11 +481,26 @@ class ForesightNode(Node):
                   'held_posts': str(tracked['held_posts']),
                   'conflicted_stamps': str(tracked['conflicted_stamps']),
                   'awaiting_outcome': str(tracked['awaiting_outcome']),
+                  'fallback': self._param('fallback'),
+                  **self._fallback_status(),
                   **{k: str(v) for k, v in self.counts.items()}}
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.status_pub.publish(array)
+
+    def _fallback_status(self) -> dict[str, str]:
+        """Per mode: the window's size and means, the bound and the state."""
+        out = {}
+        for mode in StowMode:
+            c, name = self.fallback.comparison(mode), mode_name(mode)
+            out.update({
+                f'{name}_window_count': str(c.count),
+                f'{name}_mean_n_iou': f'{c.mean_n_iou:.4f}',
+                f'{name}_mean_baseline_n_iou': f'{c.mean_baseline_n_iou:.4f}',
+                f'{name}_difference_upper_bound': f'{c.upper_bound:.4f}',
+                f'{name}_state': 'fallback' if self._fallback_for(mode) else 'forest'})
+        return out
 
     def _count(self, name: str) -> None:
         with self._count_lock:
@@ -475,6 +542,12 @@ class ForesightNode(Node):
             if self.writer is not None:
                 self.writer.close()
                 self.writer = None
+
+
+def _fallback_rule(param) -> FallbackRule:
+    """The fallback rule of the node's parameters (param: name -> value)."""
+    return FallbackRule(window=param('fallback_window'), min_count=param('fallback_min_count'),
+                        confidence=param('fallback_confidence'), margin=param('fallback_margin'))
 
 
 def _of(stow_id: str) -> str:

@@ -33,6 +33,14 @@ def _positive(v):
     return None if isinstance(v, (int, float)) and v > 0 else 'must be > 0'
 
 
+def _non_negative(v):
+    return None if isinstance(v, (int, float)) and 0 <= v < 1e9 else 'must be >= 0'
+
+
+def _open_unit_above_half(v):
+    return None if isinstance(v, float) and 0.5 < v < 1.0 else 'must be in (0.5, 1)'
+
+
 def _one_of(*choices):
     return lambda v: None if v in choices else f'must be one of {choices}'
 
@@ -114,6 +122,25 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
                                 read_only=True),
         'default_bin_width_m': Spec(0.45, 'bin width used when a request gives 0', _positive),
         'default_bin_height_m': Spec(0.32, 'bin height used when a request gives 0', _positive),
+        'induct_px_per_m': Spec(0.0, 'induct camera scale in pixels per meter, with which '
+                                "item sizes are read from induct images; 0 = the simulator's "
+                                '(400)', _non_negative, read_only=True),
+        'fallback': Spec('off', "'auto': a stow mode where FOREST's online self-score is "
+                         'measured worse than copy-paste+gravity (CP+G) is answered from CP+G '
+                         "(flagged in the result) until FOREST is no longer worse; 'off': "
+                         'always FOREST. The comparison runs and is in /diagnostics either way',
+                         _one_of('off', 'auto')),
+        'fallback_window': Spec(50, 'the last this many scored stows of a mode are compared',
+                                _int_range(2, 100000)),
+        'fallback_min_count': Spec(20, 'no switch to CP+G on fewer scored stows of the mode '
+                                   '(2..fallback_window)', _int_range(2, 100000)),
+        'fallback_confidence': Spec(0.95, 'confidence of the one-sided upper bound (Student t) '
+                                    'of the mean N-IoU difference FOREST - CP+G that must lie '
+                                    'below fallback_margin to switch', _open_unit_above_half),
+        'fallback_margin': Spec(0.0, 'N-IoU by which FOREST must beat CP+G; back to FOREST '
+                                "when the window's mean difference reaches it",
+                                lambda v: None if isinstance(v, float) and -1 <= v <= 1
+                                else 'must be in [-1, 1]'),
     },
     'planner': {
         'service_name': Spec('forest/predict_stow', 'PredictStow service to call',

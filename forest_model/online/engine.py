@@ -142,11 +142,15 @@ class ForesightEngine:
     @classmethod
     def load(cls, model_path: str | os.PathLike, *,
              dlo_path: str | os.PathLike | None = None, device: str = 'cpu',
-             threads: int = 0) -> ForesightEngine:
-        """Load the world model (and the DLO predictor when dlo_path names a file)."""
+             threads: int = 0, induct_px_per_m: float | None = None) -> ForesightEngine:
+        """Load the world model (and the DLO predictor when dlo_path names a file).
+
+        :param induct_px_per_m: the induct camera's scale; None: the simulator's.
+        """
         model = WorldModel.load(model_path, device=device)
         dlo = DloPredictor.load(dlo_path, device=device) if dlo_path else None
-        return cls(model, dlo, device=device, threads=threads)
+        stage1 = Stage1Config(resolution=model.resolution, induct_px_per_m=induct_px_per_m)
+        return cls(model, dlo, stage1=stage1, device=device, threads=threads)
 
     def threads_for(self, candidate_samples: int) -> int:
         """Torch threads for a request of K x samples candidate samples."""
@@ -234,6 +238,34 @@ class ForesightEngine:
                                              query.props.as_array(), intents,
                                              sampling=sampling)
         posts = [np.asarray(p.slots, dtype=bool) for p in predictions]
+        return self._results(query, prep, intents, posts,
+                             [np.asarray(p.prob, np.float32) for p in predictions],
+                             [float(p.confidence) for p in predictions], start,
+                             steps=int(steps), samples=int(samples))
+
+    def predict_baseline(self, query: StowQuery,
+                         intents: Sequence[StowIntent]) -> list[Foresight]:
+        """Copy-paste + gravity for every intent, on the same model-grid inputs as predict.
+
+        The masks of ``copy_paste_gravity`` on the prepared pre-stow slots and item, brought
+        to the image size and given a DLO as FOREST's predictions are (the DLO predictor on
+        those masks); confidence 0 (none is measured), steps and samples 0.
+        """
+        start = time.perf_counter()
+        intents = list(intents)
+        if not intents:
+            raise InvalidInputError('intents: none given')
+        prep = self.prepare(query)
+        posts = [copy_paste_gravity(prep.pre_slots, prep.item, intent.as_vector())
+                 for intent in intents]                               # K x (S, R, R) bool
+        return self._results(query, prep, intents, posts,
+                             [post.astype(np.float32) for post in posts],
+                             [0.0] * len(posts), start, steps=0, samples=0)
+
+    def _results(self, query: StowQuery, prep: _Prepared, intents: list[StowIntent],
+                 posts: list[np.ndarray], probs: list[np.ndarray], confidences: list[float],
+                 start: float, *, steps: int, samples: int) -> list[Foresight]:
+        """Predicted model-grid slots -> Foresights at the image size, with their DLO."""
         lo_pre = lo_from_masks(prep.pre_slots, query.bin_width_m)
         geometric = [lo_from_masks(post, query.bin_width_m) - lo_pre for post in posts]
         if self.dlo is not None:
@@ -245,15 +277,15 @@ class ForesightEngine:
         height, width = query.pre_rgb.shape[:2]
         latency_ms = (time.perf_counter() - start) * 1e3
         results = []
-        for intent, pred, post, dlo, geo in zip(intents, predictions, posts, learned, geometric):
-            labels, slot_masks, new_prob = _to_image(np.asarray(pred.prob, np.float32),
-                                                     height, width)
+        for intent, prob, post, confidence, dlo, geo in zip(intents, probs, posts, confidences,
+                                                            learned, geometric):
+            labels, slot_masks, new_prob = _to_image(prob, height, width)
             results.append(Foresight(
                 intent=intent, slot_masks=slot_masks, label_image=labels,
                 new_item_probability=new_prob, slots_model=post,
                 pre_slots_model=prep.pre_slots, item_model=prep.item, dlo_m=float(dlo),
-                dlo_geometric_m=float(geo), confidence=float(pred.confidence),
-                latency_ms=latency_ms, steps=int(steps), samples=int(samples)))
+                dlo_geometric_m=float(geo), confidence=confidence,
+                latency_ms=latency_ms, steps=steps, samples=samples))
         return results
 
     # -- self-scoring ------------------------------------------------------------------------

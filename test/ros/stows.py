@@ -5,6 +5,7 @@ import os
 import re
 
 from forest_interfaces.msg import StowContext, StowOutcome
+from forest_interfaces.srv import PredictStow
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Image
@@ -48,6 +49,19 @@ def stow_messages(event, stamp_ns: int, stow_id: str) -> dict:
         'post_image': convert.array_to_image(event.post_rgb, 'rgb8', hdr),
         'post_masks': convert.array_to_image(event.post_labels, 'mono16', hdr),
     }
+
+
+def predict_request(event, stow_id: str, intents, *, steps: int = 1,
+                    samples: int = 1) -> PredictStow.Request:
+    """A PredictStow request for the pre-stow state of a StowEvent and candidate intents."""
+    request = PredictStow.Request(stow_id=stow_id, steps=steps, samples=samples, seed=0)
+    request.pre_image = convert.array_to_image(event.pre_rgb, 'rgb8')
+    request.pre_masks = convert.array_to_image(event.pre_labels, 'mono16')
+    request.induct_image = convert.array_to_image(event.induct_rgb, 'rgb8')
+    request.item = convert.props_to_msg(event.props)
+    request.bin_width_m, request.bin_height_m = event.bin_width_m, event.bin_height_m
+    request.candidates = [convert.intent_to_msg(intent) for intent in intents]
+    return request
 
 
 class StowSender:
