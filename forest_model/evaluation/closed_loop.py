@@ -56,9 +56,12 @@ __all__ = ['ClosedLoopConfig', 'Decision', 'POLICIES', 'PLANNER_SAMPLES', 'PLANN
            'Policy', 'StowRecord', 'StowState', 'build_policies', 'cpg_dlo', 'execute_from',
            'oracle_scores', 'run_bin', 'run_closed_loop', 'stow_score']
 
-#: Policy names in report order. forest: FOREST at the planner's sampling; forest_node: at
-#: the foresight node's (the checkpoint's) sampling.
-POLICIES = ('random', 'heuristic', 'cp_gravity', 'dlo_cpg', 'forest', 'forest_node', 'oracle')
+#: Policy names in report order. forest: FOREST at the planner's sampling, ranked by the
+#: learned DLO of its predicted masks (what planner_node does); forest_geometric: the same
+#: predictions ranked by their geometric DLO; forest_node: at the foresight node's (the
+#: checkpoint's) sampling.
+POLICIES = ('random', 'heuristic', 'cp_gravity', 'dlo_cpg', 'forest', 'forest_geometric',
+            'forest_node', 'oracle')
 #: planner_node's defaults (forest_ros/params.py, table 'planner'): 2 steps x 4 samples.
 PLANNER_STEPS, PLANNER_SAMPLES = 2, 4
 #: The grid the candidates and the CP+G masks are laid out on (planner_node's).
@@ -249,10 +252,14 @@ def dlo_cpg_policy(dlo: DloPredictor, state: StowState) -> Decision:
 
 
 def forest_policy(engine: ForesightEngine, steps: int, samples: int, confidence_weight: float,
-                  state: StowState) -> Decision:
-    """planner_node's rule on FOREST's predictions: all K candidates in one batched call."""
+                  geometric: bool, state: StowState) -> Decision:
+    """planner_node's rule on FOREST's predictions: all K candidates in one batched call.
+
+    :param geometric: rank by the geometric DLO of the predicted masks instead of the
+        learned DLO predictor's (the engine's ``dlo_m``).
+    """
     preds = engine.predict(state.query, state.candidates, steps=steps, samples=samples, seed=0)
-    dlo = [p.dlo_m for p in preds]
+    dlo = [p.dlo_geometric_m if geometric else p.dlo_m for p in preds]
     choice = choose(state.candidates, dlo, [p.confidence for p in preds],
                     confidence_weight=confidence_weight)
     return Decision(choice.index, tuple(float(v) for v in dlo))
@@ -287,12 +294,13 @@ def build_policies(names: Sequence[str], *, engine: ForesightEngine | None = Non
             out[name] = simple[name]
         elif name == 'dlo_cpg':
             out[name] = partial(dlo_cpg_policy, dlo)
-        elif name == 'forest':
-            out[name] = partial(forest_policy, engine, steps, samples, confidence_weight)
+        elif name in ('forest', 'forest_geometric'):
+            out[name] = partial(forest_policy, engine, steps, samples, confidence_weight,
+                                name == 'forest_geometric')
         else:   # forest_node
             node = engine.model.sampling   # type: ignore[union-attr]
             out[name] = partial(forest_policy, engine, node_steps or node.steps,
-                                node_samples or node.samples, confidence_weight)
+                                node_samples or node.samples, confidence_weight, False)
     return out
 
 

@@ -36,6 +36,7 @@ REFERENCES = ('heuristic', 'cp_gravity', 'dlo_cpg')
 DIFFERENCE_METRICS = ('items_per_bin', 'failed_per_bin', 'dlo_per_stow_m', 'lo_end_m')
 _LABELS = {'random': 'random', 'heuristic': 'heuristic (leftmost)', 'cp_gravity': 'CP+G DLO',
            'dlo_cpg': 'DLO predictor on CP+G', 'forest': 'FOREST (planner 2 x 4)',
+           'forest_geometric': 'FOREST masks, geometric DLO',
            'forest_node': 'FOREST (node sampling)', 'oracle': 'oracle'}
 
 
