@@ -202,12 +202,11 @@ class ForesightNode(Node):
         elif action.kind == 'conflict':
             self._reject(action.message)
             for stow_id in action.stow_ids:
-                msg = ForesightResult(stow_id=stow_id, success=False, message=action.message,
-                                      model=self.engine.name)
-                msg.header.stamp = convert.ns_to_stamp(action.key)
-                self.foresight_pub.publish(msg)
+                self._no_prediction(action.key, stow_id, action.message)
         elif action.kind == 'reject':
             self._reject(action.message)
+            for stow_id in action.stow_ids:   # a refused context: no prediction; say why
+                self._no_prediction(action.key, stow_id, action.message)
         elif action.kind == 'unscored':
             self._unscored(action)
         elif action.kind in ('notice', 'held'):
@@ -288,6 +287,13 @@ class ForesightNode(Node):
             sweep_strength=p('sweep_strength') or None,
             prior_decode={'on': True, 'off': False}.get(p('prior_decode')),
             snap_iou=None if p('snap_iou') < 0 else p('snap_iou'), **changes)
+
+    def _no_prediction(self, key: int, stow_id: str, reason: str) -> None:
+        """Tell subscribers that this stow gets no prediction, and why."""
+        msg = ForesightResult(stow_id=stow_id, success=False, message=reason,
+                              model=self.engine.name)
+        msg.header.stamp = convert.ns_to_stamp(key)
+        self.foresight_pub.publish(msg)
 
     def _predict_event(self, key: int, parts: dict) -> None:
         context: StowContext = parts['context'][0]

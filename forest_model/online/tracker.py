@@ -42,8 +42,8 @@ class Action:
 
     kind: 'predict' (parts = the complete pre set), 'score' (parts = the post set,
     prediction = what :meth:`StowTracker.predicted` stored), 'reject' (the part is refused:
-    warn with message), 'unscored' (a complete post phase that must not be scored: tell the
-    stow_id why), 'conflict' (a duplicate stamp: warn; the stows in ``stow_ids`` get no
+    warn with message; the stows in ``stow_ids``, if any, get no prediction), 'unscored' (a
+    complete post phase that must not be scored: tell the stow_id why), 'conflict' (a duplicate stamp: warn; the stows in ``stow_ids`` get no
     prediction), 'notice' (accepted, but worth a warning), 'held' (accepted and kept until its
     counterpart arrives: warn).
     """
@@ -91,7 +91,7 @@ class StowTracker:
             if key in self._conflicted:
                 return Action('reject', key, new, message=(
                     f'stamp {key}: {part}{_of(new)} refused, the stamp is used by two stows '
-                    '(duplicate stamp)'))
+                    '(duplicate stamp)'), stow_ids=(new,) if new else ())
             known = self._known_stow(key)
             if known is not None:
                 if new == known:

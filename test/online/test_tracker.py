@@ -134,3 +134,19 @@ def test_a_post_phase_waits_briefly_for_its_outcome():
     t.add_post(22, 'post_image', 'p', 0.0)
     t.add_post(22, 'post_masks', 'm', 0.0)
     assert t.add_outcome(22, 'z', 'outcome-z', 0.2).kind == 'unscored'
+
+
+def test_a_context_refused_at_a_conflicted_stamp_names_its_stow_as_unpredicted():
+    """The third stow at a stamp two stows already fought over gets no prediction, and the
+    action says so (the node tells that stow why); other refused parts name no stow."""
+    t = tracker()
+    pre(t, 7, 'a')
+    assert t.add_pre(7, 'context', ctx('b'), 0.1).kind == 'conflict'
+    late = t.add_pre(7, 'context', ctx('c'), 0.2)
+    assert late.kind == 'reject' and late.stow_ids == ('c',) and 'duplicate stamp' in late.message
+    image = t.add_pre(7, 'pre_image', 'x', 0.2)
+    assert image.kind == 'reject' and image.stow_ids == ()
+    again = tracker()
+    pre(again, 8, 'a')
+    same = again.add_pre(8, 'context', ctx('a'), 0.1)          # the same stow's context twice
+    assert same.kind == 'reject' and same.stow_ids == ()

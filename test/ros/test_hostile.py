@@ -219,7 +219,9 @@ def test_duplicate_stamps_are_not_joined(harness, events):
         sender.publish(part, msgs[part])
     # the executor takes the topics in any order: the duplicate shows either before the first
     # set is complete (both refused) or after (both refused, the first prediction retracted)
-    assert collector.spin_until(lambda: warnings(node, f'duplicate.*{stamp}.*dup-b'), 30), \
+    # (the warning names the duplicate first or last, by the order the parts came in)
+    assert collector.spin_until(lambda: warnings(
+        node, f'duplicate.*{stamp}.*dup-b|{stamp}.*dup-b.*duplicate'), 30), \
         node.output()[-3000:]
     # a later valid stow passes: the node processed everything before it
     sender.send(events[2], BASE + 401, 'after-dup', parts=('context', 'pre_image', 'pre_masks',
