@@ -165,7 +165,7 @@ def main(argv=None) -> int:
         torch.manual_seed(0)
         model = WorldModel(cfg, ForestDiT(cfg), MaskVAE(cfg.vae))
     cfg = model.config
-    print(f'# bench_world: {model.name}, threads={args.threads}, '
+    print(f'# bench_world: {model.name}, threads={torch.get_num_threads()}, '
           f'DiT {sum(p.numel() for p in model.dit.parameters()) / 1e6:.2f} M params')
     peak = matmul_peak()
     print(f'fp32 matmul peak (1024^3, median): {peak / 1e9:.1f} GFLOP/s')
