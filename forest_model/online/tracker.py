@@ -43,9 +43,9 @@ class Action:
     kind: 'predict' (parts = the complete pre set), 'score' (parts = the post set,
     prediction = what :meth:`StowTracker.predicted` stored), 'reject' (the part is refused:
     warn with message; the stows in ``stow_ids``, if any, get no prediction), 'unscored' (a
-    complete post phase that must not be scored: tell the stow_id why), 'conflict' (a duplicate stamp: warn; the stows in ``stow_ids`` get no
-    prediction), 'notice' (accepted, but worth a warning), 'held' (accepted and kept until its
-    counterpart arrives: warn).
+    complete post phase that must not be scored: tell the stow_id why), 'conflict' (a
+    duplicate stamp: warn; the stows in ``stow_ids`` get no prediction), 'notice' (accepted,
+    but worth a warning), 'held' (accepted and kept until its counterpart arrives: warn).
     """
 
     kind: str
