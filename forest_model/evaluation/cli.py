@@ -25,7 +25,7 @@ from forest_model.stage1.dataset import build_dataset
 from forest_model.world.model import WorldModel
 from forest_model.world.sampling import PAPER_SAMPLING, SAMPLERS, SamplingConfig
 
-__all__ = ['add_arguments', 'evaluate', 'run']
+__all__ = ['add_arguments', 'evaluate', 'finite_json', 'run']
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -171,19 +171,19 @@ def evaluate(args: argparse.Namespace) -> dict:
                         qualitative_rows=args.qualitative)
     metrics['inputs']['seconds'] = time.perf_counter() - t0
     metrics['plots'] = plots
-    (out / 'metrics.json').write_text(json.dumps(_finite(metrics), indent=1))
+    (out / 'metrics.json').write_text(json.dumps(finite_json(metrics), indent=1))
     write_report(out, metrics, plots)
     return metrics
 
 
-def _finite(obj):
+def finite_json(obj: Any) -> Any:
     """NaN/inf -> None so that metrics.json is strict JSON."""
     if isinstance(obj, float):
         return obj if math.isfinite(obj) else None
     if isinstance(obj, dict):
-        return {str(k): _finite(v) for k, v in obj.items()}
+        return {str(k): finite_json(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
+        return [finite_json(v) for v in obj]
     return obj
 
 

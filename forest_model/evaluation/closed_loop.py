@@ -45,7 +45,7 @@ from forest_model.geometry import copy_paste_gravity, lo_from_masks, lo_from_sta
 from forest_model.online.engine import ForesightEngine, StowQuery
 from forest_model.planning import choose, propose_candidates
 from forest_model.sim.catalogue import ItemSpec, sample_bin, sample_item
-from forest_model.sim.generate import _fill, world_pieces
+from forest_model.sim.generate import fill_bin, world_pieces
 from forest_model.sim.render import INDUCT_PX_PER_M, render_bin, render_induct
 from forest_model.sim.world import CM, PhysicsConfig, StowOutcome, StowWorld
 from forest_model.stage1.build import prepare_pre_state
@@ -338,7 +338,7 @@ def run_bin(cfg: ClosedLoopConfig, bin_index: int, name: str, policy: Policy
     """
     rng = _seq(cfg.seed, bin_index)      # the generator's bin and fill (simulate_bin)
     world = StowWorld(sample_bin(rng), config=cfg.physics)
-    _fill(world, rng)
+    fill_bin(world, rng)
     items = _seq(cfg.seed, bin_index, ITEMS)
     textures: dict = {}
     records: list[StowRecord] = []

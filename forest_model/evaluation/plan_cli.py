@@ -16,7 +16,7 @@ import torch
 from forest_model.checkpoints import default_dlo_path, default_world_model_path
 from forest_model.dlo import DloPredictor
 from forest_model.errors import InvalidInputError
-from forest_model.evaluation.cli import _finite
+from forest_model.evaluation.cli import finite_json
 from forest_model.evaluation.closed_loop import (
     PLANNER_SAMPLES,
     PLANNER_STEPS,
@@ -145,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
     plot = plot_closed_loop(metrics, out / 'closed_loop.png')
     metrics['bin_summaries'] = summaries
     metrics['stows'] = [r.to_dict() for r in records]
-    (out / 'metrics.json').write_text(json.dumps(_finite(metrics), indent=1))
+    (out / 'metrics.json').write_text(json.dumps(finite_json(metrics), indent=1))
     write_closed_loop_report(out, metrics, [str(plot)])
     for p, e in metrics['policies'].items():
         items = e['items_per_bin']

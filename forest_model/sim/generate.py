@@ -17,8 +17,8 @@ from forest_model.sim.render import render_bin, render_induct
 from forest_model.sim.world import CM, PhysicsConfig, StowWorld
 from forest_model.types import GroundTruth, StowEvent
 
-__all__ = ['PHENOMENA', 'SimConfig', 'branch_outcomes', 'generate_events', 'phenomenon_rates',
-           'simulate_bin', 'world_pieces']
+__all__ = ['PHENOMENA', 'SimConfig', 'branch_outcomes', 'fill_bin', 'generate_events',
+           'phenomenon_rates', 'simulate_bin', 'world_pieces']
 
 #: Outcome flags recorded in StowEvent.extras['phenomena'] (plus 'failed' = not success).
 PHENOMENA = ('tipping', 'sliding', 'leaning', 'multi_shift', 'failed')
@@ -56,7 +56,7 @@ def world_pieces(world: StowWorld) -> list[tuple[int, object, list]]:
     return out
 
 
-def _fill(world: StowWorld, rng: np.random.Generator) -> None:
+def fill_bin(world: StowWorld, rng: np.random.Generator) -> None:
     """Pre-existing items: dropped into free gaps until the target fill fraction."""
     target = rng.uniform(0.05, 0.65) * world.W
     for _ in range(14):
@@ -111,7 +111,7 @@ def _chain(seed: int, bin_index: int, config: SimConfig,
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(bin_index)]))
     bin_spec = sample_bin(rng)
     world = StowWorld(bin_spec, config=config.world)
-    _fill(world, rng)
+    fill_bin(world, rng)
     length = int(rng.integers(config.chain_min, config.chain_max + 1))
     bin_id = f'bin-{seed}-{bin_index:06d}'
     textures: dict = {}

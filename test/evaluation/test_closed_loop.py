@@ -11,7 +11,7 @@ import torch
 from forest_model.checkpoints import default_dlo_path
 from forest_model.cli import main
 from forest_model.dlo import DloPredictor
-from forest_model.evaluation.cli import _finite
+from forest_model.evaluation.cli import finite_json
 from forest_model.evaluation.closed_loop import (
     NOISE,
     ORACLE,
@@ -147,7 +147,7 @@ def test_metrics_json_shapes_and_report(run, tmp_path):
     metrics['seconds'] = 0.0
     plot = plot_closed_loop(metrics, tmp_path / 'closed_loop.png')
     metrics['stows'] = [r.to_dict() for r in records]
-    json.loads(json.dumps(_finite(metrics)))
+    json.loads(json.dumps(finite_json(metrics)))
     report = write_closed_loop_report(tmp_path, metrics, [str(plot)]).read_text()
     assert plot.stat().st_size > 0 and 'oracle' in report and 'closed_loop.png' in report
 

@@ -40,10 +40,10 @@ def test_snapshot_restore_replays_identically():
 
 def _filled_world():
     from forest_model.sim.catalogue import sample_bin
-    from forest_model.sim.generate import _fill
+    from forest_model.sim.generate import fill_bin
     rng = np.random.default_rng(11)
     world = StowWorld(sample_bin(rng))
-    _fill(world, rng)
+    fill_bin(world, rng)
     return world
 
 
