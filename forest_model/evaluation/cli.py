@@ -9,6 +9,7 @@ import math
 from pathlib import Path
 import sys
 import time
+from typing import Any
 
 import torch
 
