@@ -48,6 +48,10 @@ def test_every_stow_gets_a_choice_within_its_deadline_when_foresight_dies(
             sent[stow_id] = time.monotonic()
             return stow_id
 
+        # a first stow warms the server up (its first prediction pays torch's start-up, which
+        # on a loaded 2-core machine can pass the deadline); it must be answered, not succeed
+        warm = send(99)
+        assert collector.spin_until(lambda: warm in choices(), 60), planner.output()
         # while the server is up: each stow answered with a choice
         for i in range(3):
             stow_id = send(i)
@@ -63,7 +67,7 @@ def test_every_stow_gets_a_choice_within_its_deadline_when_foresight_dies(
                                     DEADLINE_S + 2), planner.output()[-3000:]
         delays = {s: answered[s] - sent[s] for s in sent}
         print(f'\nplanner/choice delays after the kill (s): '
-              f'{ {s: round(d, 2) for s, d in delays.items() if s >= "plan-3"} }')
+              f'{ {s: round(d, 2) for s, d in delays.items() if s != warm and s >= "plan-3"} }')
         late = {s: d for s, d in delays.items() if d > DEADLINE_S + 1}
         assert not late, f'answered after deadline + 1 s: {late}\n{planner.output()[-3000:]}'
         by_id = {m.stow_id: m for m in collector.messages['planner/choice']}
