@@ -31,6 +31,7 @@ foresight_node:
     default_bin_width_m: 0.45
     default_bin_height_m: 0.32
     induct_px_per_m: 0.0
+    induct_threshold: 40.0
     fallback: 'off'
     fallback_window: 50
     fallback_min_count: 20
@@ -40,6 +41,8 @@ planner_node:
   ros__parameters:
     service_name: forest/predict_stow
     positions: 5
+    induct_px_per_m: 0.0
+    induct_threshold: 40.0
     sweeps: 3
     steps: 2
     samples: 4

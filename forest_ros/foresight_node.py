@@ -64,7 +64,8 @@ class ForesightNode(Node):
         model_path, dlo_path = model_paths(self)
         self.engine = ForesightEngine.load(model_path, dlo_path=dlo_path, device=p('device'),
                                            threads=p('torch_threads'),
-                                           induct_px_per_m=p('induct_px_per_m') or None)
+                                           induct_px_per_m=p('induct_px_per_m') or None,
+                                           induct_threshold=p('induct_threshold'))
         self.get_logger().info(f'loaded {self.engine.describe()}')
 
         self.io_group = ReentrantCallbackGroup()

@@ -11,6 +11,7 @@ from typing import Any
 from rcl_interfaces.msg import ParameterDescriptor
 
 from forest_model.checkpoints import default_dlo_path, default_world_model_path
+from forest_model.stage1.canonical import INDUCT_THRESHOLD
 
 __all__ = ['PARAMETERS', 'Spec', 'declare_parameters', 'model_paths', 'validate_parameter']
 
@@ -35,6 +36,10 @@ def _positive(v):
 
 def _non_negative(v):
     return None if isinstance(v, (int, float)) and 0 <= v < 1e9 else 'must be >= 0'
+
+
+def _lab_distance(v):
+    return None if isinstance(v, float) and 0 < v < 200 else 'must be in (0, 200)'
 
 
 def _open_unit_above_half(v):
@@ -125,6 +130,9 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
         'induct_px_per_m': Spec(0.0, 'induct camera scale in pixels per meter, with which '
                                 "item sizes are read from induct images; 0 = the simulator's "
                                 '(400)', _non_negative, read_only=True),
+        'induct_threshold': Spec(INDUCT_THRESHOLD, 'item/tray colour distance (CIE Lab) above '
+                                 'which an induct pixel is the item; the tray colour is '
+                                 'measured on the image border', _lab_distance, read_only=True),
         'fallback': Spec('off', "'auto': a stow mode where FOREST's online self-score is "
                          'measured worse than copy-paste+gravity (CP+G) is answered from CP+G '
                          "(flagged in the result) until FOREST is no longer worse; 'off': "
@@ -146,6 +154,11 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
         'service_name': Spec('forest/predict_stow', 'PredictStow service to call',
                              read_only=True),
         'positions': Spec(5, 'direct-insert candidate positions per stow', _int_range(1, 16)),
+        'induct_px_per_m': Spec(0.0, 'induct camera scale in pixels per meter (as the '
+                                "foresight node's); 0 = the simulator's (400)", _non_negative,
+                                read_only=True),
+        'induct_threshold': Spec(INDUCT_THRESHOLD, 'item/tray colour distance (CIE Lab) of the '
+                                 'induct segmentation', _lab_distance, read_only=True),
         'sweeps': Spec(3, 'sweep-insert candidates per stow', _int_range(0, 16)),
         'steps': Spec(2, 'diffusion steps per planning call (2: one jump from pure noise, '
                       'which scores as 10 or 50, docs/results/README.md)', _int_range(1, 1000)),

@@ -62,7 +62,8 @@ class PlannerNode(Node):
         self._calls: dict = {}   # future -> (context, intents, start, deadline)
         self._calls_lock = threading.Lock()
         self.create_timer(_DEADLINE_CHECK_S, self.deadline_callback, callback_group=self.group)
-        self.px_per_m = induct_px_per_m(Stage1Config())
+        self.px_per_m = induct_px_per_m(Stage1Config(
+            induct_px_per_m=self._p('induct_px_per_m') or None))
         self.planned = 0
         self._choices = None
         if self._p('choices_path'):
@@ -100,6 +101,7 @@ class PlannerNode(Node):
                                             encodings=('rgb8', 'bgr8'))
             pre_slots, _ = prepare_pre_state(pre_rgb, labels, _RESOLUTION)
             item = item_mask_from_induct(induct, induct_px_per_m=self.px_per_m,
+                                         threshold=self._p('induct_threshold'),
                                          bin_width_m=context.bin_width_m,
                                          bin_height_m=context.bin_height_m,
                                          resolution=_RESOLUTION)

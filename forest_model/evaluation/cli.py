@@ -22,6 +22,7 @@ from forest_model.evaluation.report import write_plots, write_report
 from forest_model.evaluation.runner import dlo_table, per_event_records, score_events
 from forest_model.stage1.build import Stage1Config
 from forest_model.stage1.cache import SampleCache
+from forest_model.stage1.canonical import INDUCT_THRESHOLD
 from forest_model.stage1.dataset import build_dataset
 from forest_model.world.model import WorldModel
 from forest_model.world.sampling import PAPER_SAMPLING, SAMPLERS, SamplingConfig
@@ -65,6 +66,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--induct-px-per-m', type=float, metavar='PX',
                         help="induct camera scale in pixels per meter (default: the "
                              "simulator's, 400)")
+    parser.add_argument('--induct-threshold', type=float, default=INDUCT_THRESHOLD,
+                        metavar='LAB',
+                        help='item/tray colour distance (CIE Lab) of the induct segmentation '
+                             f'(default {INDUCT_THRESHOLD:g})')
+    unseen = parser.add_argument_group(
+        'a second test set from another world (reported beside --bags; nothing is chosen on it)')
+    unseen.add_argument('--unseen-bags', nargs='+', metavar='BAG',
+                        help='bags of a world the checkpoint never saw (e.g. `forest sim '
+                             '--world unseen`, or a real cell): scored with the same '
+                             'checkpoint and settings into DIR/unseen/, and its table is '
+                             'printed beside the first in DIR/report.md')
+    unseen.add_argument('--unseen-induct-px-per-m', type=float, metavar='PX',
+                        help="that world's induct camera scale (the unseen simulator family: "
+                             '320; default: --induct-px-per-m)')
     parser.add_argument('--threads', type=int, default=0, metavar='N',
                         help="torch CPU threads (default 0: torch's own choice, one per core)")
     parser.add_argument('--max-events', type=int, metavar='N',
@@ -122,7 +137,8 @@ def evaluate(args: argparse.Namespace) -> dict:
     resolution = model.resolution if model is not None else 64
     cache_dir = Path(args.cache) if args.cache else out / 'cache'
     summary = build_dataset(args.bags, cache_dir, Stage1Config(
-        resolution=resolution, induct_px_per_m=args.induct_px_per_m))
+        resolution=resolution, induct_px_per_m=args.induct_px_per_m,
+        induct_threshold=args.induct_threshold))
     cached = list(SampleCache(cache_dir))
     samples = [s for s in cached if s.success]  # the paper keeps successful stows only
     failed = len(cached) - len(samples)
@@ -167,6 +183,8 @@ def evaluate(args: argparse.Namespace) -> dict:
     metrics['multistow'] = run_multistow(chains, {m: predictors[m] for m in swapped},
                                          modes=modes, teacher=scored.preds)
     metrics['per_event'] = per_event_records(scored)
+    if getattr(args, 'unseen_bags', None):
+        metrics['unseen'] = _evaluate_unseen(args, out)
     metrics['inputs']['seconds'] = time.perf_counter() - t0
     plots = write_plots(out, metrics, scored.samples, scored.preds,
                         qualitative_rows=args.qualitative)
@@ -175,6 +193,19 @@ def evaluate(args: argparse.Namespace) -> dict:
     (out / 'metrics.json').write_text(json.dumps(finite_json(metrics), indent=1))
     write_report(out, metrics, plots)
     return metrics
+
+
+def _evaluate_unseen(args: argparse.Namespace, out: Path) -> dict:
+    """The same evaluation on --unseen-bags into out/unseen; its headline for the report."""
+    px = args.unseen_induct_px_per_m
+    sub = argparse.Namespace(**{**vars(args), 'bags': args.unseen_bags, 'out': out / 'unseen',
+                                'cache': None, 'unseen_bags': None, 'json': False,
+                                'induct_px_per_m': args.induct_px_per_m if px is None else px})
+    got = evaluate(sub)
+    return {'bags': got['inputs']['bags'], 'events': got['inputs']['events'],
+            'induct_px_per_m': sub.induct_px_per_m, 'report': 'unseen/report.md',
+            'stage1_events': got['inputs']['stage1_events'],
+            'stage1_kept': got['inputs']['stage1_kept'], 'post_iou': got['post_iou']}
 
 
 def finite_json(obj: Any) -> Any:
@@ -194,9 +225,13 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         sys.stdout.write((out / 'metrics.json').read_text() + '\n')
         return 0
-    for mode, entry in metrics['post_iou'].items():
-        cells = ', '.join(f'{m} {v["n_iou"]:.3f}' for m, v in entry['methods'].items())
-        print(f'{mode} ({entry["count"]} events) N-IoU: {cells}')
+    sets = [('', metrics['post_iou'])]
+    if metrics.get('unseen'):
+        sets.append(('unseen world: ', metrics['unseen']['post_iou']))
+    for prefix, table in sets:
+        for mode, entry in table.items():
+            cells = ', '.join(f'{m} {v["n_iou"]:.3f}' for m, v in entry['methods'].items())
+            print(f'{prefix}{mode} ({entry["count"]} events) N-IoU: {cells}')
     print(f'wrote {out / "report.md"}, {out / "metrics.json"} and '
           f'{len(metrics["plots"])} plots ({metrics["inputs"]["seconds"]:.1f} s)')
     return 0

@@ -157,6 +157,26 @@ def _multistow_md(ms: Mapping | None, methods: Sequence[str]) -> list[str]:
     return lines + ['']
 
 
+def _sets_md(metrics: Mapping, methods: Sequence[str]) -> list[str]:
+    """Headline N-IoU / O-IoU of the test set and of the unseen world, side by side."""
+    unseen = metrics['unseen']
+    lines = ['## In-distribution and unseen world', '',
+             f'Unseen world: {", ".join(unseen["bags"])} (induct scale '
+             f'{unseen["induct_px_per_m"] or "default"} px/m; {unseen["events"]} events; full '
+             f'report: [{unseen["report"]}]({unseen["report"]})). Each cell: N-IoU / O-IoU.', '',
+             '| set | mode | n | ' + ' | '.join(LABELS.get(m, m) for m in methods) + ' |',
+             '|---|---|---|' + '---|' * len(methods)]
+    for name, table in (('test (--bags)', metrics['post_iou']), ('unseen world',
+                                                                 unseen['post_iou'])):
+        for mode, entry in table.items():
+            got = entry['methods']
+            cells = [f'{_f(got[m]["n_iou"], 3)} / {_f(got[m]["o_iou"], 3)}' if m in got else '-'
+                     for m in methods]
+            lines.append(f'| {name} | {MODE_TITLES[mode]} | {entry["count"]} | '
+                         + ' | '.join(cells) + ' |')
+    return lines + ['']
+
+
 def write_report(out_dir: str | Path, metrics: Mapping, plots: Sequence[str] = ()) -> Path:
     """Write out_dir/report.md from a metrics dict (see forest_model.evaluation.cli)."""
     out = Path(out_dir)
@@ -172,6 +192,8 @@ def write_report(out_dir: str | Path, metrics: Mapping, plots: Sequence[str] = (
                for m, p in info.get('protocols', {}).items()],
              f'- DLO predictor: {info.get("dlo") or "none"}',
              f'- wall time: {info["seconds"]:.1f} s', '']
+    if metrics.get('unseen'):
+        lines += _sets_md(metrics, methods)
     lines += _post_iou_md(metrics['post_iou'], methods)
     lines += _dlo_md(metrics.get('dlo'), [m for m in methods if m != 'copy_paste'])
     lines += _multistow_md(metrics.get('multistow'),

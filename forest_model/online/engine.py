@@ -32,7 +32,12 @@ from forest_model.stage1.build import (
     match_post_to_pre,
     prepare_pre_state,
 )
-from forest_model.stage1.canonical import item_from_mask, item_mask_from_induct, segment_induct
+from forest_model.stage1.canonical import (
+    INDUCT_THRESHOLD,
+    item_from_mask,
+    item_mask_from_induct,
+    segment_induct,
+)
 from forest_model.stage1.filtering import Rejection
 from forest_model.types import ItemProps, StowIntent
 from forest_model.world.model import WorldModel
@@ -142,14 +147,17 @@ class ForesightEngine:
     @classmethod
     def load(cls, model_path: str | os.PathLike, *,
              dlo_path: str | os.PathLike | None = None, device: str = 'cpu',
-             threads: int = 0, induct_px_per_m: float | None = None) -> ForesightEngine:
+             threads: int = 0, induct_px_per_m: float | None = None,
+             induct_threshold: float = INDUCT_THRESHOLD) -> ForesightEngine:
         """Load the world model (and the DLO predictor when dlo_path names a file).
 
         :param induct_px_per_m: the induct camera's scale; None: the simulator's.
+        :param induct_threshold: item/tray colour distance of the induct segmentation.
         """
         model = WorldModel.load(model_path, device=device)
         dlo = DloPredictor.load(dlo_path, device=device) if dlo_path else None
-        stage1 = Stage1Config(resolution=model.resolution, induct_px_per_m=induct_px_per_m)
+        stage1 = Stage1Config(resolution=model.resolution, induct_px_per_m=induct_px_per_m,
+                              induct_threshold=induct_threshold)
         return cls(model, dlo, stage1=stage1, device=device, threads=threads)
 
     def threads_for(self, candidate_samples: int) -> int:
@@ -210,9 +218,10 @@ class ForesightEngine:
             induct = np.asarray(query.induct_rgb)
             if induct.ndim != 3 or induct.shape[2] != 3:
                 raise InvalidInputError(f'induct_image: expected (H, W, 3), got {induct.shape}')
-            check_item_fits(check_induct(induct), px_per_m, query.bin_width_m,
+            threshold = self.stage1.induct_threshold
+            check_item_fits(check_induct(induct, threshold), px_per_m, query.bin_width_m,
                             query.bin_height_m, 'induct_image')
-            item = item_mask_from_induct(induct, **size)
+            item = item_mask_from_induct(induct, **size, threshold=threshold)
         else:
             raise InvalidInputError('induct_image: neither an induct image nor an item mask')
         return _Prepared(pre_slots, pre_rgb, item)
@@ -318,7 +327,7 @@ class ForesightEngine:
         cv2.imwrite(str(path), cv2.cvtColor(overlay, cv2.COLOR_RGB2BGR))
 
 
-def check_induct(induct_rgb: np.ndarray) -> np.ndarray:
+def check_induct(induct_rgb: np.ndarray, threshold: float = INDUCT_THRESHOLD) -> np.ndarray:
     """Segment an induct image and check that it shows one plausible item on a tray.
 
     :returns: the (H, W) bool item mask.
@@ -327,12 +336,13 @@ def check_induct(induct_rgb: np.ndarray) -> np.ndarray:
     """
     lab = cv2.cvtColor(induct_rgb, cv2.COLOR_RGB2LAB).astype(np.float32)       # (H, W, 3)
     border = np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]])          # (B, 3)
-    off_tray = float((np.linalg.norm(border - np.median(border, axis=0), axis=1) > 40).mean())
+    off_tray = float((np.linalg.norm(border - np.median(border, axis=0), axis=1)
+                      > threshold).mean())
     if off_tray > INDUCT_MAX_OFF_TRAY_BORDER:
         raise InvalidInputError(f'induct_image: no uniform tray around the item ({off_tray:.0%} '
                                 f'of the border differs from the tray colour, at most '
                                 f'{INDUCT_MAX_OFF_TRAY_BORDER:.0%} expected)')
-    mask = segment_induct(induct_rgb)
+    mask = segment_induct(induct_rgb, threshold)
     if mask.mean() > INDUCT_MAX_ITEM_FRACTION:
         raise InvalidInputError(f'induct_image: the item covers {mask.mean():.0%} of the image '
                                 f'(at most {INDUCT_MAX_ITEM_FRACTION:.0%}): no tray visible')

@@ -7,6 +7,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from forest_model.sim.family import BASE, CellSetting
 from forest_model.types import ItemProps
 
 __all__ = ['BinSpec', 'ItemSpec', 'KINDS', 'sample_bin', 'sample_item']
@@ -59,25 +60,32 @@ class BinSpec:
     color: tuple[int, int, int]
 
 
-def sample_bin(rng: np.random.Generator) -> BinSpec:
-    """Draw a bin: width 0.30-0.60 m, height 0.25-0.40 m, half of them with fabric walls."""
-    color = tuple(int(c) for c in rng.integers(40, 110, 3))
-    return BinSpec(float(np.float32(rng.uniform(0.30, 0.60))),
-                   float(np.float32(rng.uniform(0.25, 0.40))), bool(rng.random() < 0.5),
+def sample_bin(rng: np.random.Generator, cell: CellSetting = BASE) -> BinSpec:
+    """Draw a bin of the cell (base: width 0.30-0.60 m, height 0.25-0.40 m, half of them
+    with fabric walls)."""
+    color = tuple(int(c) for c in rng.integers(*cell.bin_color, 3))
+    return BinSpec(float(np.float32(rng.uniform(*cell.bin_width_m))),
+                   float(np.float32(rng.uniform(*cell.bin_height_m))),
+                   bool(rng.random() < cell.compliant_p),
                    float(rng.uniform(0.3, 0.7)), int(rng.integers(2**31)), color)  # type: ignore[arg-type]
 
 
-def _color(rng: np.random.Generator) -> tuple[int, int, int]:
-    # Keep away from the induct tray colour (see render.TRAY_RGB, a saturated green).
+def _color(rng: np.random.Generator, tray: tuple[int, int, int]) -> tuple[int, int, int]:
+    # Keep away from the induct tray colour: the base tray is a saturated green.
+    green = tray == BASE.tray_rgb
     while True:
         c = rng.integers(20, 250, 3)
-        if not (c[1] > 120 and c[1] - max(c[0], c[2]) > 50):
+        if green and not (c[1] > 120 and c[1] - max(c[0], c[2]) > 50):
+            return int(c[0]), int(c[1]), int(c[2])
+        if not green and float(np.abs(c - np.asarray(tray)).max()) > 60:
             return int(c[0]), int(c[1]), int(c[2])
 
 
-def sample_item(rng: np.random.Generator) -> ItemSpec:
-    """Draw an item from the catalogue (sizes in meters, masses 0.05-3.6 kg)."""
-    kind = str(rng.choice(list(KINDS), p=np.array(list(KINDS.values())) / sum(KINDS.values())))
+def sample_item(rng: np.random.Generator, cell: CellSetting = BASE) -> ItemSpec:
+    """Draw an item from the catalogue of the cell (base: sizes in meters, masses
+    0.05-3.6 kg)."""
+    kinds = cell.kinds
+    kind = str(rng.choice(list(kinds), p=np.array(list(kinds.values())) / sum(kinds.values())))
     segments = 1
     if kind == 'book':
         w, h = rng.uniform(0.015, 0.06), rng.uniform(0.15, 0.30)
@@ -109,8 +117,14 @@ def sample_item(rng: np.random.Generator) -> ItemSpec:
         density, friction = 200.0, rng.uniform(0.5, 0.9)
         segments = int(rng.integers(4, 7))
         props = ItemProps(rigid=False, foldable=True, conveyable=bool(rng.random() < 0.5))
+    if cell.size_scale != 1.0:
+        w, h = w * cell.size_scale, h * cell.size_scale
+    if cell.friction_shift != 0.0:
+        friction = float(np.clip(friction + cell.friction_shift, 0.05, 1.2))
     # Mass from the face area times a nominal depth of 0.12 m, clipped to the workcell range.
     area = np.pi * w * w / 4 if kind == 'round' else w * h
+    density *= cell.density_scale
     mass = float(np.clip(area * 0.12 * density * rng.uniform(0.6, 1.6), 0.05, 3.6))
-    return ItemSpec(kind, float(w), float(h), mass, float(friction), props, _color(rng),
+    return ItemSpec(kind, float(w), float(h), mass, float(friction), props,
+                    _color(rng, cell.tray_rgb),
                     str(rng.choice(_TEXTURES)), int(rng.integers(2**31)), segments)

@@ -10,6 +10,7 @@ from pathlib import Path
 from forest_model.armbench import write_stow_dir
 from forest_model.bag import BagWriter
 from forest_model.errors import InvalidInputError
+from forest_model.sim.family import FAMILIES
 from forest_model.sim.generate import SimConfig, generate_events, phenomenon_rates
 
 __all__ = ['add_arguments', 'run']
@@ -35,6 +36,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--chain-max', type=int, default=5,
                         help='longest multi-stow chain per bin (default 5)')
     parser.add_argument('--height', type=int, default=256, help='bin image height in px')
+    parser.add_argument('--world', default='base', choices=sorted(FAMILIES),
+                        help='world family each bin is drawn from (default base, the original '
+                             'world; randomized: the training family; unseen: the held-out '
+                             'family, induct scale 320 px/m; see bags/README.md)')
     parser.add_argument('--armbench-dir', type=Path, default=None,
                         help='also write the ARMBench-style directory here')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
@@ -54,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out.exists():
         raise InvalidInputError(f'--out: {args.out} exists already')
     config = SimConfig(height_px=args.height, chain_min=args.chain_min,
-                       chain_max=args.chain_max)
+                       chain_max=args.chain_max, family=args.world)
     summary = []
     with BagWriter(args.out) as writer:
         for ev in generate_events(args.events, args.seed, config=config, workers=args.workers,

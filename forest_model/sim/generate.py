@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 import multiprocessing as mp
 
@@ -12,13 +12,14 @@ import numpy as np
 from tqdm import tqdm
 
 from forest_model.sim.catalogue import sample_bin, sample_item
+from forest_model.sim.family import BASE, CellSetting, draw_cell, family
 from forest_model.sim.planner import plan_intent
 from forest_model.sim.render import render_bin, render_induct
 from forest_model.sim.world import CM, PhysicsConfig, StowWorld
 from forest_model.types import GroundTruth, StowEvent
 
-__all__ = ['PHENOMENA', 'SimConfig', 'branch_outcomes', 'fill_bin', 'generate_events',
-           'phenomenon_rates', 'simulate_bin', 'world_pieces']
+__all__ = ['PHENOMENA', 'SimConfig', 'branch_outcomes', 'cell_physics', 'fill_bin',
+           'generate_events', 'phenomenon_rates', 'simulate_bin', 'world_pieces']
 
 #: Outcome flags recorded in StowEvent.extras['phenomena'] (plus 'failed' = not success).
 PHENOMENA = ('tipping', 'sliding', 'leaning', 'multi_shift', 'failed')
@@ -28,12 +29,27 @@ EPOCH_NS = 1_767_225_600 * 1_000_000_000
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Generation settings."""
+    """Generation settings; ``family`` names the world family (sim/family.py) each bin's
+    cell is drawn from."""
 
     height_px: int = 256
     chain_min: int = 1
     chain_max: int = 5
     world: PhysicsConfig = PhysicsConfig()
+    family: str = 'base'
+
+    def __post_init__(self):
+        family(self.family)  # a clear error for an unknown name
+
+
+def cell_physics(cell: CellSetting, physics: PhysicsConfig) -> PhysicsConfig:
+    """The physics and actuation settings of a cell, on top of ``physics``."""
+    if cell == BASE:
+        return physics
+    return replace(physics, place_sigma=cell.place_sigma, angle_sigma_deg=cell.angle_sigma_deg,
+                   plank_speed=cell.plank_speed, elasticity=cell.elasticity,
+                   soft_stiffness=cell.soft_stiffness, wall_spring=cell.wall_spring,
+                   release_gap_cm=cell.release_gap_cm, plank_friction=cell.plank_friction)
 
 
 def world_pieces(world: StowWorld) -> list[tuple[int, object, list]]:
@@ -56,14 +72,15 @@ def world_pieces(world: StowWorld) -> list[tuple[int, object, list]]:
     return out
 
 
-def fill_bin(world: StowWorld, rng: np.random.Generator) -> None:
-    """Pre-existing items: dropped into free gaps until the target fill fraction."""
-    target = rng.uniform(0.05, 0.65) * world.W
+def fill_bin(world: StowWorld, rng: np.random.Generator, cell: CellSetting = BASE) -> None:
+    """Pre-existing items of the cell: dropped into free gaps until the target fill
+    fraction (0.05 to the cell's fill_max)."""
+    target = rng.uniform(0.05, cell.fill_max) * world.W
     for _ in range(14):
         occupied = sum(b - a for a, b in world.occupied_intervals())
         if occupied >= target:
             break
-        spec = sample_item(rng)
+        spec = sample_item(rng, cell)
         if spec.height_m * CM > world.H - 1.0:
             continue
         w = spec.width_m * CM + 0.4
@@ -109,20 +126,21 @@ def branch_outcomes(seed: int, bin_index: int, step: int, n: int,
 def _chain(seed: int, bin_index: int, config: SimConfig,
            branch: tuple[int, int] | None = None) -> list[StowEvent]:
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(bin_index)]))
-    bin_spec = sample_bin(rng)
-    world = StowWorld(bin_spec, config=config.world)
-    fill_bin(world, rng)
+    cell = draw_cell(config.family, seed, bin_index)
+    bin_spec = sample_bin(rng, cell)
+    world = StowWorld(bin_spec, config=cell_physics(cell, config.world))
+    fill_bin(world, rng, cell)
     length = int(rng.integers(config.chain_min, config.chain_max + 1))
     bin_id = f'bin-{seed}-{bin_index:06d}'
     textures: dict = {}
     events: list[StowEvent] = []
     stamp = 0
     for step in range(length):
-        spec = sample_item(rng)
-        intent = plan_intent(world, spec, rng)
+        spec = sample_item(rng, cell)
+        intent = plan_intent(world, spec, rng, cell)
         pre_rgb, pre_labels, pre_of = render_bin(bin_spec, world_pieces(world), config.height_px,
-                                                 rng, textures=textures)
-        induct = render_induct(spec, rng)
+                                                 rng, textures=textures, cell=cell)
+        induct = render_induct(spec, rng, cell)
 
         pre = (pre_rgb, pre_labels, pre_of, induct)
         stow_id = f'stow-{seed}-{bin_index:06d}-{step}'
@@ -133,11 +151,11 @@ def _chain(seed: int, bin_index: int, config: SimConfig,
                 world.restore(snap)
                 b_rng = np.random.default_rng(np.random.SeedSequence(
                     [int(seed), int(bin_index), step, b]))
-                outcomes.append(_stow(world, spec, intent, pre, b_rng, textures, config,
+                outcomes.append(_stow(world, spec, intent, pre, b_rng, textures, config, cell,
                                       f'{stow_id}-b{b}', bin_id, stamp, step))
             return outcomes
-        events.append(_stow(world, spec, intent, pre, rng, textures, config, stow_id, bin_id,
-                            stamp, step))
+        events.append(_stow(world, spec, intent, pre, rng, textures, config, cell, stow_id,
+                            bin_id, stamp, step))
         stamp += int(rng.integers(12_000, 16_001)) * 1_000_000
         if not events[-1].success:
             break
@@ -145,14 +163,14 @@ def _chain(seed: int, bin_index: int, config: SimConfig,
 
 
 def _stow(world: StowWorld, spec, intent, pre: tuple, rng: np.random.Generator,
-          textures: dict, config: SimConfig, stow_id: str, bin_id: str, stamp: int,
-          step: int) -> StowEvent:
+          textures: dict, config: SimConfig, cell: CellSetting, stow_id: str, bin_id: str,
+          stamp: int, step: int) -> StowEvent:
     """Execute one stow in ``world`` and render its post-stow state into a StowEvent."""
     pre_rgb, pre_labels, pre_of, induct = pre
     bin_spec = world.bin
     outcome, item = world.execute(intent, spec, rng)
     post_rgb, post_labels, post_of = render_bin(bin_spec, world_pieces(world), config.height_px,
-                                                rng, textures=textures)
+                                                rng, textures=textures, cell=cell)
     by_pre = {lab: uid for uid, lab in pre_of.items()}
     gt = GroundTruth(
         post_label_of_pre=np.array([post_of.get(by_pre[i + 1], 0)
@@ -167,7 +185,7 @@ def _stow(world: StowWorld, spec, intent, pre: tuple, rng: np.random.Generator,
         success=outcome.success, lo_before_m=float(np.float32(outcome.lo_before_m)),
         lo_after_m=float(np.float32(outcome.lo_after_m)), ground_truth=gt,
         extras={'phenomena': phen, 'moved': outcome.moved, 'reason': outcome.reason,
-                'kind': spec.kind, 'chain_step': step})
+                'kind': spec.kind, 'chain_step': step, 'family': config.family})
 
 
 def generate_events(n_events: int, seed: int, *, config: SimConfig = SimConfig(),

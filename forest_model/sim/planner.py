@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from forest_model.sim.catalogue import ItemSpec
+from forest_model.sim.family import BASE, CellSetting
 from forest_model.sim.world import CM, StowWorld
 from forest_model.types import StowIntent, StowMode
 
@@ -22,19 +23,23 @@ def _norm_box(x0: float, y0: float, x1: float, y1: float) -> tuple[float, ...]:
     return tuple(float(v) for v in box)
 
 
-def plan_intent(world: StowWorld, spec: ItemSpec, rng: np.random.Generator, *,
-                p_sweep_anyway: float = 0.05) -> StowIntent:
-    """Choose an intent as the planner would, from the current free gaps."""
+def plan_intent(world: StowWorld, spec: ItemSpec, rng: np.random.Generator,
+                cell: CellSetting = BASE) -> StowIntent:
+    """Choose an intent as the cell's planner would, from the current free gaps.
+
+    The cell's planner conventions: how often it sweeps although a gap fits, placement box
+    width and sweep travel over the item's width, and the plank's reach.
+    """
     W, H = world.W, world.H
     need = spec.width_m * CM + 1.0
     h = spec.height_m * CM
     top = 1.0 - min(1.0, (h + rng.uniform(1.0, 5.0)) / H)
     gaps = world.free_gaps()
     fits = [g for g in gaps if g[1] - g[0] >= need]
-    if fits and rng.random() >= p_sweep_anyway:
+    if fits and rng.random() >= cell.p_sweep_anyway:
         widths = np.array([g[1] - g[0] for g in fits])
         g0, g1 = fits[int(rng.choice(len(fits), p=widths / widths.sum()))]
-        bw = min(g1 - g0, need * rng.uniform(1.3, 3.0))
+        bw = min(g1 - g0, need * rng.uniform(*cell.box_factor))
         x0 = g0 + rng.random() * max(0.0, g1 - g0 - bw)
         return StowIntent(StowMode.DIRECT_INSERT, _norm_box(x0 / W, top, (x0 + bw) / W, 1.0))
     # Sweep: enter at a wall or at the widest gap, push towards the side with more room.
@@ -46,10 +51,10 @@ def plan_intent(world: StowWorld, spec: ItemSpec, rng: np.random.Generator, *,
     free_right = sum(max(0.0, b - max(a, xs)) for a, b in gaps)
     free_left = sum(max(0.0, min(b, xs) - a) for a, b in gaps)
     direction = 1.0 if (xs < 1.0 or (xs < W - 1.0 and free_right >= free_left)) else -1.0
-    dist = need * rng.uniform(1.5, 2.5) + 1.0
+    dist = need * rng.uniform(*cell.sweep_factor) + 1.0
     xe = float(np.clip(xs + direction * dist, 0.0, W))
     pw = min(abs(xe - xs), need * rng.uniform(1.4, 2.3))
-    plank_top = 1.0 - rng.uniform(0.5, 0.9)
+    plank_top = 1.0 - rng.uniform(*cell.plank_depth)
     px0, px1 = sorted((xs, xs + direction * pw))
     sx0, sx1 = sorted((xs, xe))
     return StowIntent(StowMode.SWEEP_INSERT, _norm_box(px0 / W, top, px1 / W, 1.0),

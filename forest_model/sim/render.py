@@ -15,11 +15,12 @@ import cv2
 import numpy as np
 
 from forest_model.sim.catalogue import BinSpec, ItemSpec
+from forest_model.sim.family import BASE, CellSetting
 
 __all__ = ['INDUCT_PX_PER_M', 'TRAY_RGB', 'item_texture', 'render_bin', 'render_induct']
 
-INDUCT_PX_PER_M = 400.0
-TRAY_RGB = (40, 170, 60)
+INDUCT_PX_PER_M = BASE.induct_px_per_m
+TRAY_RGB = BASE.tray_rgb
 _MIN_VISIBLE_PX = 6
 
 
@@ -69,13 +70,14 @@ def _fabric(bin_spec: BinSpec, h: int, w: int, rng: np.random.Generator) -> np.n
 
 
 def render_bin(bin_spec: BinSpec, pieces: list[tuple[int, ItemSpec, list]], height_px: int,
-               rng: np.random.Generator, *, textures: dict | None = None
-               ) -> tuple[np.ndarray, np.ndarray, dict[int, int]]:
+               rng: np.random.Generator, *, textures: dict | None = None,
+               cell: CellSetting = BASE) -> tuple[np.ndarray, np.ndarray, dict[int, int]]:
     """Render the bin front.
 
     :param pieces: per item (uid, spec, [(x_cm, y_cm, angle, piece_w_cm, piece_h_cm,
         tex_x0_cm, tex_y0_cm), ...]) in physics coordinates (y up from the floor).
     :param rng: image-specific randomness: light, noise and the label numbering.
+    :param cell: the bin camera (gain and gradient ranges, noise, blur, colour cast).
     :returns: rgb (H, W, 3) uint8, labels (H, W) uint16, uid -> label of visible items.
     """
     textures = {} if textures is None else textures
@@ -133,10 +135,15 @@ def render_bin(bin_spec: BinSpec, pieces: list[tuple[int, ItemSpec, list]], heig
             np.copyto(img[r0:r1, c0:c1], warped, where=wmask[..., None])
             np.copyto(owner[r0:r1, c0:c1], uid, where=wmask)
     # Light: global gain, a horizontal gradient, sensor noise.
-    gain = rng.uniform(0.85, 1.15) * (1 + rng.uniform(-0.12, 0.12) * np.linspace(-1, 1, w))
+    gain = rng.uniform(*cell.gain) * (1 + rng.uniform(-cell.gradient, cell.gradient)
+                                      * np.linspace(-1, 1, w))
     lit = img.astype(np.float64)  # (H, W, 3)
+    if cell.blur_sigma > 0:
+        lit = cv2.GaussianBlur(lit, (0, 0), cell.blur_sigma * h / 256.0)
     lit *= gain[None, :, None]
-    lit += rng.normal(0, 1.5, img.shape)
+    if cell.colour_cast != BASE.colour_cast:
+        lit *= np.asarray(cell.colour_cast)[None, None, :]
+    lit += rng.normal(0, cell.noise_sigma, img.shape)
     rgb = np.clip(lit, 0, 255, out=lit).astype(np.uint8)
     counts = np.bincount(owner.ravel())  # pixels per uid; index 0 = background
     visible = [u for u in range(1, len(counts)) if counts[u] >= _MIN_VISIBLE_PX]
@@ -148,13 +155,15 @@ def render_bin(bin_spec: BinSpec, pieces: list[tuple[int, ItemSpec, list]], heig
     return rgb, np.take(lut, owner), label_of
 
 
-def render_induct(spec: ItemSpec, rng: np.random.Generator) -> np.ndarray:
-    """Side face of the item on the uniform tray, INDUCT_PX_PER_M pixels per meter."""
-    w_px = max(int(round(spec.width_m * INDUCT_PX_PER_M)), 1)
-    h_px = max(int(round(spec.height_m * INDUCT_PX_PER_M)), 1)
+def render_induct(spec: ItemSpec, rng: np.random.Generator, cell: CellSetting = BASE
+                  ) -> np.ndarray:
+    """Side face of the item on the cell's uniform tray at its induct scale (base: a green
+    tray, INDUCT_PX_PER_M pixels per meter)."""
+    w_px = max(int(round(spec.width_m * cell.induct_px_per_m)), 1)
+    h_px = max(int(round(spec.height_m * cell.induct_px_per_m)), 1)
     margin = 12
     img = np.empty((h_px + 2 * margin, w_px + 2 * margin, 3), np.uint8)
-    img[:] = TRAY_RGB
+    img[:] = cell.tray_rgb
     tex = item_texture(spec, w_px, h_px)
     roi = img[margin:margin + h_px, margin:margin + w_px]
     if spec.kind == 'round':
@@ -163,5 +172,5 @@ def render_induct(spec: ItemSpec, rng: np.random.Generator) -> np.ndarray:
         roi[mask > 0] = tex[mask > 0]
     else:
         roi[:] = tex
-    noisy = img.astype(np.float32) + rng.normal(0, 1.0, img.shape)
+    noisy = img.astype(np.float32) + rng.normal(0, cell.induct_noise, img.shape)
     return np.clip(noisy, 0, 255).astype(np.uint8)

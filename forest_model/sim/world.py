@@ -39,6 +39,11 @@ class PhysicsConfig:
     place_sigma: float = 0.12  # release-x error, fraction of the free width in the box
     angle_sigma_deg: float = 3.0
     fail_tolerance: float = 1.0  # cm outside the opening still counted as inside
+    elasticity: float = 0.05  # of every item shape
+    soft_stiffness: float = 300.0  # soft items' rotary springs, per kg and cm of piece
+    wall_spring: float = 600.0  # stiffness of the fabric walls' springs
+    release_gap_cm: float = 0.3  # the item is released this high above the box floor
+    plank_friction: float = 0.3
 
 
 @dataclass
@@ -107,7 +112,7 @@ class StowWorld:
                 groove = pymunk.GrooveJoint(static, body, (x - 3 * side, top / 2),
                                             (x + 3 * side, top / 2), (0, 0))
                 spring = pymunk.DampedSpring(static, body, (x + 10 * side, top / 2), (0, 0),
-                                             10.0, 600.0, 40.0)
+                                             10.0, cfg.wall_spring, 40.0)
                 self.space.add(body, groove, spring)
                 self.walls.append(body)
             else:
@@ -146,7 +151,7 @@ class StowWorld:
             bodies, shapes, pw, ph = [body], [shape], w, h
         for s in shapes:
             s.friction = spec.friction
-            s.elasticity = 0.05
+            s.elasticity = self.config.elasticity
             s.filter = flt
         item = Item(uid, spec, bodies, shapes, pw, ph)
         self._pose_item(item, x_m * CM, y_m * CM, angle)
@@ -177,7 +182,7 @@ class StowWorld:
 
     def _add_soft_joints(self, item: Item) -> None:
         horizontal = item.spec.width_m >= item.spec.height_m
-        stiff = 300.0 * item.spec.mass_kg * (item.piece_w + item.piece_h)
+        stiff = self.config.soft_stiffness * item.spec.mass_kg * (item.piece_w + item.piece_h)
         for a, b in zip(item.bodies[:-1], item.bodies[1:]):
             half = (item.piece_w / 2, 0.0) if horizontal else (0.0, item.piece_h / 2)
             pivot = pymunk.PivotJoint(a, b, half, (-half[0], -half[1]))
@@ -315,7 +320,7 @@ class StowWorld:
         plank.position = control.position
         plank.velocity_func = _ignore_gravity
         shape = pymunk.Poly.create_box(plank, (1.0, ph), radius=0.1)
-        shape.friction = 0.3
+        shape.friction = cfg.plank_friction
         shape.filter = pymunk.ShapeFilter(categories=_PLANK_CAT, mask=_ITEM_CAT)
         joint = pymunk.PivotJoint(control, plank, (0, 0), (0, 0))
         joint.max_force = cfg.plank_force
@@ -352,7 +357,7 @@ class StowWorld:
         cx += rng.normal(0.0, cfg.place_sigma * max(box_w - w, 0.5 * w))
         cx = float(np.clip(cx, w / 2 + 0.2, self.W - w / 2 - 0.2)) if w < self.W else self.W / 2
         angle = math.radians(rng.normal(0.0, cfg.angle_sigma_deg))
-        y = (1.0 - py2) * self.H + h / 2 + 0.3
+        y = (1.0 - py2) * self.H + h / 2 + cfg.release_gap_cm
         item = self.add_item(spec, cx / CM, y / CM, angle)
         while self.overlaps(item) and y < self.H + h:
             y += 1.0

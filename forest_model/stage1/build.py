@@ -11,7 +11,12 @@ import numpy as np
 
 from forest_model.errors import ConfigError, InvalidInputError
 from forest_model.sim.render import INDUCT_PX_PER_M
-from forest_model.stage1.canonical import canonicalize_item, item_from_induct, slot_states
+from forest_model.stage1.canonical import (
+    INDUCT_THRESHOLD,
+    canonicalize_item,
+    item_from_induct,
+    slot_states,
+)
 from forest_model.stage1.embed import Embedder, make_embedder
 from forest_model.stage1.filtering import (
     FilterConfig,
@@ -20,6 +25,7 @@ from forest_model.stage1.filtering import (
     check_consistency,
     check_count,
     check_image_pair,
+    check_instance_count,
     check_masks,
     coerce_intent,
 )
@@ -51,6 +57,8 @@ class Stage1Config:
     """Everything that decides a Sample; stored in the cache manifest.
 
     :param induct_px_per_m: induct image scale; None: the simulator's INDUCT_PX_PER_M.
+    :param induct_threshold: colour distance (CIE Lab) between item and tray above which an
+        induct pixel is the item's; the tray colour itself is measured on the image border.
     """
 
     resolution: int = 64
@@ -58,6 +66,7 @@ class Stage1Config:
     filter: FilterConfig = field(default_factory=FilterConfig)
     embedder: str = 'opencv'
     induct_px_per_m: float | None = None
+    induct_threshold: float = INDUCT_THRESHOLD
 
     def __post_init__(self):
         if not 8 <= int(self.resolution) <= 1024:
@@ -65,6 +74,9 @@ class Stage1Config:
         if self.induct_px_per_m is not None and not float(self.induct_px_per_m) > 0:
             raise ConfigError(f'induct_px_per_m: expected > 0 pixels per meter, got '
                               f'{self.induct_px_per_m}')
+        if not 0 < float(self.induct_threshold) < 200:
+            raise ConfigError(f'induct_threshold: expected a Lab distance in (0, 200), got '
+                              f'{self.induct_threshold}')
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -141,6 +153,10 @@ def match_post_to_pre(pre_rgb: np.ndarray, pre_labels: np.ndarray, post_rgb: np.
         if bad is not None:
             return bad
     pre_ids, post_ids = label_ids(pre_labels), label_ids(post_labels)
+    bad = (check_instance_count(len(pre_ids), 'pre_labels')
+           or check_instance_count(len(post_ids), 'post_labels'))
+    if bad is not None:
+        return bad
     pre_masks = masks_from_labels(pre_labels, pre_ids)  # (N_pre, H, W)
     post_masks = masks_from_labels(post_labels, post_ids)  # (N_post, H', W')
     bad = (check_masks(pre_masks, 'pre_labels', config.filter, allow_none=True)
@@ -189,7 +205,8 @@ def build_sample(event: StowEvent, config: Stage1Config = Stage1Config(), *,
     try:
         _, induct = item_from_induct(event.induct_rgb, induct_px_per_m=induct_px_per_m(config),
                                      bin_width_m=event.bin_width_m,
-                                     bin_height_m=event.bin_height_m, resolution=r)
+                                     bin_height_m=event.bin_height_m, resolution=r,
+                                     threshold=config.induct_threshold)
     except InvalidInputError as exc:
         return tag(Rejection(RejectReason.BAD_INDUCT, str(exc)))
     intent = coerce_intent(event.intent)

@@ -126,7 +126,11 @@ def _canonical_pair(rgb: np.ndarray, mask: np.ndarray, r: int) -> tuple[np.ndarr
     return keep, np.where(keep[..., None], warped, 0).astype(np.uint8)
 
 
-def segment_induct(induct_rgb: np.ndarray, threshold: float = 40.0) -> np.ndarray:
+#: Default item/tray colour distance (CIE Lab units) of the induct segmentation.
+INDUCT_THRESHOLD = 40.0
+
+
+def segment_induct(induct_rgb: np.ndarray, threshold: float = INDUCT_THRESHOLD) -> np.ndarray:
     """Segment the item from an induct image on a plain uniform tray: (H, W) bool.
 
     The tray colour is the median of the border pixels; the item is the largest connected
@@ -181,13 +185,16 @@ def item_from_mask(mask: np.ndarray, *, induct_px_per_m: float, bin_width_m: flo
 
 
 def item_from_induct(induct_rgb: np.ndarray, *, induct_px_per_m: float, bin_width_m: float,
-                     bin_height_m: float, resolution: int) -> tuple[np.ndarray, np.ndarray]:
+                     bin_height_m: float, resolution: int, threshold: float = INDUCT_THRESHOLD
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """Canonical (R, R) bool mask and (R, R, 3) uint8 RGB of the item in an induct image.
 
     The induct image (``induct_px_per_m`` pixels per metre) is rescaled to the bin's model
-    grid (R cells across ``bin_width_m``, R down ``bin_height_m``) and then canonicalized.
+    grid (R cells across ``bin_width_m``, R down ``bin_height_m``) and then canonicalized;
+    ``threshold``: the item/tray colour distance (Lab) of segment_induct.
     """
-    small, size = _scaled_item(segment_induct(induct_rgb), induct_px_per_m=induct_px_per_m,
+    small, size = _scaled_item(segment_induct(induct_rgb, threshold),
+                               induct_px_per_m=induct_px_per_m,
                                bin_width_m=bin_width_m, bin_height_m=bin_height_m,
                                resolution=resolution)
     rgb = cv2.resize(induct_rgb, size, interpolation=cv2.INTER_AREA)
@@ -195,10 +202,10 @@ def item_from_induct(induct_rgb: np.ndarray, *, induct_px_per_m: float, bin_widt
 
 
 def item_mask_from_induct(induct_rgb: np.ndarray, *, induct_px_per_m: float,
-                          bin_width_m: float, bin_height_m: float, resolution: int
-                          ) -> np.ndarray:
+                          bin_width_m: float, bin_height_m: float, resolution: int,
+                          threshold: float = INDUCT_THRESHOLD) -> np.ndarray:
     """Canonical (R, R) bool new-item mask from the induct image (online, no post mask)."""
     mask, _ = item_from_induct(induct_rgb, induct_px_per_m=induct_px_per_m,
                                bin_width_m=bin_width_m, bin_height_m=bin_height_m,
-                               resolution=resolution)
+                               resolution=resolution, threshold=threshold)
     return mask

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 
 from forest_model.stage1.build import Stage1Config
+from forest_model.stage1.canonical import INDUCT_THRESHOLD
 from forest_model.stage1.dataset import build_dataset
 from forest_model.stage1.embed import EMBEDDERS
 
@@ -27,6 +28,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--induct-px-per-m', type=float, metavar='PX',
                         help="induct camera scale in pixels per meter at the tray (default: "
                              "the simulator's, 400); a real cell's induct camera sets its own")
+    parser.add_argument('--induct-threshold', type=float, default=INDUCT_THRESHOLD,
+                        metavar='LAB',
+                        help='item/tray colour distance (CIE Lab) of the induct segmentation '
+                             f'(default {INDUCT_THRESHOLD:g}; the tray colour is measured on '
+                             'the image border)')
     parser.add_argument('--shard-size', type=int, default=256, metavar='N',
                         help='samples per shard file (default 256)')
     parser.add_argument('--force', action='store_true',
@@ -35,7 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     config = Stage1Config(resolution=args.resolution, embedder=args.embedder,
-                          induct_px_per_m=args.induct_px_per_m)
+                          induct_px_per_m=args.induct_px_per_m,
+                          induct_threshold=args.induct_threshold)
     summary = build_dataset(args.bags, args.out, config, workers=args.workers,
                             shard_size=args.shard_size, force=args.force)
     if summary.reused:
