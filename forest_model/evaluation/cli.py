@@ -87,6 +87,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--dlo', metavar='DLO.pt',
                         help='DLO predictor (default: the shipped one, when present)')
     parser.add_argument('--no-dlo', action='store_true', help='skip the DLO rows')
+    parser.add_argument('--no-multistow', action='store_true',
+                        help='skip the multi-stow rollouts (the slowest part)')
     parser.add_argument('--qualitative', type=int, default=6, metavar='N',
                         help='rows per qualitative grid (default 6)')
     parser.add_argument('--json', action='store_true', help='print metrics.json to stdout')
@@ -178,10 +180,12 @@ def evaluate(args: argparse.Namespace) -> dict:
         metrics['dlo'] = dlo_table(dlo, scored, swapped)
     metrics['inputs']['dlo'] = str(dlo_path) if dlo_path else None
 
-    chains = build_chains(scored.samples, min_length=2)
-    modes = {m: (MODES if m == 'forest' else ('teacher', 'rollout')) for m in swapped}
-    metrics['multistow'] = run_multistow(chains, {m: predictors[m] for m in swapped},
-                                         modes=modes, teacher=scored.preds)
+    metrics['multistow'] = None
+    if not getattr(args, 'no_multistow', False):
+        chains = build_chains(scored.samples, min_length=2)
+        modes = {m: (MODES if m == 'forest' else ('teacher', 'rollout')) for m in swapped}
+        metrics['multistow'] = run_multistow(chains, {m: predictors[m] for m in swapped},
+                                             modes=modes, teacher=scored.preds)
     metrics['per_event'] = per_event_records(scored)
     if getattr(args, 'unseen_bags', None):
         metrics['unseen'] = _evaluate_unseen(args, out)

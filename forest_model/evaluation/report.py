@@ -127,7 +127,9 @@ def _sub(a, b):
 
 def _multistow_md(ms: Mapping | None, methods: Sequence[str]) -> list[str]:
     lines = ['## Multi-stow reasoning (paper Table 4, Figure 5)', '']
-    if not ms or not ms['steps']:
+    if ms is None:
+        return lines + ['Not run (`--no-multistow`).', '']
+    if not ms['steps']:
         return lines + ['No chains of two or more stows in the evaluated set.', '']
     lines += [f'{ms["chains"]} chains; N-IoU per step, ours (paper FOREST-J where it exists). '
               'TF = teacher forcing, RO = rollout (predicted masks + synthesized RGB), '

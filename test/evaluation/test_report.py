@@ -111,3 +111,33 @@ def test_forest_eval_scores_both_protocols_side_by_side(tmp_path, capsys, world_
                  '--no-dlo', '--qualitative', '0', '--checkpoint', str(world_checkpoint),
                  '--protocol', 'paper']) == 0
     assert json.loads((only / 'metrics.json').read_text())['methods'][-1] == 'forest_paper'
+
+
+def test_forest_eval_reports_an_unseen_world_beside_the_test_set(tmp_path, capsys):
+    """--unseen-bags: a bag of the held-out world family (its induct camera at 320 px/m,
+    described on the command line) is scored into DIR/unseen and tabled beside --bags."""
+    unseen = tmp_path / 'unseen_bag'
+    assert main(['sim', '--events', '16', '--seed', '9100', '--height', '64', '--world',
+                 'unseen', '--out', str(unseen), '--no-progress']) == 0
+    out = tmp_path / 'eval'
+    rc = main(['eval', '--bags', str(SAMPLE_TEST), '--out', str(out), '--max-events', '12',
+               '--no-dlo', '--no-multistow', '--qualitative', '0', '--unseen-bags',
+               str(unseen), '--unseen-induct-px-per-m', '320'])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert 'unseen world: direct_insert' in printed or 'unseen world: sweep_insert' in printed
+    metrics = json.loads((out / 'metrics.json').read_text())
+    got = metrics['unseen']
+    assert got['induct_px_per_m'] == 320.0 and got['report'] == 'unseen/report.md'
+    assert 0 < got['events'] <= 16 and (out / 'unseen' / 'report.md').is_file()
+    assert metrics['multistow'] is None
+    inner = json.loads((out / 'unseen' / 'metrics.json').read_text())
+    assert inner['post_iou'] == got['post_iou']
+    report = (out / 'report.md').read_text()
+    assert '## In-distribution and unseen world' in report and '| unseen world |' in report
+    # The same bag read at the simulator's induct scale gives other item sizes: the scale
+    # is a property of the cell, not of the model.
+    wrong = tmp_path / 'wrong'
+    assert main(['eval', '--bags', str(unseen), '--out', str(wrong), '--no-dlo',
+                 '--no-multistow', '--qualitative', '0']) == 0
+    assert json.loads((wrong / 'metrics.json').read_text())['post_iou'] != got['post_iou']
