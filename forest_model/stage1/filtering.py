@@ -20,6 +20,7 @@ from forest_model.stage1.matching import box_centres
 from forest_model.types import StowIntent
 
 __all__ = [
+    'MAX_INSTANCES',
     'FilterConfig',
     'RejectReason',
     'Rejection',
@@ -27,6 +28,7 @@ __all__ = [
     'box_gap',
     'check_consistency',
     'check_count',
+    'check_instance_count',
     'check_masks',
     'check_image_pair',
     'coerce_intent',
@@ -45,6 +47,14 @@ class RejectReason(Enum):
     AREA_CHANGE = 'area_change'
     NEW_ITEM_OFF_INTENT = 'new_item_off_intent'
     BAD_INDUCT = 'bad_induct'
+    TOO_MANY_INSTANCES = 'too_many_instances'
+
+
+#: Most instances one label map may hold. Stage 1 builds every instance's mask at full image
+#: resolution (N x H x W bytes), so a label map that is no bin's (a depth image on the mask
+#: topic, noise) would take gigabytes; and a world model takes at most 64 slots
+#: (WorldConfig.max_slots), so no such stow could be trained on.
+MAX_INSTANCES = 64
 
 
 @dataclass(frozen=True)
@@ -120,6 +130,15 @@ def check_image_pair(rgb: np.ndarray | None, labels: np.ndarray, field: str
     if len(rgb_shape) != 3 or rgb_shape[2] != 3 or lab_shape != rgb_shape[:2]:
         return Rejection(RejectReason.SIZE_MISMATCH,
                          f'{field}: labels {lab_shape} do not match image {rgb_shape}')
+    return None
+
+
+def check_instance_count(n: int, field: str) -> Rejection | None:
+    """TOO_MANY_INSTANCES when a label map holds more than MAX_INSTANCES instances."""
+    if n > MAX_INSTANCES:
+        return Rejection(RejectReason.TOO_MANY_INSTANCES,
+                         f'{field}: {n} instances, more than {MAX_INSTANCES} (not a label map '
+                         f'of a bin?)')
     return None
 
 

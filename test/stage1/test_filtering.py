@@ -13,7 +13,7 @@ from forest_model.stage1 import (
     build_sample,
     match_post_to_pre,
 )
-from forest_model.stage1.filtering import RejectionCounter, coerce_intent
+from forest_model.stage1.filtering import MAX_INSTANCES, RejectionCounter, coerce_intent
 
 from .stage1_scenes import BLUE, GREEN, POST, PRE, RED, make_event
 
@@ -49,6 +49,23 @@ def test_empty_masks():
     event.pre_labels = event.pre_labels.copy()
     event.pre_labels[0, 0] = 7  # a one-pixel instance
     assert reason(event) is RejectReason.EMPTY_MASK
+
+
+def test_a_label_map_of_too_many_instances_costs_only_its_event():
+    """A depth image or noise on a mask topic is rejected on its count of label ids, before
+    stage 1 builds one full-resolution mask per id (here 60,000 x 2048 x 2048 bytes: a
+    MemoryError that ended `forest build-dataset`)."""
+    event = make_event(PRE, POST)
+    side = 2048
+    event.post_rgb = np.zeros((side, side, 3), np.uint8)
+    event.post_labels = (np.arange(side * side).reshape(side, side) % 60000 + 1).astype(np.uint16)
+    assert reason(event) is RejectReason.TOO_MANY_INSTANCES
+    event = make_event(PRE, POST)
+    event.pre_labels = event.pre_labels.copy()
+    event.pre_labels[:8, :72] = np.arange(100, 172, dtype=np.uint16)[None]   # 72 more ids
+    out = build_sample(event, CONFIG)
+    assert out.reason is RejectReason.TOO_MANY_INSTANCES, out
+    assert out.detail.startswith('pre_labels: ') and f'more than {MAX_INSTANCES}' in out.detail
 
 
 def test_size_mismatch():
