@@ -10,6 +10,25 @@ it was trained with and the sampling config it will predict with.
 
 Multi-process (DDP) training: torchrun --nproc-per-node N -m forest_model.cli train ...
 (gloo on CPU, nccl with --device cuda); --batch-size is over all processes.
+
+Adapting a trained model to recordings of another cell (fine-tuning): --init CKPT starts
+from CKPT's weights instead of random ones, with a fresh optimizer from step 0.
+  forest train --stage world --recipe adapt --init forest_model/checkpoints/forest_cpu_j.pt \\
+      --cache CACHE --out world.pt --export forest_my_cell.pt
+  forest train --stage dlo --recipe adapt --init forest_model/checkpoints/dlo_cpu.pt \\
+      --cache CACHE --out dlo_my_cell.pt
+World stage: CKPT is an exported file (its EMA weights) or a full --out checkpoint (its
+training weights); the model and its EMA both start from them. The architecture, the mask
+VAE (unless --vae names one of the same config) and the sampling config (unless
+--direct-strength, --sweep-strength or --snap-iou override it) are CKPT's; an architecture
+flag (--depth, --no-rgb, ...) that disagrees with CKPT is an error. The stored recipe names
+CKPT (file name, step, SHA-256). DLO stage: CKPT is a DLO checkpoint; its mask encoder is
+reused unless --vae names a VAE of the same config. The recipe adapt (train/recipes.py)
+holds the fine-tuning settings; --init works with every recipe.
+
+Held-out stows (world stage): --holdout of them, whole bins, at most 10 % of the cache and
+never so many that fewer than 20 stows are left to train on (the run says when it holds out
+fewer than asked).
 """
 
 from __future__ import annotations
@@ -18,29 +37,37 @@ import argparse
 import json
 import os
 from pathlib import Path
+import sys
 import time
+from typing import Any
 
 import torch
 
-from forest_model.errors import ConfigError, InvalidInputError
+from forest_model.errors import CheckpointError, ConfigError, InvalidInputError
 from forest_model.stage1.cache import SampleCache
 from forest_model.train import distributed, dlo_train
 from forest_model.train.curves import save_curves
 from forest_model.train.data import encode_samples, select_samples, slot_masks, split_holdout
-from forest_model.train.recipes import RECIPES, Recipe, recipe
+from forest_model.train.recipes import RECIPES, InitFrom, Recipe, recipe
 from forest_model.train.vae_train import train_vae
 from forest_model.train.world_train import export_checkpoint, train_world
 from forest_model.world.checkpoint import (
     FORMAT_VAE,
     FORMAT_WORLD,
     VERSION,
+    float_state,
     load_checkpoint,
     save_checkpoint,
 )
 from forest_model.world.config import WorldConfig
+from forest_model.world.sampling import SamplingConfig
 from forest_model.world.vae import MaskVAE
 
-__all__ = ['add_arguments', 'auto_threads', 'run']
+__all__ = ['MIN_TRAIN_STOWS', 'add_arguments', 'auto_threads', 'load_vae', 'resolve_recipe',
+           'run']
+
+#: world stage: the fewest stows the held-out split leaves for training.
+MIN_TRAIN_STOWS = 20
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -55,7 +82,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--cache', required=True, help='sample cache of forest build-dataset')
     parser.add_argument('--out', required=True, help='checkpoint to write (.pt); training '
                         'curves go next to it (.png)')
-    parser.add_argument('--vae', help='mask VAE checkpoint (required for --stage world/dlo)')
+    parser.add_argument('--vae', help='mask VAE: a `forest train --stage vae` checkpoint or a '
+                        'world checkpoint (its VAE). Required for --stage world unless --init '
+                        'gives one; --stage dlo without it: the parameter-free pooling mask '
+                        "encoder, or with --init, its checkpoint's encoder")
+    parser.add_argument('--init', metavar='CKPT',
+                        help='world/dlo: start from the weights of CKPT (fine-tuning; see '
+                             'below): a world checkpoint, exported or full, or a DLO '
+                             'checkpoint')
     over = parser.add_argument_group('overrides of the recipe (default: its values)')
     over.add_argument('--iters', type=int, help='optimizer steps of the stage')
     over.add_argument('--batch-size', type=int, help='masks (vae), stows (world, over all '
@@ -108,25 +142,45 @@ def auto_threads() -> int:
     return max(1, (cores or 1) // max(1, int(os.environ.get('LOCAL_WORLD_SIZE', '1'))))
 
 
-def resolve_recipe(args: argparse.Namespace) -> Recipe:
-    """The recipe named by --recipe with the command line's overrides applied."""
+def _model_flags(args: argparse.Namespace) -> dict[str, tuple[str, Any]]:
+    """The model fields the command line sets: field -> (flag, value)."""
+    flags = {'variant': ('--variant', args.variant),
+             'prediction': ('--prediction', args.prediction),
+             'depth': ('--depth', args.depth), 'width': ('--width', args.width),
+             'patch': ('--patch', args.patch)}
+    for name, field in (('no_rgb', 'use_rgb'), ('no_props', 'use_props'),
+                        ('no_residual_prior', 'residual_prior'),
+                        ('no_slot_prior', 'slot_prior'), ('no_intent_map', 'intent_map')):
+        flags[field] = ('--' + name.replace('_', '-'), False if getattr(args, name) else None)
+    return {k: v for k, v in flags.items() if v[1] is not None}
+
+
+def resolve_recipe(args: argparse.Namespace, init: dict[str, Any] | None = None) -> Recipe:
+    """The recipe named by --recipe with the command line's overrides applied.
+
+    :param init: the world checkpoint of --init (loaded): the model config and the sampling
+        config are its own, and a model flag that disagrees with it is a ConfigError.
+    """
     base = recipe(args.recipe)
-    model = base.model.with_(**{k: v for k, v in (
-        ('variant', args.variant), ('prediction', args.prediction), ('depth', args.depth),
-        ('width', args.width), ('patch', args.patch)) if v is not None})
-    model = model.with_(use_rgb=model.use_rgb and not args.no_rgb,
-                        use_props=model.use_props and not args.no_props,
-                        residual_prior=model.residual_prior and not args.no_residual_prior,
-                        slot_prior=model.slot_prior and not args.no_slot_prior,
-                        intent_map=model.intent_map and not args.no_intent_map)
+    flags = _model_flags(args)
+    if init is None:
+        model = base.model.with_(**{k: v for k, (_, v) in flags.items()})
+        sampling = base.sampling
+    else:
+        model = WorldConfig.from_dict(init['config'])
+        for name, (flag, value) in flags.items():
+            if getattr(model, name) != value:
+                raise ConfigError(f'{flag}: {args.init} has {name}={getattr(model, name)!r}, '
+                                  f'the flag asks for {value!r}; --init keeps the architecture '
+                                  f'of its checkpoint (leave {flag} out)')
+        sampling = SamplingConfig.from_dict(init['sampling'])
+        base = base.with_(init=InitFrom.of_file(args.init, init.get('step', 0)))
     stage = {'vae': 'vae', 'world': 'world', 'dlo': 'dlo'}[args.stage]
     out = base.with_(model=model, seed=args.seed,
-                     sampling=base.sampling.with_(direct_strength=args.direct_strength,
-                                                  sweep_strength=args.sweep_strength,
-                                                  snap_iou=args.snap_iou))
-    out = out.with_(stage, iters=args.iters, batch_size=args.batch_size)
-    if args.lr is not None and stage != 'dlo':
-        out = out.with_(stage, lr=args.lr)
+                     sampling=sampling.with_(direct_strength=args.direct_strength,
+                                             sweep_strength=args.sweep_strength,
+                                             snap_iou=args.snap_iou))
+    out = out.with_(stage, iters=args.iters, batch_size=args.batch_size, lr=args.lr)
     return out.with_('world', eval_every=args.eval_every, holdout=args.holdout)
 
 
@@ -160,40 +214,75 @@ def _run_vae(args, rec: Recipe) -> int:
 
 
 def load_vae(path: str | os.PathLike | None, config: WorldConfig) -> MaskVAE:
-    """The mask VAE of a `forest train --stage vae` checkpoint, checked against config."""
+    """The mask VAE of a `forest train --stage vae` checkpoint, or of a world checkpoint (the
+    VAE it was trained on), checked against config."""
     if not path:
-        raise InvalidInputError('--vae: required for --stage world and dlo')
-    data = load_checkpoint(path, FORMAT_VAE, required=('vae',))
+        raise InvalidInputError('--vae: required for --stage world (unless --init gives one)')
+    data = load_checkpoint(path, (FORMAT_VAE, FORMAT_WORLD), required=('vae',))
+    return _vae_of(data, config, f'--vae: {path}')
+
+
+def _vae_of(data: dict[str, Any], config: WorldConfig, source: str) -> MaskVAE:
     got = WorldConfig.from_dict(data['config']).vae
     if got != config.vae:
-        raise ConfigError(f'--vae: {path} was trained for {got}, the recipe needs '
-                          f'{config.vae}')
+        raise ConfigError(f'{source} holds a mask VAE for {got}, the model needs {config.vae}')
     vae = MaskVAE(config.vae)
-    vae.load_state_dict(data['vae'])
+    vae.load_state_dict(float_state(data['vae']))
     return vae.eval()
 
 
-def _run_world(args, rec: Recipe) -> int:
+def _same_weights(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k].float(), b[k].float()) for k in a)
+
+
+def _world_init(path: str) -> dict[str, Any]:
+    """The world checkpoint of --init, loaded; CheckpointError when it has no weights."""
+    try:
+        data = load_checkpoint(path, FORMAT_WORLD, required=('vae', 'sampling'))
+    except CheckpointError as exc:
+        raise CheckpointError(f'--init: {exc}') from exc
+    if 'model' not in data and 'ema' not in data:
+        raise CheckpointError(f'--init: {path} holds neither model nor ema weights')
+    return data
+
+
+def _run_world(args, rec: Recipe, init: dict[str, Any] | None) -> int:
     info = distributed.setup(args.device)
     try:
         config = rec.model
-        vae = load_vae(args.vae, config)
+        if init is not None and not args.vae:
+            vae = _vae_of(init, config, f'--init: {args.init}')
+        else:
+            vae = load_vae(args.vae, config)
+            if (init is not None and info.is_main
+                    and not _same_weights(vae.state_dict(), init['vae'])):
+                print(f'note: --vae {args.vae} has other weights than the VAE of --init '
+                      f"{args.init}; the DiT starts from weights trained on the latter's "
+                      f'latents', file=sys.stderr)
         samples = _load_samples(args, config)
-        train, held = split_holdout(samples, rec.world.holdout, rec.seed)
+        train, held = split_holdout(samples, rec.world.holdout, rec.seed,
+                                    min_train=MIN_TRAIN_STOWS)
+        if len(held) < rec.world.holdout and info.is_main:
+            print(f'--holdout: {len(held)} held-out stows, not {rec.world.holdout}: of '
+                  f'{len(samples)} usable stows at most 10 % (whole bins) are held out and '
+                  f'at least {MIN_TRAIN_STOWS} are kept for training')
         t0 = time.perf_counter()
         stows = encode_samples(vae, train)
         if info.is_main:
-            print(f'{config.model_name} (recipe {rec.name}): {len(train)} train / '
+            start = '' if rec.init is None else (f', from {rec.init.path} (step '
+                                                  f'{rec.init.step})')
+            print(f'{config.model_name} (recipe {rec.name}{start}): {len(train)} train / '
                   f'{len(held)} held-out stows encoded in {time.perf_counter() - t0:.1f} s')
         resume = None
         if args.resume and Path(args.out).is_file():
             resume = load_checkpoint(args.out, FORMAT_WORLD, required=('model', 'optimizer'))
-            if _without_iters(resume.get('recipe')) != _without_iters(rec.to_dict()):
+            if not _same_but_iters(resume.get('recipe'), rec):
                 raise ConfigError(f'--resume: {args.out} was trained with another recipe '
                                   f'(only --iters may change)')
+        weights = None if init is None else init.get('model', init.get('ema'))
         res = train_world(stows, held, rec, vae, device=args.device,
-                          out=args.out if info.is_main else None, resume=resume, dist=info,
-                          progress=not args.no_progress)
+                          out=args.out if info.is_main else None, resume=resume,
+                          init=weights, dist=info, progress=not args.no_progress)
         if info.is_main:
             if args.export:
                 full = load_checkpoint(args.out, FORMAT_WORLD, required=('ema',))
@@ -213,10 +302,16 @@ def _run_world(args, rec: Recipe) -> int:
     return 0
 
 
-def _without_iters(data: dict | None) -> dict | None:
-    if data is None:
-        return None
-    return {**data, 'world': {k: v for k, v in data['world'].items() if k != 'iters'}}
+def _same_but_iters(stored: dict[str, Any] | None, rec: Recipe) -> bool:
+    """Whether a checkpoint's stored recipe is rec up to the world stage's iters."""
+    if stored is None:
+        return False
+    try:
+        old = Recipe.from_dict(stored)
+    except (ConfigError, TypeError) as exc:
+        raise ConfigError(f'--resume: the recipe stored in the checkpoint does not read '
+                          f'({exc})') from exc
+    return old.with_('world', iters=rec.world.iters) == rec
 
 
 def run(args: argparse.Namespace) -> int:
@@ -229,9 +324,13 @@ def run(args: argparse.Namespace) -> int:
             raise InvalidInputError(f'--{name.replace("_", "-")}: must be positive, got {value}')
     if args.device == 'cuda' and not torch.cuda.is_available():
         raise InvalidInputError('--device: cuda requested but no CUDA device is available')
-    rec = resolve_recipe(args)
+    if args.init and args.stage == 'vae':
+        raise InvalidInputError('--init: only for --stage world and dlo (the mask VAE is '
+                                'taken from the world checkpoint)')
+    init = _world_init(args.init) if args.init and args.stage == 'world' else None
+    rec = resolve_recipe(args, init)
     if args.stage == 'vae':
         return _run_vae(args, rec)
     if args.stage == 'world':
-        return _run_world(args, rec)
+        return _run_world(args, rec, init)
     return int(dlo_train.run(args, rec) or 0)

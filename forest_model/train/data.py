@@ -31,9 +31,10 @@ def select_samples(samples: Iterable[Sample], *, resolution: int, max_slots: int
 
 
 def split_holdout(samples: list[Sample], n_holdout: int, seed: int,
-                  max_fraction: float = 0.1) -> tuple[list[Sample], list[Sample]]:
+                  max_fraction: float = 0.1, min_train: int = 0
+                  ) -> tuple[list[Sample], list[Sample]]:
     """(train, held-out) with about n_holdout samples held out (at most max_fraction of
-    them), whole bins at a time.
+    them, and never so many that fewer than min_train are left), whole bins at a time.
 
     Consecutive stows of one bin share states (a stow's post state is the next one's pre
     state), so holding out single stows lets their outcomes into training: 43 of the 48
@@ -45,7 +46,7 @@ def split_holdout(samples: list[Sample], n_holdout: int, seed: int,
     time stamp) are held out instead, so only the stow at the boundary shares a state with
     training.
     """
-    limit = int(max_fraction * len(samples))
+    limit = max(0, min(int(max_fraction * len(samples)), len(samples) - min_train))
     cap = min(n_holdout, limit) if n_holdout > 0 else 0
     bins: dict[str, list[int]] = {}
     for i, s in enumerate(samples):

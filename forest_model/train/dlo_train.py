@@ -1,11 +1,12 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""Train the DLO predictor on ground-truth post masks (`forest train --stage dlo`)."""
+"""Train the DLO predictor on ground-truth post masks (`forest train --stage dlo`), from
+scratch or from a trained predictor's weights (`--init`)."""
 
 from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 import math
 from pathlib import Path
 import time
@@ -25,12 +26,13 @@ from forest_model.dlo import (
     encode_samples,
     load_vae_encoder,
 )
-from forest_model.errors import InvalidInputError
+from forest_model.errors import CheckpointError, ConfigError, InvalidInputError
 from forest_model.stage1.cache import SampleCache
 from forest_model.stage1.sample import Sample
 from forest_model.train.data import split_holdout
-from forest_model.train.recipes import Recipe
-from forest_model.world.checkpoint import save_checkpoint
+from forest_model.train.recipes import InitFrom, Recipe
+from forest_model.world.checkpoint import FORMAT_DLO, load_checkpoint, save_checkpoint
+from forest_model.world.config import VAEConfig, WorldConfig
 
 __all__ = ['TrainResult', 'run', 'train_dlo']
 
@@ -59,6 +61,7 @@ def train_dlo(samples: Sequence[Sample], encoder: MaskEncoder, encoder_state: di
               cfg: DloConfig | None = None, iters: int = 2000, batch_size: int = 64,
               lr: float = 1e-3, weight_decay: float = 0.05, val_fraction: float = 0.1,
               seed: int = 0, device: str = 'cpu', flip: bool = True,
+              init: dict[str, torch.Tensor] | None = None,
               progress: bool = True) -> TrainResult:
     """Train on (pre RGB, pre masks, ground-truth post masks) -> DLO / bin width, L1 loss.
 
@@ -66,6 +69,7 @@ def train_dlo(samples: Sequence[Sample], encoder: MaskEncoder, encoder_state: di
         before/after are used (the paper keeps successful stows only).
     :param encoder: the frozen mask backbone; ``encoder_state`` is stored to rebuild it.
     :param flip: also train on every event mirrored left-right (LO, hence DLO, is unchanged).
+    :param init: DloNet weights (of cfg) to start from instead of random ones.
     """
     usable = [s for s in samples if s.success and s.post_slots.shape[0] == s.n_slots
               and math.isfinite(s.dlo_m) and s.bin_width_m > 0]
@@ -86,7 +90,10 @@ def train_dlo(samples: Sequence[Sample], encoder: MaskEncoder, encoder_state: di
         targets = torch.cat([targets, targets])
 
     torch.manual_seed(seed)
-    net = DloNet(cfg).to(device)
+    net = DloNet(cfg)
+    if init is not None:
+        net.load_state_dict(init)
+    net = net.to(device)
     opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=weight_decay)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=max(iters, 1),
                                                 pct_start=0.1)
@@ -119,25 +126,64 @@ def _encoder(args: argparse.Namespace, resolution: int) -> tuple[MaskEncoder, di
     return encoder, {'grid': encoder.grid}
 
 
+def _vae_config(state: dict) -> VAEConfig:
+    return WorldConfig.from_dict(state['config']).vae
+
+
+def _from_init(args: argparse.Namespace, resolution: int
+               ) -> tuple[DloPredictor, MaskEncoder, dict]:
+    """The predictor of --init, the mask encoder to train with (--vae's, checked against
+    the predictor's, else the predictor's own) and that encoder's stored state."""
+    try:
+        predictor = DloPredictor.load(args.init)
+    except CheckpointError as exc:
+        raise CheckpointError(f'--init: {exc}') from exc
+    init_state = load_checkpoint(args.init, FORMAT_DLO).get('encoder', {})
+    cfg = predictor.cfg
+    if cfg.resolution != resolution:
+        raise ConfigError(f'--init: {args.init} is for {cfg.resolution} x {cfg.resolution} '
+                          f'masks, the cache has {resolution} x {resolution}')
+    if not getattr(args, 'vae', None):
+        return predictor, predictor.encoder, init_state
+    if cfg.encoder != 'vae':
+        raise ConfigError(f'--vae: {args.init} uses the {cfg.encoder!r} mask encoder, not a '
+                          f'VAE; leave --vae out')
+    encoder, state = load_vae_encoder(args.vae, resolution)
+    if _vae_config(state) != _vae_config(init_state):
+        raise ConfigError(f'--vae: {args.vae} holds a mask VAE for {_vae_config(state)}, '
+                          f'{args.init} was trained on one for {_vae_config(init_state)}')
+    return predictor, encoder, state
+
+
 def run(args: argparse.Namespace, recipe: Recipe) -> int:
-    """`forest train --stage dlo`: args.cache, args.out, args.vae, args.device; iterations,
-    batch and seed from recipe (train/recipes.py, with the command line's overrides)."""
+    """`forest train --stage dlo`: args.cache, args.out, args.vae, args.init, args.device;
+    iterations, batch, learning rate and seed from recipe (train/recipes.py, with the command
+    line's overrides)."""
     # One thread: the net is small and the 2 shared cores are oversubscribed otherwise.
     torch.set_num_threads(1)
     cache = SampleCache(args.cache)
     samples = list(tqdm(cache, total=len(cache), desc='load cache', unit='ev', leave=False))
     if not samples:
         raise InvalidInputError(f'--cache: no samples in {args.cache}')
-    encoder, state = _encoder(args, int(samples[0].pre_slots.shape[1]))
-    result = train_dlo(samples, encoder, state, iters=recipe.dlo.iters,
-                       batch_size=recipe.dlo.batch_size, seed=recipe.seed,
-                       device=getattr(args, 'device', None) or 'cpu')
+    resolution = int(samples[0].pre_slots.shape[1])
+    cfg, weights, extra = None, None, {}
+    if getattr(args, 'init', None):
+        init, encoder, state = _from_init(args, resolution)
+        cfg, weights = init.cfg, init.net.state_dict()
+        extra['init'] = asdict(InitFrom.of_file(args.init, init.meta.get('iters', 0)))
+    else:
+        encoder, state = _encoder(args, resolution)
+    result = train_dlo(samples, encoder, state, cfg=cfg, init=weights, iters=recipe.dlo.iters,
+                       batch_size=recipe.dlo.batch_size, lr=recipe.dlo.lr, seed=recipe.seed,
+                       device=getattr(args, 'device', None) or 'cpu',
+                       progress=not getattr(args, 'no_progress', False))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     save_checkpoint(result.predictor.checkpoint(state, train_mae_m=result.train_mae_m,
-                                                val_mae_m=result.val_mae_m), out)
+                                                val_mae_m=result.val_mae_m, **extra), out)
     size_kb = out.stat().st_size / 1024
-    print(f'dlo: {result.n_train} train / {result.n_val} held-out events, '
+    start = f' (from {extra["init"]["path"]})' if extra else ''
+    print(f'dlo{start}: {result.n_train} train / {result.n_val} held-out events, '
           f'MAE train {result.train_mae_m:.4f} m, held-out {result.val_mae_m:.4f} m, '
           f'{result.seconds:.0f} s; wrote {out} ({size_kb:.0f} KiB)')
     return 0

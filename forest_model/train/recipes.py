@@ -1,19 +1,25 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
 """Training recipes as data: the model, the data, every stage's optimisation settings and the
 sampling config the shipped checkpoint carries. `forest train --recipe NAME` runs one stage of
-a recipe; flags override single values; a checkpoint stores the recipe it was trained with.
+a recipe; flags override single values; a checkpoint stores the recipe it was trained with,
+and, for a run that starts from another checkpoint's weights (`forest train --init`), which
+checkpoint that was.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields, replace
+import hashlib
+import os
+from pathlib import Path
 from typing import Any
 
 from forest_model.errors import ConfigError
 from forest_model.world.config import WorldConfig, preset
 from forest_model.world.sampling import PAPER_SAMPLING, SamplingConfig
 
-__all__ = ['DataRecipe', 'DloRecipe', 'RECIPES', 'Recipe', 'VAERecipe', 'WorldRecipe', 'recipe']
+__all__ = ['DataRecipe', 'DloRecipe', 'InitFrom', 'RECIPES', 'Recipe', 'VAERecipe', 'WorldRecipe',
+           'recipe']
 
 
 @dataclass(frozen=True)
@@ -64,6 +70,30 @@ class DloRecipe:
 
     iters: int = 2000
     batch_size: int = 64
+    #: peak learning rate of the one-cycle schedule (warm-up over the first 10 %, then
+    #: cosine decay).
+    lr: float = 1e-3
+
+
+@dataclass(frozen=True)
+class InitFrom:
+    """The checkpoint whose weights a run started from (`forest train --init`)."""
+
+    #: its file name (the directory is left out: it differs from machine to machine).
+    path: str
+    #: the training step it was saved at.
+    step: int
+    #: the first 16 hex digits of the file's SHA-256.
+    sha256: str
+
+    @classmethod
+    def of_file(cls, path: str | os.PathLike, step: int) -> InitFrom:
+        """The record of the checkpoint file at path, saved at step."""
+        digest = hashlib.sha256()
+        with open(path, 'rb') as fh:
+            for block in iter(lambda: fh.read(1 << 20), b''):
+                digest.update(block)
+        return cls(path=Path(path).name, step=int(step), sha256=digest.hexdigest()[:16])
 
 
 @dataclass(frozen=True)
@@ -81,6 +111,8 @@ class Recipe:
     #: DDP processes the world stage is meant to run on (torchrun --nproc-per-node).
     processes: int = 1
     seed: int = 0
+    #: None: from scratch; else the checkpoint the world weights started from.
+    init: InitFrom | None = None
 
     def __post_init__(self):
         for stage in (self.vae, self.world, self.dlo):
@@ -122,18 +154,21 @@ class Recipe:
                 data[name] = kind(**data[name])
         if 'data' in data:
             data['data'] = replace(data['data'], seeds=tuple(data['data'].seeds))
+        if data.get('init') is not None:
+            data['init'] = InitFrom(**data['init'])
         return cls(**data)
 
 
+# The shipped checkpoint (forest_model/checkpoints/forest_cpu_j.pt, docs/model.md): 10,000
+# simulated stows, the world model on 2 DDP processes of one thread, 46.5 min end to end on a
+# 2-core CPU. The sampling strengths and the keep-in-place threshold were chosen on validation
+# seed 6000 (docs/experiments/).
+_CPU = Recipe(name='cpu', model=preset('cpu'), processes=2,
+              sampling=SamplingConfig(steps=10, samples=16, direct_strength=0.8,
+                                      sweep_strength=0.8, prior_decode=True, snap_iou=0.6))
+
 RECIPES: dict[str, Recipe] = {
-    # The shipped checkpoint (forest_model/checkpoints/forest_cpu_j.pt, docs/model.md): 10,000
-    # simulated stows, the world model on 2 DDP processes of one thread, 46.5 min end to end
-    # on a 2-core CPU. The sampling strengths and the keep-in-place threshold were chosen on
-    # validation seed 6000 (docs/experiments/).
-    'cpu': Recipe(
-        name='cpu', model=preset('cpu'), processes=2,
-        sampling=SamplingConfig(steps=10, samples=16, direct_strength=0.8,
-                                sweep_strength=0.8, prior_decode=True, snap_iou=0.6)),
+    'cpu': _CPU,
     # The paper's architecture as written (no slot prior, no intent map, no residual prior,
     # epsilon prediction) at the cpu recipe's size and budget, sampled at the paper's
     # protocol: the baseline the cpu recipe's deviations are measured against.
@@ -147,6 +182,17 @@ RECIPES: dict[str, Recipe] = {
         name='paper', model=preset('paper'), processes=1,
         world=WorldRecipe(iters=100_000, batch_size=64, lr=1e-4, warmup=1000, eval_every=5000),
         vae=VAERecipe(iters=5000, batch_size=64, lr=2e-3)),
+    # Adapting a trained model to recordings of another workcell: `forest train --recipe adapt
+    # --init CKPT` (the architecture, the VAE and the sampling config come from CKPT). The cpu
+    # recipe's batch on one process, 1500 world steps (cpu: 8000) at a quarter of its peak
+    # learning rate after a 50-step warm-up, EMA decay 0.995 so that the EMA averages about
+    # the last 200 steps (cpu: 1000 of 8000), held-out evaluations every 500 steps; the DLO
+    # predictor 500 steps at 3e-4 (cpu: 2000 at 1e-3). A starting point, not yet measured on
+    # recordings of a real cell.
+    'adapt': _CPU.with_(name='adapt', processes=1)
+                 .with_('world', iters=1500, lr=5e-4, warmup=50, ema_decay=0.995,
+                        eval_every=500)
+                 .with_('dlo', iters=500, lr=3e-4),
 }
 
 

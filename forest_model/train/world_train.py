@@ -24,7 +24,13 @@ from forest_model.train.distributed import DistInfo
 from forest_model.train.recipes import Recipe
 from forest_model.types import StowIntent
 from forest_model.world.batch import LatentStow, StowBatch, collate
-from forest_model.world.checkpoint import FORMAT_WORLD, VERSION, half_state, save_checkpoint
+from forest_model.world.checkpoint import (
+    FORMAT_WORLD,
+    VERSION,
+    float_state,
+    half_state,
+    save_checkpoint,
+)
 from forest_model.world.diffusion import DiffusionSchedule
 from forest_model.world.dit import ForestDiT
 from forest_model.world.model import WorldModel
@@ -129,13 +135,17 @@ def export_checkpoint(full: dict[str, Any], path: str | os.PathLike) -> None:
 def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae: MaskVAE, *,
                 seed: int | None = None, device: str = 'cpu',
                 out: str | os.PathLike | None = None,
-                resume: dict[str, Any] | None = None, dist: DistInfo | None = None,
+                resume: dict[str, Any] | None = None,
+                init: dict[str, torch.Tensor] | None = None, dist: DistInfo | None = None,
                 progress: bool = True) -> WorldResult:
     """Train ForestDiT (recipe.model) on latent stows with recipe.world's settings; rank 0
     evaluates on held (recipe.sampling, one sample) and writes out.
 
     :param seed: default recipe.seed.
     :param resume: a checkpoint dict of a previous run to continue from.
+    :param init: ForestDiT weights (of recipe.model, float16 allowed) that the model and its
+        EMA start from, with a fresh optimizer at step 0 (fine-tuning, `forest train
+        --init`); resume, when given, takes precedence.
     """
     dist = dist or DistInfo()
     config, opt_cfg = recipe.model, recipe.world
@@ -146,7 +156,10 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
     batch_size = opt_cfg.batch_size // dist.world_size
     iters = opt_cfg.iters
     torch.manual_seed(seed)
-    model = ForestDiT(config).to(device)
+    model = ForestDiT(config)
+    if init is not None:
+        model.load_state_dict(float_state(init))
+    model = model.to(device)
     ema = copy.deepcopy(model).eval().requires_grad_(False)
     schedule = DiffusionSchedule(config.diffusion_steps)
     opt = torch.optim.AdamW(model.parameters(), lr=opt_cfg.lr,

@@ -13,7 +13,7 @@ import torch
 
 from forest_model.errors import CheckpointError
 
-__all__ = ['FORMAT_DLO', 'FORMAT_VAE', 'FORMAT_WORLD', 'VERSION', 'half_state',
+__all__ = ['FORMAT_DLO', 'FORMAT_VAE', 'FORMAT_WORLD', 'VERSION', 'float_state', 'half_state',
            'load_checkpoint', 'save_checkpoint']
 
 FORMAT_VAE = 'forest-vae'
@@ -35,10 +35,16 @@ def save_checkpoint(data: dict[str, Any], path: str | os.PathLike) -> None:
     os.replace(tmp, path)
 
 
-def load_checkpoint(path: str | os.PathLike, fmt: str, required: tuple[str, ...] = (),
+def load_checkpoint(path: str | os.PathLike, fmt: str | tuple[str, ...],
+                    required: tuple[str, ...] = (),
                     map_location: str | torch.device = 'cpu') -> dict[str, Any]:
     """Load and validate a checkpoint of format fmt (world, VAE or DLO); CheckpointError on
-    any defect, naming the file and what is wrong."""
+    any defect, naming the file and what is wrong.
+
+    :param fmt: the format expected, or a tuple of those accepted (e.g. a mask VAE is read
+        from a VAE checkpoint or from a world checkpoint, which carries its VAE).
+    """
+    formats = (fmt,) if isinstance(fmt, str) else tuple(fmt)
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f'checkpoint: no such file {str(path)!r}')
@@ -48,12 +54,14 @@ def load_checkpoint(path: str | os.PathLike, fmt: str, required: tuple[str, ...]
             zipfile.BadZipFile) as exc:
         raise CheckpointError(f'checkpoint: {str(path)!r} is truncated or not a torch '
                               f'checkpoint ({exc})') from exc
-    if fmt == FORMAT_DLO and isinstance(data, dict) and 'format' not in data \
+    if FORMAT_DLO in formats and isinstance(data, dict) and 'format' not in data \
             and data.get('kind') == _LEGACY_DLO_KIND:
         data = {**data, 'format': FORMAT_DLO, 'version': 1}
-    if not isinstance(data, dict) or data.get('format') != fmt:
+    if not isinstance(data, dict) or data.get('format') not in formats:
         got = data.get('format') if isinstance(data, dict) else type(data).__name__
-        raise CheckpointError(f'checkpoint: {str(path)!r} has format {got!r}, expected {fmt!r}')
+        expected = repr(formats[0]) if len(formats) == 1 else f'one of {list(formats)}'
+        raise CheckpointError(f'checkpoint: {str(path)!r} has format {got!r}, expected '
+                              f'{expected}')
     if data.get('version') not in (1, VERSION):
         raise CheckpointError(f'checkpoint: {str(path)!r} has version {data.get("version")!r}, '
                               f'expected 1 or {VERSION}')
@@ -61,7 +69,7 @@ def load_checkpoint(path: str | os.PathLike, fmt: str, required: tuple[str, ...]
     if missing:
         raise CheckpointError(f'checkpoint: {str(path)!r} lacks {missing}')
     if data['version'] == 1:
-        data = _from_v1(data, fmt)
+        data = _from_v1(data, data['format'])
     return data
 
 
@@ -86,3 +94,9 @@ def _from_v1(data: dict[str, Any], fmt: str) -> dict[str, Any]:
 def half_state(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     """Floating tensors to float16 (for the shipped file); others unchanged."""
     return {k: (v.half() if v.is_floating_point() else v) for k, v in state.items()}
+
+
+def float_state(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Floating tensors to float32 (the shipped file's float16 weights, to load or train);
+    others unchanged."""
+    return {k: (v.float() if v.is_floating_point() else v) for k, v in state.items()}

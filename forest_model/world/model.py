@@ -14,7 +14,7 @@ import torch
 from forest_model.errors import CheckpointError, ConfigError, InvalidInputError
 from forest_model.types import StowIntent
 from forest_model.world.batch import LatentStow, StowBatch, collate
-from forest_model.world.checkpoint import FORMAT_WORLD, load_checkpoint
+from forest_model.world.checkpoint import FORMAT_WORLD, float_state, load_checkpoint
 from forest_model.world.config import WorldConfig
 from forest_model.world.decode import confidence, medoid_sample, resolve_labels
 from forest_model.world.diffusion import DiffusionSchedule, Scheduler
@@ -42,10 +42,6 @@ class Prediction:
     confidence: float
 
 
-def _float_state(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    return {k: (v.float() if v.is_floating_point() else v) for k, v in state.items()}
-
-
 class WorldModel:
     """A trained FOREST world model (DiT + mask VAE) ready to predict."""
 
@@ -70,9 +66,9 @@ class WorldModel:
             config = WorldConfig.from_dict(data['config'])
             sampling = SamplingConfig.from_dict(data['sampling'])
             dit = ForestDiT(config)
-            dit.load_state_dict(_float_state(data['ema']))
+            dit.load_state_dict(float_state(data['ema']))
             vae = MaskVAE(config.vae)
-            vae.load_state_dict(_float_state(data['vae']))
+            vae.load_state_dict(float_state(data['vae']))
         except (RuntimeError, ValueError, TypeError, KeyError) as exc:
             raise CheckpointError(f'checkpoint: {str(path)!r} does not match its config '
                                   f'({exc})') from exc
