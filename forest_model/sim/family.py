@@ -22,6 +22,8 @@ from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 
+from forest_model.errors import ConfigError
+
 __all__ = ['BASE', 'CellSetting', 'FAMILIES', 'RANDOMIZED', 'UNSEEN', 'UNSEEN_DISJOINT',
            'WorldFamily', 'draw_cell', 'family']
 
@@ -209,7 +211,6 @@ def family(name: str) -> WorldFamily:
     try:
         return FAMILIES[name]
     except KeyError:
-        from forest_model.errors import ConfigError
         raise ConfigError(f'world family: expected one of {sorted(FAMILIES)}, got '
                           f'{name!r}') from None
 

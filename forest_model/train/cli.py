@@ -99,6 +99,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     over.add_argument('--eval-every', type=int,
                       help='world: steps between held-out evaluations and checkpoints')
     over.add_argument('--holdout', type=int, help='world: held-out stows for them')
+    parser.add_argument('--max-stows', type=int, metavar='N',
+                        help='train on the first N usable stows of the cache only (cache '
+                             'order = bag order; for learning curves over the amount of data)')
     over.add_argument('--variant', choices=('J', 'DI', 'SI'),
                       help='FOREST-J trains on both modes, DI on direct, SI on sweep inserts')
     over.add_argument('--no-rgb', action='store_true', help='ablation: no pre-stow RGB tokens')
@@ -189,6 +192,8 @@ def _load_samples(args, config: WorldConfig):
         raise InvalidInputError(f'--cache: no such directory {args.cache!r}')
     samples = select_samples(SampleCache(args.cache), resolution=config.resolution,
                              max_slots=config.max_slots, modes=config.modes)
+    if getattr(args, 'max_stows', None) is not None:
+        samples = samples[:args.max_stows]
     if len(samples) < 20:
         raise InvalidInputError(f'--cache: only {len(samples)} usable samples in '
                                 f'{args.cache!r} for variant {config.variant}')
@@ -318,7 +323,7 @@ def run(args: argparse.Namespace) -> int:
     if args.threads < 0:
         raise InvalidInputError(f'--threads: expected >= 0 (0 = auto), got {args.threads}')
     torch.set_num_threads(args.threads or auto_threads())
-    for name in ('iters', 'batch_size', 'eval_every', 'holdout'):
+    for name in ('iters', 'batch_size', 'eval_every', 'holdout', 'max_stows'):
         value = getattr(args, name)
         if value is not None and value < (0 if name in ('eval_every', 'holdout') else 1):
             raise InvalidInputError(f'--{name.replace("_", "-")}: must be positive, got {value}')

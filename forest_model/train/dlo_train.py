@@ -163,6 +163,8 @@ def run(args: argparse.Namespace, recipe: Recipe) -> int:
     torch.set_num_threads(1)
     cache = SampleCache(args.cache)
     samples = list(tqdm(cache, total=len(cache), desc='load cache', unit='ev', leave=False))
+    if getattr(args, 'max_stows', None) is not None:
+        samples = samples[:args.max_stows]
     if not samples:
         raise InvalidInputError(f'--cache: no samples in {args.cache}')
     resolution = int(samples[0].pre_slots.shape[1])
