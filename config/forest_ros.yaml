@@ -12,6 +12,8 @@ foresight_node:
     sampler: ''
     direct_strength: 0.0
     sweep_strength: 0.0
+    direct_guidance: 0.0
+    sweep_guidance: 0.0
     prior_decode: checkpoint
     snap_iou: -1.0
     torch_threads: 0

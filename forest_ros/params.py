@@ -38,6 +38,10 @@ def _non_negative(v):
     return None if isinstance(v, (int, float)) and 0 <= v < 1e9 else 'must be >= 0'
 
 
+def _guidance(v):
+    return None if isinstance(v, float) and 0 <= v <= 20 else 'must be in [0, 20]'
+
+
 def _lab_distance(v):
     return None if isinstance(v, float) and 0 < v < 200 else 'must be in (0, 200)'
 
@@ -86,6 +90,11 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
                                 _strength),
         'sweep_strength': Spec(0.0, "the same for sweep inserts; 0 = the checkpoint's",
                                _strength),
+        'direct_guidance': Spec(0.0, 'classifier-free guidance scale of direct inserts (1 = '
+                                "none; > 1 doubles the work of a step); 0 = the checkpoint's",
+                                _guidance),
+        'sweep_guidance': Spec(0.0, "the same for sweep inserts; 0 = the checkpoint's",
+                               _guidance),
         'prior_decode': Spec('checkpoint', "prior-corrected decoding: 'on', 'off' or "
                              "'checkpoint' (on in the shipped one)",
                              _one_of('checkpoint', 'on', 'off')),

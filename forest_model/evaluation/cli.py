@@ -59,6 +59,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help='SDEdit strength of direct inserts in (0, 1] (1: from pure noise)')
     prod.add_argument('--sweep-strength', type=float, metavar='S',
                       help='the same for sweep inserts')
+    prod.add_argument('--direct-guidance', type=float, metavar='W',
+                      help='classifier-free guidance scale of direct inserts (1 = none)')
+    prod.add_argument('--sweep-guidance', type=float, metavar='W',
+                      help='the same for sweep inserts')
     prod.add_argument('--prior-decode', choices=('on', 'off'),
                       help='prior-corrected decoding')
     prod.add_argument('--snap-iou', type=float, metavar='IOU',
@@ -110,6 +114,8 @@ def sampling_of(args: argparse.Namespace, model: WorldModel) -> SamplingConfig:
         return model.sampling.with_(steps=args.steps, samples=args.samples, seed=args.seed,
                                     sampler=args.sampler, direct_strength=args.direct_strength,
                                     sweep_strength=args.sweep_strength, prior_decode=prior,
+                                    direct_guidance=getattr(args, 'direct_guidance', None),
+                                    sweep_guidance=getattr(args, 'sweep_guidance', None),
                                     snap_iou=args.snap_iou)
     except ConfigError as exc:
         raise InvalidInputError(f'sampling: {exc}') from exc

@@ -126,6 +126,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help='world: the same for sweep inserts')
     over.add_argument('--snap-iou', type=float,
                       help='world: keep-in-place threshold stored in the checkpoint (0 = off)')
+    over.add_argument('--cond-dropout', type=float, metavar='P',
+                      help='world: train this fraction of stows on the null condition (intent, '
+                           'RGB, properties zeroed) so that classifier-free guidance can '
+                           'sample (0 = off)')
+    over.add_argument('--direct-guidance', type=float, metavar='W',
+                      help='world: guidance scale of direct inserts stored in the checkpoint '
+                           '(1 = none)')
+    over.add_argument('--sweep-guidance', type=float, metavar='W',
+                      help='world: the same for sweep inserts')
     parser.add_argument('--resume', action='store_true',
                         help='continue from --out if it exists (same recipe and --iters)')
     parser.add_argument('--export', help='world only: also write the slim shipped file '
@@ -182,9 +191,17 @@ def resolve_recipe(args: argparse.Namespace, init: dict[str, Any] | None = None)
     out = base.with_(model=model, seed=args.seed,
                      sampling=sampling.with_(direct_strength=args.direct_strength,
                                              sweep_strength=args.sweep_strength,
-                                             snap_iou=args.snap_iou))
+                                             snap_iou=args.snap_iou,
+                                             direct_guidance=getattr(args, 'direct_guidance',
+                                                                     None),
+                                             sweep_guidance=getattr(args, 'sweep_guidance',
+                                                                    None)))
     out = out.with_(stage, iters=args.iters, batch_size=args.batch_size, lr=args.lr)
-    return out.with_('world', eval_every=args.eval_every, holdout=args.holdout)
+    dropout = getattr(args, 'cond_dropout', None)
+    if dropout is not None and not 0.0 <= dropout < 1.0:
+        raise InvalidInputError(f'--cond-dropout: must be in [0, 1), got {dropout}')
+    return out.with_('world', eval_every=args.eval_every, holdout=args.holdout,
+                     cond_dropout=dropout)
 
 
 def _load_samples(args, config: WorldConfig):

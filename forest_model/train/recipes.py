@@ -62,6 +62,10 @@ class WorldRecipe:
     holdout: int = 48
     #: DDIM steps of each held-out evaluation (one sample).
     eval_steps: int = 25
+    #: condition dropout: the fraction of stows trained on the null condition (intent, RGB
+    #: and properties zeroed, StowBatch.without_condition) so that classifier-free
+    #: guidance can sample (SamplingConfig.direct_guidance / sweep_guidance); 0 = off.
+    cond_dropout: float = 0.0
 
 
 @dataclass(frozen=True)

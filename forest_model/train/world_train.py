@@ -194,6 +194,9 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
                         generator=gen).to(device)
         t = schedule.sample_timesteps(batch.size, gen).to(device)
         noise = torch.randn(batch.post.shape, generator=gen).to(device)
+        if opt_cfg.cond_dropout > 0:
+            drop = torch.rand(batch.size, generator=gen) < opt_cfg.cond_dropout
+            batch = batch.without_condition(drop.to(device))
         loss = loss_fn(batch, t, noise)
         opt.zero_grad(set_to_none=True)
         loss.backward()

@@ -128,6 +128,12 @@ class WorldModel:
         ts = torch.tensor(scheduler.timesteps[begin:], device=self.device)   # (steps,)
         t_all = ts[:, None].expand(-1, batch.size)                           # (steps, B)
         mods = self.dit.modulations(t_all, ctx.psi_intent[None])             # [(steps, B, .)]
+        if sampling.guided:  # classifier-free guidance: the null-condition branch
+            ctx_u = self.dit.context(batch.without_condition(), self.attention)
+            mods_u = self.dit.modulations(t_all, ctx_u.psi_intent[None])
+            direct_w, sweep_w = (torch.tensor(w) for w in sampling.guidance)
+            w = torch.where(sweep.cpu(), sweep_w, direct_w).to(self.device)  # (B,)
+            w = w.repeat_interleave(counts)[:, None, None, None]             # (sum S, 1..)
         x = noise
         for j, t in enumerate(scheduler.timesteps[begin:]):
             i = begin + j
@@ -136,6 +142,9 @@ class WorldModel:
                 x = x.clone()
                 x[starting] = scheduler.add_noise(x0[starting], noise[starting], t)
             out = self.dit(x, t_all[j], ctx, [m[j] for m in mods])
+            if sampling.guided:
+                out_u = self.dit(x, t_all[j], ctx_u, [m[j] for m in mods_u])
+                out = out_u + w * (out - out_u)
             step = scheduler.step(out, t, x, generator=generator).prev_sample
             x = torch.where((first_slot <= i)[:, None, None, None], step, x)
         if cfg.residual_prior:

@@ -41,6 +41,13 @@ class SamplingConfig:
     #: keep-in-place threshold (0 = off): a pre-existing slot predicted with IoU >= snap_iou
     #: to its pre-stow mask is returned as that mask.
     snap_iou: float = 0.0
+    #: classifier-free guidance scale of direct inserts: the denoiser's output is
+    #: uncond + w (cond - uncond), the unconditional branch on the null condition
+    #: (StowBatch.without_condition); 1 = no guidance (one pass per step), w > 1 costs a
+    #: second pass. Meaningful for models trained with condition dropout.
+    direct_guidance: float = 1.0
+    #: the same for sweep inserts.
+    sweep_guidance: float = 1.0
 
     def __post_init__(self):
         if int(self.steps) < 1:
@@ -55,6 +62,20 @@ class SamplingConfig:
                 raise ConfigError(f'{name}: must be in (0, 1], got {value}')
         if not 0.0 <= float(self.snap_iou) <= 1.0:
             raise ConfigError(f'snap_iou: must be in [0, 1], got {self.snap_iou}')
+        for name in ('direct_guidance', 'sweep_guidance'):
+            value = float(getattr(self, name))
+            if not 0.0 <= value <= 20.0:
+                raise ConfigError(f'{name}: must be in [0, 20], got {value}')
+
+    @property
+    def guidance(self) -> tuple[float, float]:
+        """Classifier-free guidance scale of (direct, sweep) inserts."""
+        return float(self.direct_guidance), float(self.sweep_guidance)
+
+    @property
+    def guided(self) -> bool:
+        """True when either mode is guided (a second denoiser pass per step)."""
+        return self.guidance != (1.0, 1.0)
 
     @property
     def strengths(self) -> tuple[float, float]:
@@ -82,7 +103,9 @@ class SamplingConfig:
                 f'{self.seed}), strength direct {self.direct_strength:g} / sweep '
                 f'{self.sweep_strength:g}, prior-corrected decoding '
                 f'{"on" if self.prior_decode else "off"}, keep-in-place '
-                f'{self.snap_iou:g}' + (' (off)' if not self.snap_iou else ''))
+                f'{self.snap_iou:g}' + (' (off)' if not self.snap_iou else '')
+                + (f', guidance direct {self.direct_guidance:g} / sweep '
+                   f'{self.sweep_guidance:g}' if self.guided else ''))
 
 
 #: the paper's protocol: one sample of 50 DDIM steps from pure noise, plain decoding.
