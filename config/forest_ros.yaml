@@ -48,7 +48,9 @@ planner_node:
     sweeps: 3
     steps: 2
     samples: 4
+    objective: learned
     confidence_weight: 0.02
+    sweep_cost_m: 0.0
     deadline_s: 5.0
     sync_timeout_s: 5.0
     choices_path: ''

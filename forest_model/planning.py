@@ -14,10 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from forest_model.errors import InvalidInputError
+from forest_model.errors import ConfigError, InvalidInputError
 from forest_model.types import StowIntent, StowMode
 
-__all__ = ['Choice', 'choose', 'free_gaps', 'propose_candidates']
+__all__ = ['DLO_SOURCES', 'PLANNER_OBJECTIVE', 'Choice', 'Objective', 'choose', 'free_gaps',
+           'propose_candidates']
 
 
 def free_gaps(occupied_columns: np.ndarray) -> list[tuple[float, float]]:
@@ -91,6 +92,52 @@ def propose_candidates(pre_slots: np.ndarray, item: np.ndarray, *, positions: in
     return out
 
 
+#: The DLO an objective ranks by: the learned DLO predictor's on the predicted masks, or the
+#: geometric LO change of the predicted masks.
+DLO_SOURCES = ('learned', 'geometric')
+
+
+@dataclass(frozen=True)
+class Objective:
+    """What the planner maximizes over the candidates of one stow.
+
+    score = DLO (m, higher = less space used; learned or geometric)
+    + confidence_weight * confidence - sweep_cost_m * [the candidate is a sweep].
+    The default is planner_node's rule: learned DLO, 0.02 m per unit of confidence, no
+    sweep cost.
+    """
+
+    dlo: str = 'learned'
+    confidence_weight: float = 0.02
+    sweep_cost_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.dlo not in DLO_SOURCES:
+            raise ConfigError(f'objective.dlo: expected one of {", ".join(DLO_SOURCES)}, '
+                              f'got {self.dlo!r}')
+        for name in ('confidence_weight', 'sweep_cost_m'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0 <= value < float('inf')):
+                raise ConfigError(f'objective.{name}: expected a finite number >= 0, '
+                                  f'got {value!r}')
+
+    def describe(self) -> str:
+        """The score's terms in words, e.g. 'learned DLO + 0.02 x confidence'."""
+        text = f'{self.dlo} DLO + {self.confidence_weight:g} x confidence'
+        if self.sweep_cost_m:
+            text += f' - {self.sweep_cost_m:g} m per sweep'
+        return text
+
+    def to_dict(self) -> dict:
+        """Plain data, as the planner's choice log and plan-eval's metrics record it."""
+        return {'dlo': self.dlo, 'confidence_weight': float(self.confidence_weight),
+                'sweep_cost_m': float(self.sweep_cost_m)}
+
+
+#: planner_node's default objective (forest_ros/params.py, table 'planner').
+PLANNER_OBJECTIVE = Objective()
+
+
 @dataclass(frozen=True)
 class Choice:
     """The chosen candidate and why."""
@@ -101,26 +148,49 @@ class Choice:
 
 
 def choose(intents: Sequence[StowIntent], dlo_m: Sequence[float], confidence: Sequence[float],
-           *, confidence_weight: float = 0.02) -> Choice:
-    """Pick the candidate that keeps the most linear space, trading DLO for confidence.
+           *, dlo_geometric_m: Sequence[float] | None = None,
+           objective: Objective = PLANNER_OBJECTIVE) -> Choice:
+    """Pick the candidate with the best score under ``objective`` (see Objective).
 
-    score = DLO (m, higher = less space used) + confidence_weight * confidence.
+    :param dlo_m: (K,) learned DLO of every candidate's prediction (m).
+    :param confidence: (K,) sample agreement in [0, 1]; NaN counts as 0.
+    :param dlo_geometric_m: (K,) geometric DLO of the predicted masks (m); needed when the
+        objective ranks by it. A candidate whose ranked DLO is not finite is never chosen.
     """
-    dlo = np.asarray(dlo_m, dtype=np.float64)
     conf = np.asarray(confidence, dtype=np.float64)
+    if objective.dlo == 'geometric':
+        if dlo_geometric_m is None:
+            raise InvalidInputError('choose: the objective ranks by geometric DLO, but no '
+                                    'dlo_geometric_m was given')
+        dlo = np.asarray(dlo_geometric_m, dtype=np.float64)
+    else:
+        dlo = np.asarray(dlo_m, dtype=np.float64)
     if len(intents) == 0 or dlo.shape != (len(intents),) or conf.shape != dlo.shape:
-        raise InvalidInputError(f'choose: {len(intents)} intents, {dlo.shape} DLO, '
-                                f'{conf.shape} confidence')
-    score = np.where(np.isfinite(dlo), dlo + confidence_weight * np.nan_to_num(conf), -np.inf)
+        raise InvalidInputError(f'choose: {len(intents)} intents, {dlo.shape} {objective.dlo} '
+                                f'DLO, {conf.shape} confidence')
+    sweep = np.array([i.mode == StowMode.SWEEP_INSERT for i in intents])
+    score = dlo + objective.confidence_weight * np.nan_to_num(conf)
+    if objective.sweep_cost_m:
+        score = score - objective.sweep_cost_m * sweep
+    score = np.where(np.isfinite(dlo), score, -np.inf)
     if not np.isfinite(score).any():
-        raise InvalidInputError('choose: no candidate has a finite predicted DLO')
+        raise InvalidInputError(f'choose: no candidate has a finite predicted {objective.dlo} '
+                                'DLO')
     best = int(np.argmax(score))
     order = np.argsort(-score)
-    mode = 'sweep insert' if intents[best].mode == StowMode.SWEEP_INSERT else 'direct insert'
+
+    def terms(k: int) -> str:
+        text = f'{objective.dlo} DLO {dlo[k]:+.3f} m, confidence {conf[k]:.2f}'
+        if objective.sweep_cost_m and sweep[k]:
+            text += f', sweep cost {objective.sweep_cost_m:g} m'
+        return text
+
+    mode = 'sweep insert' if sweep[best] else 'direct insert'
     x1, _, x2, _ = intents[best].placement_box
-    reason = (f'candidate {best} ({mode} at x={0.5 * (x1 + x2):.2f}): predicted DLO '
-              f'{dlo[best]:+.3f} m, confidence {conf[best]:.2f}, best of {len(intents)}')
+    reason = (f'candidate {best} ({mode} at x={0.5 * (x1 + x2):.2f}): score '
+              f'{score[best]:+.3f} m ({terms(best)}), best of {len(intents)} by '
+              f'{objective.describe()}')
     if len(intents) > 1:
         runner = int(order[1])
-        reason += f'; next: candidate {runner} with DLO {dlo[runner]:+.3f} m'
+        reason += f'; next: candidate {runner}, score {score[runner]:+.3f} m ({terms(runner)})'
     return Choice(best, float(score[best]), reason)

@@ -11,6 +11,7 @@ from typing import Any
 from rcl_interfaces.msg import ParameterDescriptor
 
 from forest_model.checkpoints import default_dlo_path, default_world_model_path
+from forest_model.planning import DLO_SOURCES
 from forest_model.stage1.canonical import INDUCT_THRESHOLD
 
 __all__ = ['PARAMETERS', 'Spec', 'declare_parameters', 'model_paths', 'validate_parameter']
@@ -36,6 +37,10 @@ def _positive(v):
 
 def _non_negative(v):
     return None if isinstance(v, (int, float)) and 0 <= v < 1e9 else 'must be >= 0'
+
+
+def _finite_non_negative(v):
+    return None if isinstance(v, float) and 0 <= v < float('inf') else 'must be >= 0'
 
 
 def _guidance(v):
@@ -173,9 +178,15 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
                       'which scores as 10 or 50, docs/results/README.md)', _int_range(1, 1000)),
         'samples': Spec(4, 'samples per candidate (K = 8 x 4 at 2 steps answers in about '
                         '0.3 s here)', _int_range(1, 16)),
+        'objective': Spec('learned', "the DLO the choice ranks by: 'learned' (the DLO "
+                          "predictor's on the predicted masks) or 'geometric' (the LO change "
+                          'of the predicted masks); score = DLO + confidence_weight x '
+                          'confidence - sweep_cost_m for a sweep (forest_model.planning.'
+                          'Objective)', _one_of(*DLO_SOURCES)),
         'confidence_weight': Spec(0.02, 'meters of DLO traded for a confidence of 1',
-                                  lambda v: None if isinstance(v, float) and v >= 0
-                                  else 'must be >= 0'),
+                                  _finite_non_negative),
+        'sweep_cost_m': Spec(0.0, "meters subtracted from a sweep candidate's score",
+                             _finite_non_negative),
         'deadline_s': Spec(5.0, 'deadline of every PredictStow call, from the stow being '
                            'complete; past it (or at once when the service is not available) '
                            'the stow gets a planner/choice with success=false and the reason',

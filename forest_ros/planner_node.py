@@ -3,7 +3,9 @@
 
 For each incoming stow (context, pre-stow image and masks, induct image) it proposes
 candidate intents (direct inserts in free gaps, sweeps), calls PredictStow once with all of
-them, picks the best by predicted DLO and confidence, and publishes its choice with a reason.
+them, picks the best under its objective (``forest_model.planning.Objective`` from the
+parameters ``objective``, ``confidence_weight`` and ``sweep_cost_m``: the learned or geometric
+predicted DLO, plus confidence, less a cost per sweep) and publishes its choice with a reason.
 
 Every stow gets exactly one planner/choice: a choice, or success=false with the reason (cannot
 plan, service not available, PredictStow failed, or no answer within ``deadline_s``). Calls are
@@ -19,20 +21,22 @@ import time
 
 from forest_interfaces.msg import PlannerChoice, StowContext
 from forest_interfaces.srv import PredictStow
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
 from forest_model.bag.schema import TOPICS
 from forest_model.errors import ForestError, InvalidInputError
 from forest_model.online.sync import EventSynchronizer
-from forest_model.planning import choose, propose_candidates
+from forest_model.planning import Objective, choose, propose_candidates
 from forest_model.stage1.build import Stage1Config, induct_px_per_m, prepare_pre_state
 from forest_model.stage1.canonical import item_mask_from_induct
 from forest_ros import convert
 from forest_ros.lifecycle import run_node
-from forest_ros.params import declare_parameters
+from forest_ros.params import declare_parameters, validate_parameter
 
 PARTS = ('context', 'pre_image', 'pre_masks', 'induct_image')
 _DEADLINE_CHECK_S = 0.1
@@ -45,6 +49,7 @@ class PlannerNode(Node):
     def __init__(self, **kwargs):
         super().__init__('planner_node', **kwargs)
         declare_parameters(self, 'planner')
+        self.add_on_set_parameters_callback(self.parameters_callback)
         self.group = ReentrantCallbackGroup()
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.sync = EventSynchronizer(PARTS, timeout_s=self._p('sync_timeout_s'),
@@ -72,6 +77,19 @@ class PlannerNode(Node):
 
     def _p(self, name):
         return self.get_parameter(name).value
+
+    def parameters_callback(self, params: list[Parameter]) -> SetParametersResult:
+        for param in params:
+            error = validate_parameter('planner', param.name, param.value)
+            if error:
+                return SetParametersResult(successful=False, reason=error)
+        return SetParametersResult(successful=True)
+
+    def objective(self) -> Objective:
+        """The choice rule of the current parameters."""
+        return Objective(dlo=self._p('objective'),
+                         confidence_weight=float(self._p('confidence_weight')),
+                         sweep_cost_m=float(self._p('sweep_cost_m')))
 
     def part_callback(self, part: str, cls, data: bytes) -> None:
         try:
@@ -154,18 +172,20 @@ class PlannerNode(Node):
             self._publish_failure(context, f'PredictStow failed: {why}')
             return
         dlo = [r.dlo_m for r in response.results]
+        geometric = [r.dlo_geometric_m for r in response.results]
         conf = [r.confidence for r in response.results]
         try:
-            choice = choose(intents, dlo, conf,
-                            confidence_weight=self._p('confidence_weight'))
+            objective = self.objective()
+            choice = choose(intents, dlo, conf, dlo_geometric_m=geometric, objective=objective)
         except ForestError as exc:
             self._publish_failure(context, str(exc))
             return
+        ranked = geometric if objective.dlo == 'geometric' else dlo
         msg = PlannerChoice(header=context.header, stow_id=context.stow_id, success=True,
                             chosen_index=choice.index,
                             chosen=response.results[choice.index].intent,
                             candidates=[r.intent for r in response.results],
-                            candidate_dlo_m=dlo, candidate_confidence=conf,
+                            candidate_dlo_m=ranked, candidate_confidence=conf,
                             reason=choice.reason)
         round_trip_ms = (time.perf_counter() - start) * 1e3
         msg.message = f'round trip {round_trip_ms:.0f} ms'
@@ -174,7 +194,9 @@ class PlannerNode(Node):
                           'chosen_index': choice.index, 'candidates': len(intents),
                           'modes': [int(i.mode) for i in intents],
                           'dlo_m': [float(v) for v in dlo],
+                          'dlo_geometric_m': [float(v) for v in geometric],
                           'confidence': [float(v) for v in conf],
+                          'objective': objective.to_dict(),
                           'round_trip_ms': round_trip_ms, 'reason': choice.reason})
         self.planned += 1
         self.get_logger().info(f'{context.stow_id}: {choice.reason}')

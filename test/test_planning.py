@@ -1,11 +1,17 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""Candidate intents from masks, and the planner's choice."""
+"""Candidate intents from masks, and the planner's choice under its objective."""
 
 import numpy as np
 import pytest
 
-from forest_model.errors import InvalidInputError
-from forest_model.planning import choose, free_gaps, propose_candidates
+from forest_model.errors import ConfigError, InvalidInputError
+from forest_model.planning import (
+    PLANNER_OBJECTIVE,
+    Objective,
+    choose,
+    free_gaps,
+    propose_candidates,
+)
 from forest_model.types import StowMode
 
 R = 64
@@ -55,9 +61,68 @@ def test_choose_prefers_higher_dlo_and_confidence():
     cands = propose_candidates(slots, _item(8, 20), positions=3, sweeps=1)
     dlo = [-0.10, -0.05, -0.05, float('nan')][:len(cands)]
     conf = [0.9, 0.2, 0.9, 1.0][:len(cands)]
-    choice = choose(cands, dlo, conf, confidence_weight=0.02)
+    choice = choose(cands, dlo, conf, objective=Objective(confidence_weight=0.02))
     assert choice.index == 2 and choice.reason.startswith('candidate 2')
     with pytest.raises(InvalidInputError):
         choose(cands, [float('nan')] * len(cands), conf[:len(cands)])
     with pytest.raises(InvalidInputError):
         choose([], [], [])
+
+
+def _direct_and_sweeps():
+    cands = propose_candidates(_state([(0, 10)]), _item(8, 20), positions=2, sweeps=2)
+    assert [c.mode for c in cands] == [StowMode.DIRECT_INSERT] * 2 + [StowMode.SWEEP_INSERT] * 2
+    return cands
+
+
+def test_default_objective_is_the_planners_rule():
+    assert PLANNER_OBJECTIVE == Objective('learned', 0.02, 0.0)
+    cands = _direct_and_sweeps()
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        dlo, conf = rng.normal(-0.08, 0.03, 4), rng.random(4)
+        choice = choose(cands, dlo, conf)
+        assert choice.index == int(np.argmax(dlo + 0.02 * conf))
+        assert choice.score == pytest.approx(float(np.max(dlo + 0.02 * conf)))
+    assert 'by learned DLO + 0.02 x confidence' in choice.reason
+    assert 'sweep' not in choice.reason.split(' by ')[1]   # no sweep term when it costs 0
+
+
+def test_a_sweep_cost_flips_the_choice_to_a_direct_insert():
+    cands = _direct_and_sweeps()
+    dlo, conf = [-0.09, -0.08, -0.05, -0.10], [0.5, 0.5, 0.5, 0.5]
+    assert choose(cands, dlo, conf).index == 2                     # the sweep keeps most LO
+    cost = Objective(sweep_cost_m=0.035)
+    choice = choose(cands, dlo, conf, objective=cost)
+    assert choice.index == 1 and choice.reason.startswith('candidate 1 (direct insert')
+    assert '- 0.035 m per sweep' in choice.reason
+    assert 'next: candidate 2' in choice.reason and 'sweep cost 0.035 m' in choice.reason
+    assert choice.score == pytest.approx(-0.08 + 0.02 * 0.5)
+    assert choose(cands, dlo, conf, objective=Objective(sweep_cost_m=0.02)).index == 2
+
+
+def test_geometric_and_learned_objectives_pick_where_they_disagree():
+    cands = _direct_and_sweeps()
+    learned, geometric, conf = [-0.05, -0.09, -0.07, -0.08], [-0.10, -0.04, -0.07, -0.08], [1] * 4
+    assert choose(cands, learned, conf, dlo_geometric_m=geometric).index == 0
+    choice = choose(cands, learned, conf, dlo_geometric_m=geometric,
+                    objective=Objective(dlo='geometric'))
+    assert choice.index == 1 and 'geometric DLO -0.040 m' in choice.reason
+    # a candidate with no finite geometric DLO is never picked under that objective
+    geometric[1] = float('nan')
+    assert choose(cands, learned, conf, dlo_geometric_m=geometric,
+                  objective=Objective(dlo='geometric')).index == 2
+    with pytest.raises(InvalidInputError, match='dlo_geometric_m'):
+        choose(cands, learned, conf, objective=Objective(dlo='geometric'))
+
+
+@pytest.mark.parametrize('kwargs, field', [({'dlo': 'best'}, 'objective.dlo'),
+                                           ({'dlo': 'Learned'}, 'objective.dlo'),
+                                           ({'confidence_weight': -0.1},
+                                            'objective.confidence_weight'),
+                                           ({'sweep_cost_m': float('nan')},
+                                            'objective.sweep_cost_m')])
+def test_invalid_objective_is_an_error_naming_the_field(kwargs, field):
+    with pytest.raises(ConfigError, match=field) as info:
+        Objective(**kwargs)
+    assert repr(next(iter(kwargs.values()))) in str(info.value)

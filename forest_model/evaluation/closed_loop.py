@@ -4,7 +4,8 @@
 Protocol, per bin ``b`` of seed ``S`` (every policy sees the same of each):
 
 - the bin and its pre-existing items are those of bin ``b`` of ``forest sim --seed S``
-  (the generator's fill, from ``SeedSequence([S, b])``);
+  (the generator's fill, from ``SeedSequence([S, b])``, 5 % to ``fill_max`` = 65 % of the
+  width); a smaller ``fill_max`` draws the same bin emptier (the emptier-bin protocol);
 - the items to stow come from their own stream ``SeedSequence([S, b, ITEMS])``; an item
   taller or wider than the bin opening (less 1 cm) is skipped, the same for every policy;
 - at stow ``t`` the pre-stow image, label map and induct image are rendered, the planner's
@@ -28,7 +29,7 @@ each decision.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 import hashlib
 import json
@@ -43,8 +44,9 @@ from forest_model.dlo import DloPredictor
 from forest_model.errors import ForestError, InvalidInputError
 from forest_model.geometry import copy_paste_gravity, lo_from_masks, lo_from_state
 from forest_model.online.engine import ForesightEngine, StowQuery
-from forest_model.planning import choose, propose_candidates
+from forest_model.planning import PLANNER_OBJECTIVE, Objective, choose, propose_candidates
 from forest_model.sim.catalogue import ItemSpec, sample_bin, sample_item
+from forest_model.sim.family import BASE
 from forest_model.sim.generate import fill_bin, world_pieces
 from forest_model.sim.render import INDUCT_PX_PER_M, render_bin, render_induct
 from forest_model.sim.world import CM, PhysicsConfig, StowOutcome, StowWorld
@@ -56,10 +58,11 @@ __all__ = ['ClosedLoopConfig', 'Decision', 'POLICIES', 'PLANNER_SAMPLES', 'PLANN
            'Policy', 'StowRecord', 'StowState', 'build_policies', 'cpg_dlo', 'execute_from',
            'oracle_scores', 'run_bin', 'run_closed_loop', 'stow_score']
 
-#: Policy names in report order. forest: FOREST at the planner's sampling, ranked by the
-#: learned DLO of its predicted masks (what planner_node does); forest_geometric: the same
-#: predictions ranked by their geometric DLO; forest_node: at the foresight node's (the
-#: checkpoint's) sampling.
+#: Policy names in report order. forest: FOREST at the planner's sampling, chosen by
+#: ``planning.choose`` under the run's objective (by default planner_node's: the learned DLO
+#: of the predicted masks); forest_geometric: the same objective on the geometric DLO of the
+#: predicted masks; forest_node: the objective at the foresight node's (the checkpoint's)
+#: sampling.
 POLICIES = ('random', 'heuristic', 'cp_gravity', 'dlo_cpg', 'forest', 'forest_geometric',
             'forest_node', 'oracle')
 #: planner_node's defaults (forest_ros/params.py, table 'planner'): 2 steps x 4 samples.
@@ -85,6 +88,7 @@ class ClosedLoopConfig:
     height_px: int = 64          # rendered image height (the cpu recipe's data)
     max_items: int = 15          # items a bin may hold (the world model's capacity)
     score_all: bool = True       # record the oracle's values of every policy's candidates
+    fill_max: float = BASE.fill_max  # pre-fill drawn in [0.05, fill_max] of the bin width
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
 
     def validate(self) -> None:
@@ -95,6 +99,8 @@ class ClosedLoopConfig:
             value = getattr(self, name)
             if int(value) < low:
                 raise InvalidInputError(f'{name}: expected >= {low}, got {value}')
+        if not 0.05 <= self.fill_max <= 1.0:
+            raise InvalidInputError(f'fill_max: expected in [0.05, 1], got {self.fill_max}')
 
 
 def _seq(*entropy: int) -> np.random.Generator:
@@ -251,18 +257,17 @@ def dlo_cpg_policy(dlo: DloPredictor, state: StowState) -> Decision:
     return _argmax(values)
 
 
-def forest_policy(engine: ForesightEngine, steps: int, samples: int, confidence_weight: float,
-                  geometric: bool, state: StowState) -> Decision:
-    """planner_node's rule on FOREST's predictions: all K candidates in one batched call.
-
-    :param geometric: rank by the geometric DLO of the predicted masks instead of the
-        learned DLO predictor's (the engine's ``dlo_m``).
-    """
+def forest_policy(engine: ForesightEngine, steps: int, samples: int, objective: Objective,
+                  state: StowState) -> Decision:
+    """planner_node's rule (``planning.choose`` under ``objective``) on FOREST's predictions:
+    all K candidates in one batched call. The decision's values are the DLO it ranks by."""
     preds = engine.predict(state.query, state.candidates, steps=steps, samples=samples, seed=0)
-    dlo = [p.dlo_geometric_m if geometric else p.dlo_m for p in preds]
-    choice = choose(state.candidates, dlo, [p.confidence for p in preds],
-                    confidence_weight=confidence_weight)
-    return Decision(choice.index, tuple(float(v) for v in dlo))
+    learned = [p.dlo_m for p in preds]
+    geometric = [p.dlo_geometric_m for p in preds]
+    choice = choose(state.candidates, learned, [p.confidence for p in preds],
+                    dlo_geometric_m=geometric, objective=objective)
+    ranked = geometric if objective.dlo == 'geometric' else learned
+    return Decision(choice.index, tuple(float(v) for v in ranked))
 
 
 def oracle_policy(state: StowState) -> Decision:
@@ -273,11 +278,13 @@ def oracle_policy(state: StowState) -> Decision:
 def build_policies(names: Sequence[str], *, engine: ForesightEngine | None = None,
                    dlo: DloPredictor | None = None, steps: int = PLANNER_STEPS,
                    samples: int = PLANNER_SAMPLES, node_steps: int | None = None,
-                   node_samples: int | None = None, confidence_weight: float = 0.02
+                   node_samples: int | None = None, objective: Objective = PLANNER_OBJECTIVE
                    ) -> dict[str, Policy]:
     """The named policies (POLICIES); forest* need ``engine``, dlo_cpg needs ``dlo``.
 
     :param node_steps: forest_node's steps (default: the checkpoint's sampling config).
+    :param objective: the choice rule of forest and forest_node (planner_node's by default);
+        forest_geometric uses it with the geometric DLO.
     """
     out: dict[str, Policy] = {}
     for name in names:
@@ -294,13 +301,15 @@ def build_policies(names: Sequence[str], *, engine: ForesightEngine | None = Non
             out[name] = simple[name]
         elif name == 'dlo_cpg':
             out[name] = partial(dlo_cpg_policy, dlo)
-        elif name in ('forest', 'forest_geometric'):
-            out[name] = partial(forest_policy, engine, steps, samples, confidence_weight,
-                                name == 'forest_geometric')
+        elif name == 'forest':
+            out[name] = partial(forest_policy, engine, steps, samples, objective)
+        elif name == 'forest_geometric':
+            out[name] = partial(forest_policy, engine, steps, samples,
+                                replace(objective, dlo='geometric'))
         else:   # forest_node
             node = engine.model.sampling   # type: ignore[union-attr]
             out[name] = partial(forest_policy, engine, node_steps or node.steps,
-                                node_samples or node.samples, confidence_weight, False)
+                                node_samples or node.samples, objective)
     return out
 
 
@@ -338,7 +347,7 @@ def run_bin(cfg: ClosedLoopConfig, bin_index: int, name: str, policy: Policy
     """
     rng = _seq(cfg.seed, bin_index)      # the generator's bin and fill (simulate_bin)
     world = StowWorld(sample_bin(rng), config=cfg.physics)
-    fill_bin(world, rng)
+    fill_bin(world, rng, replace(BASE, fill_max=cfg.fill_max))
     items = _seq(cfg.seed, bin_index, ITEMS)
     textures: dict = {}
     records: list[StowRecord] = []

@@ -18,6 +18,8 @@ import numpy as np
 from scipy.stats import spearmanr
 
 from forest_model.evaluation.closed_loop import StowRecord
+from forest_model.planning import Objective
+from forest_model.sim.family import BASE
 
 __all__ = ['BIN_METRICS', 'DIFFERENCE_METRICS', 'REFERENCES', 'closed_loop_metrics',
            'plot_closed_loop', 'write_closed_loop_report']
@@ -253,13 +255,22 @@ def write_closed_loop_report(out_dir: str | Path, metrics: Mapping,
     """report.md: protocol, the per-policy table, oracle gain shares, first-stow regret."""
     proto = metrics['protocol']
     names = list(metrics['policies'])
+    fill_max = proto.get('fill_max', BASE.fill_max)
+    fill = (f'the bins and fills of `forest sim --seed {proto["seed"]}`'
+            if fill_max == BASE.fill_max else
+            f'the bins of `forest sim --seed {proto["seed"]}`, pre-filled to 5-{fill_max:.0%} '
+            'of the width')
+    objective = proto.get('objective')
+    terms = (f'Objective of the forest policies: {Objective(**objective).describe()} '
+             '(forest_geometric: the same on the geometric DLO). ' if objective else '')
     lines = ['# Closed-loop planning in the simulator', '',
              f'Command: `{proto["command"]}`', '',
              f'Bins {proto["first_bin"]}..{proto["first_bin"] + proto["bins"] - 1} of seed '
-             f'{proto["seed"]} (the bins and fills of `forest sim --seed {proto["seed"]}`), '
+             f'{proto["seed"]} ({fill}), '
              f'stow budget {proto["budget"]}, candidates: {proto["positions"]} direct + '
              f'{proto["sweeps"]} sweeps (`propose_candidates`), oracle over '
              f'{proto["oracle_seeds"]} noise seeds of its own. FOREST: {proto["forest"]}. '
+             f'{terms}'
              'Every policy sees the same bins, items and execution-noise seeds; a bin ends '
              'when the item cannot fit even after a sweep, at the model capacity, after a '
              'failed stow, or at the budget. Means over bins with 95% bootstrap intervals '

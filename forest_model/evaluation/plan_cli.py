@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 from functools import partial
 import json
+import math
 from pathlib import Path
 import shlex
 import sys
@@ -32,6 +33,8 @@ from forest_model.evaluation.closed_loop_report import (
     write_closed_loop_report,
 )
 from forest_model.online.engine import ForesightEngine
+from forest_model.planning import DLO_SOURCES, PLANNER_OBJECTIVE, Objective
+from forest_model.sim.family import BASE
 from forest_model.world.model import WorldModel
 
 __all__ = ['add_arguments', 'load_policies', 'run']
@@ -54,6 +57,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='index of the first bin (default 0)')
     parser.add_argument('--budget', type=int, default=8, metavar='N',
                         help='stows per bin at most (default 8)')
+    parser.add_argument('--fill-max', type=float, default=BASE.fill_max, metavar='F',
+                        help='pre-fill of each bin drawn in [0.05, F] of its width (default '
+                             f"{BASE.fill_max:g}, the generator's; smaller: emptier bins, "
+                             'more stows per bin)')
     parser.add_argument('--policies', default=','.join(DEFAULT_POLICIES), metavar='LIST',
                         help=f'comma-separated, of {", ".join(POLICIES)} (default: all but '
                              "forest_node, FOREST at the foresight node's sampling)")
@@ -69,9 +76,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--samples', type=int, default=PLANNER_SAMPLES, metavar='N',
                         help=f"FOREST's samples per candidate (default {PLANNER_SAMPLES}, the "
                              "planner's)")
-    parser.add_argument('--confidence-weight', type=float, default=0.02, metavar='M',
-                        help="meters of DLO traded for a confidence of 1 in FOREST's choice "
-                             "(default 0.02, the planner's)")
+    default = PLANNER_OBJECTIVE
+    parser.add_argument('--objective', choices=DLO_SOURCES, default=default.dlo,
+                        help="the DLO the forest policies rank by: the learned DLO predictor's "
+                             'on the predicted masks or their geometric DLO (default '
+                             f"{default.dlo}, the planner's; forest_geometric always uses the "
+                             'geometric one)')
+    parser.add_argument('--confidence-weight', type=float, default=default.confidence_weight,
+                        metavar='M',
+                        help="meters of DLO traded for a confidence of 1 in the forest "
+                             f"policies' choice (default {default.confidence_weight:g}, the "
+                             "planner's)")
+    parser.add_argument('--sweep-cost', type=float, default=default.sweep_cost_m, metavar='M',
+                        help="meters subtracted from a sweep candidate's score in the forest "
+                             f"policies' choice (default {default.sweep_cost_m:g}, the "
+                             "planner's)")
     parser.add_argument('--checkpoint', metavar='CKPT',
                         help='FOREST world-model checkpoint (default: the shipped one)')
     parser.add_argument('--dlo', metavar='DLO.pt',
@@ -86,13 +105,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def load_policies(names: tuple[str, ...], checkpoint: str, dlo_path: str, steps: int,
-                  samples: int, confidence_weight: float) -> dict[str, Policy]:
+                  samples: int, objective: Objective) -> dict[str, Policy]:
     """Load the models the named policies need and build them (picklable via partial)."""
     needs_model = any(n.startswith('forest') for n in names)
     dlo = DloPredictor.load(dlo_path) if ('dlo_cpg' in names or needs_model) else None
     engine = ForesightEngine(WorldModel.load(checkpoint), dlo) if needs_model else None
     return build_policies(names, engine=engine, dlo=dlo, steps=steps, samples=samples,
-                          confidence_weight=confidence_weight)
+                          objective=objective)
 
 
 def _check(args: argparse.Namespace) -> tuple[str, ...]:
@@ -105,9 +124,12 @@ def _check(args: argparse.Namespace) -> tuple[str, ...]:
                              ('--workers', args.workers, 1), ('--threads', args.threads, 1)):
         if value < low:
             raise InvalidInputError(f'{flag}: expected >= {low}, got {value}')
-    if args.confidence_weight < 0:
-        raise InvalidInputError(f'--confidence-weight: expected >= 0, got '
-                                f'{args.confidence_weight}')
+    for flag, value in (('--confidence-weight', args.confidence_weight),
+                        ('--sweep-cost', args.sweep_cost)):
+        if not 0 <= value < math.inf:
+            raise InvalidInputError(f'{flag}: expected a finite number >= 0, got {value}')
+    if not 0.05 <= args.fill_max <= 1:
+        raise InvalidInputError(f'--fill-max: expected in [0.05, 1], got {args.fill_max}')
     for flag, path in (('--checkpoint', args.checkpoint), ('--dlo', args.dlo)):
         if path is not None and not Path(path).is_file():
             raise InvalidInputError(f'{flag}: no such file: {path}')
@@ -120,13 +142,15 @@ def run(args: argparse.Namespace) -> int:
     cfg = ClosedLoopConfig(seed=args.seed, bins=args.bins, first_bin=args.first_bin,
                            budget=args.budget, oracle_seeds=args.oracle_seeds,
                            positions=args.positions, sweeps=args.sweeps,
-                           height_px=args.height)
+                           height_px=args.height, fill_max=args.fill_max)
     cfg.validate()
+    objective = Objective(dlo=args.objective, confidence_weight=args.confidence_weight,
+                          sweep_cost_m=args.sweep_cost)
     torch.set_num_threads(args.threads)
     checkpoint = args.checkpoint or str(default_world_model_path())
     dlo_path = args.dlo or str(default_dlo_path())
     make = partial(load_policies, names, checkpoint, dlo_path, args.steps, args.samples,
-                   args.confidence_weight)
+                   objective)
     records, summaries = run_closed_loop(cfg, make, workers=args.workers,
                                          progress=not args.no_progress)
     metrics = closed_loop_metrics(records, summaries)
@@ -136,8 +160,8 @@ def run(args: argparse.Namespace) -> int:
         **{k: v for k, v in cfg.__dict__.items() if k != 'physics'},
         'policies': list(names), 'checkpoint': checkpoint, 'dlo': dlo_path,
         'forest': f'{args.steps} steps x {args.samples} samples, seed 0, K candidates in one '
-                  f'batched call, planning.choose with confidence weight '
-                  f'{args.confidence_weight}',
+                  'batched call, planning.choose',
+        'objective': objective.to_dict(),
         'workers': args.workers}
     metrics['seconds'] = time.perf_counter() - t0
     out = Path(args.out)

@@ -1,5 +1,6 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""Closed-loop planning: every policy on 3 small bins, and the bookkeeping behind its table."""
+"""Closed-loop planning: every policy on 3 small bins, the bookkeeping behind its table, the
+planner objective of the forest policies and the emptier-bin protocol."""
 
 from collections import defaultdict
 import json
@@ -11,6 +12,7 @@ import torch
 from forest_model.checkpoints import default_dlo_path
 from forest_model.cli import main
 from forest_model.dlo import DloPredictor
+from forest_model.evaluation import closed_loop
 from forest_model.evaluation.cli import finite_json
 from forest_model.evaluation.closed_loop import (
     NOISE,
@@ -18,6 +20,7 @@ from forest_model.evaluation.closed_loop import (
     POLICIES,
     ClosedLoopConfig,
     build_policies,
+    run_bin,
     run_closed_loop,
 )
 from forest_model.evaluation.closed_loop_report import (
@@ -28,7 +31,9 @@ from forest_model.evaluation.closed_loop_report import (
     write_closed_loop_report,
 )
 from forest_model.online.engine import ForesightEngine
-from forest_model.sim.catalogue import ItemSpec
+from forest_model.planning import Objective
+from forest_model.sim.catalogue import ItemSpec, sample_bin
+from forest_model.sim.generate import fill_bin
 from forest_model.sim.world import StowWorld
 from forest_model.types import StowIntent
 from forest_model.world.config import WorldConfig
@@ -40,11 +45,15 @@ CFG = ClosedLoopConfig(seed=2000, bins=3, first_bin=1, budget=2, oracle_seeds=2)
 
 
 @pytest.fixture(scope='module')
-def run():
+def engine():
     cfg = WorldConfig(resolution=32, vae_widths=(4, 8, 8), patch=2, rgb_patch=16, width=32,
                       depth=1, heads=2, diffusion_steps=50)
     torch.manual_seed(0)
-    engine = ForesightEngine(WorldModel(cfg, ForestDiT(cfg), MaskVAE(cfg.vae)))
+    return ForesightEngine(WorldModel(cfg, ForestDiT(cfg), MaskVAE(cfg.vae)))
+
+
+@pytest.fixture(scope='module')
+def run(engine):
     policies = build_policies(POLICIES, engine=engine, dlo=DloPredictor.load(default_dlo_path()),
                               steps=1, samples=1, node_steps=1, node_samples=1)
     return run_closed_loop(CFG, lambda: policies, progress=False, keep_snapshots=True)
@@ -162,3 +171,60 @@ def test_cli_writes_outputs_and_refuses_bad_input(tmp_path, capsys):
     assert main(['plan-eval', '--out', str(tmp_path), '--policies', 'forest,best']) == 1
     err = capsys.readouterr().err.strip()
     assert '\n' not in err and "--policies: unknown ['best']" in err
+    for flag, bad in (('--sweep-cost', '-0.01'), ('--confidence-weight', 'inf'),
+                      ('--fill-max', '0.01')):
+        assert main(['plan-eval', '--out', str(tmp_path), '--policies', 'heuristic', flag,
+                     bad]) == 1
+        assert f'error: {flag}: expected' in capsys.readouterr().err, flag
+
+
+def test_forest_policies_choose_under_the_objective(engine, run):
+    records, _ = run
+    geometric = build_policies(['forest'], engine=engine, steps=1, samples=1,
+                               objective=Objective(dlo='geometric'))['forest']
+    no_sweeps = build_policies(['forest'], engine=engine, steps=1, samples=1,
+                               objective=Objective(sweep_cost_m=1.0))['forest']
+    picks = []
+    for b in (1, 2, 3):
+        mine, _ = run_bin(CFG, b, 'forest', geometric)   # = forest_geometric, pick for pick
+        assert [r.choice for r in mine] == [r.choice for r in records
+                                            if (r.policy, r.bin_index) == ('forest_geometric', b)]
+        mine, _ = run_bin(CFG, b, 'forest', no_sweeps)
+        picks += [(r.mode, r.direct_candidates) for r in mine]
+    assert any(direct for _, direct in picks)
+    assert all(mode == 'direct' for mode, direct in picks if direct)
+
+
+def _start_hash(b):
+    """The bin's state before its first stow as the closed loop drew it before --fill-max."""
+    rng = _rng(CFG.seed, b)
+    world = StowWorld(sample_bin(rng), config=CFG.physics)
+    fill_bin(world, rng)
+    return closed_loop._hash(world.snapshot())
+
+
+def test_fill_max_empties_the_same_bins_and_the_default_fill_is_the_generators(tmp_path):
+    stows, bins = {}, (3, 4, 5)
+    for fill in ('default', '0.25'):
+        out = tmp_path / fill
+        argv = ['plan-eval', '--out', str(out), '--bins', '3', '--first-bin', '3',
+                '--policies', 'heuristic', '--oracle-seeds', '1', '--no-progress']
+        assert main(argv + ([] if fill == 'default' else ['--fill-max', fill])) == 0
+        metrics = json.loads((out / 'metrics.json').read_text())
+        summaries = metrics['bin_summaries']
+        assert [s['bin_index'] for s in summaries] == list(bins)
+        assert [s['bin_width_m'] for s in summaries] == \
+            [sample_bin(_rng(CFG.seed, b)).width_m for b in bins]     # the same bins
+        stows[fill] = [s['stows'] for s in summaries]
+        first = [r for r in metrics['stows'] if r['step'] == 0]
+        report = (out / 'report.md').read_text()
+        if fill == 'default':   # the default pre-fill is the generator's, item for item
+            assert metrics['protocol']['fill_max'] == 0.65
+            assert first and all(r['pre_hash'] == _start_hash(r['bin_index']) for r in first)
+            assert 'the bins and fills of `forest sim --seed 2000`' in report
+        else:
+            assert metrics['protocol']['fill_max'] == 0.25
+            assert 'pre-filled to 5-25% of the width' in report
+    # bins 3..5 of seed 2000: as many stows in every bin, more in total (0, 0, 2 -> 3, 0, 2)
+    assert all(e >= d for e, d in zip(stows['0.25'], stows['default']))
+    assert sum(stows['0.25']) > sum(stows['default'])
