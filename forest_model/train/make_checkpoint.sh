@@ -21,13 +21,13 @@ mkdir -p "$work"
 read -r procs < <("$py" -c "from forest_model.train.recipes import recipe
 print(recipe('$recipe').processes)")
 bags=()
-while read -r seed events height; do
+while read -r seed events height family; do
   bags+=("$work/bag_$seed")
   [ -d "$work/bag_$seed" ] || "$forest" sim --events "$events" --seed "$seed" \
-      --height "$height" --out "$work/bag_$seed" --no-progress &
+      --height "$height" --world "$family" --out "$work/bag_$seed" --no-progress &
 done < <("$py" -c "from forest_model.train.recipes import recipe
 d = recipe('$recipe').data
-print('\n'.join(f'{s} {d.events_per_seed} {d.height_px}' for s in d.seeds))")
+print('\n'.join(f'{s} {d.events_per_seed} {d.height_px} {d.family}' for s in d.seeds))")
 wait
 "$forest" build-dataset "${bags[@]}" --out "$work/cache" --workers 2
 common=(--recipe "$recipe" --cache "$work/cache" --threads 1)

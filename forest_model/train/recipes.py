@@ -24,11 +24,14 @@ __all__ = ['DataRecipe', 'DloRecipe', 'InitFrom', 'RECIPES', 'Recipe', 'VAERecip
 
 @dataclass(frozen=True)
 class DataRecipe:
-    """Simulated training stows (`forest sim --events N --seed S --height H` per seed)."""
+    """Simulated training stows (`forest sim --events N --seed S --height H --world F` per
+    seed)."""
 
     seeds: tuple[int, ...] = (101, 102, 103, 104)
     events_per_seed: int = 2500
     height_px: int = 64
+    #: the simulator's world family (forest_model/sim/family.py; bags/README.md).
+    family: str = 'base'
 
 
 @dataclass(frozen=True)
@@ -173,6 +176,11 @@ _CPU = Recipe(name='cpu', model=preset('cpu'), processes=2,
 
 RECIPES: dict[str, Recipe] = {
     'cpu': _CPU,
+    # The cpu recipe on the randomized world family (domain randomization: items, materials,
+    # bins, actuation, planner conventions and cameras drawn per bin, bags/README.md), at
+    # seeds of its own; every other setting as cpu.
+    'cpu-randomized': _CPU.with_(name='cpu-randomized').with_(
+        'data', family='randomized', seeds=(121, 122, 123, 124)),
     # The paper's architecture as written (no slot prior, no intent map, no residual prior,
     # epsilon prediction) at the cpu recipe's size and budget, sampled at the paper's
     # protocol: the baseline the cpu recipe's deviations are measured against.
