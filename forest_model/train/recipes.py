@@ -69,6 +69,10 @@ class WorldRecipe:
     #: and properties zeroed, StowBatch.without_condition) so that classifier-free
     #: guidance can sample (SamplingConfig.direct_guidance / sweep_guidance); 0 = off.
     cond_dropout: float = 0.0
+    #: rehearsal: the fraction of each batch drawn from a second cache (`forest train
+    #: --mix-cache`, e.g. the simulator stows the init checkpoint was trained on) while
+    #: adapting to new recordings, against forgetting; 0 = off (no second cache read).
+    mix_fraction: float = 0.0
 
 
 @dataclass(frozen=True)
