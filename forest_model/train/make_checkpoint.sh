@@ -7,7 +7,8 @@
 # -> stage 1 -> `forest train --recipe cpu` for the mask VAE, the world model (on the
 # recipe's DDP processes, one thread each) and the DLO predictor.
 #   forest_model/train/make_checkpoint.sh [WORK_DIR]     (default /tmp/forest_ckpt)
-# Environment: RECIPE (default cpu); WORLD_ARGS (extra `forest train --stage world` flags,
+# Environment: RECIPE (default cpu; another recipe, e.g. cpu-randomized, writes
+# forest_<recipe>_j.pt and dlo_<recipe>.pt into WORK_DIR instead); WORLD_ARGS (extra `forest train --stage world` flags,
 # e.g. --iters 100 for a smoke run). About 47 minutes on a 2-core CPU.
 set -euo pipefail
 
@@ -31,15 +32,20 @@ print('\n'.join(f'{s} {d.events_per_seed} {d.height_px} {d.family}' for s in d.s
 wait
 "$forest" build-dataset "${bags[@]}" --out "$work/cache" --workers 2
 common=(--recipe "$recipe" --cache "$work/cache" --threads 1)
+# The recipe cpu replaces the shipped files; any other recipe writes its own into WORK_DIR.
+if [ "$recipe" = cpu ]; then
+  dest="$root/forest_model/checkpoints" world_file=forest_cpu_j dlo_file=dlo_cpu
+else
+  dest="$work" world_file="forest_${recipe}_j" dlo_file="dlo_${recipe}"
+fi
 "$forest" train --stage vae "${common[@]}" --out "$work/vae.pt"
-cp "$work/vae.png" "$root/forest_model/checkpoints/forest_cpu_j_vae_curve.png"
+cp "$work/vae.png" "$dest/${world_file}_vae_curve.png"
 "$root/.venv/bin/torchrun" --standalone --nproc-per-node "$procs" -m forest_model.cli \
     train --stage world "${common[@]}" --vae "$work/vae.pt" --out "$work/world.pt" \
-    --export "$root/forest_model/checkpoints/forest_cpu_j.pt" ${WORLD_ARGS:-}
-cp "$work/world.png" "$root/forest_model/checkpoints/forest_cpu_j_curves.png"
+    --export "$dest/$world_file.pt" ${WORLD_ARGS:-}
+cp "$work/world.png" "$dest/${world_file}_curves.png"
 # The DLO predictor shipped beside it (frozen mask-VAE encoder, ground-truth post masks only).
-"$forest" train --stage dlo "${common[@]}" --vae "$work/vae.pt" \
-    --out "$root/forest_model/checkpoints/dlo_cpu.pt"
+"$forest" train --stage dlo "${common[@]}" --vae "$work/vae.pt" --out "$dest/$dlo_file.pt"
 # The sampling config stored in the checkpoint (strengths 0.8 / 0.8, keep-in-place 0.6,
 # 16 samples x 10 steps) was chosen on validation seed 6000:
 # docs/experiments/2026-12-13-sampling-strengths-keep-in-place.md.
