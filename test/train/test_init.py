@@ -74,7 +74,9 @@ def test_world_init_from_the_shipped_file_starts_from_its_weights(adapted, world
     init = load_checkpoint(world_checkpoint, FORMAT_WORLD)
     full = load_checkpoint(adapted['out'], FORMAT_WORLD, required=('model', 'ema', 'optimizer'))
     assert full['step'] == 1
-    assert full['config'] == init['config'] and full['sampling'] == init['sampling']
+    assert full['config'] == init['config']
+    # as configs: fields added since the shipped file was written take their defaults
+    assert SamplingConfig.from_dict(full['sampling']) == SamplingConfig.from_dict(init['sampling'])
     rec = Recipe.from_dict(full['recipe'])
     assert rec.name == 'adapt' and rec.model == WorldConfig.from_dict(init['config'])
     assert (rec.init.path, rec.init.step, len(rec.init.sha256)) == ('forest_cpu_j.pt', 8000, 16)
