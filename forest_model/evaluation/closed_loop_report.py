@@ -14,15 +14,21 @@ import math
 from pathlib import Path
 
 from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 import numpy as np
 from scipy.stats import spearmanr
 
-from forest_model.evaluation.closed_loop import StowRecord
+from forest_model.evaluation.closed_loop import RENDER, ClosedLoopConfig, StowRecord, execute_from
 from forest_model.planning import Objective
+from forest_model.sim.catalogue import ItemSpec
 from forest_model.sim.family import BASE
+from forest_model.sim.generate import world_pieces
+from forest_model.sim.render import render_bin
+from forest_model.sim.world import StowWorld
+from forest_model.types import StowIntent, StowMode
 
 __all__ = ['BIN_METRICS', 'DIFFERENCE_METRICS', 'REFERENCES', 'closed_loop_metrics',
-           'plot_closed_loop', 'write_closed_loop_report']
+           'example_bin', 'plot_bin_sequence', 'plot_closed_loop', 'write_closed_loop_report']
 
 #: Per-bin metric -> (label, unit). Means over bins; DLO and score are per-stow means of a bin.
 BIN_METRICS = {
@@ -229,6 +235,93 @@ def plot_closed_loop(metrics: Mapping, path: str | Path) -> Path:
     path = Path(path)
     fig.savefig(path, dpi=110)
     return path
+
+
+def example_bin(records: Sequence[StowRecord], policies: Sequence[str]) -> int | None:
+    """The bin where the policies' item counts differ most (ties: more stows, lower index);
+    None when no bin holds a stow of every policy."""
+    per: dict[int, dict[str, list[StowRecord]]] = {}
+    for r in records:
+        per.setdefault(r.bin_index, {}).setdefault(r.policy, []).append(r)
+    best, key = None, None
+    for b, by in sorted(per.items()):
+        if not all(by.get(p) for p in policies):
+            continue
+        items = [sum(r.success for r in by[p]) for p in policies]
+        k = (max(items) - min(items), sum(len(by[p]) for p in policies), -b)
+        if key is None or k > key:
+            best, key = b, k
+    return best
+
+
+def plot_bin_sequence(records: Sequence[StowRecord], cfg: ClosedLoopConfig, bin_index: int,
+                      policies: Sequence[str], path: str | Path) -> Path:
+    """One row per policy: the bin before each stow with the chosen placement (and sweep)
+    box drawn on it, then the bin after its last stow. Needs the records' snapshots
+    (run_closed_loop(..., keep_snapshots=True)); the last post state is re-executed from its
+    snapshot with the evaluation's own noise seed, so it is the state the policy left."""
+    rows = {p: sorted((r for r in records if r.bin_index == bin_index and r.policy == p),
+                      key=lambda r: r.step) for p in policies}
+    if any(r.snapshot is None for rs in rows.values() for r in rs):
+        raise ValueError('plot_bin_sequence: the records were kept without snapshots')
+    cols = max(len(rs) for rs in rows.values()) + 1
+    fig = Figure(figsize=(2.1 * cols, 2.3 * len(policies) + 0.4))
+    axes = np.asarray(fig.subplots(len(policies), cols, squeeze=False))
+    for i, policy in enumerate(policies):
+        recs = rows[policy]
+        images, titles, boxes = [], [], []
+        world = None
+        for r in recs:
+            world = StowWorld.from_snapshot(r.snapshot, config=cfg.physics)
+            images.append(_render(world, cfg, r.step))
+            intent = StowIntent.from_vector(np.asarray(r.intents[r.choice], np.float32))
+            boxes.append(intent)
+            titles.append(f'stow {r.step + 1}: {r.mode}\nDLO {r.dlo_m:+.3f} m'
+                          + ('' if r.success else ' FAILED'))
+        if recs:
+            last = recs[-1]
+            intent = StowIntent.from_vector(np.asarray(last.intents[last.choice], np.float32))
+            execute_from(world, last.snapshot, intent, ItemSpec.from_dict(last.item),
+                         _rng(*last.noise_entropy))
+            images.append(_render(world, cfg, last.step + 1))
+            boxes.append(None)
+            items = sum(r.success for r in recs)
+            titles.append(f'after: {items} stowed\nLO {last.lo_after_m:.3f} m')
+        for j, ax in enumerate(axes[i]):
+            ax.set_axis_off()
+            if j >= len(images):
+                continue
+            img = images[j]
+            ax.imshow(img)
+            h, w = img.shape[:2]
+            if boxes[j] is not None:
+                for box, colour in ((boxes[j].placement_box, 'yellow'),
+                                    (boxes[j].sweep_box if boxes[j].mode
+                                     == StowMode.SWEEP_INSERT else None, 'cyan')):
+                    if box is not None:
+                        x1, y1, x2, y2 = box
+                        ax.add_patch(Rectangle((x1 * w, y1 * h), (x2 - x1) * w, (y2 - y1) * h,
+                                               fill=False, edgecolor=colour, linewidth=1.2))
+            ax.set_title(titles[j], fontsize=7)
+        axes[i][0].text(-0.08, 0.5, _LABELS.get(policy, policy), transform=axes[i][0].transAxes,
+                        rotation=90, ha='right', va='center', fontsize=8)
+    fig.suptitle(f'bin {bin_index} of seed {cfg.seed}: the same items and noise for every row '
+                 '(yellow: placement box, cyan: sweep box)', fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _render(world: StowWorld, cfg: ClosedLoopConfig, step: int) -> np.ndarray:
+    rgb, _, _ = render_bin(world.bin, world_pieces(world), max(cfg.height_px, 96),
+                           _rng(cfg.seed, step, RENDER))
+    return rgb
+
+
+def _rng(*entropy: int) -> np.random.Generator:
+    """The closed loop's seeding: one generator per purpose (closed_loop._seq)."""
+    return np.random.default_rng(np.random.SeedSequence([int(e) for e in entropy]))
 
 
 def _decisions_md(table: Mapping, title: str) -> list[str]:

@@ -29,6 +29,8 @@ from forest_model.evaluation.closed_loop import (
 )
 from forest_model.evaluation.closed_loop_report import (
     closed_loop_metrics,
+    example_bin,
+    plot_bin_sequence,
     plot_closed_loop,
     write_closed_loop_report,
 )
@@ -152,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
     make = partial(load_policies, names, checkpoint, dlo_path, args.steps, args.samples,
                    objective)
     records, summaries = run_closed_loop(cfg, make, workers=args.workers,
-                                         progress=not args.no_progress)
+                                         progress=not args.no_progress, keep_snapshots=True)
     metrics = closed_loop_metrics(records, summaries)
     metrics['protocol'] = {
         'command': shlex.join(['forest', 'plan-eval', *sys.argv[2:]])
@@ -167,10 +169,19 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     plot = plot_closed_loop(metrics, out / 'closed_loop.png')
+    plots = [str(plot)]
+    pair = [p for p in ('heuristic', 'forest') if p in names] or list(names[:2])
+    example = example_bin(records, pair)
+    if example is not None:
+        plots.append(str(plot_bin_sequence(records, cfg, example, pair,
+                                           out / 'example_bin.png')))
+        metrics['example_bin'] = {'bin_index': example, 'policies': pair}
+    for r in records:
+        r.snapshot = None
     metrics['bin_summaries'] = summaries
     metrics['stows'] = [r.to_dict() for r in records]
     (out / 'metrics.json').write_text(json.dumps(finite_json(metrics), indent=1))
-    write_closed_loop_report(out, metrics, [str(plot)])
+    write_closed_loop_report(out, metrics, plots)
     for p, e in metrics['policies'].items():
         items = e['items_per_bin']
         print(f'{p}: items/bin {items["mean"]:.2f} [{items["low"]:.2f}, {items["high"]:.2f}], '

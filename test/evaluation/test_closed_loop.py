@@ -166,7 +166,13 @@ def test_cli_writes_outputs_and_refuses_bad_input(tmp_path, capsys):
                  '--budget', '1', '--steps', '1', '--samples', '1', '--no-progress']) == 0
     for name in ('report.md', 'metrics.json', 'closed_loop.png'):
         assert (tmp_path / name).is_file()
-    assert len(json.loads((tmp_path / 'metrics.json').read_text())['stows']) >= 6
+    metrics = json.loads((tmp_path / 'metrics.json').read_text())
+    assert len(metrics['stows']) >= 6
+    # the picture sequence of one bin, heuristic beside FOREST, linked from the report
+    assert metrics['example_bin']['policies'] == ['heuristic', 'forest']
+    picture = tmp_path / 'example_bin.png'
+    assert picture.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and picture.stat().st_size > 5000
+    assert 'example_bin.png' in (tmp_path / 'report.md').read_text()
     capsys.readouterr()
     assert main(['plan-eval', '--out', str(tmp_path), '--policies', 'forest,best']) == 1
     err = capsys.readouterr().err.strip()
