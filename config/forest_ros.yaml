@@ -48,7 +48,7 @@ planner_node:
     sweeps: 3
     steps: 2
     samples: 4
-    objective: learned
+    objective: geometric
     confidence_weight: 0.02
     sweep_cost_m: 0.0
     deadline_s: 5.0

@@ -103,11 +103,13 @@ class Objective:
 
     score = DLO (m, higher = less space used; learned or geometric)
     + confidence_weight * confidence - sweep_cost_m * [the candidate is a sweep].
-    The default is planner_node's rule: learned DLO, 0.02 m per unit of confidence, no
-    sweep cost.
+    The default is planner_node's rule: the geometric DLO of the predicted masks, 0.02 m per
+    unit of confidence, no sweep cost. (Until 2026-12-15 it ranked by the learned DLO, which
+    stows 0.135 [0.030, 0.250] fewer items per bin in the closed loop:
+    docs/experiments/2026-12-15-closed-loop-objective.md.)
     """
 
-    dlo: str = 'learned'
+    dlo: str = 'geometric'
     confidence_weight: float = 0.02
     sweep_cost_m: float = 0.0
 

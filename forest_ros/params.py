@@ -178,11 +178,11 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
                       'which scores as 10 or 50, docs/results/README.md)', _int_range(1, 1000)),
         'samples': Spec(4, 'samples per candidate (K = 8 x 4 at 2 steps answers in about '
                         '0.3 s here)', _int_range(1, 16)),
-        'objective': Spec('learned', "the DLO the choice ranks by: 'learned' (the DLO "
-                          "predictor's on the predicted masks) or 'geometric' (the LO change "
-                          'of the predicted masks); score = DLO + confidence_weight x '
-                          'confidence - sweep_cost_m for a sweep (forest_model.planning.'
-                          'Objective)', _one_of(*DLO_SOURCES)),
+        'objective': Spec('geometric', "the DLO the choice ranks by: 'geometric' (the LO "
+                          "change of the predicted masks) or 'learned' (the DLO predictor's on "
+                          'the predicted masks; it stows fewer items in the closed loop); '
+                          'score = DLO + confidence_weight x confidence - sweep_cost_m for a '
+                          'sweep (forest_model.planning.Objective)', _one_of(*DLO_SOURCES)),
         'confidence_weight': Spec(0.02, 'meters of DLO traded for a confidence of 1',
                                   _finite_non_negative),
         'sweep_cost_m': Spec(0.0, "meters subtracted from a sweep candidate's score",

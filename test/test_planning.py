@@ -61,10 +61,12 @@ def test_choose_prefers_higher_dlo_and_confidence():
     cands = propose_candidates(slots, _item(8, 20), positions=3, sweeps=1)
     dlo = [-0.10, -0.05, -0.05, float('nan')][:len(cands)]
     conf = [0.9, 0.2, 0.9, 1.0][:len(cands)]
-    choice = choose(cands, dlo, conf, objective=Objective(confidence_weight=0.02))
-    assert choice.index == 2 and choice.reason.startswith('candidate 2')
+    for objective in (Objective(dlo='learned'), Objective()):   # either DLO, the same rule
+        choice = choose(cands, dlo, conf, dlo_geometric_m=dlo, objective=objective)
+        assert choice.index == 2 and choice.reason.startswith('candidate 2')
     with pytest.raises(InvalidInputError):
-        choose(cands, [float('nan')] * len(cands), conf[:len(cands)])
+        choose(cands, [float('nan')] * len(cands), conf[:len(cands)],
+               objective=Objective(dlo='learned'))
     with pytest.raises(InvalidInputError):
         choose([], [], [])
 
@@ -76,37 +78,41 @@ def _direct_and_sweeps():
 
 
 def test_default_objective_is_the_planners_rule():
-    assert PLANNER_OBJECTIVE == Objective('learned', 0.02, 0.0)
+    assert PLANNER_OBJECTIVE == Objective('geometric', 0.02, 0.0) == Objective()
     cands = _direct_and_sweeps()
     rng = np.random.default_rng(0)
     for _ in range(20):
-        dlo, conf = rng.normal(-0.08, 0.03, 4), rng.random(4)
-        choice = choose(cands, dlo, conf)
-        assert choice.index == int(np.argmax(dlo + 0.02 * conf))
-        assert choice.score == pytest.approx(float(np.max(dlo + 0.02 * conf)))
-    assert 'by learned DLO + 0.02 x confidence' in choice.reason
+        learned, geo, conf = rng.normal(-0.08, 0.03, 4), rng.normal(-0.08, 0.03, 4), rng.random(4)
+        choice = choose(cands, learned, conf, dlo_geometric_m=geo)
+        assert choice.index == int(np.argmax(geo + 0.02 * conf))
+        assert choice.score == pytest.approx(float(np.max(geo + 0.02 * conf)))
+    assert 'by geometric DLO + 0.02 x confidence' in choice.reason
     assert 'sweep' not in choice.reason.split(' by ')[1]   # no sweep term when it costs 0
 
 
 def test_a_sweep_cost_flips_the_choice_to_a_direct_insert():
     cands = _direct_and_sweeps()
     dlo, conf = [-0.09, -0.08, -0.05, -0.10], [0.5, 0.5, 0.5, 0.5]
-    assert choose(cands, dlo, conf).index == 2                     # the sweep keeps most LO
-    cost = Objective(sweep_cost_m=0.035)
+    learned = Objective(dlo='learned')
+    assert choose(cands, dlo, conf, objective=learned).index == 2   # the sweep keeps most LO
+    cost = Objective(dlo='learned', sweep_cost_m=0.035)
     choice = choose(cands, dlo, conf, objective=cost)
     assert choice.index == 1 and choice.reason.startswith('candidate 1 (direct insert')
     assert '- 0.035 m per sweep' in choice.reason
     assert 'next: candidate 2' in choice.reason and 'sweep cost 0.035 m' in choice.reason
     assert choice.score == pytest.approx(-0.08 + 0.02 * 0.5)
-    assert choose(cands, dlo, conf, objective=Objective(sweep_cost_m=0.02)).index == 2
+    assert choose(cands, dlo, conf,
+                  objective=Objective(dlo='learned', sweep_cost_m=0.02)).index == 2
+    assert choose(cands, dlo, conf, dlo_geometric_m=dlo,
+                  objective=Objective(sweep_cost_m=0.035)).index == 1   # geometric alike
 
 
 def test_geometric_and_learned_objectives_pick_where_they_disagree():
     cands = _direct_and_sweeps()
     learned, geometric, conf = [-0.05, -0.09, -0.07, -0.08], [-0.10, -0.04, -0.07, -0.08], [1] * 4
-    assert choose(cands, learned, conf, dlo_geometric_m=geometric).index == 0
-    choice = choose(cands, learned, conf, dlo_geometric_m=geometric,
-                    objective=Objective(dlo='geometric'))
+    assert choose(cands, learned, conf, dlo_geometric_m=geometric,
+                  objective=Objective(dlo='learned')).index == 0
+    choice = choose(cands, learned, conf, dlo_geometric_m=geometric)
     assert choice.index == 1 and 'geometric DLO -0.040 m' in choice.reason
     # a candidate with no finite geometric DLO is never picked under that objective
     geometric[1] = float('nan')

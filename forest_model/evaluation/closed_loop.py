@@ -59,10 +59,10 @@ __all__ = ['ClosedLoopConfig', 'Decision', 'POLICIES', 'PLANNER_SAMPLES', 'PLANN
            'oracle_scores', 'run_bin', 'run_closed_loop', 'stow_score']
 
 #: Policy names in report order. forest: FOREST at the planner's sampling, chosen by
-#: ``planning.choose`` under the run's objective (by default planner_node's: the learned DLO
-#: of the predicted masks); forest_geometric: the same objective on the geometric DLO of the
-#: predicted masks; forest_node: the objective at the foresight node's (the checkpoint's)
-#: sampling.
+#: ``planning.choose`` under the run's objective (by default planner_node's: the geometric
+#: DLO of the predicted masks; ``--objective learned``: the DLO predictor's);
+#: forest_geometric: the same objective, always on the geometric DLO; forest_node: the
+#: objective at the foresight node's (the checkpoint's) sampling.
 POLICIES = ('random', 'heuristic', 'cp_gravity', 'dlo_cpg', 'forest', 'forest_geometric',
             'forest_node', 'oracle')
 #: planner_node's defaults (forest_ros/params.py, table 'planner'): 2 steps x 4 samples.

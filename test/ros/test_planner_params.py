@@ -53,7 +53,7 @@ def _answer(node, stow_id, learned, geometric):
 def test_objective_parameters_are_declared_with_the_planners_rule(ros_context):
     node = PlannerNode(context=ros_context)
     try:
-        assert node.get_parameter('objective').value == 'learned'
+        assert node.get_parameter('objective').value == 'geometric'
         assert node.get_parameter('sweep_cost_m').value == 0.0
         assert node.objective() == PLANNER_OBJECTIVE
         for name, bad in (('objective', 'best'), ('sweep_cost_m', -0.01),
@@ -62,9 +62,9 @@ def test_objective_parameters_are_declared_with_the_planners_rule(ros_context):
             assert not result.successful and result.reason.startswith(f'{name}: must be'), \
                 (name, result.reason)
         assert node.objective() == PLANNER_OBJECTIVE
-        assert node.set_parameters([Parameter('objective', value='geometric'),
+        assert node.set_parameters([Parameter('objective', value='learned'),
                                     Parameter('sweep_cost_m', value=0.05)])[0].successful
-        assert node.objective() == Objective('geometric', 0.02, 0.05)
+        assert node.objective() == Objective('learned', 0.02, 0.05)
     finally:
         node.destroy_node()
     with pytest.raises(ValueError, match='parameter objective: objective: must be one of'):
@@ -75,8 +75,8 @@ def test_objective_parameters_are_declared_with_the_planners_rule(ros_context):
 def test_the_choice_follows_the_objective_and_choices_path_records_it(ros_context, tmp_path):
     path = tmp_path / 'choices.jsonl'
     learned, geometric = [-0.09, -0.05, -0.10, -0.10], [-0.09, -0.10, -0.06, -0.10]
-    for name, overrides in (('default', []),
-                            ('geometric', [Parameter('objective', value='geometric')]),
+    for name, overrides in (('learned', [Parameter('objective', value='learned')]),
+                            ('geometric', []),
                             ('sweep cost', [Parameter('sweep_cost_m', value=0.05)])):
         node = PlannerNode(context=ros_context, parameter_overrides=[
             Parameter('choices_path', value=str(path)), *overrides])
@@ -90,9 +90,10 @@ def test_the_choice_follows_the_objective_and_choices_path_records_it(ros_contex
     assert [r['success'] for r in lines] == [True] * 3
     # learned: the sweep at 1; geometric: the sweep at 2; a 0.05 m sweep cost: the direct at 0
     assert {k: r['chosen_index'] for k, r in by_id.items()} == \
-        {'default': 1, 'geometric': 2, 'sweep cost': 0}
-    assert by_id['default']['objective'] == {'dlo': 'learned', 'confidence_weight': 0.02,
-                                             'sweep_cost_m': 0.0}
+        {'learned': 1, 'geometric': 2, 'sweep cost': 0}
+    assert by_id['geometric']['objective'] == {'dlo': 'geometric', 'confidence_weight': 0.02,
+                                               'sweep_cost_m': 0.0}          # the default
+    assert by_id['learned']['objective']['dlo'] == 'learned'
     assert by_id['geometric']['objective']['dlo'] == 'geometric'
     assert by_id['sweep cost']['objective']['sweep_cost_m'] == 0.05
     assert by_id['geometric']['dlo_geometric_m'] == pytest.approx(geometric)
