@@ -41,14 +41,14 @@ import torch
 from tqdm import tqdm
 
 from forest_model.dlo import DloPredictor
-from forest_model.errors import ForestError, InvalidInputError
+from forest_model.errors import ConfigError, ForestError, InvalidInputError
 from forest_model.geometry import copy_paste_gravity, lo_from_masks, lo_from_state
 from forest_model.online.engine import ForesightEngine, StowQuery
 from forest_model.planning import PLANNER_OBJECTIVE, Objective, choose, propose_candidates
 from forest_model.sim.catalogue import ItemSpec, sample_bin, sample_item
-from forest_model.sim.family import BASE
-from forest_model.sim.generate import fill_bin, world_pieces
-from forest_model.sim.render import INDUCT_PX_PER_M, render_bin, render_induct
+from forest_model.sim.family import BASE, CellSetting, draw_cell, family
+from forest_model.sim.generate import cell_physics, fill_bin, world_pieces
+from forest_model.sim.render import render_bin, render_induct
 from forest_model.sim.world import CM, PhysicsConfig, StowOutcome, StowWorld
 from forest_model.stage1.build import prepare_pre_state
 from forest_model.stage1.canonical import item_mask_from_induct
@@ -88,8 +88,11 @@ class ClosedLoopConfig:
     height_px: int = 64          # rendered image height (the cpu recipe's data)
     max_items: int = 15          # items a bin may hold (the world model's capacity)
     score_all: bool = True       # record the oracle's values of every policy's candidates
-    fill_max: float = BASE.fill_max  # pre-fill drawn in [0.05, fill_max] of the bin width
+    #: pre-fill drawn in [0.05, fill_max] of the bin width; None: the world's own (base 0.65)
+    fill_max: float | None = None
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    #: the simulator's world family each bin's cell is drawn from (sim/family.py)
+    family: str = 'base'
 
     def validate(self) -> None:
         """Raise InvalidInputError naming the first field out of range."""
@@ -99,8 +102,17 @@ class ClosedLoopConfig:
             value = getattr(self, name)
             if int(value) < low:
                 raise InvalidInputError(f'{name}: expected >= {low}, got {value}')
-        if not 0.05 <= self.fill_max <= 1.0:
+        if self.fill_max is not None and not 0.05 <= self.fill_max <= 1.0:
             raise InvalidInputError(f'fill_max: expected in [0.05, 1], got {self.fill_max}')
+        try:
+            family(self.family)
+        except ConfigError as exc:
+            raise InvalidInputError(str(exc)) from exc
+
+    def cell(self, bin_index: int) -> CellSetting:
+        """The cell of one bin (its family's draw, with fill_max when set)."""
+        cell = draw_cell(self.family, self.seed, bin_index)
+        return cell if self.fill_max is None else replace(cell, fill_max=self.fill_max)
 
 
 def _seq(*entropy: int) -> np.random.Generator:
@@ -313,9 +325,10 @@ def build_policies(names: Sequence[str], *, engine: ForesightEngine | None = Non
     return out
 
 
-def _next_item(items: np.random.Generator, world: StowWorld) -> ItemSpec | None:
+def _next_item(items: np.random.Generator, world: StowWorld, cell: CellSetting
+               ) -> ItemSpec | None:
     for _ in range(50):
-        spec = sample_item(items)
+        spec = sample_item(items, cell)
         if (spec.height_m * CM <= world.H - _MARGIN_CM
                 and spec.width_m * CM <= world.W - _MARGIN_CM):
             return spec
@@ -323,20 +336,21 @@ def _next_item(items: np.random.Generator, world: StowWorld) -> ItemSpec | None:
 
 
 def _observe(world: StowWorld, spec: ItemSpec, cfg: ClosedLoopConfig, bin_index: int,
-             step: int, textures: dict) -> StowState:
+             step: int, textures: dict, cell: CellSetting = BASE) -> StowState:
     pre_rgb, labels, _ = render_bin(world.bin, world_pieces(world), cfg.height_px,
-                                    _seq(cfg.seed, bin_index, step, RENDER), textures=textures)
-    induct = render_induct(spec, _seq(cfg.seed, bin_index, step, INDUCT))
+                                    _seq(cfg.seed, bin_index, step, RENDER), textures=textures,
+                                    cell=cell)
+    induct = render_induct(spec, _seq(cfg.seed, bin_index, step, INDUCT), cell)
     query = StowQuery(f'stow-{cfg.seed}-{bin_index:06d}-{step}', pre_rgb, labels, induct,
                       spec.props, world.bin.width_m, world.bin.height_m)
     pre_slots, small_rgb = prepare_pre_state(pre_rgb, labels, GRID)
-    item = item_mask_from_induct(induct, induct_px_per_m=INDUCT_PX_PER_M,
+    item = item_mask_from_induct(induct, induct_px_per_m=cell.induct_px_per_m,
                                  bin_width_m=world.bin.width_m,
                                  bin_height_m=world.bin.height_m, resolution=GRID)
     candidates = propose_candidates(pre_slots, item, positions=cfg.positions,
                                     sweeps=cfg.sweeps)
     return StowState(bin_index, step, world.snapshot(), spec, query, pre_slots, small_rgb, item,
-                     candidates, cfg.seed, cfg.physics, cfg.oracle_seeds)
+                     candidates, cfg.seed, world.config, cfg.oracle_seeds)
 
 
 def run_bin(cfg: ClosedLoopConfig, bin_index: int, name: str, policy: Policy
@@ -346,15 +360,16 @@ def run_bin(cfg: ClosedLoopConfig, bin_index: int, name: str, policy: Policy
     :returns: the stow records and the bin summary (items stowed, end reason, LO left).
     """
     rng = _seq(cfg.seed, bin_index)      # the generator's bin and fill (simulate_bin)
-    world = StowWorld(sample_bin(rng), config=cfg.physics)
-    fill_bin(world, rng, replace(BASE, fill_max=cfg.fill_max))
+    cell = cfg.cell(bin_index)
+    world = StowWorld(sample_bin(rng, cell), config=cell_physics(cell, cfg.physics))
+    fill_bin(world, rng, cell)
     items = _seq(cfg.seed, bin_index, ITEMS)
     textures: dict = {}
     records: list[StowRecord] = []
     end = 'budget'
     start_items = len(world.items)
     for step in range(cfg.budget):
-        spec = _next_item(items, world)
+        spec = _next_item(items, world, cell)
         if spec is None:
             end = 'no item fits the opening'
             break
@@ -366,7 +381,7 @@ def run_bin(cfg: ClosedLoopConfig, bin_index: int, name: str, policy: Policy
             end = 'capacity'
             break
         try:
-            state = _observe(world, spec, cfg, bin_index, step, textures)
+            state = _observe(world, spec, cfg, bin_index, step, textures, cell)
         except ForestError as exc:
             end = f'observation failed: {exc}'
             break

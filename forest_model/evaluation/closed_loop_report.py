@@ -348,9 +348,10 @@ def write_closed_loop_report(out_dir: str | Path, metrics: Mapping,
     """report.md: protocol, the per-policy table, oracle gain shares, first-stow regret."""
     proto = metrics['protocol']
     names = list(metrics['policies'])
-    fill_max = proto.get('fill_max', BASE.fill_max)
-    fill = (f'the bins and fills of `forest sim --seed {proto["seed"]}`'
-            if fill_max == BASE.fill_max else
+    fill_max = proto.get('fill_max') or BASE.fill_max
+    world = proto.get('family', 'base')
+    fill = (f'the bins and fills of `forest sim --seed {proto["seed"]} --world {world}`'
+            if fill_max == BASE.fill_max or (world != 'base' and not proto.get('fill_max')) else
             f'the bins of `forest sim --seed {proto["seed"]}`, pre-filled to 5-{fill_max:.0%} '
             'of the width')
     objective = proto.get('objective')

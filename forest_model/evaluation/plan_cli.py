@@ -36,7 +36,8 @@ from forest_model.evaluation.closed_loop_report import (
 )
 from forest_model.online.engine import ForesightEngine
 from forest_model.planning import DLO_SOURCES, PLANNER_OBJECTIVE, Objective
-from forest_model.sim.family import BASE
+from forest_model.sim.family import BASE, FAMILIES, family
+from forest_model.stage1.build import Stage1Config
 from forest_model.world.model import WorldModel
 
 __all__ = ['add_arguments', 'load_policies', 'run']
@@ -59,10 +60,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='index of the first bin (default 0)')
     parser.add_argument('--budget', type=int, default=8, metavar='N',
                         help='stows per bin at most (default 8)')
-    parser.add_argument('--fill-max', type=float, default=BASE.fill_max, metavar='F',
-                        help='pre-fill of each bin drawn in [0.05, F] of its width (default '
-                             f"{BASE.fill_max:g}, the generator's; smaller: emptier bins, "
+    parser.add_argument('--fill-max', type=float, default=None, metavar='F',
+                        help='pre-fill of each bin drawn in [0.05, F] of its width (default: '
+                             f"the world's, {BASE.fill_max:g} in base; smaller: emptier bins, "
                              'more stows per bin)')
+    parser.add_argument('--world', default='base', choices=sorted(FAMILIES),
+                        help="the simulator's world family of the bins (default base; unseen: "
+                             'the held-out family, its induct camera at 320 px/m, described to '
+                             'the FOREST policies)')
     parser.add_argument('--policies', default=','.join(DEFAULT_POLICIES), metavar='LIST',
                         help=f'comma-separated, of {", ".join(POLICIES)} (default: all but '
                              "forest_node, FOREST at the foresight node's sampling)")
@@ -107,11 +112,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def load_policies(names: tuple[str, ...], checkpoint: str, dlo_path: str, steps: int,
-                  samples: int, objective: Objective) -> dict[str, Policy]:
-    """Load the models the named policies need and build them (picklable via partial)."""
+                  samples: int, objective: Objective, induct_px_per_m: float | None = None
+                  ) -> dict[str, Policy]:
+    """Load the models the named policies need and build them (picklable via partial);
+    ``induct_px_per_m`` describes the world's induct camera to FOREST, as a cell's node
+    parameter does."""
     needs_model = any(n.startswith('forest') for n in names)
     dlo = DloPredictor.load(dlo_path) if ('dlo_cpg' in names or needs_model) else None
-    engine = ForesightEngine(WorldModel.load(checkpoint), dlo) if needs_model else None
+    engine = None
+    if needs_model:
+        model = WorldModel.load(checkpoint)
+        engine = ForesightEngine(model, dlo, stage1=Stage1Config(
+            resolution=model.resolution, induct_px_per_m=induct_px_per_m))
     return build_policies(names, engine=engine, dlo=dlo, steps=steps, samples=samples,
                           objective=objective)
 
@@ -130,7 +142,7 @@ def _check(args: argparse.Namespace) -> tuple[str, ...]:
                         ('--sweep-cost', args.sweep_cost)):
         if not 0 <= value < math.inf:
             raise InvalidInputError(f'{flag}: expected a finite number >= 0, got {value}')
-    if not 0.05 <= args.fill_max <= 1:
+    if args.fill_max is not None and not 0.05 <= args.fill_max <= 1:
         raise InvalidInputError(f'--fill-max: expected in [0.05, 1], got {args.fill_max}')
     for flag, path in (('--checkpoint', args.checkpoint), ('--dlo', args.dlo)):
         if path is not None and not Path(path).is_file():
@@ -144,7 +156,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = ClosedLoopConfig(seed=args.seed, bins=args.bins, first_bin=args.first_bin,
                            budget=args.budget, oracle_seeds=args.oracle_seeds,
                            positions=args.positions, sweeps=args.sweeps,
-                           height_px=args.height, fill_max=args.fill_max)
+                           height_px=args.height, fill_max=args.fill_max, family=args.world)
     cfg.validate()
     objective = Objective(dlo=args.objective, confidence_weight=args.confidence_weight,
                           sweep_cost_m=args.sweep_cost)
@@ -152,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
     checkpoint = args.checkpoint or str(default_world_model_path())
     dlo_path = args.dlo or str(default_dlo_path())
     make = partial(load_policies, names, checkpoint, dlo_path, args.steps, args.samples,
-                   objective)
+                   objective, family(args.world).induct_px_per_m)
     records, summaries = run_closed_loop(cfg, make, workers=args.workers,
                                          progress=not args.no_progress, keep_snapshots=True)
     metrics = closed_loop_metrics(records, summaries)

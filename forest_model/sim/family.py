@@ -118,6 +118,13 @@ class WorldFamily:
             cell = replace(cell, tray_rgb=tuple(int(c) for c in np.clip(tray, 0, 255)))
         return cell
 
+    @property
+    def induct_px_per_m(self) -> float:
+        """The family's induct camera scale (fixed in every family: a cell describes it)."""
+        lo, hi = self.range_of('induct_px_per_m')
+        assert lo == hi, 'induct_px_per_m: a fixed value per family'
+        return lo
+
     def range_of(self, name: str) -> tuple[float, float]:
         """The (lo, hi) of a scalar setting in this family (fixed values: (v, v))."""
         spec = dict(self.ranges).get(name, getattr(BASE, name))

@@ -201,6 +201,23 @@ def test_forest_policies_choose_under_the_objective(engine, run):
     assert all(mode == 'direct' for mode, direct in picks if direct)
 
 
+def test_the_unseen_world_runs_with_its_own_cells_and_induct_camera(tmp_path):
+    """--world unseen: the bins, items and cameras of the held-out family (its induct camera
+    at 320 px/m described to FOREST); other bins than base's at the same seed."""
+    out = {}
+    for world in ('base', 'unseen'):
+        path = tmp_path / world
+        assert main(['plan-eval', '--out', str(path), '--bins', '2', '--first-bin', '1',
+                     '--budget', '2', '--policies', 'heuristic,forest', '--steps', '1',
+                     '--samples', '1', '--oracle-seeds', '1', '--world', world,
+                     '--no-progress']) == 0
+        out[world] = json.loads((path / 'metrics.json').read_text())
+    assert out['unseen']['protocol']['family'] == 'unseen'
+    widths = {w: [s['bin_width_m'] for s in m['bin_summaries']] for w, m in out.items()}
+    assert widths['base'] != widths['unseen']
+    assert any(r['policy'] == 'forest' for r in out['unseen']['stows'])
+
+
 def _start_hash(b):
     """The bin's state before its first stow as the closed loop drew it before --fill-max."""
     rng = _rng(CFG.seed, b)
@@ -225,9 +242,9 @@ def test_fill_max_empties_the_same_bins_and_the_default_fill_is_the_generators(t
         first = [r for r in metrics['stows'] if r['step'] == 0]
         report = (out / 'report.md').read_text()
         if fill == 'default':   # the default pre-fill is the generator's, item for item
-            assert metrics['protocol']['fill_max'] == 0.65
+            assert metrics['protocol']['fill_max'] is None        # the world's own: 0.65
             assert first and all(r['pre_hash'] == _start_hash(r['bin_index']) for r in first)
-            assert 'the bins and fills of `forest sim --seed 2000`' in report
+            assert 'the bins and fills of `forest sim --seed 2000 --world base`' in report
         else:
             assert metrics['protocol']['fill_max'] == 0.25
             assert 'pre-filled to 5-25% of the width' in report
