@@ -22,7 +22,7 @@ from forest_model.evaluation.report import write_plots, write_report
 from forest_model.evaluation.runner import dlo_table, per_event_records, score_events
 from forest_model.stage1.build import Stage1Config
 from forest_model.stage1.cache import SampleCache
-from forest_model.stage1.canonical import INDUCT_THRESHOLD
+from forest_model.stage1.cli import add_induct_arguments
 from forest_model.stage1.dataset import build_dataset
 from forest_model.world.model import WorldModel
 from forest_model.world.sampling import PAPER_SAMPLING, SAMPLERS, SamplingConfig
@@ -67,13 +67,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help='prior-corrected decoding')
     prod.add_argument('--snap-iou', type=float, metavar='IOU',
                       help='keep-in-place threshold, 0 = off')
-    parser.add_argument('--induct-px-per-m', type=float, metavar='PX',
-                        help="induct camera scale in pixels per meter (default: the "
-                             "simulator's, 400)")
-    parser.add_argument('--induct-threshold', type=float, default=INDUCT_THRESHOLD,
-                        metavar='LAB',
-                        help='item/tray colour distance (CIE Lab) of the induct segmentation '
-                             f'(default {INDUCT_THRESHOLD:g})')
+    add_induct_arguments(parser)
     unseen = parser.add_argument_group(
         'a second test set from another world (reported beside --bags; nothing is chosen on it)')
     unseen.add_argument('--unseen-bags', nargs='+', metavar='BAG',

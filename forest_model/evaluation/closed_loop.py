@@ -115,7 +115,8 @@ class ClosedLoopConfig:
         return cell if self.fill_max is None else replace(cell, fill_max=self.fill_max)
 
 
-def _seq(*entropy: int) -> np.random.Generator:
+def seeded(*entropy: int) -> np.random.Generator:
+    """The closed loop's generators: one per purpose, from SeedSequence(entropy)."""
     return np.random.default_rng(np.random.SeedSequence([int(e) for e in entropy]))
 
 
@@ -138,7 +139,7 @@ class StowState:
 
     def oracle_rngs(self) -> list[np.random.Generator]:
         """The oracle's own noise seeds (purpose ORACLE, never the evaluation's NOISE)."""
-        return [_seq(self.seed, self.bin_index, self.step, ORACLE, j)
+        return [seeded(self.seed, self.bin_index, self.step, ORACLE, j)
                 for j in range(self.oracle_seeds)]
 
 
@@ -240,7 +241,7 @@ def _argmax(values: Sequence[float]) -> Decision:
 
 def random_policy(state: StowState) -> Decision:
     """A candidate drawn uniformly, seeded by (seed, bin, stow)."""
-    rng = _seq(state.seed, state.bin_index, state.step, RANDOM)
+    rng = seeded(state.seed, state.bin_index, state.step, RANDOM)
     return Decision(int(rng.integers(len(state.candidates))))
 
 
@@ -338,9 +339,9 @@ def _next_item(items: np.random.Generator, world: StowWorld, cell: CellSetting
 def _observe(world: StowWorld, spec: ItemSpec, cfg: ClosedLoopConfig, bin_index: int,
              step: int, textures: dict, cell: CellSetting = BASE) -> StowState:
     pre_rgb, labels, _ = render_bin(world.bin, world_pieces(world), cfg.height_px,
-                                    _seq(cfg.seed, bin_index, step, RENDER), textures=textures,
+                                    seeded(cfg.seed, bin_index, step, RENDER), textures=textures,
                                     cell=cell)
-    induct = render_induct(spec, _seq(cfg.seed, bin_index, step, INDUCT), cell)
+    induct = render_induct(spec, seeded(cfg.seed, bin_index, step, INDUCT), cell)
     query = StowQuery(f'stow-{cfg.seed}-{bin_index:06d}-{step}', pre_rgb, labels, induct,
                       spec.props, world.bin.width_m, world.bin.height_m)
     pre_slots, small_rgb = prepare_pre_state(pre_rgb, labels, GRID)
@@ -359,11 +360,11 @@ def run_bin(cfg: ClosedLoopConfig, bin_index: int, name: str, policy: Policy
 
     :returns: the stow records and the bin summary (items stowed, end reason, LO left).
     """
-    rng = _seq(cfg.seed, bin_index)      # the generator's bin and fill (simulate_bin)
+    rng = seeded(cfg.seed, bin_index)      # the generator's bin and fill (simulate_bin)
     cell = cfg.cell(bin_index)
     world = StowWorld(sample_bin(rng, cell), config=cell_physics(cell, cfg.physics))
     fill_bin(world, rng, cell)
-    items = _seq(cfg.seed, bin_index, ITEMS)
+    items = seeded(cfg.seed, bin_index, ITEMS)
     textures: dict = {}
     records: list[StowRecord] = []
     end = 'budget'
@@ -394,7 +395,7 @@ def run_bin(cfg: ClosedLoopConfig, bin_index: int, name: str, policy: Policy
             judged = [float(v) for v in oracle_scores(state)] if cfg.score_all else []
         intent = state.candidates[decision.index]
         noise = [cfg.seed, bin_index, step, NOISE]
-        outcome = execute_from(world, state.snapshot, intent, spec, _seq(*noise))
+        outcome = execute_from(world, state.snapshot, intent, spec, seeded(*noise))
         records.append(StowRecord(
             policy=name, bin_index=bin_index, step=step, pre_hash=_hash(state.snapshot),
             item=spec.to_dict(), item_hash=_hash(spec.to_dict()), noise_entropy=noise,

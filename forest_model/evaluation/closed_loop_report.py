@@ -18,7 +18,13 @@ from matplotlib.patches import Rectangle
 import numpy as np
 from scipy.stats import spearmanr
 
-from forest_model.evaluation.closed_loop import RENDER, ClosedLoopConfig, StowRecord, execute_from
+from forest_model.evaluation.closed_loop import (
+    RENDER,
+    ClosedLoopConfig,
+    StowRecord,
+    execute_from,
+    seeded,
+)
 from forest_model.planning import Objective
 from forest_model.sim.catalogue import ItemSpec
 from forest_model.sim.family import BASE
@@ -117,7 +123,7 @@ def closed_loop_metrics(records: Sequence[StowRecord], summaries: Sequence[Mappi
     policies = list(dict.fromkeys(s['policy'] for s in summaries))
     bins = sorted({s['bin_index'] for s in summaries})
     n = len(bins)
-    rng = np.random.default_rng(seed)
+    rng = np.random.defaultseeded(seed)
     per = {p: _per_bin(records, summaries, p, bins) for p in policies}
     out: dict = {'bins': n, 'policies': {}, 'oracle_gain_share': {}}
     for p in policies:
@@ -282,7 +288,7 @@ def plot_bin_sequence(records: Sequence[StowRecord], cfg: ClosedLoopConfig, bin_
             last = recs[-1]
             intent = StowIntent.from_vector(np.asarray(last.intents[last.choice], np.float32))
             execute_from(world, last.snapshot, intent, ItemSpec.from_dict(last.item),
-                         _rng(*last.noise_entropy))
+                         seeded(*last.noise_entropy))
             images.append(_render(world, cfg, last.step + 1))
             boxes.append(None)
             items = sum(r.success for r in recs)
@@ -315,13 +321,9 @@ def plot_bin_sequence(records: Sequence[StowRecord], cfg: ClosedLoopConfig, bin_
 
 def _render(world: StowWorld, cfg: ClosedLoopConfig, step: int) -> np.ndarray:
     rgb, _, _ = render_bin(world.bin, world_pieces(world), max(cfg.height_px, 96),
-                           _rng(cfg.seed, step, RENDER))
+                           seeded(cfg.seed, step, RENDER))
     return rgb
 
-
-def _rng(*entropy: int) -> np.random.Generator:
-    """The closed loop's seeding: one generator per purpose (closed_loop._seq)."""
-    return np.random.default_rng(np.random.SeedSequence([int(e) for e in entropy]))
 
 
 def _decisions_md(table: Mapping, title: str) -> list[str]:

@@ -10,7 +10,7 @@ from forest_model.stage1.canonical import INDUCT_THRESHOLD
 from forest_model.stage1.dataset import build_dataset
 from forest_model.stage1.embed import EMBEDDERS
 
-__all__ = ['add_arguments', 'run']
+__all__ = ['add_arguments', 'add_induct_arguments', 'run']
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,6 +25,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--embedder', choices=EMBEDDERS, default='opencv',
                         help='visual embedding for matching: opencv descriptor (default) or '
                              'dinov2 (local weights, $FOREST_DINOV2_WEIGHTS)')
+    add_induct_arguments(parser)
+    parser.add_argument('--shard-size', type=int, default=256, metavar='N',
+                        help='samples per shard file (default 256)')
+    parser.add_argument('--force', action='store_true',
+                        help='rebuild even when the cache matches the inputs and config')
+
+
+def add_induct_arguments(parser: argparse.ArgumentParser) -> None:
+    """--induct-px-per-m and --induct-threshold: the induct camera of a cell (Stage1Config),
+    shared by `forest build-dataset` and `forest eval`."""
     parser.add_argument('--induct-px-per-m', type=float, metavar='PX',
                         help="induct camera scale in pixels per meter at the tray (default: "
                              "the simulator's, 400); a real cell's induct camera sets its own")
@@ -33,10 +43,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='item/tray colour distance (CIE Lab) of the induct segmentation '
                              f'(default {INDUCT_THRESHOLD:g}; the tray colour is measured on '
                              'the image border)')
-    parser.add_argument('--shard-size', type=int, default=256, metavar='N',
-                        help='samples per shard file (default 256)')
-    parser.add_argument('--force', action='store_true',
-                        help='rebuild even when the cache matches the inputs and config')
 
 
 def run(args: argparse.Namespace) -> int:
