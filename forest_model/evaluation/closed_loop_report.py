@@ -123,7 +123,7 @@ def closed_loop_metrics(records: Sequence[StowRecord], summaries: Sequence[Mappi
     policies = list(dict.fromkeys(s['policy'] for s in summaries))
     bins = sorted({s['bin_index'] for s in summaries})
     n = len(bins)
-    rng = np.random.defaultseeded(seed)
+    rng = np.random.default_rng(seed)
     per = {p: _per_bin(records, summaries, p, bins) for p in policies}
     out: dict = {'bins': n, 'policies': {}, 'oracle_gain_share': {}}
     for p in policies:
