@@ -26,6 +26,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
               'predictor'),
     'eval': ('forest_model.evaluation.cli', 'score baselines and a checkpoint: tables, '
              'metrics.json, plots'),
+    'paper-tables': ('forest_model.evaluation.paper_tables', "the paper's tables and appendix "
+                     'figures for the shipped model and its trained variants'),
     'plan-eval': ('forest_model.evaluation.plan_cli', 'closed-loop planning in the simulator: '
                   'FOREST vs heuristics and an oracle'),
     'demo': ('forest_model.demo', 'the main job: bag replay -> foresight_node -> planner_node'),

@@ -21,6 +21,7 @@ __all__ = [
     'SIZE_BUCKETS',
     'difficulty_bucket',
     'linear_fit',
+    'paired_bootstrap',
     'post_iou_table',
     'size_buckets',
     'size_ratio',
@@ -143,3 +144,25 @@ def post_iou_table(modes: Sequence[int], sizes: Sequence[float],
             }
         table[name] = entry
     return table
+
+
+def paired_bootstrap(a: Sequence[float], b: Sequence[float], groups: Sequence, *,
+                     resamples: int = 2000, seed: int = 0) -> dict[str, float]:
+    """Mean of a - b over paired values and its 95 % percentile interval, resampling whole
+    groups (e.g. the stows of one bin, which are not independent) with replacement.
+
+    :returns: {'mean', 'lo', 'hi', 'groups'}.
+    """
+    d = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
+    if d.ndim != 1 or d.size != len(groups) or d.size == 0:
+        raise InvalidInputError(f'paired_bootstrap: a, b and groups must be equal non-empty '
+                                f'1-D, got {np.shape(a)}, {np.shape(b)}, {len(groups)}')
+    _, codes = np.unique(np.asarray([str(g) for g in groups]), return_inverse=True)
+    sums = np.bincount(codes, weights=d)
+    counts = np.bincount(codes).astype(np.float64)
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(len(sums), size=(int(resamples), len(sums)))
+    boot = sums[picks].sum(axis=1) / counts[picks].sum(axis=1)
+    lo, hi = np.quantile(boot, [0.025, 0.975])
+    return {'mean': float(d.mean()), 'lo': float(lo), 'hi': float(hi),
+            'groups': int(len(sums))}

@@ -101,12 +101,15 @@ def synthesize_rgb(prev_rgb: np.ndarray, item_mask: np.ndarray, induct_rgb: np.n
 
 
 def rollout_chains(chains: Sequence[Sequence[Sample]], predict: Predictor, mode: str,
-                   teacher: Mapping[str, np.ndarray] | None = None) -> list[list[float]]:
+                   teacher: Mapping[str, np.ndarray] | None = None,
+                   trace: list | None = None) -> list[list[float]]:
     """N-IoU per step of every chain under ``mode`` (one of MODES); step t of all chains is
     predicted in one batch.
 
     :param teacher: stow_id -> single-step prediction from the ground-truth pre state, reused
         for teacher forcing and for every chain's first step.
+    :param trace: if given, (chain index, step, pre RGB fed, predicted post slots) is
+        appended for every prediction (the multi-step figures).
     """
     if mode not in MODES:
         raise ValueError(f'mode: expected one of {MODES}, got {mode!r}')
@@ -135,6 +138,8 @@ def rollout_chains(chains: Sequence[Sequence[Sample]], predict: Predictor, mode:
         for i in live:
             prev_pred[i] = known[i]
             scores[i].append(n_iou(known[i], chains[i][t].post_slots))
+            if trace is not None:
+                trace.append((i, t, prev_rgb[i], known[i]))
     return scores
 
 

@@ -14,7 +14,7 @@ import numpy as np
 from forest_model.evaluation.metrics import DIFFICULTY_BUCKETS, MODE_NAMES, SIZE_BUCKETS
 from forest_model.stage1.sample import Sample
 
-__all__ = ['PAPER', 'colorize_slots', 'write_plots', 'write_report']
+__all__ = ['PAPER', 'colorize_slots', 'image_row', 'write_plots', 'write_report']
 
 #: Numbers from the paper (forest_paper.tex): Table 1 (FOREST = FOREST-J), Table 2, Fig. 4
 #: R^2 quoted in section 4.3, Table 4 (multi-stow, FOREST-J).
@@ -231,6 +231,18 @@ def colorize_slots(slots: np.ndarray) -> np.ndarray:
     return img
 
 
+def image_row(axes: Sequence, images: Sequence[np.ndarray], titles: Sequence[str] | None,
+              *, fontsize: int = 9) -> None:
+    """Show one image per axis of a figure row, without ticks; titles over them if given."""
+    for k, img in enumerate(images):
+        ax = axes[k]
+        ax.imshow(img, interpolation='nearest')
+        ax.set_xticks([])
+        ax.set_yticks([])
+        if titles is not None:
+            ax.set_title(titles[k], fontsize=fontsize)
+
+
 def _plot_buckets(table: Mapping, methods: Sequence[str], path: Path) -> None:
     modes = list(table)
     fig, axes = _subplots(len(modes), 2, figsize=(11, 3.6 * len(modes)), squeeze=False)
@@ -339,13 +351,7 @@ def _plot_qualitative(samples: Sequence[Sample], rows: Sequence[Mapping],
                   colorize_slots(s.post_slots)]
         images += [colorize_slots(preds[m][s.stow_id]) for m in ('cp_gravity', 'forest')
                    if m in preds]
-        for c, img in enumerate(images):
-            ax = axes[r][c]
-            ax.imshow(img, interpolation='nearest')
-            ax.set_xticks([])
-            ax.set_yticks([])
-            if r == 0:
-                ax.set_title(cols[c], fontsize=9)
+        image_row(axes[r], images, cols if r == 0 else None, fontsize=9)
         boxes = [(s.intent[1:5], 'yellow')]
         if s.mode == 1:
             boxes.append((s.intent[5:9], 'cyan'))

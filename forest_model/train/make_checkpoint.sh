@@ -9,7 +9,8 @@
 #   forest_model/train/make_checkpoint.sh [WORK_DIR]     (default /tmp/forest_ckpt)
 # Environment: RECIPE (default cpu; another recipe, e.g. cpu-randomized, writes
 # forest_<recipe>_j.pt and dlo_<recipe>.pt into WORK_DIR instead); WORLD_ARGS (extra `forest train --stage world` flags,
-# e.g. --iters 100 for a smoke run). About 47 minutes on a 2-core CPU.
+# e.g. --iters 100 for a smoke run); STAGES=data (simulate and build WORK_DIR/cache, then
+# stop). About 47 minutes on a 2-core CPU.
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
@@ -31,6 +32,8 @@ d = recipe('$recipe').data
 print('\n'.join(f'{s} {d.events_per_seed} {d.height_px} {d.family}' for s in d.seeds))")
 wait
 "$forest" build-dataset "${bags[@]}" --out "$work/cache" --workers 2
+# STAGES=data: the recipe's sample cache only (tools/paper_variants.sh trains on it).
+[ "${STAGES:-all}" = data ] && exit 0
 common=(--recipe "$recipe" --cache "$work/cache" --threads 1)
 # The recipe cpu replaces the shipped files; any other recipe writes its own into WORK_DIR.
 if [ "$recipe" = cpu ]; then

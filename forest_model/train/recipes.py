@@ -192,6 +192,14 @@ RECIPES: dict[str, Recipe] = {
         name='cpu-paper-arch', processes=2, sampling=PAPER_SAMPLING,
         model=preset('cpu').with_(name='cpu-paper-arch', prediction='epsilon',
                                   slot_prior=False, residual_prior=False, intent_map=False)),
+    # The cpu recipe at a quarter of its world-model budget, for the paper's variant and
+    # ablation tables (tools/paper_variants.sh): every variant (DI, SI, J w/o RGB, w/o Prop,
+    # w/o both, the paper's architecture) and a FOREST-J reference are trained alike on the
+    # cpu recipe's data with the shipped mask VAE, 2000 world steps each (cpu: 8000), EMA
+    # decay 0.995 so that the EMA averages about the last 200 steps as cpu's does about its
+    # last 1000 of 8000. About 10 minutes per variant on a 2-core CPU.
+    'cpu-ablation': _CPU.with_(name='cpu-ablation')
+                        .with_('world', iters=2000, ema_decay=0.995, eval_every=500),
     # The paper's model size for a GPU, trained like the cpu recipe for longer at a lower
     # learning rate (not yet trained by this project: the settings are a starting point).
     'paper': Recipe(
