@@ -194,6 +194,16 @@ def resolve_recipe(args: argparse.Namespace, init: dict[str, Any] | None = None)
                                   f'of its checkpoint (leave {flag} out)')
         sampling = SamplingConfig.from_dict(init['sampling'])
         base = base.with_(init=InitFrom.of_file(args.init, init.get('step', 0)))
+    if not (model.slot_prior or model.residual_prior):
+        # No prior to start SDEdit from or to decode against (the paper's architecture): the
+        # checkpoint samples from pure noise with plain decoding.
+        for flag in ('direct_strength', 'sweep_strength'):
+            value = getattr(args, flag)
+            if value is not None and value != 1.0:
+                raise ConfigError(f'--{flag.replace("_", "-")}: a model without slot prior and '
+                                  f'residual prior samples from pure noise (strength 1), got '
+                                  f'{value}')
+        sampling = sampling.with_(direct_strength=1.0, sweep_strength=1.0, prior_decode=False)
     stage = {'vae': 'vae', 'world': 'world', 'dlo': 'dlo'}[args.stage]
     out = base.with_(model=model, seed=args.seed,
                      sampling=sampling.with_(direct_strength=args.direct_strength,

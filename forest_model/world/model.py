@@ -217,9 +217,16 @@ class WorldModel:
     def resolve(self, sampling: SamplingConfig | None = None, **changes: Any) -> SamplingConfig:
         """sampling (default: the model's) with the given fields changed (None: kept)."""
         try:
-            return (sampling or self.sampling).with_(**changes)
+            out = (sampling or self.sampling).with_(**changes)
         except ConfigError as exc:
             raise InvalidInputError(str(exc)) from exc
+        if not (self.config.slot_prior or self.config.residual_prior) and (
+                min(out.strengths) < 1.0 or out.prior_decode):
+            raise InvalidInputError(
+                f'sampling: {self.name} has no slot prior to start SDEdit from or to decode '
+                f'against; it needs strength 1 in both modes and prior-corrected decoding off '
+                f'(got {out.describe()})')
+        return out
 
     def predict(self, pre_slots: np.ndarray, pre_rgb: np.ndarray, item: np.ndarray,
                 props: np.ndarray | Sequence[float], intents: Sequence[StowIntent], *,

@@ -49,3 +49,18 @@ def test_command_line_overrides_single_values_of_the_recipe():
         train_cli.resolve_recipe(_args(direct_strength=1.5))
     with pytest.raises(ConfigError, match='recipe'):
         recipe('gpu')
+
+
+def test_a_model_without_priors_is_given_sampling_from_pure_noise():
+    parser = argparse.ArgumentParser()
+    train_cli.add_arguments(parser)
+    base = ['--stage', 'world', '--cache', 'c', '--out', 'o', '--recipe', 'cpu-ablation',
+            '--no-slot-prior', '--no-residual-prior']
+    rec = train_cli.resolve_recipe(parser.parse_args(base))
+    assert rec.sampling.strengths == (1.0, 1.0) and not rec.sampling.prior_decode
+    assert rec.sampling.samples == recipe('cpu').sampling.samples   # the rest is the recipe's
+    with pytest.raises(ConfigError, match='--direct-strength: a model without slot prior'):
+        train_cli.resolve_recipe(parser.parse_args(base + ['--direct-strength', '0.8']))
+    # with either prior the recipe's SDEdit sampling stays
+    one = train_cli.resolve_recipe(parser.parse_args(base[:-1]))
+    assert one.sampling == recipe('cpu').sampling

@@ -266,3 +266,18 @@ def test_keep_in_place_snaps_only_slots_near_their_pre_stow_mask(model):
     out = prob.clone()
     WorldModel.keep_in_place(out, prior_masks, 0.97)
     assert torch.equal(out[1], prob[1])             # 0.95 < 0.97: kept as predicted
+
+
+def test_a_model_without_priors_refuses_sdedit_and_prior_decoding(tiny_config, test_seed):
+    cfg = tiny_config.with_(slot_prior=False, residual_prior=False)
+    torch.manual_seed(test_seed)
+    plain = WorldModel(cfg, ForestDiT(cfg), MaskVAE(cfg.vae))
+    pre, rgb, item, props = _inputs()
+    with pytest.raises(InvalidInputError, match='no slot prior .* strength 1'):
+        plain.predict(pre, rgb, item, props, INTENTS, sampling=SNAPPY)
+    with pytest.raises(InvalidInputError, match='prior-corrected decoding off'):
+        plain.predict(pre, rgb, item, props, INTENTS,
+                      sampling=SamplingConfig(steps=2, prior_decode=True))
+    out = plain.predict(pre, rgb, item, props, INTENTS,
+                        sampling=SamplingConfig(steps=2, samples=2, snap_iou=0.6))
+    assert len(out) == 2 and out[0].slots.shape == pre.shape
