@@ -61,14 +61,14 @@ __all__ = ['PAPER_EXTRA', 'VARIANTS', 'add_arguments', 'compute', 'run', 'write'
 
 #: the variants tools/paper_variants.sh writes as DIR/forest_<name>.pt, and their labels.
 VARIANTS = {
-    'J': 'FOREST-J', 'DI': 'FOREST-DI', 'SI': 'FOREST-SI', 'J-noRGB': 'J w/o RGB',
-    'J-noProp': 'J w/o Prop', 'J-noRGB-noProp': 'J w/o RGB + Prop',
-    'paper-arch': "J, paper's architecture",
+    'J': 'J (2k)', 'DI': 'DI (2k)', 'SI': 'SI (2k)', 'J-noRGB': 'J w/o RGB (2k)',
+    'J-noProp': 'J w/o Prop (2k)', 'J-noRGB-noProp': 'J w/o RGB + Prop (2k)',
+    'paper-arch': "J, paper's architecture (2k)",
 }
 #: the shipped checkpoint's name in the tables.
 SHIPPED = 'J-shipped'
-LABELS = {'copy_paste': 'CP', 'cp_gravity': 'CP+G', 'DI+SI': 'DI / SI', SHIPPED: 'J shipped',
-          **VARIANTS}
+LABELS = {'copy_paste': 'CP', 'cp_gravity': 'CP+G', 'DI+SI': 'DI / SI (2k)',
+          SHIPPED: 'J shipped (8k)', **VARIANTS}
 
 #: paper numbers beyond report.PAPER (forest_paper.tex): Table 1's DI / SI column, the
 #: ablation table (FOREST-DI, direct inserts only) and Table 4's DI + SI columns.
@@ -94,6 +94,8 @@ PAPER_EXTRA = {
     'multistow_disi': {1: (0.6934, 0.6911), 2: (0.6069, 0.6478), 3: (0.4755, 0.5590),
                        4: (0.4458, 0.5773)},
 }
+_PAPER_ABLATION = {'J': 'FOREST-DI', 'J-noRGB': 'DI w/o RGB', 'J-noProp': 'DI w/o Prop',
+                   'J-noRGB-noProp': 'DI w/o RGB + Prop'}
 _ROWS = (('n_iou', 'N-IoU'), ('o_iou', 'O-IoU'), *((b, f'N-IoU {b}') for b in SIZE_BUCKETS),
          *((b, f'N-IoU {b.replace("_", "-")}') for b in DIFFICULTY_BUCKETS))
 
@@ -419,8 +421,9 @@ def tables_md(out: Mapping, settings: Mapping[str, str], command: str) -> str:
              f'Regenerate: `{command}`', '',
              f'{out["events"]} successful stows ({out["direct_insert"]} direct, '
              f'{out["sweep_insert"]} sweep insert). Variants: '
-             'tools/paper_variants.sh (recipe cpu-ablation: the cpu recipe at 2000 world steps, '
-             "the shipped mask VAE); 'J shipped' is forest_cpu_j.pt (recipe cpu, 8000 steps). "
+             '(2k) = trained by tools/paper_variants.sh (recipe cpu-ablation: the cpu recipe '
+             "at 2000 world steps, the shipped mask VAE); 'J shipped (8k)' is forest_cpu_j.pt "
+             '(recipe cpu, 8000 steps). '
              'Claims: paired 95 % bootstrap over bins (multi-stow: chains); "not reproduced" '
              'means the interval includes no difference (or the tolerance); "opposite" that it '
              'excludes it on the other side.', '']
@@ -436,9 +439,11 @@ def tables_md(out: Mapping, settings: Mapping[str, str], command: str) -> str:
                                           ('J', _paper_post('forest'))])
         lines += _claims_md(claims_rows, 'table1')
         ab = ['J', 'J-noRGB', 'J-noProp', 'J-noRGB-noProp']
-        lines += [f'### Ablation on conditioning ({protocol} protocol)', '']
+        lines += [f'### Ablation on conditioning ({protocol} protocol)', '',
+                  'The paper ablates FOREST-DI on direct inserts (its columns); we ablate '
+                  'FOREST-J and report both modes.', '']
         lines += _post_iou_md(out, [f'{a}@{protocol}' for a in ab],
-                              [(LABELS[a].replace('J', 'DI', 1),
+                              [(_PAPER_ABLATION[a],
                                 (lambda mode, a=a: PAPER_EXTRA['ablation'][a]
                                  if mode == 'direct_insert' else None)) for a in ab])
         lines += _claims_md(claims_rows, 'ablation')
