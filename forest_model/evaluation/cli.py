@@ -80,6 +80,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              '320; default: --induct-px-per-m)')
     parser.add_argument('--threads', type=int, default=0, metavar='N',
                         help="torch CPU threads (default 0: torch's own choice, one per core)")
+    parser.add_argument('--device', default='cpu', choices=('cpu', 'cuda'),
+                        help='where the world model predicts (default cpu; the DLO predictor '
+                             'and the baselines run on the CPU either way)')
     parser.add_argument('--max-events', type=int, metavar='N',
                         help='score only the first N stage-1 samples')
     parser.add_argument('--dlo', metavar='DLO.pt',
@@ -122,13 +125,16 @@ def evaluate(args: argparse.Namespace) -> dict:
         raise InvalidInputError(f'--threads: expected >= 0, got {args.threads}')
     if args.threads:
         torch.set_num_threads(args.threads)
+    device = getattr(args, 'device', 'cpu')
+    if device == 'cuda' and not torch.cuda.is_available():
+        raise InvalidInputError('--device: cuda requested but no CUDA device is available')
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     predictors = baseline_predictors()
     model = None
     protocols: dict[str, dict] = {}
     if args.checkpoint:
-        model = WorldModel.load(args.checkpoint)
+        model = WorldModel.load(args.checkpoint, device=device)
         chosen = {'paper': ('forest_paper', PAPER_SAMPLING.with_(seed=args.seed)),
                   'product': ('forest', sampling_of(args, model))}
         for name in (('paper', 'product') if args.protocol == 'both' else (args.protocol,)):

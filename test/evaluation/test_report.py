@@ -6,6 +6,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import pytest
+import torch
 
 from forest_model.cli import main
 from forest_model.dlo import PoolMaskEncoder
@@ -81,6 +83,14 @@ def test_forest_eval_reports_a_bad_bag(tmp_path, capsys):
     rc = main(['eval', '--bags', str(tmp_path / 'nope'), '--out', str(tmp_path / 'o')])
     assert rc == 1
     assert 'forest eval: error' in capsys.readouterr().err
+
+
+def test_forest_eval_device_cuda_needs_a_cuda_device(tmp_path, capsys):
+    if torch.cuda.is_available():
+        pytest.skip('this machine has CUDA')
+    rc = main(['eval', '--bags', str(SAMPLE_TEST), '--out', str(tmp_path / 'o'),
+               '--device', 'cuda'])
+    assert rc == 1 and '--device: cuda requested' in capsys.readouterr().err
 
 
 def test_forest_eval_scores_both_protocols_side_by_side(tmp_path, capsys, world_checkpoint):
