@@ -221,7 +221,7 @@ def compute(samples: Sequence[Sample], models: Mapping[str, WorldModel], *,
             rolls[m]['teacher'] = _rollouts(chains, predictors[m], 'teacher', scored.preds[m],
                                             ())
         out['multistow'] = _multistow_table(chains, rolls)
-        out['_chains'] = [chains[i] for i in keep]
+        out['_chains'] = {i: chains[i] for i in keep}
     else:
         out['multistow'] = None
         chains = []
@@ -278,11 +278,11 @@ def _claim_list(protocol: str) -> list[Claim]:
         Claim('table1', 'joint training is no worse than DI on direct inserts (within 0.02)',
               '+0.000', j, disi, d, 'not_worse', 0.02),
         Claim('table1', 'joint training beats SI on sweep inserts', '+0.026', j, disi, w),
-        Claim('ablation', 'without RGB, direct-insert N-IoU drops', '-0.122', j, ab['J-noRGB'],
+        Claim('ablation', 'without RGB, direct-insert N-IoU drops', '+0.122', j, ab['J-noRGB'],
               d),
-        Claim('ablation', 'without the property token, direct-insert N-IoU drops', '-0.040',
+        Claim('ablation', 'without the property token, direct-insert N-IoU drops', '+0.040',
               j, ab['J-noProp'], d),
-        Claim('ablation', 'without both, it drops further than without RGB', '-0.071',
+        Claim('ablation', 'without both, it drops further than without RGB', '+0.071',
               ab['J-noRGB'], ab['J-noRGB-noProp'], d),
         Claim('dlo', "FOREST's masks give a lower DLO MAE than CP+G's, direct inserts",
               '+0.0041', s, 'cp_gravity', d + ':dlo'),
@@ -424,7 +424,9 @@ def tables_md(out: Mapping, settings: Mapping[str, str], command: str) -> str:
              '(2k) = trained by tools/paper_variants.sh (recipe cpu-ablation: the cpu recipe '
              "at 2000 world steps, the shipped mask VAE); 'J shipped (8k)' is forest_cpu_j.pt "
              '(recipe cpu, 8000 steps). '
-             'Claims: paired 95 % bootstrap over bins (multi-stow: chains); "not reproduced" '
+             "Claims: the difference a - b as the claim is worded (positive: the claim's "
+             "direction; the paper's in the same convention), paired 95 % bootstrap over bins "
+             '(multi-stow: chains); "not reproduced" '
              'means the interval includes no difference (or the tolerance); "opposite" that it '
              'excludes it on the other side.', '']
     for protocol in out['protocols']:
@@ -569,15 +571,14 @@ def plot_histograms(scored: Scored, out_dir: Path) -> list[str]:
     return written
 
 
-def plot_multistep(chains: Sequence[Sequence[Sample]], rolls: Mapping[str, Rollouts],
+def plot_multistep(chains: Mapping[int, Sequence[Sample]], rolls: Rollouts | None,
                    cpg: Rollouts | None, path: Path) -> bool:
     """The appendix's multi-step figure: a row per stow of each chain: real pre RGB, the
     synthesized pre RGB the rollout fed, ground-truth post masks, FOREST's rolled-out
     prediction (and CP+G's)."""
     if rolls is None:
         return False
-    rows = [(c, t) for c in range(len(chains)) if c in rolls.frames
-            for t in range(len(rolls.frames[c]))]
+    rows = [(c, t) for c in chains if c in rolls.frames for t in range(len(rolls.frames[c]))]
     if not rows:
         return False
     cols = ['real pre RGB', 'synthesized pre RGB', 'ground truth', 'FOREST rollout',
@@ -592,7 +593,7 @@ def plot_multistep(chains: Sequence[Sequence[Sample]], rolls: Mapping[str, Rollo
                   else np.zeros_like(s.pre_rgb)]
         image_row(axes[r], images, cols if r == 0 else None, fontsize=8)
         score = rolls.scores[c][t]
-        axes[r][0].set_ylabel(f'chain {c + 1} step {t + 1}\n'
+        axes[r][0].set_ylabel(f'{s.bin_id} step {t + 1}\n'
                               f'{"direct" if s.mode == 0 else "sweep"}, N-IoU {score:.2f}',
                               fontsize=7)
     fig.suptitle('Multi-stow rollouts: red = new item', fontsize=9)
@@ -611,7 +612,7 @@ def write(out_dir: str | Path, out: dict, settings: Mapping[str, str], command: 
     for p in out['protocols']:
         m = f'{SHIPPED}@{p}'
         path = out_dir / f'multistep_{p}.png'
-        if m in rolls and plot_multistep(out.get('_chains', []), rolls[m].get('rollout'),
+        if m in rolls and plot_multistep(out.get('_chains', {}), rolls[m].get('rollout'),
                                          rolls.get('cp_gravity', {}).get('rollout'), path):
             files.append(str(path))
     public = {k: v for k, v in out.items() if not k.startswith('_')}

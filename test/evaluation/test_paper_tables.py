@@ -71,9 +71,9 @@ def test_tables_and_claims_end_to_end(tmp_path, monkeypatch):
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
     samples = []
-    for k in range(3):
-        samples += make_chain(rng, length=3, n0=1, bin_id=f'd{k}')
-        samples += make_chain(rng, length=2, n0=2, bin_id=f's{k}', mode=1)
+    for k in range(3):  # the longest chains (drawn in the figures) sort last
+        samples += make_chain(rng, length=2, n0=1, bin_id=f'd{k}')
+        samples += make_chain(rng, length=3, n0=2, bin_id=f's{k}', mode=1)
     models = {paper_tables.SHIPPED: _tiny(), 'J': _tiny(), 'DI': _tiny('DI'), 'SI': _tiny('SI'),
               'J-noRGB': _tiny(use_rgb=False), 'paper-arch': _tiny(
                   slot_prior=False, residual_prior=False, intent_map=False)}
