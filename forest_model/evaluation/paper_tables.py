@@ -666,7 +666,8 @@ def run(args: argparse.Namespace) -> int:
                 for p in protocols}
     command = 'forest paper-tables ' + ' '.join(
         [f'--bags {" ".join(str(b) for b in args.bags)}', f'--out {args.out}'] +
-        ([f'--variants {args.variants}'] if args.variants else []))
+        ([f'--variants {args.variants}'] if args.variants else []) +
+        ([f'--protocol {args.protocol}'] if args.protocol != 'both' else []))
     files = write(out_dir, out, settings, command)
     for p in protocols:
         for r in out['claims'][p]:
