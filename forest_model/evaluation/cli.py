@@ -27,7 +27,7 @@ from forest_model.stage1.dataset import build_dataset
 from forest_model.world.model import WorldModel
 from forest_model.world.sampling import PAPER_SAMPLING, SAMPLERS, SamplingConfig
 
-__all__ = ['add_arguments', 'evaluate', 'finite_json', 'run']
+__all__ = ['add_arguments', 'evaluate', 'finite_json', 'run', 'stage1_samples']
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -118,6 +118,31 @@ def sampling_of(args: argparse.Namespace, model: WorldModel) -> SamplingConfig:
         raise InvalidInputError(f'sampling: {exc}') from exc
 
 
+def stage1_samples(args: argparse.Namespace, cache_dir: Path, resolution: int,
+                   max_slots: int | None) -> tuple[Any, list, int, int]:
+    """Stage 1 on args.bags into cache_dir (built or reused), then the stows to score: the
+    successful ones (as the paper), the first args.max_events of them, those with at most
+    max_slots slots. InvalidInputError when none is left.
+
+    :returns: (build summary, samples, failed stows left out, stows with too many slots).
+    """
+    summary = build_dataset(args.bags, cache_dir, Stage1Config(
+        resolution=resolution, induct_px_per_m=args.induct_px_per_m,
+        induct_threshold=args.induct_threshold))
+    cached = list(SampleCache(cache_dir))
+    samples = [s for s in cached if s.success]  # the paper keeps successful stows only
+    failed = len(cached) - len(samples)
+    if args.max_events is not None:
+        samples = samples[:max(0, args.max_events)]
+    skipped = 0
+    if max_slots is not None:
+        kept = [s for s in samples if s.n_slots <= max_slots]
+        skipped, samples = len(samples) - len(kept), kept
+    if not samples:
+        raise InvalidInputError(f'--bags: stage 1 kept no samples from {args.bags}')
+    return summary, samples, failed, skipped
+
+
 def evaluate(args: argparse.Namespace) -> dict:
     """Run the whole evaluation; returns the metrics dict (also written to DIR)."""
     t0 = time.perf_counter()
@@ -144,20 +169,8 @@ def evaluate(args: argparse.Namespace) -> dict:
                                  'describe': sampling.describe()}
     resolution = model.resolution if model is not None else 64
     cache_dir = Path(args.cache) if args.cache else out / 'cache'
-    summary = build_dataset(args.bags, cache_dir, Stage1Config(
-        resolution=resolution, induct_px_per_m=args.induct_px_per_m,
-        induct_threshold=args.induct_threshold))
-    cached = list(SampleCache(cache_dir))
-    samples = [s for s in cached if s.success]  # the paper keeps successful stows only
-    failed = len(cached) - len(samples)
-    if args.max_events is not None:
-        samples = samples[:max(0, args.max_events)]
-    skipped = 0
-    if model is not None:
-        kept = [s for s in samples if s.n_slots <= model.max_slots]
-        skipped, samples = len(samples) - len(kept), kept
-    if not samples:
-        raise InvalidInputError(f'--bags: stage 1 kept no samples from {args.bags}')
+    summary, samples, failed, skipped = stage1_samples(
+        args, cache_dir, resolution, None if model is None else model.max_slots)
 
     scored = score_events(samples, predictors)
     methods = list(predictors)

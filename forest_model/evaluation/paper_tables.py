@@ -36,7 +36,7 @@ from tqdm import tqdm
 from forest_model.checkpoints import default_dlo_path, default_world_model_path
 from forest_model.dlo import DloPredictor
 from forest_model.errors import InvalidInputError
-from forest_model.evaluation.cli import finite_json
+from forest_model.evaluation.cli import finite_json, stage1_samples
 from forest_model.evaluation.metrics import (
     DIFFICULTY_BUCKETS,
     DIFFICULTY_THRESHOLDS,
@@ -49,10 +49,7 @@ from forest_model.evaluation.multistow import build_chains, rollout_chains
 from forest_model.evaluation.predictors import Predictor, baseline_predictors, forest_predictor
 from forest_model.evaluation.report import PAPER, _f, _subplots, colorize_slots, image_row
 from forest_model.evaluation.runner import Scored, dlo_table, score_events
-from forest_model.stage1.build import Stage1Config
-from forest_model.stage1.cache import SampleCache
 from forest_model.stage1.cli import add_induct_arguments
-from forest_model.stage1.dataset import build_dataset
 from forest_model.stage1.sample import Sample
 from forest_model.world.model import WorldModel
 from forest_model.world.sampling import PAPER_SAMPLING
@@ -647,15 +644,8 @@ def run(args: argparse.Namespace) -> int:
                                 f'{sorted(resolutions)}')
     out_dir = Path(args.out)
     cache = Path(args.cache) if args.cache else out_dir / 'cache'
-    build_dataset(args.bags, cache, Stage1Config(
-        resolution=resolutions.pop(), induct_px_per_m=args.induct_px_per_m,
-        induct_threshold=args.induct_threshold))
-    limit = min(m.max_slots for m in models.values())
-    samples = [s for s in SampleCache(cache) if s.success and s.n_slots <= limit]
-    if args.max_events is not None:
-        samples = samples[:max(0, args.max_events)]
-    if not samples:
-        raise InvalidInputError(f'--bags: stage 1 kept no samples from {args.bags}')
+    _, samples, _, _ = stage1_samples(args, cache, resolutions.pop(),
+                                      min(m.max_slots for m in models.values()))
     protocols = ('paper', 'product') if args.protocol == 'both' else (args.protocol,)
     dlo = DloPredictor.load(args.dlo) if args.dlo else None
     out = compute(samples, models, protocols=protocols, seed=args.seed, dlo=dlo,

@@ -6,7 +6,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import pytest
 import torch
 
 from forest_model.cli import main
@@ -85,9 +84,9 @@ def test_forest_eval_reports_a_bad_bag(tmp_path, capsys):
     assert 'forest eval: error' in capsys.readouterr().err
 
 
-def test_forest_eval_device_cuda_needs_a_cuda_device(tmp_path, capsys):
-    if torch.cuda.is_available():
-        pytest.skip('this machine has CUDA')
+def test_forest_eval_device_cuda_needs_a_cuda_device(tmp_path, capsys, monkeypatch):
+    # the guard is checked on every machine, a CUDA one included, as on one without CUDA
+    monkeypatch.setattr(torch.cuda, 'is_available', lambda: False)
     rc = main(['eval', '--bags', str(SAMPLE_TEST), '--out', str(tmp_path / 'o'),
                '--device', 'cuda'])
     assert rc == 1 and '--device: cuda requested' in capsys.readouterr().err
