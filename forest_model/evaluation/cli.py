@@ -17,7 +17,11 @@ from forest_model.checkpoints import default_dlo_path
 from forest_model.dlo import DloPredictor
 from forest_model.errors import ConfigError, InvalidInputError
 from forest_model.evaluation.multistow import MODES, build_chains, run_multistow
-from forest_model.evaluation.predictors import baseline_predictors, forest_predictor
+from forest_model.evaluation.predictors import (
+    baseline_predictors,
+    forest_predictor,
+    placement_predictor,
+)
 from forest_model.evaluation.report import write_plots, write_report
 from forest_model.evaluation.runner import dlo_table, per_event_records, score_events
 from forest_model.stage1.build import Stage1Config
@@ -160,6 +164,8 @@ def evaluate(args: argparse.Namespace) -> dict:
     protocols: dict[str, dict] = {}
     if args.checkpoint:
         model = WorldModel.load(args.checkpoint, device=device)
+        if model.placement is not None:       # what its diffusion starts from, on its own
+            predictors['placement'] = placement_predictor(model.placement)
         chosen = {'paper': ('forest_paper', PAPER_SAMPLING.with_(seed=args.seed)),
                   'product': ('forest', sampling_of(args, model))}
         for name in (('paper', 'product') if args.protocol == 'both' else (args.protocol,)):

@@ -11,9 +11,11 @@ from forest_model.geometry import copy_paste, copy_paste_gravity
 from forest_model.stage1.sample import Sample
 from forest_model.types import StowIntent
 from forest_model.world.model import WorldModel
+from forest_model.world.placement import PlacementNet, predict_placements
 from forest_model.world.sampling import SamplingConfig
 
-__all__ = ['Predictor', 'Request', 'baseline_predictors', 'forest_predictor']
+__all__ = ['Predictor', 'Request', 'baseline_predictors', 'forest_predictor',
+           'placement_predictor']
 
 #: (pre_slots (S, R, R) bool, pre_rgb (R, R, 3) uint8, the event's Sample for its item,
 #: properties and intent).
@@ -42,4 +44,19 @@ def forest_predictor(model: WorldModel, sampling: SamplingConfig | None = None, 
                   StowIntent.from_vector(s.intent)) for p, rgb, s in reqs]
         preds = model.predict_many(batch, sampling=sampling, chunk=chunk)
         return [np.asarray(pred.slots, dtype=bool) for pred in preds]
+    return predict
+
+
+def placement_predictor(net: PlacementNet) -> Predictor:
+    """A world model's learned placement prior on its own (world/placement.py): the new item
+    where the U-Net puts it, every pre-existing item copied; what the diffusion starts from."""
+    def predict(reqs: Sequence[Request]) -> list[np.ndarray]:
+        placed = predict_placements(net, [(np.asarray(p, dtype=bool), s.item, s.intent)
+                                          for p, _, s in reqs])
+        out = []
+        for (p, _, _), mask in zip(reqs, placed):
+            post = np.asarray(p, dtype=bool).copy()
+            post[0] = mask
+            out.append(post)
+        return out
     return predict

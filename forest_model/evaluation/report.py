@@ -56,7 +56,8 @@ PAPER = {
 }
 
 LABELS = {'copy_paste': 'Copy-Paste', 'cp_gravity': 'CP+G', 'forest': 'FOREST',
-          'forest_paper': 'FOREST (paper protocol)', 'gt': 'GT'}
+          'forest_paper': 'FOREST (paper protocol)', 'placement': 'Placement prior (U-Net)',
+          'gt': 'GT'}
 MODE_TITLES = {'direct_insert': 'Direct insert', 'sweep_insert': 'Sweep insert'}
 
 

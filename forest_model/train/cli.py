@@ -48,10 +48,12 @@ from forest_model.stage1.cache import SampleCache
 from forest_model.train import distributed, dlo_train
 from forest_model.train.curves import save_curves
 from forest_model.train.data import encode_samples, select_samples, slot_masks, split_holdout
+from forest_model.train.placement_train import train_placement
 from forest_model.train.recipes import RECIPES, InitFrom, Recipe, recipe
 from forest_model.train.vae_train import train_vae
 from forest_model.train.world_train import export_checkpoint, train_world
 from forest_model.world.checkpoint import (
+    FORMAT_PLACEMENT,
     FORMAT_VAE,
     FORMAT_WORLD,
     VERSION,
@@ -60,11 +62,13 @@ from forest_model.world.checkpoint import (
     save_checkpoint,
 )
 from forest_model.world.config import WorldConfig
+from forest_model.world.model import placement_from_dict, placement_to_dict
+from forest_model.world.placement import PlacementConfig, PlacementNet
 from forest_model.world.sampling import SamplingConfig
 from forest_model.world.vae import MaskVAE
 
-__all__ = ['MIN_TRAIN_STOWS', 'add_arguments', 'auto_threads', 'load_vae', 'resolve_recipe',
-           'run']
+__all__ = ['MIN_TRAIN_STOWS', 'add_arguments', 'auto_threads', 'load_placement', 'load_vae',
+           'resolve_recipe', 'run']
 
 #: world stage: the fewest stows the held-out split leaves for training.
 MIN_TRAIN_STOWS = 20
@@ -73,9 +77,11 @@ MIN_TRAIN_STOWS = 20
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = __doc__.split('\n', 2)[2]
-    parser.add_argument('--stage', required=True, choices=('vae', 'world', 'dlo'),
-                        help='vae: mask autoencoder; world: the diffusion world model; '
-                             'dlo: the DLO predictor (forest_model.train.dlo_train)')
+    parser.add_argument('--stage', required=True, choices=('vae', 'placement', 'world', 'dlo'),
+                        help='vae: mask autoencoder; placement: the learned placement prior '
+                             '(a U-Net, world/placement.py) of recipes whose model has '
+                             'learned_prior; world: the diffusion world model; dlo: the DLO '
+                             'predictor (forest_model.train.dlo_train)')
     parser.add_argument('--recipe', default='cpu', choices=sorted(RECIPES),
                         help='training recipe (default cpu, the shipped checkpoints: '
                              '2-core CPU; paper: the ~50M model for a GPU)')
@@ -86,6 +92,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         'world checkpoint (its VAE). Required for --stage world unless --init '
                         'gives one; --stage dlo without it: the parameter-free pooling mask '
                         "encoder, or with --init, its checkpoint's encoder")
+    parser.add_argument('--placement', metavar='CKPT',
+                        help='world: the learned placement prior, a `forest train --stage '
+                             'placement` checkpoint or a world checkpoint holding one; '
+                             'required for a model with learned_prior unless --init holds one')
     parser.add_argument('--init', metavar='CKPT',
                         help='world/dlo: start from the weights of CKPT (fine-tuning; see '
                              'below): a world checkpoint, exported or full, or a DLO '
@@ -120,6 +130,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help='ablation: no slot-prior latent on the noisy tokens (the paper)')
     over.add_argument('--no-intent-map', action='store_true',
                       help='ablation: intents through AdaLN only, no intent map (the paper)')
+    prior = over.add_mutually_exclusive_group()
+    prior.add_argument('--learned-prior', dest='learned_prior', action='store_const',
+                       const=True, help="world: the new item's slot prior from the learned "
+                                        'placement network (--placement); also with --init, '
+                                        'whose DiT weights fit either prior')
+    prior.add_argument('--no-learned-prior', dest='learned_prior', action='store_const',
+                       const=False, help="world: the new item's slot prior is copy-paste + "
+                                         'gravity')
     over.add_argument('--prediction', choices=('epsilon', 'v'),
                       help='world: what the denoiser predicts (the paper: epsilon)')
     over.add_argument('--depth', type=int, help='world: DiT blocks')
@@ -171,6 +189,8 @@ def _model_flags(args: argparse.Namespace) -> dict[str, tuple[str, Any]]:
                         ('no_residual_prior', 'residual_prior'),
                         ('no_slot_prior', 'slot_prior'), ('no_intent_map', 'intent_map')):
         flags[field] = ('--' + name.replace('_', '-'), False if getattr(args, name) else None)
+    flags['learned_prior'] = ('--learned-prior' if getattr(args, 'learned_prior', None)
+                              else '--no-learned-prior', getattr(args, 'learned_prior', None))
     return {k: v for k, v in flags.items() if v[1] is not None}
 
 
@@ -187,6 +207,9 @@ def resolve_recipe(args: argparse.Namespace, init: dict[str, Any] | None = None)
         sampling = base.sampling
     else:
         model = WorldConfig.from_dict(init['config'])
+        learned = getattr(args, 'learned_prior', None)
+        if learned is not None:               # the prior is an input: the DiT weights fit
+            model = model.with_(learned_prior=learned)
         for name, (flag, value) in flags.items():
             if getattr(model, name) != value:
                 raise ConfigError(f'{flag}: {args.init} has {name}={getattr(model, name)!r}, '
@@ -204,7 +227,7 @@ def resolve_recipe(args: argparse.Namespace, init: dict[str, Any] | None = None)
                                   f'residual prior samples from pure noise (strength 1), got '
                                   f'{value}')
         sampling = sampling.with_(direct_strength=1.0, sweep_strength=1.0, prior_decode=False)
-    stage = {'vae': 'vae', 'world': 'world', 'dlo': 'dlo'}[args.stage]
+    stage = args.stage
     out = base.with_(model=model, seed=args.seed,
                      sampling=sampling.with_(direct_strength=args.direct_strength,
                                              sweep_strength=args.sweep_strength,
@@ -259,6 +282,68 @@ def _run_vae(args, rec: Recipe) -> int:
     return 0
 
 
+def _run_placement(args, rec: Recipe) -> int:
+    config = rec.model
+    samples = _load_samples(args, config)
+    # The world stage's split: the placement prior never sees the world's held-out stows.
+    train, held = split_holdout(samples, rec.world.holdout, rec.seed, min_train=MIN_TRAIN_STOWS)
+    res = train_placement(train, held, PlacementConfig(resolution=config.resolution),
+                          rec.placement, seed=rec.seed, device=args.device,
+                          progress=not args.no_progress)
+    last = res.eval_history[-1] if res.eval_history else (rec.placement.iters, None, None)
+    save_checkpoint({'format': FORMAT_PLACEMENT, 'version': VERSION, 'config': config.to_dict(),
+                     'recipe': rec.to_dict(), 'placement': placement_to_dict(res.net),
+                     'history': {'loss': [list(x) for x in res.loss_history],
+                                 'eval': [list(x) for x in res.eval_history],
+                                 'baseline': list(res.baseline), 'seconds': res.seconds}},
+                    args.out)
+    evals = [(step, direct, sweep) for step, direct, sweep in res.eval_history]
+    save_curves(Path(args.out).with_suffix('.png'), res.loss_history, evals,
+                title=f'placement prior: held-out new-item IoU {last[1]:.3f} / {last[2]:.3f}'
+                      if last[1] is not None else 'placement prior',
+                baseline=res.baseline[0], labels=('direct IoU', 'sweep IoU',
+                                                  'copy-paste+gravity, direct'))
+    print(json.dumps({'stage': 'placement', 'recipe': rec.name, 'out': args.out,
+                      'held_out_iou_direct': last[1], 'held_out_iou_sweep': last[2],
+                      'cp_gravity_direct': res.baseline[0], 'cp_gravity_sweep': res.baseline[1],
+                      'seconds': round(res.seconds, 1)}))
+    return 0
+
+
+def load_placement(path: str | os.PathLike) -> PlacementNet:
+    """The placement network of a `forest train --stage placement` checkpoint or of a world
+    checkpoint that holds one."""
+    data = load_checkpoint(path, (FORMAT_PLACEMENT, FORMAT_WORLD))
+    if 'placement' not in data:
+        raise CheckpointError(f'--placement: {path} holds no placement network')
+    try:
+        return placement_from_dict(data['placement'])
+    except (RuntimeError, ValueError, TypeError, KeyError, ConfigError) as exc:
+        raise CheckpointError(f'--placement: {path} does not read ({exc})') from exc
+
+
+def _placement_for(args, config: WorldConfig, init: dict[str, Any] | None
+                   ) -> PlacementNet | None:
+    """The placement prior of a world run: --placement, else --init's; None without
+    learned_prior."""
+    if not config.learned_prior:
+        if getattr(args, 'placement', None):
+            raise InvalidInputError('--placement: the model does not use the learned prior '
+                                    '(give --learned-prior, or leave --placement out)')
+        return None
+    if getattr(args, 'placement', None):
+        net = load_placement(args.placement)
+    elif init is not None and 'placement' in init:
+        net = placement_from_dict(init['placement'])
+    else:
+        raise InvalidInputError('--placement: required for a model with the learned placement '
+                                'prior (`forest train --stage placement` makes one)')
+    if net.config.resolution != config.resolution:
+        raise ConfigError(f'--placement: a network for R = {net.config.resolution}, the model '
+                          f'has R = {config.resolution}')
+    return net
+
+
 def load_vae(path: str | os.PathLike | None, config: WorldConfig) -> MaskVAE:
     """The mask VAE of a `forest train --stage vae` checkpoint, or of a world checkpoint (the
     VAE it was trained on), checked against config."""
@@ -305,6 +390,7 @@ def _run_world(args, rec: Recipe, init: dict[str, Any] | None) -> int:
                 print(f'note: --vae {args.vae} has other weights than the VAE of --init '
                       f"{args.init}; the DiT starts from weights trained on the latter's "
                       f'latents', file=sys.stderr)
+        placement = _placement_for(args, config, init)
         samples = _load_samples(args, config)
         train, held = split_holdout(samples, rec.world.holdout, rec.seed,
                                     min_train=MIN_TRAIN_STOWS)
@@ -313,7 +399,7 @@ def _run_world(args, rec: Recipe, init: dict[str, Any] | None) -> int:
                   f'{len(samples)} usable stows at most 10 % (whole bins) are held out and '
                   f'at least {MIN_TRAIN_STOWS} are kept for training')
         t0 = time.perf_counter()
-        stows = encode_samples(vae, train)
+        stows = encode_samples(vae, train, placement=placement)
         if info.is_main:
             start = '' if rec.init is None else (f', from {rec.init.path} (step '
                                                   f'{rec.init.step})')
@@ -330,13 +416,14 @@ def _run_world(args, rec: Recipe, init: dict[str, Any] | None) -> int:
         if getattr(args, 'mix_cache', None):
             mixed = _load_samples(argparse.Namespace(cache=args.mix_cache, max_stows=None),
                                   config)
-            mix = encode_samples(vae, mixed)
+            mix = encode_samples(vae, mixed, placement=placement)
             if info.is_main:
                 print(f'rehearsal: {len(mix)} stows of {args.mix_cache}, '
                       f'{rec.world.mix_fraction:.0%} of each batch')
         res = train_world(stows, held, rec, vae, device=args.device,
                           out=args.out if info.is_main else None, resume=resume,
-                          init=weights, dist=info, progress=not args.no_progress, mix=mix)
+                          init=weights, dist=info, progress=not args.no_progress, mix=mix,
+                          placement=placement)
         if info.is_main:
             if args.export:
                 full = load_checkpoint(args.out, FORMAT_WORLD, required=('ema',))
@@ -378,13 +465,15 @@ def run(args: argparse.Namespace) -> int:
             raise InvalidInputError(f'--{name.replace("_", "-")}: must be positive, got {value}')
     if args.device == 'cuda' and not torch.cuda.is_available():
         raise InvalidInputError('--device: cuda requested but no CUDA device is available')
-    if args.init and args.stage == 'vae':
-        raise InvalidInputError('--init: only for --stage world and dlo (the mask VAE is '
-                                'taken from the world checkpoint)')
+    if args.init and args.stage in ('vae', 'placement'):
+        raise InvalidInputError('--init: only for --stage world and dlo (the mask VAE and the '
+                                'placement prior are taken from the world checkpoint)')
     init = _world_init(args.init) if args.init and args.stage == 'world' else None
     rec = resolve_recipe(args, init)
     if args.stage == 'vae':
         return _run_vae(args, rec)
+    if args.stage == 'placement':
+        return _run_placement(args, rec)
     if args.stage == 'world':
         return _run_world(args, rec, init)
     return int(dlo_train.run(args, rec) or 0)

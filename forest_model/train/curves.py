@@ -20,8 +20,11 @@ def _subplots(*grid: int, figsize: tuple[float, float], **kwargs):
 
 def save_curves(path: str | os.PathLike, loss: Sequence[Sequence[float]],
                 evals: Sequence[Sequence[float]] = (), *, title: str = '',
-                baseline: float | None = None) -> None:
-    """Loss (log scale, with a running mean) and, when given, held-out N-IoU/O-IoU by step."""
+                baseline: float | None = None,
+                labels: tuple[str, str, str] = ('held-out N-IoU', 'held-out O-IoU',
+                                                'copy-paste+gravity N-IoU')) -> None:
+    """Loss (log scale, with a running mean) and, when given, two held-out figures by step
+    (default N-IoU and O-IoU) with a baseline line."""
     steps = np.array([s for s, _ in loss], dtype=float)
     values = np.array([v for _, v in loss], dtype=float)
     cols = 2 if evals else 1
@@ -39,10 +42,10 @@ def save_curves(path: str | os.PathLike, loss: Sequence[Sequence[float]],
     if evals:
         ax = axes[0, 1]
         e = np.array(evals, dtype=float)
-        ax.plot(e[:, 0], e[:, 1], 'o-', label='held-out N-IoU')
-        ax.plot(e[:, 0], e[:, 2], 's-', label='held-out O-IoU')
+        ax.plot(e[:, 0], e[:, 1], 'o-', label=labels[0])
+        ax.plot(e[:, 0], e[:, 2], 's-', label=labels[1])
         if baseline is not None and np.isfinite(baseline):
-            ax.axhline(baseline, ls='--', c='gray', label='copy-paste+gravity N-IoU')
+            ax.axhline(baseline, ls='--', c='gray', label=labels[2])
         ax.set_ylim(0, 1)
         ax.set_xlabel('step')
         ax.legend()

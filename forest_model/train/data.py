@@ -11,6 +11,7 @@ from forest_model.errors import InvalidInputError
 from forest_model.stage1.sample import Sample
 from forest_model.world.batch import LatentStow
 from forest_model.world.encode import StowMasks, encode_stows
+from forest_model.world.placement import PlacementNet
 from forest_model.world.vae import MaskVAE
 
 __all__ = ['encode_samples', 'select_samples', 'slot_masks', 'split_holdout']
@@ -77,9 +78,10 @@ def slot_masks(samples: Iterable[Sample]) -> np.ndarray:
 
 
 def encode_samples(vae: MaskVAE, samples: Sequence[Sample], *, with_post: bool = True,
-                   chunk: int = 64) -> list[LatentStow]:
+                   chunk: int = 64, placement: PlacementNet | None = None
+                   ) -> list[LatentStow]:
     """The latent stows of stage-1 samples (world/encode.py; the VAE is frozen while the DiT
-    trains, so every mask is encoded once)."""
+    trains, so every mask is encoded once; placement: the learned new-item prior)."""
     return encode_stows(vae, [StowMasks(s.pre_slots, s.pre_rgb, s.item, s.props, s.intent,
                                         s.post_slots if with_post else None)
-                              for s in samples], chunk=chunk)
+                              for s in samples], chunk=chunk, placement=placement)

@@ -4,8 +4,9 @@
 # Reproduce the shipped checkpoints forest_model/checkpoints/forest_cpu_j.pt (FOREST-J) and
 # dlo_cpu.pt from nothing with the training recipe cpu (forest_model/train/recipes.py holds
 # every setting; docs/model.md describes the result): simulated stows at the recipe's seeds
-# -> stage 1 -> `forest train --recipe cpu` for the mask VAE, the world model (on the
-# recipe's DDP processes, one thread each) and the DLO predictor.
+# -> stage 1 -> `forest train --recipe cpu` for the mask VAE, the learned placement prior
+# (when the recipe's model has learned_prior), the world model (on the recipe's DDP
+# processes, one thread each) and the DLO predictor.
 #   forest_model/train/make_checkpoint.sh [WORK_DIR]     (default /tmp/forest_ckpt)
 # Environment: RECIPE (default cpu; another recipe, e.g. cpu-randomized, writes
 # forest_<recipe>_j.pt and dlo_<recipe>.pt into WORK_DIR instead); WORLD_ARGS (extra `forest train --stage world` flags,
@@ -20,8 +21,9 @@ forest="$root/.venv/bin/forest"
 py="$root/.venv/bin/python"
 mkdir -p "$work"
 # The recipe's data and processes: "seed events height" per line, then the process count.
-read -r procs < <("$py" -c "from forest_model.train.recipes import recipe
-print(recipe('$recipe').processes)")
+read -r procs learned < <("$py" -c "from forest_model.train.recipes import recipe
+r = recipe('$recipe')
+print(r.processes, int(r.model.learned_prior))")
 bags=()
 while read -r seed events height family; do
   bags+=("$work/bag_$seed")
@@ -43,9 +45,18 @@ else
 fi
 "$forest" train --stage vae "${common[@]}" --out "$work/vae.pt"
 cp "$work/vae.png" "$dest/${world_file}_vae_curve.png"
+prior=()
+if [ "$learned" = 1 ]; then
+  # The learned placement prior (world/placement.py) on every core; the world stage encodes
+  # the new item's slot prior with it and stores it in the world checkpoint.
+  "$forest" train --stage placement --recipe "$recipe" --cache "$work/cache" --threads 0 \
+      --out "$work/placement.pt"
+  cp "$work/placement.png" "$dest/${world_file}_placement_curve.png"
+  prior=(--placement "$work/placement.pt")
+fi
 "$root/.venv/bin/torchrun" --standalone --nproc-per-node "$procs" -m forest_model.cli \
-    train --stage world "${common[@]}" --vae "$work/vae.pt" --out "$work/world.pt" \
-    --export "$dest/$world_file.pt" ${WORLD_ARGS:-}
+    train --stage world "${common[@]}" --vae "$work/vae.pt" "${prior[@]}" \
+    --out "$work/world.pt" --export "$dest/$world_file.pt" ${WORLD_ARGS:-}
 cp "$work/world.png" "$dest/${world_file}_curves.png"
 # The DLO predictor shipped beside it (frozen mask-VAE encoder, ground-truth post masks only).
 "$forest" train --stage dlo "${common[@]}" --vae "$work/vae.pt" --out "$dest/$dlo_file.pt"

@@ -18,8 +18,8 @@ from forest_model.errors import ConfigError
 from forest_model.world.config import WorldConfig, preset
 from forest_model.world.sampling import PAPER_SAMPLING, SamplingConfig
 
-__all__ = ['DataRecipe', 'DloRecipe', 'InitFrom', 'RECIPES', 'Recipe', 'VAERecipe', 'WorldRecipe',
-           'recipe']
+__all__ = ['DataRecipe', 'DloRecipe', 'InitFrom', 'PlacementRecipe', 'RECIPES', 'Recipe',
+           'VAERecipe', 'WorldRecipe', 'recipe']
 
 
 @dataclass(frozen=True)
@@ -43,6 +43,21 @@ class VAERecipe:
     lr: float = 3e-3
     warmup: int = 50
     kl_weight: float = 1e-5
+
+
+@dataclass(frozen=True)
+class PlacementRecipe:
+    """The learned placement prior (world/placement.py; WorldConfig.learned_prior): AdamW,
+    one-cycle schedule, BCE + Dice on the new item's post-stow mask."""
+
+    iters: int = 1500
+    batch_size: int = 64
+    lr: float = 2e-3
+    weight_decay: float = 1e-4
+    #: the one-cycle schedule's warm-up, as a fraction of iters.
+    warmup_fraction: float = 0.05
+    #: steps between held-out evaluations (the world stage's held-out stows).
+    eval_every: int = 500
 
 
 @dataclass(frozen=True)
@@ -117,6 +132,7 @@ class Recipe:
     vae: VAERecipe = field(default_factory=VAERecipe)
     world: WorldRecipe = field(default_factory=WorldRecipe)
     dlo: DloRecipe = field(default_factory=DloRecipe)
+    placement: PlacementRecipe = field(default_factory=PlacementRecipe)
     #: the sampling config written into the world checkpoint (its predict default).
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     #: DDP processes the world stage is meant to run on (torchrun --nproc-per-node).
@@ -126,7 +142,7 @@ class Recipe:
     init: InitFrom | None = None
 
     def __post_init__(self):
-        for stage in (self.vae, self.world, self.dlo):
+        for stage in (self.vae, self.world, self.dlo, self.placement):
             for name in ('iters', 'batch_size'):
                 if int(getattr(stage, name)) < 1:
                     raise ConfigError(f'recipe {self.name}: {type(stage).__name__}.{name} '
@@ -136,8 +152,8 @@ class Recipe:
                               f'not divide over {self.processes} processes')
 
     def with_(self, stage: str | None = None, **changes: Any) -> Recipe:
-        """A copy with fields of one stage (vae, world, dlo, data) or of the recipe changed;
-        None values are left as they are."""
+        """A copy with fields of one stage (vae, world, dlo, placement, data) or of the recipe
+        changed; None values are left as they are."""
         changes = {k: v for k, v in changes.items() if v is not None}
         if stage is None:
             return replace(self, **changes)
@@ -152,7 +168,8 @@ class Recipe:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Recipe:
-        parts = {'data': DataRecipe, 'vae': VAERecipe, 'world': WorldRecipe, 'dlo': DloRecipe}
+        parts = {'data': DataRecipe, 'vae': VAERecipe, 'world': WorldRecipe, 'dlo': DloRecipe,
+                 'placement': PlacementRecipe}
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:

@@ -33,7 +33,8 @@ from forest_model.world.checkpoint import (
 )
 from forest_model.world.diffusion import DiffusionSchedule
 from forest_model.world.dit import ForestDiT
-from forest_model.world.model import WorldModel
+from forest_model.world.model import WorldModel, placement_to_dict
+from forest_model.world.placement import PlacementNet
 from forest_model.world.sampling import SamplingConfig
 from forest_model.world.vae import MaskVAE
 
@@ -108,12 +109,14 @@ def _lr_lambda(warmup: int, iters: int, final: float):
 
 def checkpoint_dict(recipe: Recipe, model: ForestDiT, ema: ForestDiT, vae: MaskVAE,
                     step: int, optimizer: torch.optim.Optimizer | None = None,
-                    result: WorldResult | None = None
+                    result: WorldResult | None = None, placement: PlacementNet | None = None
                     ) -> dict[str, Any]:
     data = {'format': FORMAT_WORLD, 'version': VERSION, 'config': recipe.model.to_dict(),
             'recipe': recipe.to_dict(), 'sampling': recipe.sampling.to_dict(),
             'model': model.state_dict(), 'ema': ema.state_dict(), 'vae': vae.state_dict(),
             'step': int(step)}
+    if placement is not None and recipe.model.learned_prior:
+        data['placement'] = placement_to_dict(placement)
     if optimizer is not None:
         data['optimizer'] = optimizer.state_dict()
     if result is not None:
@@ -137,7 +140,8 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
                 out: str | os.PathLike | None = None,
                 resume: dict[str, Any] | None = None,
                 init: dict[str, torch.Tensor] | None = None, dist: DistInfo | None = None,
-                progress: bool = True, mix: list[LatentStow] | None = None) -> WorldResult:
+                progress: bool = True, mix: list[LatentStow] | None = None,
+                placement: PlacementNet | None = None) -> WorldResult:
     """Train ForestDiT (recipe.model) on latent stows with recipe.world's settings; rank 0
     evaluates on held (recipe.sampling, one sample) and writes out.
 
@@ -148,6 +152,8 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
         --init`); resume, when given, takes precedence.
     :param mix: rehearsal stows; each batch slot is drawn from them with probability
         recipe.world.mix_fraction (else from train).
+    :param placement: the learned placement prior the stows were encoded with (required
+        when recipe.model.learned_prior); held-out evaluation and checkpoints use it.
     """
     dist = dist or DistInfo()
     config, opt_cfg = recipe.model, recipe.world
@@ -224,7 +230,7 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
         if dist.is_main and ((every and (step + 1) % every == 0) or last):
             if held:
                 wm = WorldModel(config, copy.deepcopy(ema).cpu(), copy.deepcopy(vae).cpu(),
-                                sampling=eval_sampling)
+                                sampling=eval_sampling, placement=placement)
                 niou, oiou = evaluate_world(wm, held)
                 result.eval_history.append((step + 1, niou, oiou))
                 tqdm.write(f'step {step + 1}: held-out N-IoU {niou:.3f} O-IoU {oiou:.3f} '
@@ -234,7 +240,7 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
             result.seconds = time.perf_counter() - t0
             if out is not None:
                 save_checkpoint(checkpoint_dict(recipe, model, ema, vae, step + 1, opt,
-                                                result), out)
+                                                result, placement), out)
     result.step = iters
     result.seconds = time.perf_counter() - t0
     return result

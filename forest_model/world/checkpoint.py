@@ -13,12 +13,15 @@ import torch
 
 from forest_model.errors import CheckpointError
 
-__all__ = ['FORMAT_DLO', 'FORMAT_VAE', 'FORMAT_WORLD', 'VERSION', 'float_state', 'half_state',
-           'load_checkpoint', 'save_checkpoint']
+__all__ = ['FORMAT_DLO', 'FORMAT_PLACEMENT', 'FORMAT_VAE', 'FORMAT_WORLD', 'VERSION',
+           'float_state', 'half_state', 'load_checkpoint', 'save_checkpoint']
 
 FORMAT_VAE = 'forest-vae'
 FORMAT_WORLD = 'forest-world'
 FORMAT_DLO = 'forest-dlo'
+#: the learned placement prior alone (`forest train --stage placement`); world checkpoints
+#: with WorldConfig.learned_prior carry the same entry under 'placement'.
+FORMAT_PLACEMENT = 'forest-placement'
 #: how DLO checkpoints were marked before they shared this module ({'kind': ...}).
 _LEGACY_DLO_KIND = 'forest_dlo'
 #: 2: the model config holds architecture only; world checkpoints carry 'sampling' (and

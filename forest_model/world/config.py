@@ -81,6 +81,10 @@ class WorldConfig:
     #: noisy and bin-state tokens; beyond the paper (its intents enter through AdaLN only).
     #: Old checkpoints load with False.
     intent_map: bool = True
+    #: the new item's slot prior is the learned placement U-Net's mask (world/placement.py,
+    #: stored in the world checkpoint under 'placement') instead of copy-paste + gravity;
+    #: beyond the paper. Needs slot_prior or residual_prior. Old checkpoints load with False.
+    learned_prior: bool = False
 
     def __post_init__(self):
         if self.resolution % 8:
@@ -100,6 +104,9 @@ class WorldConfig:
             raise ConfigError(f'prediction: expected epsilon or v, got {self.prediction!r}')
         if not 2 <= self.max_slots <= 64:
             raise ConfigError(f'max_slots: expected 2..64, got {self.max_slots}')
+        if self.learned_prior and not (self.slot_prior or self.residual_prior):
+            raise ConfigError('learned_prior: a model without slot prior and residual prior '
+                              'has no prior to learn')
 
     @property
     def vae(self) -> VAEConfig:

@@ -10,6 +10,7 @@ import numpy as np
 import torch
 
 from forest_model.world.batch import LatentStow
+from forest_model.world.placement import PlacementNet, predict_placements
 from forest_model.world.prior import new_item_prior
 from forest_model.world.vae import MaskVAE
 
@@ -30,9 +31,10 @@ class StowMasks:
 
 @torch.no_grad()
 def encode_stows(vae: MaskVAE, stows: Sequence[StowMasks], *, prior_masks: bool = False,
-                 chunk: int = 64) -> list[LatentStow]:
+                 chunk: int = 64, placement: PlacementNet | None = None) -> list[LatentStow]:
     """One LatentStow per stow: latents of the pre-existing slots, the item, the new item's
-    copy-paste+gravity prior placement (world/prior.py) and, where given, the post slots.
+    prior placement (copy-paste + gravity, world/prior.py, or the learned placement prior of
+    world/placement.py when placement is given) and, where given, the post slots.
 
     Stows that share their pre_slots and item arrays (the K candidate intents of one
     request) encode them once.
@@ -49,13 +51,17 @@ def encode_stows(vae: MaskVAE, stows: Sequence[StowMasks], *, prior_masks: bool 
         masks, rows = [], []                      # rows[i] = (pre, item, prior0, post) offsets
         shared: dict[tuple[int, int], tuple[int, int]] = {}
         n = 0
-        for s in part:
+        learned = (predict_placements(placement, [(s.pre_slots, s.item, s.intent)
+                                                  for s in part], chunk=chunk)
+                   if placement is not None else None)
+        for j, s in enumerate(part):
             key = (id(s.pre_slots), id(s.item))
             if key not in shared:
                 shared[key] = (n, n + len(s.pre_slots) - 1)
                 masks += [s.pre_slots[1:], s.item[None]]
                 n += len(s.pre_slots)
-            prior = new_item_prior(s.pre_slots, s.item, s.intent)
+            prior = (learned[j] if learned is not None
+                     else new_item_prior(s.pre_slots, s.item, s.intent))
             masks.append(prior[None])
             post = None
             if s.post_slots is not None:

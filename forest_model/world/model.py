@@ -20,10 +20,11 @@ from forest_model.world.decode import confidence, medoid_sample, resolve_labels
 from forest_model.world.diffusion import DiffusionSchedule, Scheduler
 from forest_model.world.dit import ForestDiT
 from forest_model.world.encode import StowMasks, encode_stows
+from forest_model.world.placement import PlacementConfig, PlacementNet
 from forest_model.world.sampling import PAPER_SAMPLING, SamplingConfig
 from forest_model.world.vae import MaskVAE
 
-__all__ = ['Prediction', 'WorldModel']
+__all__ = ['Prediction', 'WorldModel', 'placement_from_dict', 'placement_to_dict']
 
 
 @dataclass
@@ -47,13 +48,19 @@ class WorldModel:
 
     def __init__(self, config: WorldConfig, dit: ForestDiT, vae: MaskVAE, *,
                  sampling: SamplingConfig = PAPER_SAMPLING, device: str | torch.device = 'cpu',
-                 attention: str = 'grouped'):
-        """:param sampling: the default of predict (a checkpoint's: its recipe's choice)."""
+                 attention: str = 'grouped', placement: PlacementNet | None = None):
+        """:param sampling: the default of predict (a checkpoint's: its recipe's choice).
+        :param placement: the learned placement prior; required when config.learned_prior.
+        """
+        if config.learned_prior and placement is None:
+            raise ConfigError(f'{config.model_name}: learned_prior needs its placement network')
         self.config = config
         self.sampling = sampling
         self.device = torch.device(device)
         self.dit = dit.to(self.device).eval()
         self.vae = vae.to(self.device).eval()
+        self.placement = (placement.to(self.device).eval()
+                          if placement is not None and config.learned_prior else None)
         self.schedule = DiffusionSchedule(config.diffusion_steps)
         self.attention = attention
 
@@ -69,10 +76,16 @@ class WorldModel:
             dit.load_state_dict(float_state(data['ema']))
             vae = MaskVAE(config.vae)
             vae.load_state_dict(float_state(data['vae']))
-        except (RuntimeError, ValueError, TypeError, KeyError) as exc:
+            placement = None
+            if config.learned_prior:
+                if 'placement' not in data:
+                    raise CheckpointError(f'checkpoint: {str(path)!r} uses the learned '
+                                          f'placement prior but holds no placement network')
+                placement = placement_from_dict(data['placement'])
+        except (RuntimeError, ValueError, TypeError, KeyError, ConfigError) as exc:
             raise CheckpointError(f'checkpoint: {str(path)!r} does not match its config '
                                   f'({exc})') from exc
-        return cls(config, dit, vae, sampling=sampling, device=device)
+        return cls(config, dit, vae, sampling=sampling, device=device, placement=placement)
 
     @property
     def resolution(self) -> int:
@@ -93,7 +106,7 @@ class WorldModel:
         model with neither slot prior nor residual prior gets no priors (the paper's)."""
         stows = encode_stows(self.vae, [StowMasks(pre_slots, pre_rgb, item, props,
                                                   intent.as_vector()) for intent in intents],
-                             prior_masks=True)
+                             prior_masks=True, placement=self.placement)
         if not (self.config.slot_prior or self.config.residual_prior):
             for s in stows:
                 s.prior0 = s.prior_masks = None
@@ -309,6 +322,19 @@ class WorldModel:
             raise InvalidInputError(f'steps: expected 1..{self.config.diffusion_steps}, '
                                     f'got {sampling.steps}')
         return pre_slots, pre_rgb, item, props
+
+
+def placement_from_dict(data: dict[str, Any]) -> PlacementNet:
+    """The placement network of a checkpoint's 'placement' entry ({'config', 'state'})."""
+    net = PlacementNet(PlacementConfig.from_dict(data['config']))
+    net.load_state_dict(float_state(data['state']))
+    return net.eval()
+
+
+def placement_to_dict(net: PlacementNet) -> dict[str, Any]:
+    """The 'placement' entry of a checkpoint (float32 weights: 2.4 MB at the cpu preset)."""
+    return {'config': net.config.to_dict(),
+            'state': {k: v.detach().cpu().clone() for k, v in net.state_dict().items()}}
 
 
 def _describe(x) -> str:

@@ -1,0 +1,156 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""The learned placement prior: a small pixel-level U-Net that predicts where the new item
+ends up, used as the new item's slot prior instead of copy-paste + gravity.
+
+The DiT reads the slot prior of each post-stow slot and diffuses the residual to it
+(world/prior.py): the nearer the prior is to the outcome, the less the coarse latent tokens
+(4 per slot at the cpu preset, each 32 x 32 pixels) must move the item. Copy-paste + gravity
+puts the item at the centre of its placement box; the U-Net sees the same inputs at pixel
+level (the pre-existing items, the canonical item, the boxes, copy-paste with and without
+gravity) and learns from the training stows where the item really rests, e.g. packed against
+a neighbour or tipped onto it. It predicts the new item only; the pre-existing items' priors
+stay their pre-stow masks (docs/experiments/2026-12-15-learned-placement-prior.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+import torch.nn.functional as F
+
+from forest_model.errors import ConfigError
+from forest_model.geometry import copy_paste, copy_paste_gravity
+
+__all__ = ['FEATURES', 'PlacementConfig', 'PlacementNet', 'placement_features',
+           'predict_placements']
+
+#: input planes of the network, in order (two coordinate planes are added inside it).
+FEATURES = ('pre-existing items', 'copy-paste + gravity', 'copy-paste', 'placement box',
+            'sweep box', 'sweep mode', 'canonical item')
+
+
+@dataclass(frozen=True)
+class PlacementConfig:
+    """The U-Net's sizes: conv widths at R, R/2, R/4, R/8 (a bottleneck block at R/8)."""
+
+    resolution: int = 64
+    widths: tuple[int, int, int, int] = (16, 32, 64, 96)
+    groups: int = 4
+
+    def __post_init__(self):
+        if self.resolution % 8:
+            raise ConfigError(f'placement resolution: must be a multiple of 8, got '
+                              f'{self.resolution}')
+        if len(self.widths) != 4 or any(w % self.groups for w in self.widths):
+            raise ConfigError(f'placement widths: four multiples of groups={self.groups}, got '
+                              f'{self.widths}')
+
+    def to_dict(self) -> dict[str, Any]:
+        out = asdict(self)
+        out['widths'] = list(self.widths)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> PlacementConfig:
+        data = dict(data)
+        data['widths'] = tuple(int(w) for w in data.get('widths', cls.widths))
+        return cls(**data)
+
+
+def _box_plane(box: Sequence[float], resolution: int) -> np.ndarray:
+    """(R, R) float32: 1 on every pixel the normalized box touches."""
+    plane = np.zeros((resolution, resolution), np.float32)
+    x1, y1, x2, y2 = (float(v) for v in box)
+    c1, c2 = max(int(np.floor(x1 * resolution)), 0), int(np.ceil(x2 * resolution))
+    r1, r2 = max(int(np.floor(y1 * resolution)), 0), int(np.ceil(y2 * resolution))
+    plane[r1:r2, c1:c2] = 1.0
+    return plane
+
+
+def placement_features(pre_slots: np.ndarray, item: np.ndarray, intent: np.ndarray
+                       ) -> np.ndarray:
+    """(len(FEATURES), R, R) float32 input planes of one stow.
+
+    :param pre_slots: (S, R, R) bool pre-stow slots (slot 0 empty).
+    :param item: (R, R) bool canonical new-item mask.
+    :param intent: (9,) StowIntent.as_vector().
+    """
+    pre_slots = np.asarray(pre_slots, dtype=bool)
+    intent = np.asarray(intent, dtype=np.float64)
+    res = pre_slots.shape[1]
+    sweep = bool(intent[0] >= 0.5)
+    occupied = pre_slots[1:].any(axis=0) if len(pre_slots) > 1 else np.zeros((res, res), bool)
+    planes = [occupied, copy_paste_gravity(pre_slots, item, intent)[0],
+              copy_paste(pre_slots, item, intent)[0], _box_plane(intent[1:5], res),
+              _box_plane(intent[5:9], res) if sweep else np.zeros((res, res)),
+              np.full((res, res), float(sweep)), np.asarray(item, dtype=bool)]
+    return np.stack([np.asarray(p, dtype=np.float32) for p in planes])
+
+
+def _block(c_in: int, c_out: int, groups: int) -> nn.Sequential:
+    return nn.Sequential(nn.Conv2d(c_in, c_out, 3, padding=1), nn.GroupNorm(groups, c_out),
+                         nn.SiLU(), nn.Conv2d(c_out, c_out, 3, padding=1),
+                         nn.GroupNorm(groups, c_out), nn.SiLU())
+
+
+class PlacementNet(nn.Module):
+    """U-Net: (B, len(FEATURES), R, R) planes -> (B, R, R) logits of the new item's mask."""
+
+    def __init__(self, config: PlacementConfig = PlacementConfig()):
+        super().__init__()
+        self.config = config
+        w, g = config.widths, config.groups
+        c = len(FEATURES) + 2                                     # + x and y coordinates
+        self.down = nn.ModuleList()
+        for width in w:
+            self.down.append(_block(c, width, g))
+            c = width
+        self.mid = _block(c, c, g)
+        self.up = nn.ModuleList()
+        for width, skip in zip(reversed((w[0],) + tuple(w[:-1])), reversed(w)):
+            self.up.append(_block(c + skip, width, g))
+            c = width
+        self.head = nn.Conv2d(c, 1, 1)
+
+    def forward(self, planes: torch.Tensor) -> torch.Tensor:
+        b, _, r, _ = planes.shape
+        axis = torch.linspace(-1.0, 1.0, r, device=planes.device, dtype=planes.dtype)
+        yy, xx = torch.meshgrid(axis, axis, indexing='ij')
+        x = torch.cat([planes, xx.expand(b, 1, r, r), yy.expand(b, 1, r, r)], dim=1)
+        skips = []
+        for i, block in enumerate(self.down):
+            x = block(x)
+            skips.append(x)
+            if i < len(self.down) - 1:
+                x = F.max_pool2d(x, 2)
+        x = self.mid(x)
+        for block in self.up:
+            skip = skips.pop()
+            if x.shape[-1] != skip.shape[-1]:
+                x = F.interpolate(x, size=skip.shape[-2:], mode='nearest')
+            x = block(torch.cat([x, skip], dim=1))
+        return self.head(x)[:, 0]
+
+
+@torch.no_grad()
+def predict_placements(net: PlacementNet, stows: Sequence[tuple[np.ndarray, np.ndarray,
+                                                                 np.ndarray]],
+                       chunk: int = 64) -> list[np.ndarray]:
+    """The learned new-item prior of each (pre_slots, item, intent): (R, R) bool, the
+    U-Net's mask at probability 0.5, or copy-paste + gravity's where that mask is empty (an
+    item is always somewhere)."""
+    net.eval()
+    device = next(net.parameters()).device
+    out: list[np.ndarray] = []
+    for start in range(0, len(stows), chunk):
+        part = stows[start:start + chunk]
+        planes = torch.from_numpy(np.stack([placement_features(*s) for s in part]))
+        masks = (net(planes.to(device)) > 0).cpu().numpy()
+        for plane, mask in zip(planes.numpy(), masks):
+            out.append(mask if mask.any() else plane[1] > 0.5)
+    return out
