@@ -23,6 +23,7 @@ from forest_model.world.config import preset
 from forest_model.world.diffusion import DiffusionSchedule
 from forest_model.world.dit import ForestDiT
 from forest_model.world.model import WorldModel
+from forest_model.world.placement import PlacementConfig, PlacementNet
 from forest_model.world.vae import MaskVAE
 
 #: Slot counts (new item + pre-existing items) of 495 samples (every 10th) of the sim cache
@@ -163,7 +164,8 @@ def main(argv=None) -> int:
     else:
         cfg = preset('cpu')
         torch.manual_seed(0)
-        model = WorldModel(cfg, ForestDiT(cfg), MaskVAE(cfg.vae))
+        placement = PlacementNet(PlacementConfig(cfg.resolution)) if cfg.learned_prior else None
+        model = WorldModel(cfg, ForestDiT(cfg), MaskVAE(cfg.vae), placement=placement)
     cfg = model.config
     print(f'# bench_world: {model.name}, threads={torch.get_num_threads()}, '
           f'DiT {sum(p.numel() for p in model.dit.parameters()) / 1e6:.2f} M params')

@@ -16,6 +16,7 @@ foresight_node:
     sweep_guidance: 0.0
     prior_decode: checkpoint
     snap_iou: -1.0
+    new_snap_iou: -1.0
     torch_threads: 0
     max_candidates: 16
     sync_timeout_s: 5.0

@@ -292,7 +292,8 @@ class ForesightNode(Node):
             direct_guidance=p('direct_guidance') or None,
             sweep_guidance=p('sweep_guidance') or None,
             prior_decode={'on': True, 'off': False}.get(p('prior_decode')),
-            snap_iou=None if p('snap_iou') < 0 else p('snap_iou'), **changes)
+            snap_iou=None if p('snap_iou') < 0 else p('snap_iou'),
+            new_snap_iou=None if p('new_snap_iou') < 0 else p('new_snap_iou'), **changes)
 
     def _no_prediction(self, key: int, stow_id: str, reason: str) -> None:
         """Tell subscribers that this stow gets no prediction, and why."""

@@ -59,6 +59,11 @@ def _one_of(*choices):
     return lambda v: None if v in choices else f'must be one of {choices}'
 
 
+def _snap(v):
+    return None if isinstance(v, float) and (v == -1.0 or 0 <= v <= 1) else \
+        'must be -1 or in [0, 1]'
+
+
 def _strength(v):
     return None if isinstance(v, float) and 0.0 <= v <= 1.0 else 'must be in [0, 1] (0 = ' \
         "the checkpoint's)"
@@ -104,9 +109,9 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
                              "'checkpoint' (on in the shipped one)",
                              _one_of('checkpoint', 'on', 'off')),
         'snap_iou': Spec(-1.0, 'keep-in-place threshold in [0, 1] (0 = off); -1 = the '
-                         "checkpoint's (0.6 shipped)",
-                         lambda v: None if isinstance(v, float) and (v == -1.0 or 0 <= v <= 1)
-                         else 'must be -1 or in [0, 1]'),
+                         "checkpoint's (0.6 shipped)", _snap),
+        'new_snap_iou': Spec(-1.0, "the new item's keep-at-prior threshold in [0, 1] (0 = "
+                             "off); -1 = the checkpoint's", _snap),
         'torch_threads': Spec(0, 'torch threads per prediction; 0 = auto (one thread for a '
                               'single candidate sample, where it is faster, else all)',
                               _int_range(0, 1024), read_only=True),

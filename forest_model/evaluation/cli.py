@@ -71,6 +71,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help='prior-corrected decoding')
     prod.add_argument('--snap-iou', type=float, metavar='IOU',
                       help='keep-in-place threshold, 0 = off')
+    prod.add_argument('--new-snap-iou', type=float, metavar='IOU',
+                      help="the new item's keep-at-prior threshold, 0 = off")
     add_induct_arguments(parser)
     unseen = parser.add_argument_group(
         'a second test set from another world (reported beside --bags; nothing is chosen on it)')
@@ -117,7 +119,8 @@ def sampling_of(args: argparse.Namespace, model: WorldModel) -> SamplingConfig:
                                     sweep_strength=args.sweep_strength, prior_decode=prior,
                                     direct_guidance=getattr(args, 'direct_guidance', None),
                                     sweep_guidance=getattr(args, 'sweep_guidance', None),
-                                    snap_iou=args.snap_iou)
+                                    snap_iou=args.snap_iou,
+                                    new_snap_iou=getattr(args, 'new_snap_iou', None))
     except ConfigError as exc:
         raise InvalidInputError(f'sampling: {exc}') from exc
 

@@ -13,10 +13,15 @@ Multi-process (DDP) training: torchrun --nproc-per-node N -m forest_model.cli tr
 
 Adapting a trained model to recordings of another cell (fine-tuning): --init CKPT starts
 from CKPT's weights instead of random ones, with a fresh optimizer from step 0.
+  forest train --stage placement --recipe adapt \\
+      --init forest_model/checkpoints/forest_cpu_j.pt --cache CACHE --out placement.pt
   forest train --stage world --recipe adapt --init forest_model/checkpoints/forest_cpu_j.pt \\
-      --cache CACHE --out world.pt --export forest_my_cell.pt
+      --placement placement.pt --cache CACHE --out world.pt --export forest_my_cell.pt
   forest train --stage dlo --recipe adapt --init forest_model/checkpoints/dlo_cpu.pt \\
       --cache CACHE --out dlo_my_cell.pt
+Placement stage: CKPT holds a placement network (a world checkpoint with the learned prior,
+or a placement checkpoint); training starts from its weights. The world stage without
+--placement keeps the placement network of its --init checkpoint.
 World stage: CKPT is an exported file (its EMA weights) or a full --out checkpoint (its
 training weights); the model and its EMA both start from them. The architecture, the mask
 VAE (unless --vae names one of the same config) and the sampling config (unless
@@ -97,9 +102,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'placement` checkpoint or a world checkpoint holding one; '
                              'required for a model with learned_prior unless --init holds one')
     parser.add_argument('--init', metavar='CKPT',
-                        help='world/dlo: start from the weights of CKPT (fine-tuning; see '
-                             'below): a world checkpoint, exported or full, or a DLO '
-                             'checkpoint')
+                        help='placement/world/dlo: start from the weights of CKPT '
+                             '(fine-tuning; see below): a world checkpoint, exported or full '
+                             '(placement: one holding a placement network, or a placement '
+                             'checkpoint), or a DLO checkpoint')
     over = parser.add_argument_group('overrides of the recipe (default: its values)')
     over.add_argument('--iters', type=int, help='optimizer steps of the stage')
     over.add_argument('--batch-size', type=int, help='masks (vae), stows (world, over all '
@@ -151,6 +157,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help='world: the same for sweep inserts')
     over.add_argument('--snap-iou', type=float,
                       help='world: keep-in-place threshold stored in the checkpoint (0 = off)')
+    over.add_argument('--new-snap-iou', type=float,
+                      help="world: the new item's keep-at-prior threshold stored in the "
+                           'checkpoint (0 = off)')
     over.add_argument('--cond-dropout', type=float, metavar='P',
                       help='world: train this fraction of stows on the null condition (intent, '
                            'RGB, properties zeroed) so that classifier-free guidance can '
@@ -232,6 +241,7 @@ def resolve_recipe(args: argparse.Namespace, init: dict[str, Any] | None = None)
                      sampling=sampling.with_(direct_strength=args.direct_strength,
                                              sweep_strength=args.sweep_strength,
                                              snap_iou=args.snap_iou,
+                                             new_snap_iou=getattr(args, 'new_snap_iou', None),
                                              direct_guidance=getattr(args, 'direct_guidance',
                                                                      None),
                                              sweep_guidance=getattr(args, 'sweep_guidance',
@@ -284,12 +294,16 @@ def _run_vae(args, rec: Recipe) -> int:
 
 def _run_placement(args, rec: Recipe) -> int:
     config = rec.model
+    init = load_placement(args.init, flag='--init') if args.init else None
+    if init is not None and init.config.resolution != config.resolution:
+        raise ConfigError(f'--init: a placement network for R = {init.config.resolution}, '
+                          f'the recipe has R = {config.resolution}')
     samples = _load_samples(args, config)
     # The world stage's split: the placement prior never sees the world's held-out stows.
     train, held = split_holdout(samples, rec.world.holdout, rec.seed, min_train=MIN_TRAIN_STOWS)
     res = train_placement(train, held, PlacementConfig(resolution=config.resolution),
                           rec.placement, seed=rec.seed, device=args.device,
-                          progress=not args.no_progress)
+                          progress=not args.no_progress, init=init)
     last = res.eval_history[-1] if res.eval_history else (rec.placement.iters, None, None)
     save_checkpoint({'format': FORMAT_PLACEMENT, 'version': VERSION, 'config': config.to_dict(),
                      'recipe': rec.to_dict(), 'placement': placement_to_dict(res.net),
@@ -310,16 +324,16 @@ def _run_placement(args, rec: Recipe) -> int:
     return 0
 
 
-def load_placement(path: str | os.PathLike) -> PlacementNet:
+def load_placement(path: str | os.PathLike, flag: str = '--placement') -> PlacementNet:
     """The placement network of a `forest train --stage placement` checkpoint or of a world
     checkpoint that holds one."""
     data = load_checkpoint(path, (FORMAT_PLACEMENT, FORMAT_WORLD))
     if 'placement' not in data:
-        raise CheckpointError(f'--placement: {path} holds no placement network')
+        raise CheckpointError(f'{flag}: {path} holds no placement network')
     try:
         return placement_from_dict(data['placement'])
     except (RuntimeError, ValueError, TypeError, KeyError, ConfigError) as exc:
-        raise CheckpointError(f'--placement: {path} does not read ({exc})') from exc
+        raise CheckpointError(f'{flag}: {path} does not read ({exc})') from exc
 
 
 def _placement_for(args, config: WorldConfig, init: dict[str, Any] | None
@@ -465,9 +479,9 @@ def run(args: argparse.Namespace) -> int:
             raise InvalidInputError(f'--{name.replace("_", "-")}: must be positive, got {value}')
     if args.device == 'cuda' and not torch.cuda.is_available():
         raise InvalidInputError('--device: cuda requested but no CUDA device is available')
-    if args.init and args.stage in ('vae', 'placement'):
-        raise InvalidInputError('--init: only for --stage world and dlo (the mask VAE and the '
-                                'placement prior are taken from the world checkpoint)')
+    if args.init and args.stage == 'vae':
+        raise InvalidInputError('--init: only for --stage placement, world and dlo (the mask '
+                                'VAE is taken from the world checkpoint)')
     init = _world_init(args.init) if args.init and args.stage == 'world' else None
     rec = resolve_recipe(args, init)
     if args.stage == 'vae':

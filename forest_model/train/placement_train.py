@@ -15,7 +15,12 @@ from tqdm import tqdm
 
 from forest_model.stage1.sample import Sample
 from forest_model.train.recipes import PlacementRecipe
-from forest_model.world.placement import PlacementConfig, PlacementNet, placement_features
+from forest_model.world.placement import (
+    PlacementConfig,
+    PlacementNet,
+    placement_features,
+    placement_mask,
+)
 
 __all__ = ['PlacementResult', 'evaluate_placement', 'stack_placement_data', 'train_placement']
 
@@ -57,30 +62,43 @@ def _by_mode(values: torch.Tensor, modes: np.ndarray) -> tuple[float, float]:
 @torch.no_grad()
 def evaluate_placement(net: PlacementNet, planes: torch.Tensor, masks: torch.Tensor,
                        modes: np.ndarray, chunk: int = 256) -> tuple[float, float]:
-    """Mean new-item IoU of the U-Net's masks (logit > 0) by mode (direct, sweep)."""
+    """Mean new-item IoU of the U-Net's priors (predict_placements' masks) by mode (direct,
+    sweep)."""
     net.eval()
     device = next(net.parameters()).device
-    preds = [(net(planes[i:i + chunk].float().to(device)) > 0).cpu()
-             for i in range(0, len(planes), chunk)]
-    pred = torch.cat(preds) if preds else torch.zeros_like(masks)
-    empty = ~pred.flatten(1).any(1)                       # predict_placements' fallback
-    pred[empty] = planes[empty, 1].bool()
+    pred = torch.zeros_like(masks)
+    for i in range(0, len(planes), chunk):
+        probs = torch.sigmoid(net(planes[i:i + chunk].float().to(device))).cpu().numpy()
+        cpg = planes[i:i + chunk, 1].numpy() > 0          # what predict_placements does
+        pred[i:i + chunk] = torch.from_numpy(np.stack(
+            [placement_mask(p, c, net.config.project) for p, c in zip(probs, cpg)]))
     return _by_mode(_iou(pred, masks), modes)
 
 
 def train_placement(train: Sequence[Sample], held: Sequence[Sample], config: PlacementConfig,
                     recipe: PlacementRecipe, *, seed: int = 0, device: str = 'cpu',
-                    progress: bool = True) -> PlacementResult:
+                    progress: bool = True, init: PlacementNet | None = None
+                    ) -> PlacementResult:
     """Train a PlacementNet on the training stows; evaluate on held every recipe.eval_every
-    steps and at the end."""
+    steps and at the end.
+
+    :param init: start from this network's weights (fine-tuning; its config is used).
+    """
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
     planes, masks, _ = stack_placement_data(train)
     held_data = stack_placement_data(held) if held else None
-    net = PlacementNet(config).to(device)
+    net = PlacementNet(config if init is None else init.config)
+    if init is not None:
+        net.load_state_dict(init.state_dict())
+    net = net.to(device)
     opt = torch.optim.AdamW(net.parameters(), lr=recipe.lr, weight_decay=recipe.weight_decay)
+    # OneCycleLR divides by (warm-up steps - 1): a warm-up of exactly one step is moved to two.
+    warm = recipe.warmup_fraction
+    if abs(warm * recipe.iters - 1.0) < 1e-6:
+        warm = min(0.5, 2.0 / recipe.iters)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, recipe.lr, total_steps=recipe.iters,
-                                                pct_start=recipe.warmup_fraction)
+                                                pct_start=warm)
     result = PlacementResult(net)
     if held_data is not None:
         result.baseline = _by_mode(_iou(held_data[0][:, 1].bool(), held_data[1]),

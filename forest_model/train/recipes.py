@@ -188,12 +188,13 @@ class Recipe:
 
 
 # The shipped checkpoint (forest_model/checkpoints/forest_cpu_j.pt, docs/model.md): 10,000
-# simulated stows, the world model on 2 DDP processes of one thread, 46.5 min end to end on a
-# 2-core CPU. The sampling strengths and the keep-in-place threshold were chosen on validation
-# seed 6000 (docs/experiments/).
+# simulated stows, the learned placement prior on both cores, then the world model on 2 DDP
+# processes of one thread, about an hour end to end on a 2-core CPU. The sampling strengths
+# and the keep thresholds were chosen on validation seed 6000 (docs/experiments/).
 _CPU = Recipe(name='cpu', model=preset('cpu'), processes=2,
-              sampling=SamplingConfig(steps=10, samples=16, direct_strength=0.8,
-                                      sweep_strength=0.8, prior_decode=True, snap_iou=0.6))
+              sampling=SamplingConfig(steps=10, samples=16, direct_strength=0.4,
+                                      sweep_strength=0.8, prior_decode=True, snap_iou=0.6,
+                                      new_snap_iou=0.3))
 
 RECIPES: dict[str, Recipe] = {
     'cpu': _CPU,
@@ -208,14 +209,19 @@ RECIPES: dict[str, Recipe] = {
     'cpu-paper-arch': Recipe(
         name='cpu-paper-arch', processes=2, sampling=PAPER_SAMPLING,
         model=preset('cpu').with_(name='cpu-paper-arch', prediction='epsilon',
-                                  slot_prior=False, residual_prior=False, intent_map=False)),
+                                  slot_prior=False, residual_prior=False, intent_map=False,
+                                  learned_prior=False)),
     # The cpu recipe at a quarter of its world-model budget, for the paper's variant and
     # ablation tables (tools/paper_variants.sh): every variant (DI, SI, J w/o RGB, w/o Prop,
     # w/o both, the paper's architecture) and a FOREST-J reference are trained alike on the
     # cpu recipe's data with the shipped mask VAE, 2000 world steps each (cpu: 8000), EMA
     # decay 0.995 so that the EMA averages about the last 200 steps as cpu's does about its
-    # last 1000 of 8000. About 10 minutes per variant on a 2-core CPU.
-    'cpu-ablation': _CPU.with_(name='cpu-ablation')
+    # last 1000 of 8000. About 10 minutes per variant on a 2-core CPU. The new item's slot
+    # prior is copy-paste + gravity, as in the variants of docs/results/paper_tables/
+    # (trained before the learned placement prior); --learned-prior with --placement
+    # trains a variant with it.
+    'cpu-ablation': _CPU.with_(name='cpu-ablation',
+                               model=preset('cpu').with_(learned_prior=False))
                         .with_('world', iters=2000, ema_decay=0.995, eval_every=500),
     # The paper's model size for a GPU, trained like the cpu recipe for longer at a lower
     # learning rate (not yet trained by this project: the settings are a starting point).
@@ -228,12 +234,14 @@ RECIPES: dict[str, Recipe] = {
     # recipe's batch on one process, 1500 world steps (cpu: 8000) at a quarter of its peak
     # learning rate after a 50-step warm-up, EMA decay 0.995 so that the EMA averages about
     # the last 200 steps (cpu: 1000 of 8000), held-out evaluations every 500 steps; the DLO
-    # predictor 500 steps at 3e-4 (cpu: 2000 at 1e-3). A starting point, not yet measured on
-    # recordings of a real cell.
+    # predictor 500 steps at 3e-4 (cpu: 2000 at 1e-3); the placement prior (`--stage
+    # placement --init CKPT`) 500 steps at 5e-4 (cpu: 1500 at 2e-3). A starting point, not
+    # yet measured on recordings of a real cell.
     'adapt': _CPU.with_(name='adapt', processes=1)
                  .with_('world', iters=1500, lr=5e-4, warmup=50, ema_decay=0.995,
                         eval_every=500)
-                 .with_('dlo', iters=500, lr=3e-4),
+                 .with_('dlo', iters=500, lr=3e-4)
+                 .with_('placement', iters=500, lr=5e-4),
 }
 
 

@@ -172,9 +172,9 @@ class WorldConfig:
 
 
 PRESETS: dict[str, WorldConfig] = {
-    # Trains on a 2-core CPU in under an hour (make_checkpoint.sh: 8000 steps on 2 DDP
-    # processes); answers 50 steps in well under a second.
-    'cpu': WorldConfig(prediction='v'),
+    # Trains on a 2-core CPU in about an hour (make_checkpoint.sh: the placement prior, then
+    # 8000 world steps on 2 DDP processes); answers 50 steps in well under a second.
+    'cpu': WorldConfig(prediction='v', learned_prior=True),
     # The paper's size: ~50M parameters at R = 128 (GPU).
     'paper': WorldConfig(name='paper', resolution=128, vae_widths=(32, 64, 128), patch=2,
                          rgb_patch=16, width=512, depth=8, heads=8, max_slots=16),

@@ -188,17 +188,21 @@ class WorldModel:
         return (masks.to(self.device, prob.dtype) + (prob - prior)).clamp_(0.0, 1.0)
 
     @staticmethod
-    def keep_in_place(prob: torch.Tensor, prior_masks: np.ndarray | None, snap: float) -> None:
+    def keep_in_place(prob: torch.Tensor, prior_masks: np.ndarray | None, snap: float,
+                      new_snap: float = 0.0) -> None:
         """SamplingConfig.snap_iou: a pre-existing slot (k >= 1) predicted with IoU >= snap to
-        its pre-stow mask becomes that mask (in place on the (S, R, R) probabilities)."""
-        if snap <= 0.0 or prior_masks is None or prob.shape[0] < 2:
+        its pre-stow mask becomes that mask; SamplingConfig.new_snap_iou: the same for the
+        new item (slot 0) and its slot prior (in place on the (S, R, R) probabilities)."""
+        if prior_masks is None:
             return
-        prior = torch.from_numpy(np.asarray(prior_masks[1:], dtype=bool))   # (S - 1, R, R)
-        pred = prob[1:] > 0.5
+        thresholds = torch.full((prob.shape[0],), float(snap))
+        thresholds[0] = float(new_snap)
+        prior = torch.from_numpy(np.asarray(prior_masks, dtype=bool))       # (S, R, R)
+        pred = prob > 0.5
         inter = (pred & prior).flatten(1).sum(1)
         union = (pred | prior).flatten(1).sum(1)
-        keep = (union > 0) & (inter >= snap * union)
-        prob[1:][keep] = prior[keep].to(prob.dtype)
+        keep = (thresholds > 0) & (union > 0) & (inter >= thresholds * union)
+        prob[keep] = prior[keep].to(prob.dtype)
 
     def _predict_batch(self, stows: list[LatentStow], groups: int,
                        sampling: SamplingConfig) -> list[Prediction]:
@@ -216,7 +220,8 @@ class WorldModel:
         for g in range(groups):
             p = torch.stack(restored[g * samples:(g + 1) * samples])         # (n, S, R, R)
             for one in p:
-                self.keep_in_place(one, stows[g * samples].prior_masks, sampling.snap_iou)
+                self.keep_in_place(one, stows[g * samples].prior_masks, sampling.snap_iou,
+                                   sampling.new_snap_iou)
             labels = resolve_labels(p)                                       # (n, R, R)
             slots = labels[:, None] == torch.arange(1, p.shape[1] + 1)[:, None, None]
             best = medoid_sample(slots)

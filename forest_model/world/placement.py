@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
+import cv2
 import numpy as np
 import torch
 from torch import nn
@@ -27,7 +28,7 @@ from forest_model.errors import ConfigError
 from forest_model.geometry import copy_paste, copy_paste_gravity
 
 __all__ = ['FEATURES', 'PlacementConfig', 'PlacementNet', 'placement_features',
-           'predict_placements']
+           'placement_mask', 'predict_placements', 'project_to_item']
 
 #: input planes of the network, in order (two coordinate planes are added inside it).
 FEATURES = ('pre-existing items', 'copy-paste + gravity', 'copy-paste', 'placement box',
@@ -41,6 +42,11 @@ class PlacementConfig:
     resolution: int = 64
     widths: tuple[int, int, int, int] = (16, 32, 64, 96)
     groups: int = 4
+    #: return the item's own shape (the pasted canonical item, upright or turned a quarter)
+    #: at the translation that best covers the U-Net's probabilities, instead of the U-Net's
+    #: thresholded mask, which hedges over where the item may land by being ~20 % too wide
+    #: (predict_placements). Networks stored without the field load with False.
+    project: bool = True
 
     def __post_init__(self):
         if self.resolution % 8:
@@ -59,6 +65,7 @@ class PlacementConfig:
     def from_dict(cls, data: dict[str, Any]) -> PlacementConfig:
         data = dict(data)
         data['widths'] = tuple(int(w) for w in data.get('widths', cls.widths))
+        data.setdefault('project', False)           # networks from before the field
         return cls(**data)
 
 
@@ -137,20 +144,57 @@ class PlacementNet(nn.Module):
         return self.head(x)[:, 0]
 
 
+def project_to_item(prob: np.ndarray, item: np.ndarray) -> np.ndarray | None:
+    """(R, R) bool: the item's mask (its bounding-box crop, upright or turned a quarter) at
+    the whole-pixel translation inside the grid that maximizes sum(prob - 0.5) over its
+    pixels; None when the item is empty or fits the grid in neither orientation.
+
+    :param prob: (R, R) occupancy probabilities of the new item.
+    :param item: (R, R) bool, the item at bin pixel scale anywhere on the grid.
+    """
+    ys, xs = np.nonzero(item)
+    if ys.size == 0:
+        return None
+    crop = np.asarray(item[ys.min():ys.max() + 1, xs.min():xs.max() + 1], dtype=np.float32)
+    score_map = (np.asarray(prob, dtype=np.float32) - 0.5)
+    best, out = -np.inf, None
+    for tmpl in (crop, np.ascontiguousarray(np.rot90(crop))):
+        if tmpl.shape[0] > prob.shape[0] or tmpl.shape[1] > prob.shape[1]:
+            continue
+        score = cv2.matchTemplate(score_map, tmpl, cv2.TM_CCORR)     # (R-h+1, R-w+1)
+        _, top, _, (x, y) = cv2.minMaxLoc(score)
+        if top > best:
+            best = top
+            out = np.zeros(prob.shape, dtype=bool)
+            out[y:y + tmpl.shape[0], x:x + tmpl.shape[1]] = tmpl > 0.5
+    return out
+
+
 @torch.no_grad()
 def predict_placements(net: PlacementNet, stows: Sequence[tuple[np.ndarray, np.ndarray,
                                                                  np.ndarray]],
                        chunk: int = 64) -> list[np.ndarray]:
-    """The learned new-item prior of each (pre_slots, item, intent): (R, R) bool, the
-    U-Net's mask at probability 0.5, or copy-paste + gravity's where that mask is empty (an
-    item is always somewhere)."""
+    """The learned new-item prior of each (pre_slots, item, intent): (R, R) bool. With
+    config.project the item's own shape where the U-Net's probabilities put it
+    (project_to_item), else the U-Net's mask at probability 0.5; copy-paste + gravity's
+    placement where that is empty (an item is always somewhere)."""
     net.eval()
     device = next(net.parameters()).device
     out: list[np.ndarray] = []
     for start in range(0, len(stows), chunk):
         part = stows[start:start + chunk]
         planes = torch.from_numpy(np.stack([placement_features(*s) for s in part]))
-        masks = (net(planes.to(device)) > 0).cpu().numpy()
-        for plane, mask in zip(planes.numpy(), masks):
-            out.append(mask if mask.any() else plane[1] > 0.5)
+        probs = torch.sigmoid(net(planes.to(device))).cpu().numpy()
+        out += [placement_mask(prob, plane[1] > 0.5, net.config.project)
+                for plane, prob in zip(planes.numpy(), probs)]
     return out
+
+
+def placement_mask(prob: np.ndarray, cp_gravity: np.ndarray, project: bool) -> np.ndarray:
+    """One stow's prior from the U-Net's (R, R) probabilities (predict_placements): the
+    mask at 0.5, projected onto the item's shape with project, copy-paste + gravity's
+    placement (which also gives the item's shape) where that is empty."""
+    mask = prob > 0.5
+    if project and mask.any():
+        mask = project_to_item(prob, cp_gravity)
+    return mask if mask is not None and mask.any() else np.asarray(cp_gravity, dtype=bool)

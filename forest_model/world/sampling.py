@@ -41,6 +41,11 @@ class SamplingConfig:
     #: keep-in-place threshold (0 = off): a pre-existing slot predicted with IoU >= snap_iou
     #: to its pre-stow mask is returned as that mask.
     snap_iou: float = 0.0
+    #: keep-at-prior threshold of the new item (0 = off): a new item sampled with IoU >=
+    #: new_snap_iou to its slot prior (copy-paste + gravity, or the learned placement prior
+    #: of a model with learned_prior) is returned as that prior mask; the pre-existing items
+    #: keep the sample's.
+    new_snap_iou: float = 0.0
     #: classifier-free guidance scale of direct inserts: the denoiser's output is
     #: uncond + w (cond - uncond), the unconditional branch on the null condition
     #: (StowBatch.without_condition); 1 = no guidance (one pass per step), w > 1 costs a
@@ -60,8 +65,10 @@ class SamplingConfig:
             value = float(getattr(self, name))
             if not 0.0 < value <= 1.0:
                 raise ConfigError(f'{name}: must be in (0, 1], got {value}')
-        if not 0.0 <= float(self.snap_iou) <= 1.0:
-            raise ConfigError(f'snap_iou: must be in [0, 1], got {self.snap_iou}')
+        for name in ('snap_iou', 'new_snap_iou'):
+            value = float(getattr(self, name))
+            if not 0.0 <= value <= 1.0:
+                raise ConfigError(f'{name}: must be in [0, 1], got {value}')
         for name in ('direct_guidance', 'sweep_guidance'):
             value = float(getattr(self, name))
             if not 0.0 <= value <= 20.0:
@@ -104,6 +111,8 @@ class SamplingConfig:
                 f'{self.sweep_strength:g}, prior-corrected decoding '
                 f'{"on" if self.prior_decode else "off"}, keep-in-place '
                 f'{self.snap_iou:g}' + (' (off)' if not self.snap_iou else '')
+                + (f', new item kept at its prior from IoU {self.new_snap_iou:g}'
+                   if self.new_snap_iou else '')
                 + (f', guidance direct {self.direct_guidance:g} / sweep '
                    f'{self.sweep_guidance:g}' if self.guided else ''))
 

@@ -90,8 +90,17 @@ def test_vae_backbone_is_frozen_and_stored(samples, tmp_path):
         result.predictor.predict(s.pre_rgb, s.pre_slots, s.post_slots), abs=1e-6)
 
 
-def test_shipped_predictor_in_the_earlier_format_loads():
-    """dlo_cpu.pt was written before DLO checkpoints carried format and version."""
+def test_a_predictor_in_the_earlier_format_loads(tmp_path):
+    """DLO checkpoints were once written without format and version, marked by 'kind' (the
+    shipped dlo_cpu.pt until 2026-12-15): the shipped predictor rewritten that way loads and
+    predicts the same."""
     raw = torch.load(default_dlo_path(), weights_only=True)
-    assert raw.get('kind') == 'forest_dlo' and 'format' not in raw
-    assert DloPredictor.load(default_dlo_path()).resolution == 64
+    assert raw['format'] == 'forest-dlo'
+    legacy = {k: v for k, v in raw.items() if k not in ('format', 'version')}
+    legacy['kind'] = 'forest_dlo'
+    torch.save(legacy, tmp_path / 'legacy.pt')
+    old, new = DloPredictor.load(tmp_path / 'legacy.pt'), DloPredictor.load(default_dlo_path())
+    assert old.resolution == new.resolution == 64
+    s = make_chain(np.random.default_rng(0), r=64, length=1, n0=2, bin_id='b')[0]
+    assert old.predict(s.pre_rgb, s.pre_slots, s.post_slots) == \
+        new.predict(s.pre_rgb, s.pre_slots, s.post_slots)       # the same weights, the same call

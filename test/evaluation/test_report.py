@@ -102,13 +102,16 @@ def test_forest_eval_scores_both_protocols_side_by_side(tmp_path, capsys, world_
                '--samples', '2'])
     assert rc == 0
     metrics = json.loads((out / 'metrics.json').read_text())
-    assert metrics['methods'] == ['copy_paste', 'cp_gravity', 'forest_paper', 'forest']
+    # the shipped model's learned placement prior is scored on its own too
+    assert metrics['methods'] == ['copy_paste', 'cp_gravity', 'placement', 'forest_paper',
+                                  'forest']
     protocols = metrics['inputs']['protocols']
     paper, product = protocols['forest_paper']['sampling'], protocols['forest']['sampling']
     assert (paper['steps'], paper['samples'], paper['direct_strength'], paper['prior_decode'],
             paper['snap_iou']) == (50, 1, 1.0, False, 0.0)
     assert (product['steps'], product['samples'], product['direct_strength'],
-            product['prior_decode'], product['snap_iou']) == (10, 2, 0.8, True, 0.6)
+            product['sweep_strength'], product['prior_decode'], product['snap_iou'],
+            product['new_snap_iou']) == (10, 2, 0.4, 0.8, True, 0.6, 0.3)
     report = (out / 'report.md').read_text()
     assert protocols['forest']['describe'] in report
     assert protocols['forest_paper']['describe'] in report

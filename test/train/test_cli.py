@@ -19,8 +19,9 @@ def test_forest_train_vae_world_export(tmp_path):
     common = ['--cache', str(cache), '--no-progress', '--threads', '1']
     assert main(['train', '--stage', 'vae', '--out', str(vae), '--iters', '2',
                  '--batch-size', '8', *common]) == 0
-    # stored in the recipe, so resume needs them
-    arch = ['--depth', '2', '--patch', '2', '--snap-iou', '0.5']
+    # stored in the recipe, so resume needs them (the learned placement prior is
+    # test_placement.py's)
+    arch = ['--depth', '2', '--patch', '2', '--snap-iou', '0.5', '--no-learned-prior']
     assert main(['train', '--stage', 'world', '--vae', str(vae), '--out', str(world),
                  '--iters', '2', '--batch-size', '4', '--eval-every', '0', '--holdout', '2',
                  '--export', str(ship), *arch, *common]) == 0
@@ -45,7 +46,7 @@ def test_forest_train_vae_world_export(tmp_path):
     assert 'model' not in slim and next(iter(slim['ema'].values())).dtype == torch.float16
     model = WorldModel.load(ship)
     assert model.name == 'FOREST-J (cpu)' and model.resolution == 64
-    assert model.sampling.snap_iou == 0.5 and model.sampling.strengths == (0.8, 0.8)
+    assert model.sampling.snap_iou == 0.5 and model.sampling.strengths == (0.4, 0.8)
     pre = np.zeros((2, 64, 64), bool)
     pre[1, 30:, 5:20] = True
     item = np.zeros((64, 64), bool)

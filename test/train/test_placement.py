@@ -2,6 +2,8 @@
 """The learned placement prior: its input planes, training, the world model's use of it,
 checkpoints and `forest train --stage placement`."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -28,6 +30,7 @@ from forest_model.world.placement import (
     PlacementNet,
     placement_features,
     predict_placements,
+    project_to_item,
 )
 from forest_model.world.vae import MaskVAE
 
@@ -88,6 +91,25 @@ def test_an_empty_prediction_falls_back_to_copy_paste_gravity():
     s = packed_stows(1, 1)[0]
     mask = predict_placements(net, [(s.pre_slots, s.item, s.intent)])[0]
     assert np.array_equal(mask, copy_paste_gravity(s.pre_slots, s.item, s.intent)[0])
+
+
+def test_projection_puts_the_item_shape_where_the_probabilities_are():
+    item = np.zeros((R, R), bool)
+    item[2:8, 3:5] = True                                   # 6 tall, 2 wide, anywhere
+    prob = np.zeros((R, R), np.float32)
+    prob[9:16, 9:12] = 0.7                                  # a hedged blob, wider than it
+    out = project_to_item(prob, item)
+    assert out.sum() == item.sum()                          # the item's own size
+    ys, xs = np.nonzero(out)
+    assert ys.min() >= 9 and ys.max() <= 15 and xs.min() >= 9 and xs.max() <= 11
+    lying = np.zeros((R, R), np.float32)
+    lying[13:15, 2:9] = 0.9                                 # the item fell over
+    ys, xs = np.nonzero(project_to_item(lying, item))
+    assert (ys.max() - ys.min() + 1, xs.max() - xs.min() + 1) == (2, 6)
+    assert project_to_item(prob, np.zeros((R, R), bool)) is None
+    # predict_placements projects only for networks configured to
+    assert PlacementConfig.from_dict({'resolution': R}).project is False   # stored before
+    assert PlacementConfig(resolution=R).project is True
 
 
 def test_the_placement_prior_learns_what_copy_paste_gravity_misses(test_seed):
@@ -156,14 +178,41 @@ def test_forest_train_placement_then_world_with_the_learned_prior(tmp_path):
     assert stored['format'] == 'forest-placement' and 'placement' in stored
     args = ['train', '--stage', 'world', '--vae', str(vae), '--out', str(world), '--iters', '2',
             '--batch-size', '4', '--eval-every', '0', '--holdout', '2', '--depth', '1', *common]
-    # the learned prior needs its network; a network without the learned prior is a mistake
+    # the learned prior (the cpu recipe's) needs its network; a network for a model without
+    # the learned prior is a mistake
     assert main([*args, '--learned-prior']) == 1
-    assert main([*args, '--placement', str(place)]) == 1
-    assert main([*args, '--learned-prior', '--placement', str(place)]) == 0
+    assert main([*args, '--no-learned-prior', '--placement', str(place)]) == 1
+    assert main([*args, '--placement', str(place)]) == 0
     full = torch.load(world, weights_only=True)
     assert full['config']['learned_prior'] and 'placement' in full
     model = WorldModel.load(world)
     assert model.placement is not None
+    # forest eval scores the placement prior on its own beside FOREST
+    ev = tmp_path / 'ev'
+    assert main(['eval', '--checkpoint', str(world), '--bags', str(bag), '--out', str(ev),
+                 '--cache', str(cache), '--steps', '1', '--samples', '1', '--no-dlo',
+                 '--no-multistow', '--qualitative', '0', '--threads', '1']) == 0
+    methods = json.loads((ev / 'metrics.json').read_text())['methods']
+    assert methods[:3] == ['copy_paste', 'cp_gravity', 'placement'] and 'forest' in methods
+    assert 'Placement prior (U-Net)' in (ev / 'report.md').read_text()
     # a world checkpoint holding a network serves as --placement too
     assert main([*args, '--learned-prior', '--placement', str(world), '--out',
                  str(tmp_path / 'w2.pt')]) == 0
+    # adapting: the placement stage starts from a checkpoint's network, and the world stage
+    # from --init keeps its checkpoint's network unless --placement names another
+    tuned = tmp_path / 'tuned.pt'
+    assert main(['train', '--stage', 'placement', '--recipe', 'adapt', '--init', str(world),
+                 '--out', str(tuned), '--iters', '1', '--batch-size', '4', '--holdout', '2',
+                 *common]) == 0
+    assert torch.load(tuned, weights_only=True)['recipe']['placement']['iters'] == 1
+    assert main(['train', '--stage', 'placement', '--init', str(vae), '--out', str(tuned),
+                 '--iters', '1', *common]) == 1                    # a VAE holds no network
+    init = ['train', '--stage', 'world', '--recipe', 'adapt', '--init', str(world), '--iters',
+            '1', '--batch-size', '4', '--eval-every', '0', '--holdout', '2', *common]
+    assert main([*init, '--out', str(tmp_path / 'a1.pt')]) == 0
+    assert main([*init, '--placement', str(tuned), '--out', str(tmp_path / 'a2.pt')]) == 0
+    kept = WorldModel.load(tmp_path / 'a1.pt').placement.state_dict()
+    swapped = WorldModel.load(tmp_path / 'a2.pt').placement.state_dict()
+    first = WorldModel.load(world).placement.state_dict()
+    assert all(torch.equal(kept[k], first[k]) for k in first)
+    assert not all(torch.equal(swapped[k], first[k]) for k in first)

@@ -268,6 +268,27 @@ def test_keep_in_place_snaps_only_slots_near_their_pre_stow_mask(model):
     assert torch.equal(out[1], prob[1])             # 0.95 < 0.97: kept as predicted
 
 
+def test_the_new_item_is_kept_at_its_prior_only_from_its_own_threshold(model):
+    pre, rgb, item, props = _inputs(n_pre=1)
+    prior_masks = pre.copy()
+    prior_masks[0] = item                           # the new item's slot prior
+    near = np.roll(item, 1, axis=1)                 # sampled one pixel to the right
+    prob = torch.from_numpy(np.stack([near, pre[1]]).astype(np.float32)) * 0.8
+    inter, union = (near & item).sum(), (near | item).sum()
+    out = prob.clone()
+    WorldModel.keep_in_place(out, prior_masks, 0.6)          # new_snap_iou 0: off
+    assert torch.equal(out[0], prob[0])
+    out = prob.clone()
+    WorldModel.keep_in_place(out, prior_masks, 0.0, new_snap=inter / union - 0.01)
+    assert torch.equal(out[0], torch.from_numpy(item.astype(np.float32)))
+    assert torch.equal(out[1], prob[1])             # snap_iou 0: the old item as sampled
+    out = prob.clone()
+    WorldModel.keep_in_place(out, prior_masks, 0.0, new_snap=inter / union + 0.01)
+    assert torch.equal(out[0], prob[0])
+    with pytest.raises(ConfigError, match='new_snap_iou'):
+        SamplingConfig(new_snap_iou=-0.1)
+
+
 def test_a_model_without_priors_refuses_sdedit_and_prior_decoding(tiny_config, test_seed):
     cfg = tiny_config.with_(slot_prior=False, residual_prior=False)
     torch.manual_seed(test_seed)
