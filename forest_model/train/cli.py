@@ -67,8 +67,12 @@ from forest_model.world.checkpoint import (
     save_checkpoint,
 )
 from forest_model.world.config import WorldConfig
-from forest_model.world.model import placement_from_dict, placement_to_dict
-from forest_model.world.placement import PlacementConfig, PlacementNet
+from forest_model.world.placement import (
+    PlacementConfig,
+    PlacementNet,
+    placement_from_dict,
+    placement_to_dict,
+)
 from forest_model.world.sampling import SamplingConfig
 from forest_model.world.vae import MaskVAE
 
@@ -236,7 +240,6 @@ def resolve_recipe(args: argparse.Namespace, init: dict[str, Any] | None = None)
                                   f'residual prior samples from pure noise (strength 1), got '
                                   f'{value}')
         sampling = sampling.with_(direct_strength=1.0, sweep_strength=1.0, prior_decode=False)
-    stage = args.stage
     out = base.with_(model=model, seed=args.seed,
                      sampling=sampling.with_(direct_strength=args.direct_strength,
                                              sweep_strength=args.sweep_strength,
@@ -246,7 +249,7 @@ def resolve_recipe(args: argparse.Namespace, init: dict[str, Any] | None = None)
                                                                      None),
                                              sweep_guidance=getattr(args, 'sweep_guidance',
                                                                     None)))
-    out = out.with_(stage, iters=args.iters, batch_size=args.batch_size, lr=args.lr)
+    out = out.with_(args.stage, iters=args.iters, batch_size=args.batch_size, lr=args.lr)
     dropout = getattr(args, 'cond_dropout', None)
     if dropout is not None and not 0.0 <= dropout < 1.0:
         raise InvalidInputError(f'--cond-dropout: must be in [0, 1), got {dropout}')
@@ -311,8 +314,7 @@ def _run_placement(args, rec: Recipe) -> int:
                                  'eval': [list(x) for x in res.eval_history],
                                  'baseline': list(res.baseline), 'seconds': res.seconds}},
                     args.out)
-    evals = [(step, direct, sweep) for step, direct, sweep in res.eval_history]
-    save_curves(Path(args.out).with_suffix('.png'), res.loss_history, evals,
+    save_curves(Path(args.out).with_suffix('.png'), res.loss_history, res.eval_history,
                 title=f'placement prior: held-out new-item IoU {last[1]:.3f} / {last[2]:.3f}'
                       if last[1] is not None else 'placement prior',
                 baseline=res.baseline[0], labels=('direct IoU', 'sweep IoU',

@@ -33,8 +33,8 @@ from forest_model.world.checkpoint import (
 )
 from forest_model.world.diffusion import DiffusionSchedule
 from forest_model.world.dit import ForestDiT
-from forest_model.world.model import WorldModel, placement_to_dict
-from forest_model.world.placement import PlacementNet
+from forest_model.world.model import WorldModel
+from forest_model.world.placement import PlacementNet, placement_to_dict
 from forest_model.world.sampling import SamplingConfig
 from forest_model.world.vae import MaskVAE
 

@@ -20,11 +20,11 @@ from forest_model.world.decode import confidence, medoid_sample, resolve_labels
 from forest_model.world.diffusion import DiffusionSchedule, Scheduler
 from forest_model.world.dit import ForestDiT
 from forest_model.world.encode import StowMasks, encode_stows
-from forest_model.world.placement import PlacementConfig, PlacementNet
+from forest_model.world.placement import PlacementNet, placement_from_dict
 from forest_model.world.sampling import PAPER_SAMPLING, SamplingConfig
 from forest_model.world.vae import MaskVAE
 
-__all__ = ['Prediction', 'WorldModel', 'placement_from_dict', 'placement_to_dict']
+__all__ = ['Prediction', 'WorldModel']
 
 
 @dataclass
@@ -327,19 +327,6 @@ class WorldModel:
             raise InvalidInputError(f'steps: expected 1..{self.config.diffusion_steps}, '
                                     f'got {sampling.steps}')
         return pre_slots, pre_rgb, item, props
-
-
-def placement_from_dict(data: dict[str, Any]) -> PlacementNet:
-    """The placement network of a checkpoint's 'placement' entry ({'config', 'state'})."""
-    net = PlacementNet(PlacementConfig.from_dict(data['config']))
-    net.load_state_dict(float_state(data['state']))
-    return net.eval()
-
-
-def placement_to_dict(net: PlacementNet) -> dict[str, Any]:
-    """The 'placement' entry of a checkpoint (float32 weights: 2.4 MB at the cpu preset)."""
-    return {'config': net.config.to_dict(),
-            'state': {k: v.detach().cpu().clone() for k, v in net.state_dict().items()}}
 
 
 def _describe(x) -> str:

@@ -26,9 +26,11 @@ import torch.nn.functional as F
 
 from forest_model.errors import ConfigError
 from forest_model.geometry import copy_paste, copy_paste_gravity
+from forest_model.world.checkpoint import float_state
 
 __all__ = ['FEATURES', 'PlacementConfig', 'PlacementNet', 'placement_features',
-           'placement_mask', 'predict_placements', 'project_to_item']
+           'placement_from_dict', 'placement_mask', 'placement_to_dict', 'predict_placements',
+           'project_to_item']
 
 #: input planes of the network, in order (two coordinate planes are added inside it).
 FEATURES = ('pre-existing items', 'copy-paste + gravity', 'copy-paste', 'placement box',
@@ -198,3 +200,16 @@ def placement_mask(prob: np.ndarray, cp_gravity: np.ndarray, project: bool) -> n
     if project and mask.any():
         mask = project_to_item(prob, cp_gravity)
     return mask if mask is not None and mask.any() else np.asarray(cp_gravity, dtype=bool)
+
+
+def placement_from_dict(data: dict[str, Any]) -> PlacementNet:
+    """The placement network of a checkpoint's 'placement' entry ({'config', 'state'})."""
+    net = PlacementNet(PlacementConfig.from_dict(data['config']))
+    net.load_state_dict(float_state(data['state']))
+    return net.eval()
+
+
+def placement_to_dict(net: PlacementNet) -> dict[str, Any]:
+    """The 'placement' entry of a checkpoint (float32 weights: 2.4 MB at the cpu preset)."""
+    return {'config': net.config.to_dict(),
+            'state': {k: v.detach().cpu().clone() for k, v in net.state_dict().items()}}
