@@ -10,6 +10,14 @@ import sys
 import tempfile
 import time
 
+import torch
+
+from forest_model.checkpoints import default_dlo_path
+from forest_model.dlo import DloPredictor
+from forest_model.geometry import copy_paste, copy_paste_gravity
+from forest_model.stage1.cache import SampleCache
+from forest_model.stage1.dataset import build_dataset
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -29,14 +37,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--dlo', help='DLO predictor (default: the shipped one)')
     parser.add_argument('--repeats', type=int, default=30)
     args = parser.parse_args(argv)
-
-    import torch
-
-    from forest_model.checkpoints import default_dlo_path
-    from forest_model.dlo import DloPredictor
-    from forest_model.geometry import copy_paste, copy_paste_gravity
-    from forest_model.stage1.cache import SampleCache
-    from forest_model.stage1.dataset import build_dataset
 
     torch.set_num_threads(2)
     with tempfile.TemporaryDirectory() as tmp:

@@ -27,11 +27,20 @@ import sys
 import tempfile
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
+from forest_interfaces.msg import ForesightScore, StowContext
+from forest_interfaces.srv import PredictStow
 import numpy as np
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
+from std_msgs.msg import Header
 
 from forest_model.bag import iter_events
 from forest_model.checkpoints import default_world_model_path
 from forest_model.launch import NodeProcess, local_ros_env
+from forest_ros import convert
+from forest_ros.params import PARAMETERS
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -79,13 +88,7 @@ def main(argv=None) -> int:
     os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID',
                                            'ROS_LOG_DIR', 'FASTRTPS_DEFAULT_PROFILES_FILE')
                        if k in env})
-    from forest_interfaces.msg import ForesightScore, StowContext
-    from forest_interfaces.srv import PredictStow
-    import rclpy
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import Image
 
-    from forest_ros import convert
 
     events = [e for _, e in zip(range(40), iter_events(args.bag))]
     log = Path(env['ROS_LOG_DIR']) / 'foresight_node.log'
@@ -149,7 +152,6 @@ def main(argv=None) -> int:
             while time.monotonic() < end:
                 e = events[sent % len(events)]
                 header = convert.ns_to_stamp(time.time_ns())
-                from std_msgs.msg import Header
                 hdr = Header(stamp=header, frame_id='bin_camera')
                 ctx = StowContext(header=hdr, stow_id=f'soak-{sent}', bin_id=e.bin_id,
                                   intent=convert.intent_to_msg(e.intent),
@@ -195,15 +197,7 @@ def main(argv=None) -> int:
 
 def _backlog_bench(args, client_node, node, events, request, call) -> int:
     """Planner-size PredictStow calls while the topics carry args.backlog stows."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    from forest_interfaces.msg import StowContext
-    import rclpy
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import Image
-    from std_msgs.msg import Header
 
-    from forest_ros import convert
-    from forest_ros.params import PARAMETERS
 
     planner = PARAMETERS['planner']
     k = planner['positions'].default + planner['sweeps'].default

@@ -17,6 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch.utils.flop_counter import FlopCounterMode
 
+from forest_model.stage1.cache import SampleCache
 from forest_model.types import StowIntent, StowMode
 from forest_model.world.batch import LatentStow, StowBatch, collate
 from forest_model.world.config import preset
@@ -74,7 +75,6 @@ def _intents(k: int) -> list[StowIntent]:
 def _slot_counts(cache: str | None) -> dict[int, int]:
     if not cache:
         return SIM_SLOT_COUNTS
-    from forest_model.stage1.cache import SampleCache
     c = SampleCache(cache)
     counts: dict[int, int] = {}
     for i in range(0, len(c), max(1, len(c) // 500)):

@@ -26,7 +26,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
               'predictor'),
     'eval': ('forest_model.evaluation.cli', 'score baselines and a checkpoint: tables, '
              'metrics.json, plots'),
-    'paper-tables': ('forest_model.evaluation.paper_tables', "the paper's tables and appendix "
+    'paper-tables': ('forest_model.evaluation.paper_tables_cli', "the paper's tables and appendix "
                      'figures for the shipped model and its trained variants'),
     'plan-eval': ('forest_model.evaluation.plan_cli', 'closed-loop planning in the simulator: '
                   'FOREST vs heuristics and an oracle'),

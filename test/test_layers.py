@@ -1,6 +1,8 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""Imports point one way: each module of forest_model imports only its own layer or lower
-ones (DESIGN.md section 2), never inside a function, never ROS; read from the source (ast)."""
+"""Imports point one way: each module of forest_model, forest_ros, bench/ and tools/ imports
+only its own layer or lower ones (docs/design.md, "Layers"), never inside a function, never a
+command-line module or another module's private name; forest_model never imports ROS. Read
+from the source (ast)."""
 
 from __future__ import annotations
 
@@ -10,9 +12,12 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-PACKAGES = ('forest_model', 'forest_ros')
+#: what is read: the two packages, and the scripts under bench/ and tools/.
+PACKAGES = ('forest_model', 'forest_ros', 'bench', 'tools')
+DESIGN = REPO / 'docs' / 'design.md'
 
-#: Bottom to top. A module belongs to the layer of the longest prefix that names it.
+#: Bottom to top. A module belongs to the layer of the longest prefix that names it; a name in
+#: EXACT names that module alone (the package forest_model is base, its new modules are not).
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ('base', ('forest_model', 'forest_model.types', 'forest_model.errors',
               'forest_model.geometry', 'forest_model.checkpoints')),
@@ -24,7 +29,9 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ('cli', ('forest_model.cli', 'forest_model.bench_cli', 'forest_model.demo',
              'forest_model.launch')),
     ('ros', ('forest_ros',)),
+    ('scripts', ('bench', 'tools')),
 )
+EXACT = frozenset({'forest_model'})
 LAYER_NAMES = tuple(name for name, _ in LAYERS)
 
 #: Top-level names of ROS client libraries and message packages: forest_model trains and
@@ -42,8 +49,15 @@ DYNAMIC_IMPORTS_ALLOWED = {'forest_model.cli'}
 def _modules() -> dict[str, Path]:
     out = {}
     for package in PACKAGES:
-        for path in sorted((REPO / package).rglob('*.py')):
+        paths = sorted((REPO / package).rglob('*.py'))
+        if package == 'tools':  # scripts without a suffix that are Python
+            paths += [p for p in sorted((REPO / package).iterdir())
+                      if p.is_file() and not p.suffix and p.read_text(errors='replace')
+                      .startswith('#!/usr/bin/env python')]
+        for path in paths:
             parts = list(path.relative_to(REPO).with_suffix('').parts)
+            if '.venv' in parts or '__pycache__' in parts:
+                continue
             if parts[-1] == '__init__':
                 parts.pop()
             out['.'.join(parts)] = path
@@ -58,16 +72,20 @@ def layer_of(module: str) -> int | None:
     best, best_len = None, -1
     for index, (_, prefixes) in enumerate(LAYERS):
         for prefix in prefixes:
-            if (module == prefix or module.startswith(prefix + '.')) and len(prefix) > best_len:
+            under = module.startswith(prefix + '.') and prefix not in EXACT
+            if (module == prefix or under) and len(prefix) > best_len:
                 best, best_len = index, len(prefix)
     return best
 
 
 class _Import:
-    def __init__(self, node: ast.stmt, targets: list[str], nested_in: str | None):
+    def __init__(self, node: ast.stmt, targets: list[str], nested_in: str | None,
+                 names: list[str] = ()):
         self.line = node.lineno
         self.targets = targets
         self.nested_in = nested_in
+        #: `from base import a, b`: (base, a), (base, b); empty for `import x`.
+        self.names = list(names)
 
 
 def _resolve(module: str, is_package: bool, node: ast.ImportFrom) -> str:
@@ -95,7 +113,8 @@ def _imports(module: str, path: Path) -> list[_Import]:
                 # `from pkg import sub` imports pkg and, where sub is a module, pkg.sub.
                 targets = [base] + [f'{base}.{a.name}' for a in child.names
                                     if f'{base}.{a.name}' in MODULES]
-                found.append(_Import(child, targets, scope))
+                found.append(_Import(child, targets, scope,
+                                     [(base, a.name) for a in child.names]))
             visit(child, scope)
 
     visit(tree, None)
@@ -155,6 +174,63 @@ def test_no_dynamic_imports_outside_the_cli():
     assert not wrong, 'imports by name at run time:\n' + '\n'.join(wrong)
 
 
+def _is_cli(module: str) -> bool:
+    """A command-line module: `forest` itself, `<pkg>.cli` or `<pkg>.<name>_cli`."""
+    last = module.rsplit('.', 1)[-1]
+    return module in MODULES and (last == 'cli' or last.endswith('_cli'))
+
+
+def test_no_module_imports_a_command_line_module():
+    # Command-line modules parse flags and print; what two commands share lives in a library
+    # module both import. `forest` loads its subcommands by name (DYNAMIC_IMPORTS_ALLOWED).
+    wrong = []
+    for module, path in MODULES.items():
+        for imp in _imports(module, path):
+            wrong += [f'{_where(path, imp.line)}: {module} imports {t}'
+                      for t in imp.targets if t != module and _is_cli(t)]
+    assert not wrong, 'command-line modules imported as libraries:\n' + '\n'.join(wrong)
+
+
+def _private(name: str) -> bool:
+    return name.startswith('_') and not (name.startswith('__') and name.endswith('__'))
+
+
+def test_no_module_uses_another_modules_private_names():
+    wrong = []
+    for module, path in MODULES.items():
+        aliases: dict[str, str] = {}
+        for imp in _imports(module, path):
+            for base, name in imp.names:
+                if base in MODULES and base != module and _private(name):
+                    wrong.append(f'{_where(path, imp.line)}: {module} imports {base}.{name}')
+                if f'{base}.{name}' in MODULES:
+                    aliases[name] = f'{base}.{name}'
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                for a in node.names:
+                    if a.name in MODULES:
+                        aliases[a.asname or a.name] = a.name
+            elif isinstance(node, ast.ImportFrom):
+                for a in node.names:
+                    if a.asname and a.name in aliases:
+                        aliases[a.asname] = aliases[a.name]
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Attribute) and _private(node.attr):
+                owner = ast.unparse(node.value)
+                if owner in aliases and aliases[owner] != module:
+                    wrong.append(f'{_where(path, node.lineno)}: {module} uses '
+                                 f'{aliases[owner]}.{node.attr}')
+    assert not wrong, "another module's private names:\n" + '\n'.join(wrong)
+
+
+def test_design_doc_names_every_layer():
+    # docs/design.md is the project's account of the layers; this table is its check.
+    text = DESIGN.read_text()
+    missing = [name for name in LAYER_NAMES if f'| {name} |' not in text]
+    assert not missing, f'{DESIGN.relative_to(REPO)}: no row for the layers {missing}'
+
+
 def _is_ros(name: str) -> bool:
     top = name.split('.')[0]
     return top in ROS_PREFIXES or top.endswith(ROS_SUFFIXES)
@@ -206,6 +282,15 @@ def test_no_import_cycles_between_modules():
     ('forest_model.online.engine', 'application'),
     ('forest_model.evaluation.cli', 'evaluation'),
     ('forest_model.cli', 'cli'),
+    ('forest_model', 'base'),
+    ('bench.bench_world', 'scripts'),
+    ('forest_ros.foresight_node', 'ros'),
 ])
 def test_layer_table(module, layer):
     assert LAYER_NAMES[layer_of(module)] == layer
+
+
+def test_a_new_module_under_the_bare_package_has_no_layer():
+    # forest_model itself is base, but that must not place every new forest_model.x there.
+    assert layer_of('forest_model.something_new') is None
+    assert layer_of('forest_model.world.something_new') == LAYER_NAMES.index('model')

@@ -26,8 +26,8 @@ from forest_model.bag.typestore import forest_typestore
 from forest_model.errors import BagFormatError
 from forest_model.types import StowEvent
 
-__all__ = ['BagInfo', 'RawMessage', 'Skipped', 'bag_info', 'check_message', 'iter_events',
-           'iter_raw', 'mcap_file']
+__all__ = ['BagInfo', 'RawMessage', 'SkipReport', 'Skipped', 'bag_info', 'check_message',
+           'iter_events', 'iter_raw', 'mcap_file']
 
 RawMessage = tuple[str, str, bytes, int]  # topic, msgtype, cdr bytes, log time ns
 _SCHEMA_TOPICS = frozenset(t.name for t in TOPICS.values())
@@ -70,10 +70,10 @@ def check_message(store: Any, topic: str, msgtype: str, data: bytes
     return msg, None, stamp
 
 
-class _SkipReport:
+class SkipReport:
     """Collects skips of one read: into the caller's list, a warning for the first few."""
 
-    def __init__(self, path, into: list | None):
+    def __init__(self, path: str | os.PathLike, into: list | None):
         self.path, self.into, self.count = path, into, 0
 
     def add(self, skip: Skipped) -> None:
@@ -176,7 +176,7 @@ def iter_events(path: str | os.PathLike, *, skipped: list[Skipped] | None = None
     topics: set[str] = set()
     messages, final = _raw(Path(path), topics)
     pending: dict[int, dict] = {}
-    report = _SkipReport(path, skipped)
+    report = SkipReport(path, skipped)
 
     def complete(msgs: dict) -> bool:
         return (_SCHEMA_TOPICS & topics) <= msgs.keys()

@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from forest_model.bag.reader import Skipped, _SkipReport, check_message, iter_raw
+from forest_model.bag.reader import Skipped, SkipReport, check_message, iter_raw
 from forest_model.bag.typestore import forest_typestore
 from forest_model.bag.writer import BagWriter
 
@@ -22,7 +22,7 @@ def recover(path: str | os.PathLike, out: str | os.PathLike, *,
     """
     count = 0
     store = forest_typestore()
-    report = _SkipReport(path, skipped)
+    report = SkipReport(path, skipped)
     with BagWriter(Path(out)) as writer:
         for topic, msgtype, data, log_time in iter_raw(path):
             if msgtype in store.types:

@@ -25,7 +25,6 @@ from forest_model.dlo.encoders import (
     VaeMaskEncoder,
     load_vae_encoder,
     rgb_tokens,
-    vae_from_state,
 )
 from forest_model.dlo.model import (
     DloConfig,
@@ -50,5 +49,4 @@ __all__ = [
     'encode_samples',
     'load_vae_encoder',
     'rgb_tokens',
-    'vae_from_state',
 ]

@@ -10,9 +10,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from forest_model.errors import CheckpointError, InvalidInputError
-from forest_model.world.config import WorldConfig
-from forest_model.world.vae import MaskVAE
+from forest_model.errors import InvalidInputError
+from forest_model.world.vae import load_vae
 
 __all__ = [
     'MaskEncoder',
@@ -20,7 +19,6 @@ __all__ = [
     'VaeMaskEncoder',
     'load_vae_encoder',
     'rgb_tokens',
-    'vae_from_state',
 ]
 
 
@@ -76,34 +74,14 @@ class VaeMaskEncoder(MaskEncoder):
                                for i in range(0, len(x), 256)]).astype(np.float32)
 
 
-def vae_from_state(state: dict) -> nn.Module:
-    """Rebuild the mask VAE from the plain state a DLO checkpoint stores."""
-    vae = MaskVAE(WorldConfig.from_dict(state['config']).vae)
-    vae.load_state_dict(state['state'])
-    return vae
-
-
 def load_vae_encoder(path: str | Path, resolution: int) -> tuple[VaeMaskEncoder, dict]:
-    """Load the mask VAE from a `forest train --stage vae` (or world) checkpoint.
+    """The frozen encoder of the mask VAE in a `forest train --stage vae` (or world)
+    checkpoint (world.vae.load_vae).
 
     :returns: the frozen encoder and the plain state stored in the DLO checkpoint.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f'--vae: no file at {path}')
-    try:
-        ckpt = torch.load(path, map_location='cpu', weights_only=True)
-    except Exception as exc:
-        raise CheckpointError(f'--vae: cannot read {path}: {exc}') from exc
-    weights = ckpt.get('vae') if isinstance(ckpt, dict) else None
-    if not isinstance(weights, dict):
-        weights = ckpt.get('model') if isinstance(ckpt, dict) else None
-    config = ckpt.get('vae_config', ckpt.get('config')) if isinstance(ckpt, dict) else None
-    if not isinstance(weights, dict) or not isinstance(config, dict):
-        raise CheckpointError(f'--vae: {path} holds no mask VAE weights and config')
-    state = {'config': dict(config), 'state': dict(weights)}
-    encoder = VaeMaskEncoder(vae_from_state(state), resolution)
-    return encoder, state
+    vae, state = load_vae(path)
+    return VaeMaskEncoder(vae, resolution), state
 
 
 def rgb_tokens(pre_rgb: np.ndarray, grid: int) -> np.ndarray:

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from forest_model.dlo.encoders import MaskEncoder, PoolMaskEncoder, VaeMaskEncoder, vae_from_state
+from forest_model.dlo.encoders import MaskEncoder, PoolMaskEncoder, VaeMaskEncoder
 from forest_model.dlo.model import (
     DloConfig,
     DloInputs,
@@ -21,6 +21,7 @@ from forest_model.dlo.model import (
 )
 from forest_model.errors import CheckpointError, InvalidInputError
 from forest_model.world.checkpoint import FORMAT_DLO, VERSION, load_checkpoint
+from forest_model.world.vae import vae_from_state
 
 __all__ = ['DloPredictor']
 

@@ -5,11 +5,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 import sys
 import time
-from typing import Any
 
 import torch
 
@@ -24,14 +22,13 @@ from forest_model.evaluation.predictors import (
 )
 from forest_model.evaluation.report import write_plots, write_report
 from forest_model.evaluation.runner import dlo_table, per_event_records, score_events
+from forest_model.evaluation.samples import finite_json, stage1_samples
 from forest_model.stage1.build import Stage1Config
-from forest_model.stage1.cache import SampleCache
-from forest_model.stage1.cli import add_induct_arguments
-from forest_model.stage1.dataset import build_dataset
+from forest_model.stage1.options import add_induct_arguments
 from forest_model.world.model import WorldModel
 from forest_model.world.sampling import PAPER_SAMPLING, SAMPLERS, SamplingConfig
 
-__all__ = ['add_arguments', 'evaluate', 'finite_json', 'run', 'stage1_samples']
+__all__ = ['add_arguments', 'evaluate', 'run']
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -125,31 +122,6 @@ def sampling_of(args: argparse.Namespace, model: WorldModel) -> SamplingConfig:
         raise InvalidInputError(f'sampling: {exc}') from exc
 
 
-def stage1_samples(args: argparse.Namespace, cache_dir: Path, resolution: int,
-                   max_slots: int | None) -> tuple[Any, list, int, int]:
-    """Stage 1 on args.bags into cache_dir (built or reused), then the stows to score: the
-    successful ones (as the paper), the first args.max_events of them, those with at most
-    max_slots slots. InvalidInputError when none is left.
-
-    :returns: (build summary, samples, failed stows left out, stows with too many slots).
-    """
-    summary = build_dataset(args.bags, cache_dir, Stage1Config(
-        resolution=resolution, induct_px_per_m=args.induct_px_per_m,
-        induct_threshold=args.induct_threshold))
-    cached = list(SampleCache(cache_dir))
-    samples = [s for s in cached if s.success]  # the paper keeps successful stows only
-    failed = len(cached) - len(samples)
-    if args.max_events is not None:
-        samples = samples[:max(0, args.max_events)]
-    skipped = 0
-    if max_slots is not None:
-        kept = [s for s in samples if s.n_slots <= max_slots]
-        skipped, samples = len(samples) - len(kept), kept
-    if not samples:
-        raise InvalidInputError(f'--bags: stage 1 kept no samples from {args.bags}')
-    return summary, samples, failed, skipped
-
-
 def evaluate(args: argparse.Namespace) -> dict:
     """Run the whole evaluation; returns the metrics dict (also written to DIR)."""
     t0 = time.perf_counter()
@@ -178,8 +150,13 @@ def evaluate(args: argparse.Namespace) -> dict:
                                  'describe': sampling.describe()}
     resolution = model.resolution if model is not None else 64
     cache_dir = Path(args.cache) if args.cache else out / 'cache'
-    summary, samples, failed, skipped = stage1_samples(
-        args, cache_dir, resolution, None if model is None else model.max_slots)
+    chosen_samples = stage1_samples(
+        args.bags, cache_dir, Stage1Config(resolution=resolution,
+                                           induct_px_per_m=args.induct_px_per_m,
+                                           induct_threshold=args.induct_threshold),
+        max_slots=None if model is None else model.max_slots, max_events=args.max_events)
+    summary, samples = chosen_samples.summary, chosen_samples.samples
+    failed, skipped = chosen_samples.failed, chosen_samples.too_many_slots
 
     scored = score_events(samples, predictors)
     methods = list(predictors)
@@ -238,17 +215,6 @@ def _evaluate_unseen(args: argparse.Namespace, out: Path) -> dict:
             'induct_px_per_m': sub.induct_px_per_m, 'report': 'unseen/report.md',
             'stage1_events': got['inputs']['stage1_events'],
             'stage1_kept': got['inputs']['stage1_kept'], 'post_iou': got['post_iou']}
-
-
-def finite_json(obj: Any) -> Any:
-    """NaN/inf -> None so that metrics.json is strict JSON."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {str(k): finite_json(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [finite_json(v) for v in obj]
-    return obj
 
 
 def run(args: argparse.Namespace) -> int:

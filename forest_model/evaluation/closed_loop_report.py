@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
-import math
 from pathlib import Path
 
 from matplotlib.figure import Figure
@@ -25,6 +24,7 @@ from forest_model.evaluation.closed_loop import (
     execute_from,
     seeded,
 )
+from forest_model.evaluation.render import cell
 from forest_model.planning import Objective
 from forest_model.sim.catalogue import ItemSpec
 from forest_model.sim.family import BASE
@@ -207,9 +207,7 @@ def _decisions(records: Sequence[StowRecord], policies: Sequence[str], bins: Seq
 
 
 def _f(v: object, digits: int = 3) -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return '-'
-    return f'{v:.{digits}f}'
+    return cell(v, digits)
 
 
 def _ci(entry: Mapping, digits: int = 3) -> str:

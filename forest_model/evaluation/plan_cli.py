@@ -17,7 +17,6 @@ import torch
 from forest_model.checkpoints import default_dlo_path, default_world_model_path
 from forest_model.dlo import DloPredictor
 from forest_model.errors import InvalidInputError
-from forest_model.evaluation.cli import finite_json
 from forest_model.evaluation.closed_loop import (
     PLANNER_SAMPLES,
     PLANNER_STEPS,
@@ -34,6 +33,7 @@ from forest_model.evaluation.closed_loop_report import (
     plot_closed_loop,
     write_closed_loop_report,
 )
+from forest_model.evaluation.samples import finite_json
 from forest_model.online.engine import ForesightEngine
 from forest_model.planning import DLO_SOURCES, PLANNER_OBJECTIVE, Objective
 from forest_model.sim.family import BASE, FAMILIES, family

@@ -7,14 +7,14 @@ from collections.abc import Mapping, Sequence
 import math
 from pathlib import Path
 
-from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 import numpy as np
 
 from forest_model.evaluation.metrics import DIFFICULTY_BUCKETS, MODE_NAMES, SIZE_BUCKETS
+from forest_model.evaluation.render import cell, colorize_slots, image_row, subplots
 from forest_model.stage1.sample import Sample
 
-__all__ = ['PAPER', 'colorize_slots', 'image_row', 'write_plots', 'write_report']
+__all__ = ['PAPER', 'write_plots', 'write_report']
 
 #: Numbers from the paper (forest_paper.tex): Table 1 (FOREST = FOREST-J), Table 2, Fig. 4
 #: R^2 quoted in section 4.3, Table 4 (multi-stow, FOREST-J).
@@ -61,12 +61,6 @@ LABELS = {'copy_paste': 'Copy-Paste', 'cp_gravity': 'CP+G', 'forest': 'FOREST',
 MODE_TITLES = {'direct_insert': 'Direct insert', 'sweep_insert': 'Sweep insert'}
 
 
-def _f(v, digits: int = 4) -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return '-'
-    return f'{v:.{digits}f}'
-
-
 def _post_iou_md(table: Mapping, methods: Sequence[str]) -> list[str]:
     lines = ['## Post-stow IoU (paper Table 1)', '',
              'Each cell: ours / paper. FOREST paper column = FOREST-J. Buckets within each '
@@ -77,7 +71,7 @@ def _post_iou_md(table: Mapping, methods: Sequence[str]) -> list[str]:
         paper = PAPER['post_iou'][mode]
         q1, q2 = entry['size_quantiles']
         lines += [f'### {MODE_TITLES[mode]} ({entry["count"]} events; size quantiles '
-                  f'{_f(q1, 3)}, {_f(q2, 3)})', '',
+                  f'{cell(q1, 3)}, {cell(q2, 3)})', '',
                   '| Metric | n | ' + ' | '.join(LABELS.get(m, m) for m in methods) + ' |',
                   '|---|---|' + '---|' * len(methods)]
         rows = [('N-IoU', 'n_iou', entry['count'], lambda r: r['n_iou']),
@@ -87,7 +81,7 @@ def _post_iou_md(table: Mapping, methods: Sequence[str]) -> list[str]:
         rows += [(b.replace('_', '-').capitalize(), b, entry['bucket_counts']['difficulty'][b],
                   lambda r, b=b: r['difficulty'][b]) for b in DIFFICULTY_BUCKETS]
         for title, key, count, get in rows:
-            cells = [f'{_f(get(entry["methods"][m]))} / {_f(paper.get(m, {}).get(key))}'
+            cells = [f'{cell(get(entry["methods"][m]))} / {cell(paper.get(m, {}).get(key))}'
                      for m in methods]
             lines.append(f'| {title} | {count} | ' + ' | '.join(cells) + ' |')
         lines.append('')
@@ -108,15 +102,15 @@ def _dlo_md(dlo: Mapping | None, methods: Sequence[str]) -> list[str]:
                   '| Post mask | ' + ' | '.join(LABELS.get(p, p) for p in posts) + ' |',
                   '|---|' + '---|' * len(posts)]
         lines.append('| DLO MAE | ' + ' | '.join(
-            f'{_f(entry["mae"][p])} / {_f(paper["mae"].get(p))}' for p in posts) + ' |')
+            f'{cell(entry["mae"][p])} / {cell(paper["mae"].get(p))}' for p in posts) + ' |')
         lines.append('| - GT | - | ' + ' | '.join(
-            f'{_f(entry["increase_over_gt"][m])} / '
-            f'{_f(_sub(paper["mae"].get(m), paper["mae"]["gt"]))}' for m in methods) + ' |')
+            f'{cell(entry["increase_over_gt"][m])} / '
+            f'{cell(_sub(paper["mae"].get(m), paper["mae"]["gt"]))}' for m in methods) + ' |')
         for key, title in (('slope', 'slope b'), ('intercept', 'intercept a'), ('r2', 'R^2')):
             cells = []
             for m in methods:
                 ref = paper['r2'].get(m) if key == 'r2' else None
-                cells.append(f'{_f(entry["fit"][m][key], 3)} / {_f(ref, 2)}')
+                cells.append(f'{cell(entry["fit"][m][key], 3)} / {cell(ref, 2)}')
             lines.append(f'| {title} | - | ' + ' | '.join(cells) + ' |')
         lines.append('')
     return lines
@@ -152,10 +146,10 @@ def _multistow_md(ms: Mapping | None, methods: Sequence[str]) -> list[str]:
                 ref_ro, ref_tf = p[3], p[4]
             if p and m == 'cp_gravity':
                 ref_ro = p[2]
-            cells += [f'{_f(r.get("teacher"))}' + (f' ({_f(ref_tf)})' if ref_tf else ''),
-                      f'{_f(r.get("rollout"))}' + (f' ({_f(ref_ro)})' if ref_ro else '')]
+            cells += [f'{cell(r.get("teacher"))}' + (f' ({cell(ref_tf)})' if ref_tf else ''),
+                      f'{cell(r.get("rollout"))}' + (f' ({cell(ref_ro)})' if ref_ro else '')]
             if m == 'forest':
-                cells.append(_f(r.get('rollout_real_rgb')))
+                cells.append(cell(r.get('rollout_real_rgb')))
         lines.append('| ' + ' | '.join(cells) + ' |')
     return lines + ['']
 
@@ -173,8 +167,8 @@ def _sets_md(metrics: Mapping, methods: Sequence[str]) -> list[str]:
                                                                  unseen['post_iou'])):
         for mode, entry in table.items():
             got = entry['methods']
-            cells = [f'{_f(got[m]["n_iou"], 3)} / {_f(got[m]["o_iou"], 3)}' if m in got else '-'
-                     for m in methods]
+            cells = [f'{cell(got[m]["n_iou"], 3)} / {cell(got[m]["o_iou"], 3)}'
+                     if m in got else '-' for m in methods]
             lines.append(f'| {name} | {MODE_TITLES[mode]} | {entry["count"]} | '
                          + ' | '.join(cells) + ' |')
     return lines + ['']
@@ -211,42 +205,9 @@ def write_report(out_dir: str | Path, metrics: Mapping, plots: Sequence[str] = (
 # --- plots ---------------------------------------------------------------------------------
 
 
-_PALETTE = np.array([[230, 40, 40], [40, 170, 80], [60, 110, 220], [240, 180, 30],
-                     [160, 70, 200], [30, 190, 190], [250, 120, 170], [130, 130, 40],
-                     [120, 200, 120], [90, 60, 30], [200, 120, 60], [100, 100, 180]],
-                    dtype=np.uint8)
-
-
-def _subplots(*grid: int, figsize: tuple[float, float], **kwargs):
-    """A figure and its axes without pyplot's global state (freed with the figure object)."""
-    fig = Figure(figsize=figsize)
-    return fig, fig.subplots(*grid, **kwargs)
-
-
-def colorize_slots(slots: np.ndarray) -> np.ndarray:
-    """(S, R, R) bool -> (R, R, 3) uint8: new item (slot 0) red on top, others by slot."""
-    r = slots.shape[-1]
-    img = np.full((r, r, 3), 20, dtype=np.uint8)
-    for k in range(slots.shape[0] - 1, -1, -1):
-        img[slots[k]] = _PALETTE[k % len(_PALETTE)]
-    return img
-
-
-def image_row(axes: Sequence, images: Sequence[np.ndarray], titles: Sequence[str] | None,
-              *, fontsize: int = 9) -> None:
-    """Show one image per axis of a figure row, without ticks; titles over them if given."""
-    for k, img in enumerate(images):
-        ax = axes[k]
-        ax.imshow(img, interpolation='nearest')
-        ax.set_xticks([])
-        ax.set_yticks([])
-        if titles is not None:
-            ax.set_title(titles[k], fontsize=fontsize)
-
-
 def _plot_buckets(table: Mapping, methods: Sequence[str], path: Path) -> None:
     modes = list(table)
-    fig, axes = _subplots(len(modes), 2, figsize=(11, 3.6 * len(modes)), squeeze=False)
+    fig, axes = subplots(len(modes), 2, figsize=(11, 3.6 * len(modes)), squeeze=False)
     width = 0.8 / len(methods)
     for row, mode in enumerate(modes):
         entry = table[mode]
@@ -271,7 +232,7 @@ def _plot_buckets(table: Mapping, methods: Sequence[str], path: Path) -> None:
 
 def _plot_dlo(dlo: Mapping, methods: Sequence[str], path: Path) -> None:
     modes = list(dlo)
-    fig, axes = _subplots(len(modes), len(methods), figsize=(4.6 * len(methods),
+    fig, axes = subplots(len(modes), len(methods), figsize=(4.6 * len(methods),
                                                                 4.2 * len(modes)),
                              squeeze=False)
     for row, mode in enumerate(modes):
@@ -298,7 +259,7 @@ def _plot_dlo(dlo: Mapping, methods: Sequence[str], path: Path) -> None:
 
 
 def _plot_multistow(ms: Mapping, methods: Sequence[str], path: Path) -> None:
-    fig, ax = _subplots(figsize=(7, 4.5))
+    fig, ax = subplots(figsize=(7, 4.5))
     steps = [r['step'] for r in ms['steps']]
     styles = {'teacher': '--', 'rollout': '-', 'rollout_real_rgb': ':'}
     for m in methods:
@@ -343,7 +304,7 @@ def _plot_qualitative(samples: Sequence[Sample], rows: Sequence[Mapping],
         return False
     cols = ['pre RGB', 'pre masks + intent', 'new item', 'ground truth'] + \
         [LABELS.get(m, m) for m in ('cp_gravity', 'forest') if m in preds]
-    fig, axes = _subplots(len(idx), len(cols), figsize=(2.1 * len(cols), 2.2 * len(idx)),
+    fig, axes = subplots(len(idx), len(cols), figsize=(2.1 * len(cols), 2.2 * len(idx)),
                              squeeze=False)
     for r, i in enumerate(idx):
         s = samples[i]

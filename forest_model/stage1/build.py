@@ -10,8 +10,8 @@ import cv2
 import numpy as np
 
 from forest_model.errors import ConfigError, InvalidInputError
-from forest_model.sim.render import INDUCT_PX_PER_M
 from forest_model.stage1.canonical import (
+    INDUCT_PX_PER_M,
     INDUCT_THRESHOLD,
     canonicalize_item,
     item_from_induct,
@@ -56,7 +56,7 @@ __all__ = [
 class Stage1Config:
     """Everything that decides a Sample; stored in the cache manifest.
 
-    :param induct_px_per_m: induct image scale; None: the simulator's INDUCT_PX_PER_M.
+    :param induct_px_per_m: induct image scale; None: the default cell's INDUCT_PX_PER_M.
     :param induct_threshold: colour distance (CIE Lab) between item and tray above which an
         induct pixel is the item's; the tray colour itself is measured on the image border.
     """
@@ -102,7 +102,7 @@ class SlotMatch:
 
 
 def induct_px_per_m(config: Stage1Config) -> float:
-    """The induct image scale: the config's, else the simulator's constant."""
+    """The induct image scale: the config's, else the default cell's (INDUCT_PX_PER_M)."""
     if config.induct_px_per_m is not None:
         return float(config.induct_px_per_m)
     return float(INDUCT_PX_PER_M)

@@ -9,6 +9,8 @@ import numpy as np
 from forest_model.errors import InvalidInputError
 
 __all__ = [
+    'INDUCT_PX_PER_M',
+    'INDUCT_THRESHOLD',
     'canonical_affine',
     'canonicalize_item',
     'canonicalize_rgb',
@@ -128,6 +130,9 @@ def _canonical_pair(rgb: np.ndarray, mask: np.ndarray, r: int) -> tuple[np.ndarr
 
 #: Default item/tray colour distance (CIE Lab units) of the induct segmentation.
 INDUCT_THRESHOLD = 40.0
+#: Default induct camera scale of a cell, pixels per metre at the tray (a stage-1 setting:
+#: a real cell sets its own; the simulator's base cell renders at this scale).
+INDUCT_PX_PER_M = 400.0
 
 
 def segment_induct(induct_rgb: np.ndarray, threshold: float = INDUCT_THRESHOLD) -> np.ndarray:

@@ -6,11 +6,11 @@ from __future__ import annotations
 import argparse
 
 from forest_model.stage1.build import Stage1Config
-from forest_model.stage1.canonical import INDUCT_THRESHOLD
 from forest_model.stage1.dataset import build_dataset
 from forest_model.stage1.embed import EMBEDDERS
+from forest_model.stage1.options import add_induct_arguments
 
-__all__ = ['add_arguments', 'add_induct_arguments', 'run']
+__all__ = ['add_arguments', 'run']
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,19 +30,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='samples per shard file (default 256)')
     parser.add_argument('--force', action='store_true',
                         help='rebuild even when the cache matches the inputs and config')
-
-
-def add_induct_arguments(parser: argparse.ArgumentParser) -> None:
-    """--induct-px-per-m and --induct-threshold: the induct camera of a cell (Stage1Config),
-    shared by `forest build-dataset` and `forest eval`."""
-    parser.add_argument('--induct-px-per-m', type=float, metavar='PX',
-                        help="induct camera scale in pixels per meter at the tray (default: "
-                             "the simulator's, 400); a real cell's induct camera sets its own")
-    parser.add_argument('--induct-threshold', type=float, default=INDUCT_THRESHOLD,
-                        metavar='LAB',
-                        help='item/tray colour distance (CIE Lab) of the induct segmentation '
-                             f'(default {INDUCT_THRESHOLD:g}; the tray colour is measured on '
-                             'the image border)')
 
 
 def run(args: argparse.Namespace) -> int:

@@ -62,7 +62,6 @@ from forest_model.world.checkpoint import (
     FORMAT_VAE,
     FORMAT_WORLD,
     VERSION,
-    float_state,
     load_checkpoint,
     save_checkpoint,
 )
@@ -74,9 +73,9 @@ from forest_model.world.placement import (
     placement_to_dict,
 )
 from forest_model.world.sampling import SamplingConfig
-from forest_model.world.vae import MaskVAE
+from forest_model.world.vae import load_vae, vae_from_state
 
-__all__ = ['MIN_TRAIN_STOWS', 'add_arguments', 'auto_threads', 'load_placement', 'load_vae',
+__all__ = ['MIN_TRAIN_STOWS', 'add_arguments', 'auto_threads', 'load_placement',
            'resolve_recipe', 'run']
 
 #: world stage: the fewest stows the held-out split leaves for training.
@@ -360,24 +359,6 @@ def _placement_for(args, config: WorldConfig, init: dict[str, Any] | None
     return net
 
 
-def load_vae(path: str | os.PathLike | None, config: WorldConfig) -> MaskVAE:
-    """The mask VAE of a `forest train --stage vae` checkpoint, or of a world checkpoint (the
-    VAE it was trained on), checked against config."""
-    if not path:
-        raise InvalidInputError('--vae: required for --stage world (unless --init gives one)')
-    data = load_checkpoint(path, (FORMAT_VAE, FORMAT_WORLD), required=('vae',))
-    return _vae_of(data, config, f'--vae: {path}')
-
-
-def _vae_of(data: dict[str, Any], config: WorldConfig, source: str) -> MaskVAE:
-    got = WorldConfig.from_dict(data['config']).vae
-    if got != config.vae:
-        raise ConfigError(f'{source} holds a mask VAE for {got}, the model needs {config.vae}')
-    vae = MaskVAE(config.vae)
-    vae.load_state_dict(float_state(data['vae']))
-    return vae.eval()
-
-
 def _same_weights(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
     return a.keys() == b.keys() and all(torch.equal(a[k].float(), b[k].float()) for k in a)
 
@@ -398,9 +379,13 @@ def _run_world(args, rec: Recipe, init: dict[str, Any] | None) -> int:
     try:
         config = rec.model
         if init is not None and not args.vae:
-            vae = _vae_of(init, config, f'--init: {args.init}')
+            vae = vae_from_state({'config': init['config'], 'state': init['vae']}, config.vae,
+                                 f'--init: {args.init}')
+        elif not args.vae:
+            raise InvalidInputError('--vae: required for --stage world (unless --init gives '
+                                    'one)')
         else:
-            vae = load_vae(args.vae, config)
+            vae, _ = load_vae(args.vae, config.vae)
             if (init is not None and info.is_main
                     and not _same_weights(vae.state_dict(), init['vae'])):
                 print(f'note: --vae {args.vae} has other weights than the VAE of --init '

@@ -10,13 +10,18 @@ trained end to end with the DiT (forest_model.world.tokens.RGBPatchEncoder).
 
 from __future__ import annotations
 
+import os
+from typing import Any
+
 import torch
 from torch import nn
 import torch.nn.functional as F
 
-from forest_model.world.config import VAEConfig
+from forest_model.errors import CheckpointError, ConfigError
+from forest_model.world.checkpoint import FORMAT_VAE, FORMAT_WORLD, float_state, load_checkpoint
+from forest_model.world.config import VAEConfig, WorldConfig
 
-__all__ = ['MaskVAE', 'dice_loss', 'mask_iou', 'vae_loss']
+__all__ = ['MaskVAE', 'dice_loss', 'load_vae', 'mask_iou', 'vae_from_state', 'vae_loss']
 
 
 class MaskVAE(nn.Module):
@@ -117,3 +122,33 @@ def mask_iou(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     inter = (pred & target).sum(1).float()
     union = (pred | target).sum(1).float()
     return torch.where(union > 0, inter / union.clamp_min(1), torch.ones_like(union))
+
+
+def vae_from_state(state: dict[str, Any], expected: VAEConfig | None = None,
+                   source: str = 'mask VAE') -> MaskVAE:
+    """The mask VAE of a plain state {'config': a WorldConfig dict, 'state': weights} (what a
+    DLO checkpoint stores, or a VAE or world checkpoint's 'config' and 'vae'), in eval mode;
+    ConfigError naming source when expected is given and the VAE is another."""
+    got = WorldConfig.from_dict(state['config']).vae
+    if expected is not None and got != expected:
+        raise ConfigError(f'{source} holds a mask VAE for {got}, the model needs {expected}')
+    vae = MaskVAE(got)
+    vae.load_state_dict(float_state(state['state']))
+    return vae.eval()
+
+
+def load_vae(path: str | os.PathLike, expected: VAEConfig | None = None,
+             source: str = '--vae') -> tuple[MaskVAE, dict[str, Any]]:
+    """The mask VAE of a `forest train --stage vae` checkpoint or of a world checkpoint (the
+    VAE it was trained on), loaded with weights_only=True and checked against expected.
+
+    :returns: the VAE in eval mode and its plain state {'config', 'state'} (vae_from_state).
+    """
+    try:
+        data = load_checkpoint(path, (FORMAT_VAE, FORMAT_WORLD), required=('vae',))
+    except CheckpointError as exc:
+        raise CheckpointError(f'{source}: {exc}') from exc
+    if not isinstance(data['vae'], dict) or not isinstance(data['config'], dict):
+        raise CheckpointError(f'{source}: {path} holds no mask VAE weights and config')
+    state = {'config': dict(data['config']), 'state': dict(data['vae'])}
+    return vae_from_state(state, expected, f'{source}: {path}'), state

@@ -13,7 +13,6 @@ from forest_model.checkpoints import default_dlo_path
 from forest_model.cli import main
 from forest_model.dlo import DloPredictor
 from forest_model.evaluation import closed_loop
-from forest_model.evaluation.cli import finite_json
 from forest_model.evaluation.closed_loop import (
     NOISE,
     ORACLE,
@@ -30,6 +29,7 @@ from forest_model.evaluation.closed_loop_report import (
     plot_closed_loop,
     write_closed_loop_report,
 )
+from forest_model.evaluation.samples import finite_json
 from forest_model.online.engine import ForesightEngine
 from forest_model.planning import Objective
 from forest_model.sim.catalogue import ItemSpec, sample_bin

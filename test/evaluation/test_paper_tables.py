@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from forest_model.errors import InvalidInputError
-from forest_model.evaluation import paper_tables
+from forest_model.evaluation import paper_tables, paper_tables_report
 from forest_model.evaluation.metrics import paired_bootstrap
 from forest_model.evaluation.predictors import baseline_predictors
 from forest_model.world.config import WorldConfig
@@ -101,7 +101,7 @@ def test_tables_and_claims_end_to_end(tmp_path, monkeypatch):
     assert [r['count'] for r in rows] == [6, 6, 3]
     first = rows[0]['J-shipped@paper']
     assert first['teacher'] == pytest.approx(first['rollout'])
-    files = paper_tables.write(tmp_path, out, {'paper': 'p', 'product': 'q'}, 'forest x')
+    files = paper_tables_report.write(tmp_path, out, {'paper': 'p', 'product': 'q'}, 'forest x')
     names = {f.rsplit('/', 1)[-1] for f in files}
     assert {'README.md', 'metrics.json', 'cp_niou_hist.png', 'item_size_hist.png',
             'multistep_paper.png', 'multistep_product.png'} <= names

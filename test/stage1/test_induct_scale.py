@@ -5,7 +5,10 @@ placed on the model grid follows it, and a bad value is refused naming the field
 import numpy as np
 
 from forest_model.cli import main
+from forest_model.sim.family import BASE
+from forest_model.stage1.build import Stage1Config, induct_px_per_m
 from forest_model.stage1.cache import SampleCache
+from forest_model.stage1.canonical import INDUCT_PX_PER_M
 
 
 def test_induct_scale_sets_the_induct_item_size(tmp_path, capsys):
@@ -26,3 +29,11 @@ def test_induct_scale_sets_the_induct_item_size(tmp_path, capsys):
     assert main(['build-dataset', str(bag), '--out', str(tmp_path / 'bad'),
                  '--induct-px-per-m', '0']) == 1
     assert 'induct_px_per_m' in capsys.readouterr().err
+
+
+def test_the_default_induct_scale_is_the_simulated_base_cells():
+    # stage 1 owns the default (a cell setting); the simulator's base cell renders at it, so
+    # bags simulated without --world read at the right scale with no flag.
+    assert BASE.induct_px_per_m == INDUCT_PX_PER_M
+    assert induct_px_per_m(Stage1Config()) == INDUCT_PX_PER_M
+    assert induct_px_per_m(Stage1Config(induct_px_per_m=320.0)) == 320.0
