@@ -9,11 +9,8 @@ foresight_node:
     steps: 10
     samples: 16
     seed: 0
-    sampler: ''
     direct_strength: 0.0
     sweep_strength: 0.0
-    direct_guidance: 0.0
-    sweep_guidance: 0.0
     prior_decode: checkpoint
     snap_iou: -1.0
     new_snap_iou: -1.0

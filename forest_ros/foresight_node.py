@@ -273,24 +273,19 @@ class ForesightNode(Node):
             self._error(f'stamp {key}{_of(self.tracker.stow_id_at(key))}: not scored: {reason}')
 
     def _check_budget(self, k: int, samples: int, steps: int) -> None:
-        passes = 2 if self._sampling().guided else 1  # guidance: two denoiser passes a step
-        work, limit = k * samples * steps * passes, self._param('max_work')
+        work, limit = k * samples * steps, self._param('max_work')
         if work > limit:
             self._count('over_budget')
-            guided = ' x 2 passes (guidance)' if passes > 1 else ''
-            raise InvalidInputError(f'work K x samples x steps{guided} = {k} x {samples} x '
-                                    f'{steps}{" x 2" if passes > 1 else ""} = {work} exceeds '
-                                    f'max_work = {limit}')
+            raise InvalidInputError(f'work K x samples x steps = {k} x {samples} x {steps} = '
+                                    f'{work} exceeds max_work = {limit}')
 
     def _sampling(self, **changes) -> SamplingConfig:
         """The checkpoint's sampling config with the node's sampling parameters (those left at
         their 'checkpoint' value keep the checkpoint's) and the call's steps, samples, seed."""
         p = self._param
         return self.engine.model.sampling.with_(
-            sampler=p('sampler') or None, direct_strength=p('direct_strength') or None,
+            direct_strength=p('direct_strength') or None,
             sweep_strength=p('sweep_strength') or None,
-            direct_guidance=p('direct_guidance') or None,
-            sweep_guidance=p('sweep_guidance') or None,
             prior_decode={'on': True, 'off': False}.get(p('prior_decode')),
             snap_iou=None if p('snap_iou') < 0 else p('snap_iou'),
             new_snap_iou=None if p('new_snap_iou') < 0 else p('new_snap_iou'), **changes)

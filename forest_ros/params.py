@@ -12,7 +12,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 
 from forest_model.checkpoints import default_dlo_path, default_world_model_path
 from forest_model.planning import DLO_SOURCES
-from forest_model.stage1.canonical import INDUCT_THRESHOLD
+from forest_model.stage1.canonical import INDUCT_PX_PER_M, INDUCT_THRESHOLD
 
 __all__ = ['PARAMETERS', 'Spec', 'declare_parameters', 'model_paths', 'validate_parameter']
 
@@ -41,10 +41,6 @@ def _non_negative(v):
 
 def _finite_non_negative(v):
     return None if isinstance(v, float) and 0 <= v < float('inf') else 'must be >= 0'
-
-
-def _guidance(v):
-    return None if isinstance(v, float) and 0 <= v <= 20 else 'must be in [0, 20]'
 
 
 def _lab_distance(v):
@@ -86,30 +82,21 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
         'device': Spec('cpu', "torch device: 'cpu' or 'cuda'", _one_of('cpu', 'cuda'),
                        read_only=True),
         'steps': Spec(10, 'diffusion sampling steps (DDIM) of topic-driven predictions and '
-                      'of PredictStow requests that give 0 (10 scores as 50 with the shipped '
-                      'model, docs/results/README.md)', _int_range(1, 1000)),
+                      'of PredictStow requests that give 0', _int_range(1, 1000)),
         'samples': Spec(16, 'samples per prediction: the masks of the sample that agrees best '
                         'with the others are returned; occupancy probability and confidence '
                         'come from all (16 at 10 steps: about the latency of 1 at 50 steps)',
                         _int_range(1, 16)),
         'seed': Spec(0, 'sampling seed', _int_range(0, 2**31 - 1)),
-        'sampler': Spec('', "'ddim' or 'ddpm'; '' = the checkpoint's sampling config",
-                        _one_of('', 'ddim', 'ddpm')),
         'direct_strength': Spec(0.0, "SDEdit strength of direct inserts in (0, 1] (1 = from "
-                                "pure noise, the paper); 0 = the checkpoint's (0.8 shipped)",
-                                _strength),
+                                "pure noise, the paper); 0 = the checkpoint's", _strength),
         'sweep_strength': Spec(0.0, "the same for sweep inserts; 0 = the checkpoint's",
                                _strength),
-        'direct_guidance': Spec(0.0, 'classifier-free guidance scale of direct inserts (1 = '
-                                "none; > 1 doubles the work of a step); 0 = the checkpoint's",
-                                _guidance),
-        'sweep_guidance': Spec(0.0, "the same for sweep inserts; 0 = the checkpoint's",
-                               _guidance),
         'prior_decode': Spec('checkpoint', "prior-corrected decoding: 'on', 'off' or "
-                             "'checkpoint' (on in the shipped one)",
+                             "'checkpoint' (the checkpoint's)",
                              _one_of('checkpoint', 'on', 'off')),
         'snap_iou': Spec(-1.0, 'keep-in-place threshold in [0, 1] (0 = off); -1 = the '
-                         "checkpoint's (0.6 shipped)", _snap),
+                         "checkpoint's", _snap),
         'new_snap_iou': Spec(-1.0, "the new item's keep-at-prior threshold in [0, 1] (0 = "
                              "off); -1 = the checkpoint's", _snap),
         'torch_threads': Spec(0, 'torch threads per prediction; 0 = auto (one thread for a '
@@ -147,8 +134,9 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
         'default_bin_width_m': Spec(0.45, 'bin width used when a request gives 0', _positive),
         'default_bin_height_m': Spec(0.32, 'bin height used when a request gives 0', _positive),
         'induct_px_per_m': Spec(0.0, 'induct camera scale in pixels per meter, with which '
-                                "item sizes are read from induct images; 0 = the simulator's "
-                                '(400)', _non_negative, read_only=True),
+                                "item sizes are read from induct images; 0 = the default "
+                                f"cell's ({INDUCT_PX_PER_M:g}, the simulator's base world)",
+                                _non_negative, read_only=True),
         'induct_threshold': Spec(INDUCT_THRESHOLD, 'item/tray colour distance (CIE Lab) above '
                                  'which an induct pixel is the item; the tray colour is '
                                  'measured on the image border', _lab_distance, read_only=True),
@@ -174,13 +162,16 @@ PARAMETERS: dict[str, dict[str, Spec]] = {
                              read_only=True),
         'positions': Spec(5, 'direct-insert candidate positions per stow', _int_range(1, 16)),
         'induct_px_per_m': Spec(0.0, 'induct camera scale in pixels per meter (as the '
-                                "foresight node's); 0 = the simulator's (400)", _non_negative,
-                                read_only=True),
+                                "foresight node's); 0 = the default cell's "
+                                f'({INDUCT_PX_PER_M:g})', _non_negative, read_only=True),
         'induct_threshold': Spec(INDUCT_THRESHOLD, 'item/tray colour distance (CIE Lab) of the '
                                  'induct segmentation', _lab_distance, read_only=True),
         'sweeps': Spec(3, 'sweep-insert candidates per stow', _int_range(0, 16)),
-        'steps': Spec(2, 'diffusion steps per planning call (2: one jump from pure noise, '
-                      'which scores as 10 or 50, docs/results/README.md)', _int_range(1, 1000)),
+        'steps': Spec(2, 'diffusion steps per planning call. Each insert runs the last '
+                      "strength x steps of them from its slot prior (the checkpoint's SDEdit "
+                      'strengths): at 2 steps and strength 0.4 a direct insert starts at '
+                      't = 0 and comes back as its slot prior, at 0.8 a sweep insert jumps '
+                      'from pure noise', _int_range(1, 1000)),
         'samples': Spec(4, 'samples per candidate (K = 8 x 4 at 2 steps answers in about '
                         '0.3 s here)', _int_range(1, 16)),
         'objective': Spec('geometric', "the DLO the choice ranks by: 'geometric' (the LO "

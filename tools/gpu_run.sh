@@ -32,8 +32,8 @@
 # (8 held-out stows, scored on the CPU at the end of the world stage), EVAL_EVERY (0: at the
 # end only), DLO_ITERS (2000), DLO_STOWS (1500, the first stows of the cache), TEST_EVENTS
 # (200), PRODUCT (cpu: eval's product protocol at that recipe's sampling config, 16 samples x
-# 10 steps from strength 0.8, the shipped model's; checkpoint: the checkpoint's own, which
-# for recipe paper is the paper's protocol again), EVAL_ARGS (extra `forest eval` flags, e.g.
+# 10 steps at strength 0.4 direct / 0.8 sweep, the shipped model's; checkpoint: the
+# checkpoint's own, which for recipe paper is the paper's protocol again), EVAL_ARGS (extra `forest eval` flags, e.g.
 # --no-multistow), WORLD_ARGS (extra `forest train --stage world` flags for the calibration
 # and the world stage: a smaller model for tiny CPU runs, or e.g. --lr), WORKERS (nproc).
 # A tiny run on a CPU (about 6 minutes on 2 busy cores):
@@ -343,10 +343,9 @@ if [ "$PRODUCT" != checkpoint ]; then
 from forest_model.train.recipes import recipe
 s = recipe(sys.argv[1]).sampling
 decode = "on" if s.prior_decode else "off"
-print(f"--steps {s.steps} --samples {s.samples} --sampler {s.sampler} --direct-strength "
-      f"{s.direct_strength} --sweep-strength {s.sweep_strength} --prior-decode {decode} "
-      f"--snap-iou {s.snap_iou} --direct-guidance {s.direct_guidance} --sweep-guidance "
-      f"{s.sweep_guidance}")' "$PRODUCT"))
+print(f"--steps {s.steps} --samples {s.samples} --direct-strength {s.direct_strength} "
+      f"--sweep-strength {s.sweep_strength} --prior-decode {decode} --snap-iou {s.snap_iou} "
+      f"--new-snap-iou {s.new_snap_iou}")' "$PRODUCT"))
   say "product protocol: recipe $PRODUCT's sampling config: ${product[*]}"
 fi
 limit=()

@@ -26,7 +26,7 @@ from forest_model.evaluation.samples import finite_json, stage1_samples
 from forest_model.stage1.build import Stage1Config
 from forest_model.stage1.options import add_induct_arguments
 from forest_model.world.model import WorldModel
-from forest_model.world.sampling import PAPER_SAMPLING, SAMPLERS, SamplingConfig
+from forest_model.world.sampling import PAPER_SAMPLING, SamplingConfig
 
 __all__ = ['add_arguments', 'evaluate', 'run']
 
@@ -55,14 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     prod.add_argument('--steps', type=int, metavar='N', help='denoising steps')
     prod.add_argument('--samples', type=int, metavar='N',
                       help='samples per prediction (the medoid sample is scored)')
-    prod.add_argument('--sampler', choices=SAMPLERS)
     prod.add_argument('--direct-strength', type=float, metavar='S',
                       help='SDEdit strength of direct inserts in (0, 1] (1: from pure noise)')
     prod.add_argument('--sweep-strength', type=float, metavar='S',
-                      help='the same for sweep inserts')
-    prod.add_argument('--direct-guidance', type=float, metavar='W',
-                      help='classifier-free guidance scale of direct inserts (1 = none)')
-    prod.add_argument('--sweep-guidance', type=float, metavar='W',
                       help='the same for sweep inserts')
     prod.add_argument('--prior-decode', choices=('on', 'off'),
                       help='prior-corrected decoding')
@@ -112,10 +107,8 @@ def sampling_of(args: argparse.Namespace, model: WorldModel) -> SamplingConfig:
     prior = None if args.prior_decode is None else args.prior_decode == 'on'
     try:
         return model.sampling.with_(steps=args.steps, samples=args.samples, seed=args.seed,
-                                    sampler=args.sampler, direct_strength=args.direct_strength,
+                                    direct_strength=args.direct_strength,
                                     sweep_strength=args.sweep_strength, prior_decode=prior,
-                                    direct_guidance=getattr(args, 'direct_guidance', None),
-                                    sweep_guidance=getattr(args, 'sweep_guidance', None),
                                     snap_iou=args.snap_iou,
                                     new_snap_iou=getattr(args, 'new_snap_iou', None))
     except ConfigError as exc:

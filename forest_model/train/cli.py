@@ -118,13 +118,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     over.add_argument('--eval-every', type=int,
                       help='world: steps between held-out evaluations and checkpoints')
     over.add_argument('--holdout', type=int, help='world: held-out stows for them')
-    parser.add_argument('--mix-cache', metavar='DIR',
-                        help='world: rehearsal cache (e.g. the simulator stows the --init '
-                             'checkpoint was trained on): a --mix-fraction of every batch is '
-                             'drawn from it, against forgetting while adapting')
-    over.add_argument('--mix-fraction', type=float, metavar='F',
-                      help='world: fraction of each batch from --mix-cache (default 0.5 when '
-                           '--mix-cache is given)')
     parser.add_argument('--max-stows', type=int, metavar='N',
                         help='train on the first N usable stows of the cache only (cache '
                              'order = bag order; for learning curves over the amount of data)')
@@ -163,15 +156,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     over.add_argument('--new-snap-iou', type=float,
                       help="world: the new item's keep-at-prior threshold stored in the "
                            'checkpoint (0 = off)')
-    over.add_argument('--cond-dropout', type=float, metavar='P',
-                      help='world: train this fraction of stows on the null condition (intent, '
-                           'RGB, properties zeroed) so that classifier-free guidance can '
-                           'sample (0 = off)')
-    over.add_argument('--direct-guidance', type=float, metavar='W',
-                      help='world: guidance scale of direct inserts stored in the checkpoint '
-                           '(1 = none)')
-    over.add_argument('--sweep-guidance', type=float, metavar='W',
-                      help='world: the same for sweep inserts')
     parser.add_argument('--resume', action='store_true',
                         help='continue from --out if it exists (same recipe and --iters)')
     parser.add_argument('--export', help='world only: also write the slim shipped file '
@@ -243,24 +227,9 @@ def resolve_recipe(args: argparse.Namespace, init: dict[str, Any] | None = None)
                      sampling=sampling.with_(direct_strength=args.direct_strength,
                                              sweep_strength=args.sweep_strength,
                                              snap_iou=args.snap_iou,
-                                             new_snap_iou=getattr(args, 'new_snap_iou', None),
-                                             direct_guidance=getattr(args, 'direct_guidance',
-                                                                     None),
-                                             sweep_guidance=getattr(args, 'sweep_guidance',
-                                                                    None)))
+                                             new_snap_iou=getattr(args, 'new_snap_iou', None)))
     out = out.with_(args.stage, iters=args.iters, batch_size=args.batch_size, lr=args.lr)
-    dropout = getattr(args, 'cond_dropout', None)
-    if dropout is not None and not 0.0 <= dropout < 1.0:
-        raise InvalidInputError(f'--cond-dropout: must be in [0, 1), got {dropout}')
-    mix = getattr(args, 'mix_fraction', None)
-    if mix is None and getattr(args, 'mix_cache', None):
-        mix = 0.5
-    if mix is not None and not 0.0 <= mix < 1.0:
-        raise InvalidInputError(f'--mix-fraction: must be in [0, 1), got {mix}')
-    if mix and not getattr(args, 'mix_cache', None):
-        raise InvalidInputError('--mix-fraction: needs --mix-cache')
-    return out.with_('world', eval_every=args.eval_every, holdout=args.holdout,
-                     cond_dropout=dropout, mix_fraction=mix)
+    return out.with_('world', eval_every=args.eval_every, holdout=args.holdout)
 
 
 def _load_samples(args, config: WorldConfig):
@@ -413,17 +382,9 @@ def _run_world(args, rec: Recipe, init: dict[str, Any] | None) -> int:
                 raise ConfigError(f'--resume: {args.out} was trained with another recipe '
                                   f'(only --iters may change)')
         weights = None if init is None else init.get('model', init.get('ema'))
-        mix = None
-        if getattr(args, 'mix_cache', None):
-            mixed = _load_samples(argparse.Namespace(cache=args.mix_cache, max_stows=None),
-                                  config)
-            mix = encode_samples(vae, mixed, placement=placement)
-            if info.is_main:
-                print(f'rehearsal: {len(mix)} stows of {args.mix_cache}, '
-                      f'{rec.world.mix_fraction:.0%} of each batch')
         res = train_world(stows, held, rec, vae, device=args.device,
                           out=args.out if info.is_main else None, resume=resume,
-                          init=weights, dist=info, progress=not args.no_progress, mix=mix,
+                          init=weights, dist=info, progress=not args.no_progress,
                           placement=placement)
         if info.is_main:
             if args.export:

@@ -8,8 +8,8 @@
 # (when the recipe's model has learned_prior), the world model (on the recipe's DDP
 # processes, one thread each) and the DLO predictor.
 #   forest_model/train/make_checkpoint.sh [WORK_DIR]     (default /tmp/forest_ckpt)
-# Environment: RECIPE (default cpu; another recipe, e.g. cpu-randomized, writes
-# forest_<recipe>_j.pt and dlo_<recipe>.pt into WORK_DIR instead); WORLD_ARGS (extra `forest train --stage world` flags,
+# Environment: RECIPE (default cpu; another recipe writes forest_<recipe>_j.pt and
+# dlo_<recipe>.pt into WORK_DIR instead); WORLD_ARGS (extra `forest train --stage world` flags,
 # e.g. --iters 100 for a smoke run); STAGES=data (simulate and build WORK_DIR/cache, then
 # stop). About 47 minutes on a 2-core CPU.
 set -euo pipefail
@@ -60,6 +60,6 @@ fi
 cp "$work/world.png" "$dest/${world_file}_curves.png"
 # The DLO predictor shipped beside it (frozen mask-VAE encoder, ground-truth post masks only).
 "$forest" train --stage dlo "${common[@]}" --vae "$work/vae.pt" --out "$dest/$dlo_file.pt"
-# The sampling config stored in the checkpoint (strengths 0.8 / 0.8, keep-in-place 0.6,
-# 16 samples x 10 steps) was chosen on validation seed 6000:
-# docs/experiments/2026-12-13-sampling-strengths-keep-in-place.md.
+# The sampling config stored in the checkpoint (the recipe's: strengths 0.4 direct / 0.8
+# sweep, keep-in-place 0.6, the new item kept at its prior from IoU 0.3, 16 samples x 10
+# steps) was chosen on validation seed 6000 (docs/experiments/).

@@ -18,8 +18,13 @@ from forest_model.errors import ConfigError
 from forest_model.world.config import WorldConfig, preset
 from forest_model.world.sampling import PAPER_SAMPLING, SamplingConfig
 
-__all__ = ['DataRecipe', 'DloRecipe', 'InitFrom', 'PlacementRecipe', 'RECIPES', 'Recipe',
-           'VAERecipe', 'WorldRecipe', 'recipe']
+__all__ = ['DataRecipe', 'DloRecipe', 'InitFrom', 'PlacementRecipe', 'RECIPES',
+           'RETIRED_FIELDS', 'Recipe', 'VAERecipe', 'WorldRecipe', 'recipe']
+
+#: fields of earlier recipes that are gone (docs/experiments/2026-12-18-retired-knobs.md),
+#: per stage, with the value that means what the code does now: a stored recipe carrying it
+#: loads (the field dropped), any other value is refused.
+RETIRED_FIELDS = {'world': {'cond_dropout': 0.0, 'mix_fraction': 0.0, 'weight_decay': 0.0}}
 
 
 @dataclass(frozen=True)
@@ -62,7 +67,8 @@ class PlacementRecipe:
 
 @dataclass(frozen=True)
 class WorldRecipe:
-    """World model: AdamW, linear warm-up then cosine decay to final_lr of lr, EMA weights."""
+    """World model: AdamW without weight decay, linear warm-up then cosine decay to final_lr of
+    lr, EMA weights."""
 
     iters: int = 8000
     #: stows per step over all processes (each of P processes takes batch_size / P).
@@ -71,7 +77,6 @@ class WorldRecipe:
     warmup: int = 100
     #: the learning rate at the end of the cosine, as a fraction of lr.
     final_lr: float = 0.1
-    weight_decay: float = 0.0
     grad_clip: float = 1.0
     ema_decay: float = 0.999
     #: steps between held-out evaluations and checkpoints.
@@ -80,14 +85,6 @@ class WorldRecipe:
     holdout: int = 48
     #: DDIM steps of each held-out evaluation (one sample).
     eval_steps: int = 25
-    #: condition dropout: the fraction of stows trained on the null condition (intent, RGB
-    #: and properties zeroed, StowBatch.without_condition) so that classifier-free
-    #: guidance can sample (SamplingConfig.direct_guidance / sweep_guidance); 0 = off.
-    cond_dropout: float = 0.0
-    #: rehearsal: the fraction of each batch drawn from a second cache (`forest train
-    #: --mix-cache`, e.g. the simulator stows the init checkpoint was trained on) while
-    #: adapting to new recordings, against forgetting; 0 = off (no second cache read).
-    mix_fraction: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -175,6 +172,14 @@ class Recipe:
         if unknown:
             raise ConfigError(f'recipe: unknown fields {unknown}')
         data = dict(data)
+        for stage, retired in RETIRED_FIELDS.items():
+            if stage not in data:
+                continue
+            data[stage] = dict(data[stage])
+            for name, same in retired.items():
+                if name in data[stage] and data[stage].pop(name) != same:
+                    raise ConfigError(f'recipe: {stage}.{name} is retired (only {same!r} '
+                                      'remains, docs/experiments/2026-12-18-retired-knobs.md)')
         data['model'] = WorldConfig.from_dict(data['model'])
         data['sampling'] = SamplingConfig.from_dict(data['sampling'])
         for name, kind in parts.items():
@@ -198,11 +203,6 @@ _CPU = Recipe(name='cpu', model=preset('cpu'), processes=2,
 
 RECIPES: dict[str, Recipe] = {
     'cpu': _CPU,
-    # The cpu recipe on the randomized world family (domain randomization: items, materials,
-    # bins, actuation, planner conventions and cameras drawn per bin, bags/README.md), at
-    # seeds of its own; every other setting as cpu.
-    'cpu-randomized': _CPU.with_(name='cpu-randomized').with_(
-        'data', family='randomized', seeds=(121, 122, 123, 124)),
     # The paper's architecture as written (no slot prior, no intent map, no residual prior,
     # epsilon prediction) at the cpu recipe's size and budget, sampled at the paper's
     # protocol: the baseline the cpu recipe's deviations are measured against.

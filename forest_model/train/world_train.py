@@ -140,8 +140,7 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
                 out: str | os.PathLike | None = None,
                 resume: dict[str, Any] | None = None,
                 init: dict[str, torch.Tensor] | None = None, dist: DistInfo | None = None,
-                progress: bool = True, mix: list[LatentStow] | None = None,
-                placement: PlacementNet | None = None) -> WorldResult:
+                progress: bool = True, placement: PlacementNet | None = None) -> WorldResult:
     """Train ForestDiT (recipe.model) on latent stows with recipe.world's settings; rank 0
     evaluates on held (recipe.sampling, one sample) and writes out.
 
@@ -150,8 +149,6 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
     :param init: ForestDiT weights (of recipe.model, float16 allowed) that the model and its
         EMA start from, with a fresh optimizer at step 0 (fine-tuning, `forest train
         --init`); resume, when given, takes precedence.
-    :param mix: rehearsal stows; each batch slot is drawn from them with probability
-        recipe.world.mix_fraction (else from train).
     :param placement: the learned placement prior the stows were encoded with (required
         when recipe.model.learned_prior); held-out evaluation and checkpoints use it.
     """
@@ -170,8 +167,7 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
     model = model.to(device)
     ema = copy.deepcopy(model).eval().requires_grad_(False)
     schedule = DiffusionSchedule(config.diffusion_steps)
-    opt = torch.optim.AdamW(model.parameters(), lr=opt_cfg.lr,
-                            weight_decay=opt_cfg.weight_decay)
+    opt = torch.optim.AdamW(model.parameters(), lr=opt_cfg.lr, weight_decay=0.0)
     start = 0
     result = WorldResult(ema, 0)
     if resume is not None:
@@ -198,17 +194,10 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
     for step in bar:
         model.train()
         idx = torch.randint(0, len(train), (batch_size,), generator=gen).tolist()
-        chosen = [train[i] for i in idx]
-        if mix and opt_cfg.mix_fraction > 0:
-            from_mix = (torch.rand(batch_size, generator=gen) < opt_cfg.mix_fraction).tolist()
-            other = torch.randint(0, len(mix), (batch_size,), generator=gen).tolist()
-            chosen = [mix[j] if m else s for s, m, j in zip(chosen, from_mix, other)]
-        batch = collate(chosen, max_slots=config.max_slots, generator=gen).to(device)
+        batch = collate([train[i] for i in idx], max_slots=config.max_slots,
+                        generator=gen).to(device)
         t = schedule.sample_timesteps(batch.size, gen).to(device)
         noise = torch.randn(batch.post.shape, generator=gen).to(device)
-        if opt_cfg.cond_dropout > 0:
-            drop = torch.rand(batch.size, generator=gen) < opt_cfg.cond_dropout
-            batch = batch.without_condition(drop.to(device))
         loss = loss_fn(batch, t, noise)
         opt.zero_grad(set_to_none=True)
         loss.backward()

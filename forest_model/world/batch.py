@@ -76,22 +76,6 @@ class StowBatch:
             prior[first] = self.prior0                                    # new-item placement
         return prior
 
-    def without_condition(self, drop: torch.Tensor | None = None) -> StowBatch:
-        """The batch with the null condition for the stows in ``drop`` ((B,) bool; all
-        when None): intent, pre-stow RGB and properties zeroed, as classifier-free guidance
-        trains (condition dropout) and samples (the unconditional branch).
-
-        The all-zero intent is no valid intent (its placement box is empty), so the model
-        can tell it from every real one. The bin state, the new item and the slot prior
-        stay: they define the slots being predicted.
-        """
-        if drop is None:
-            drop = torch.ones(self.size, dtype=torch.bool, device=self.intent.device)
-        keep = (~drop).to(self.intent.dtype)                              # (B,)
-        return replace(self, intent=self.intent * keep[:, None],
-                       rgb=self.rgb * keep[:, None, None, None],
-                       props=self.props * keep[:, None])
-
     def to(self, device: torch.device | str) -> StowBatch:
         moved = {k: (v.to(device) if isinstance(v, torch.Tensor) else v)
                  for k, v in self.__dict__.items()}

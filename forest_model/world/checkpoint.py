@@ -85,7 +85,7 @@ def _from_v1(data: dict[str, Any], fmt: str) -> dict[str, Any]:
     if fmt == FORMAT_WORLD and 'sampling' not in data:
         direct = float(cfg.get('sample_strength', 1.0))
         sweep = cfg.get('sweep_strength')
-        data['sampling'] = {'steps': 50, 'samples': 1, 'seed': 0, 'sampler': 'ddim',
+        data['sampling'] = {'steps': 50, 'samples': 1, 'seed': 0,
                             'direct_strength': direct,
                             'sweep_strength': direct if sweep is None else float(sweep),
                             'prior_decode': bool(cfg.get('prior_decode', True)),

@@ -1,12 +1,11 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""Gaussian diffusion (paper appendix B): one schedule, epsilon- or v-prediction, DDPM and DDIM.
+"""Gaussian diffusion (paper appendix B): one schedule, epsilon- or v-prediction, DDIM.
 
 The schedule (betas, alpha-bar) is the linear one of DDPM and DiT, precomputed once in
-float64. ``Scheduler`` has the shape of diffusers' DDIM/DDPM schedulers: ``set_timesteps``,
+float64. ``Scheduler`` has the shape of diffusers' DDIM scheduler: ``set_timesteps``,
 ``add_noise``, ``step(model_output, timestep, sample)`` returning a small result object; it
-walks a respaced subset of the training timesteps, deterministically (DDIM, eta = 0) or
-ancestrally (DDPM, eta = 1, which on all T steps is exactly the DDPM posterior). Per-stow
-SDEdit strengths (``first_steps``) let stows of one packed batch join the chain at
+walks a respaced subset of the training timesteps deterministically (DDIM, eta = 0).
+Per-stow SDEdit strengths (``first_steps``) let stows of one packed batch join the chain at
 different steps.
 
 Symbols (code | paper / diffusers | meaning):
@@ -18,8 +17,6 @@ Symbols (code | paper / diffusers | meaning):
 ``alphas_cumprod``  alpha-bar_t            x_t = sqrt(abar_t) x_0 + sqrt(1 - abar_t) eps
 ``betas``           beta_t                 1 - abar_t / abar_{t-1}
 ``v``               v                      sqrt(abar_t) eps - sqrt(1 - abar_t) x_0
-``eta``             eta                    0: DDIM, 1: DDPM ancestral sampling
-``sigma``           sigma_t                eta x the DDPM posterior std of x_{t_prev}
 ==================  =====================  ==============================================
 
 What x_0 is belongs to the caller: the post-stow latent (the paper) or, with
@@ -44,8 +41,6 @@ import torch
 
 __all__ = ['DiffusionSchedule', 'PREDICTIONS', 'Scheduler', 'SchedulerOutput']
 
-#: eta of each sampler.
-ETA = {'ddim': 0.0, 'ddpm': 1.0}
 #: what the denoiser predicts.
 PREDICTIONS = ('epsilon', 'v')
 
@@ -108,17 +103,14 @@ class SchedulerOutput:
 
 
 class Scheduler:
-    """DDIM (eta = 0) or DDPM (eta = 1) on a respacing of one DiffusionSchedule."""
+    """DDIM (eta = 0) on a respacing of one DiffusionSchedule."""
 
-    def __init__(self, schedule: DiffusionSchedule, kind: str = 'ddim',
-                 prediction: str = 'epsilon', clip_sample: float | None = None):
-        if kind not in ETA:
-            raise ValueError(f'sampler: expected one of {sorted(ETA)}, got {kind!r}')
+    def __init__(self, schedule: DiffusionSchedule, prediction: str = 'epsilon',
+                 clip_sample: float | None = None):
         if prediction not in PREDICTIONS:
             raise ValueError(f'prediction: expected one of {PREDICTIONS}, got {prediction!r}')
         self.schedule = schedule
         self.prediction = prediction
-        self.eta = ETA[kind]
         self.clip_sample = clip_sample
         #: the respaced timesteps, T-1 first.
         self.timesteps: list[int] = []
@@ -148,24 +140,18 @@ class Scheduler:
             t = t.expand(original_samples.shape[0])
         return self.schedule.add_noise(original_samples, noise, t)
 
-    def step(self, model_output: torch.Tensor, timestep: int, sample: torch.Tensor,
-             generator: torch.Generator | None = None) -> SchedulerOutput:
+    def step(self, model_output: torch.Tensor, timestep: int, sample: torch.Tensor
+             ) -> SchedulerOutput:
         """One reverse step from timestep (one of ``timesteps``) given the denoiser's output
         (epsilon or v) at sample = x_t."""
         abar = self.schedule.alphas_cumprod
         prev = self._prev[int(timestep)]
         a_t = float(abar[int(timestep)])
         a_prev = float(abar[prev]) if prev >= 0 else 1.0
-        sigma = self.eta * math.sqrt((1 - a_prev) / (1 - a_t) * (1 - a_t / a_prev))
         eps = self.schedule.epsilon(model_output, sample, a_t, self.prediction)
         x0 = (sample - math.sqrt(1 - a_t) * eps) / math.sqrt(a_t)
         if self.clip_sample is not None:
             x0 = x0.clamp(-self.clip_sample, self.clip_sample)
             eps = (sample - math.sqrt(a_t) * x0) / math.sqrt(1 - a_t)
-        out = math.sqrt(a_prev) * x0 + math.sqrt(max(1 - a_prev - sigma ** 2, 0.0)) * eps
-        if sigma > 0:
-            where = generator.device if generator is not None else sample.device
-            noise = torch.randn(sample.shape, generator=generator, dtype=sample.dtype,
-                                device=where).to(sample.device)
-            out = out + sigma * noise
+        out = math.sqrt(a_prev) * x0 + math.sqrt(1 - a_prev) * eps
         return SchedulerOutput(out, x0)

@@ -124,7 +124,7 @@ class WorldModel:
         """
         cfg, sampling = self.config, sampling or self.sampling
         batch = batch.to(self.device)
-        scheduler = Scheduler(self.schedule, sampling.sampler, cfg.prediction, cfg.clip_sample)
+        scheduler = Scheduler(self.schedule, cfg.prediction, cfg.clip_sample)
         scheduler.set_timesteps(sampling.steps)
         counts = torch.tensor(batch.n_slots, device=self.device)
         sweep = batch.intent[:, 0] >= 0.5                                     # (B,)
@@ -141,12 +141,6 @@ class WorldModel:
         ts = torch.tensor(scheduler.timesteps[begin:], device=self.device)   # (steps,)
         t_all = ts[:, None].expand(-1, batch.size)                           # (steps, B)
         mods = self.dit.modulations(t_all, ctx.psi_intent[None])             # [(steps, B, .)]
-        if sampling.guided:  # classifier-free guidance: the null-condition branch
-            ctx_u = self.dit.context(batch.without_condition(), self.attention)
-            mods_u = self.dit.modulations(t_all, ctx_u.psi_intent[None])
-            direct_w, sweep_w = (torch.tensor(w) for w in sampling.guidance)
-            w = torch.where(sweep.cpu(), sweep_w, direct_w).to(self.device)  # (B,)
-            w = w.repeat_interleave(counts)[:, None, None, None]             # (sum S, 1..)
         x = noise
         for j, t in enumerate(scheduler.timesteps[begin:]):
             i = begin + j
@@ -155,10 +149,7 @@ class WorldModel:
                 x = x.clone()
                 x[starting] = scheduler.add_noise(x0[starting], noise[starting], t)
             out = self.dit(x, t_all[j], ctx, [m[j] for m in mods])
-            if sampling.guided:
-                out_u = self.dit(x, t_all[j], ctx_u, [m[j] for m in mods_u])
-                out = out_u + w * (out - out_u)
-            step = scheduler.step(out, t, x, generator=generator).prev_sample
+            step = scheduler.step(out, t, x).prev_sample
             x = torch.where((first_slot <= i)[:, None, None, None], step, x)
         if cfg.residual_prior:
             x = x + batch.slot_prior()

@@ -11,11 +11,13 @@ from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 from forest_model.errors import ConfigError
-from forest_model.world.diffusion import ETA
 
-__all__ = ['PAPER_SAMPLING', 'SAMPLERS', 'SamplingConfig']
+__all__ = ['PAPER_SAMPLING', 'RETIRED_FIELDS', 'SamplingConfig']
 
-SAMPLERS = tuple(ETA)
+#: fields of earlier sampling configs that are gone (docs/experiments/
+#: 2026-12-18-retired-knobs.md), with the one value that means what the code does now:
+#: a stored config carrying that value loads (the field dropped), any other is refused.
+RETIRED_FIELDS = {'sampler': 'ddim', 'direct_guidance': 1.0, 'sweep_guidance': 1.0}
 
 
 @dataclass(frozen=True)
@@ -27,8 +29,6 @@ class SamplingConfig:
     #: samples per intent; with several, the medoid sample's masks are returned.
     samples: int = 1
     seed: int = 0
-    #: 'ddim' (deterministic, eta 0) or 'ddpm' (ancestral, eta 1).
-    sampler: str = 'ddim'
     #: SDEdit strength in (0, 1] of direct inserts: 1 starts the chain from pure noise (the
     #: paper); s < 1 starts it from the slot prior noised to the timestep at fraction s of
     #: the chain and runs only the last s of the steps.
@@ -46,21 +46,12 @@ class SamplingConfig:
     #: of a model with learned_prior) is returned as that prior mask; the pre-existing items
     #: keep the sample's.
     new_snap_iou: float = 0.0
-    #: classifier-free guidance scale of direct inserts: the denoiser's output is
-    #: uncond + w (cond - uncond), the unconditional branch on the null condition
-    #: (StowBatch.without_condition); 1 = no guidance (one pass per step), w > 1 costs a
-    #: second pass. Meaningful for models trained with condition dropout.
-    direct_guidance: float = 1.0
-    #: the same for sweep inserts.
-    sweep_guidance: float = 1.0
 
     def __post_init__(self):
         if int(self.steps) < 1:
             raise ConfigError(f'steps: expected >= 1, got {self.steps}')
         if int(self.samples) < 1:
             raise ConfigError(f'samples: expected >= 1, got {self.samples}')
-        if self.sampler not in SAMPLERS:
-            raise ConfigError(f'sampler: expected one of {SAMPLERS}, got {self.sampler!r}')
         for name in ('direct_strength', 'sweep_strength'):
             value = float(getattr(self, name))
             if not 0.0 < value <= 1.0:
@@ -69,20 +60,6 @@ class SamplingConfig:
             value = float(getattr(self, name))
             if not 0.0 <= value <= 1.0:
                 raise ConfigError(f'{name}: must be in [0, 1], got {value}')
-        for name in ('direct_guidance', 'sweep_guidance'):
-            value = float(getattr(self, name))
-            if not 0.0 <= value <= 20.0:
-                raise ConfigError(f'{name}: must be in [0, 20], got {value}')
-
-    @property
-    def guidance(self) -> tuple[float, float]:
-        """Classifier-free guidance scale of (direct, sweep) inserts."""
-        return float(self.direct_guidance), float(self.sweep_guidance)
-
-    @property
-    def guided(self) -> bool:
-        """True when either mode is guided (a second denoiser pass per step)."""
-        return self.guidance != (1.0, 1.0)
 
     @property
     def strengths(self) -> tuple[float, float]:
@@ -98,6 +75,13 @@ class SamplingConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SamplingConfig:
+        """The config of a plain dict (a checkpoint's 'sampling'); a retired field is dropped
+        where it holds the value that means what the code does now, refused otherwise."""
+        data = dict(data)
+        for name, same in RETIRED_FIELDS.items():
+            if name in data and data.pop(name) != same:
+                raise ConfigError(f'sampling: {name} is retired (only {same!r} remains, '
+                                  'docs/experiments/2026-12-18-retired-knobs.md)')
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
@@ -106,15 +90,13 @@ class SamplingConfig:
 
     def describe(self) -> str:
         """One line naming every setting (every reported figure names its protocol)."""
-        return (f'{self.samples} sample(s) x {self.steps} steps ({self.sampler}, seed '
+        return (f'{self.samples} sample(s) x {self.steps} steps (ddim, seed '
                 f'{self.seed}), strength direct {self.direct_strength:g} / sweep '
                 f'{self.sweep_strength:g}, prior-corrected decoding '
                 f'{"on" if self.prior_decode else "off"}, keep-in-place '
                 f'{self.snap_iou:g}' + (' (off)' if not self.snap_iou else '')
                 + (f', new item kept at its prior from IoU {self.new_snap_iou:g}'
-                   if self.new_snap_iou else '')
-                + (f', guidance direct {self.direct_guidance:g} / sweep '
-                   f'{self.sweep_guidance:g}' if self.guided else ''))
+                   if self.new_snap_iou else ''))
 
 
 #: the paper's protocol: one sample of 50 DDIM steps from pure noise, plain decoding.

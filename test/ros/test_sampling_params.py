@@ -18,14 +18,14 @@ def test_sampling_parameters_override_the_checkpoints(ros_context, world_checkpo
     node = ForesightNode(context=ros_context, parameter_overrides=[
         Parameter('direct_strength', value=1.0), Parameter('sweep_strength', value=0.5),
         Parameter('prior_decode', value='off'), Parameter('snap_iou', value=0.0),
-        Parameter('new_snap_iou', value=0.4), Parameter('sampler', value='ddpm')])
+        Parameter('new_snap_iou', value=0.4)])
     try:
         got = node._sampling(steps=4, samples=2, seed=7)
         assert got == shipped.with_(steps=4, samples=2, seed=7, direct_strength=1.0,
                                     sweep_strength=0.5, prior_decode=False, snap_iou=0.0,
-                                    new_snap_iou=0.4, sampler='ddpm')
+                                    new_snap_iou=0.4)
         for name, bad in (('snap_iou', 1.5), ('new_snap_iou', -0.5), ('direct_strength', 2.0),
-                          ('prior_decode', 'yes'), ('sampler', 'euler')):
+                          ('prior_decode', 'yes')):
             result = node.set_parameters([Parameter(name, value=bad)])[0]
             assert not result.successful and 'must be' in result.reason, (name, result)
         assert node.set_parameters([Parameter('snap_iou', value=0.9)])[0].successful

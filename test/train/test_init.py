@@ -187,22 +187,3 @@ def test_dlo_init_with_a_vae_for_a_pooling_predictor_is_an_error(cache, tmp_path
                   '--out', str(tmp_path / 'd.pt'), *_common(cache)])
     with pytest.raises(ConfigError, match="^--vae: .*'pool'"):
         train_cli.run(args)
-
-
-def test_rehearsal_mixes_a_second_cache_into_the_adaptation_batches(cache, tmp_path,
-                                                                    world_checkpoint, capsys):
-    """--mix-cache: a fraction of each batch (default half) comes from a second cache; the
-    recipe stored in the checkpoint records the fraction; a fraction without a cache, or
-    outside [0, 1), is an error naming the flag."""
-    out = tmp_path / 'mixed.pt'
-    assert main(['train', '--stage', 'world', '--recipe', 'adapt', '--init',
-                 str(world_checkpoint), '--out', str(out), '--iters', '2', '--batch-size',
-                 '4', '--max-stows', '20', '--mix-cache', str(cache), *_common(cache)]) == 0
-    assert 'rehearsal:' in capsys.readouterr().out
-    raw = load_checkpoint(out, FORMAT_WORLD, required=('recipe',))
-    assert Recipe.from_dict(raw['recipe']).world.mix_fraction == 0.5
-    for bad in (['--mix-fraction', '0.3'], ['--mix-fraction', '1.0', '--mix-cache', str(cache)]):
-        assert main(['train', '--stage', 'world', '--recipe', 'adapt', '--init',
-                     str(world_checkpoint), '--out', str(tmp_path / 'x.pt'), *bad,
-                     *_common(cache)]) == 1
-        assert '--mix-fraction' in capsys.readouterr().err

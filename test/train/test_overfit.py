@@ -45,7 +45,7 @@ def test_tiny_vae_reconstructs_its_training_masks(trained_vae):
     assert trained_vae[2].iou > 0.9               # measured 0.96-1.0 (3 seeds x 3 kernel sets)
 
 
-def _fixed_loss(dit: ForestDiT, config, stows, null: bool = False) -> float:
+def _fixed_loss(dit: ForestDiT, config, stows) -> float:
     """The training loss of dit on every stow at fixed timesteps and noise (no sampling luck):
     the mean over t in {5, 25, 50, 75, 95} % of T, four noise draws each."""
     loss_fn = DenoiseLoss(dit, DiffusionSchedule(config.diffusion_steps))
@@ -56,8 +56,6 @@ def _fixed_loss(dit: ForestDiT, config, stows, null: bool = False) -> float:
         for frac in (0.05, 0.25, 0.5, 0.75, 0.95):
             for _ in range(4):
                 batch = collate(stows, max_slots=config.max_slots, generator=g)
-                if null:
-                    batch = batch.without_condition()
                 noise = torch.randn(batch.post.shape, generator=g)
                 t = torch.full((batch.size,), int(frac * config.diffusion_steps))
                 values.append(float(loss_fn(batch, t, noise)))
@@ -100,23 +98,6 @@ def test_tiny_model_fits_its_training_stows(trained_vae, test_seed, residual, pr
     assert _fixed_loss(res.ema, config, stows) < 0.2 * initial
 
 
-def test_condition_dropout_trains_the_null_condition_too(trained_vae, test_seed):
-    """With condition dropout (classifier-free guidance's training) both branches learn: the
-    loss on the stows with their condition and on the same stows under the null condition
-    falls to a small fraction of the initial model's (the bound as above)."""
-    config, samples, vae_res = trained_vae
-    stows = encode_samples(vae_res.vae, samples)
-    recipe = Recipe('tiny', config, world=WorldRecipe(iters=500, batch_size=4, lr=3e-3,
-                                                      eval_every=0, ema_decay=0.9,
-                                                      cond_dropout=0.3))
-    res = train_world(stows, [], recipe, vae_res.vae, seed=test_seed, progress=False)
-    torch.manual_seed(test_seed)
-    initial = ForestDiT(config)
-    for null in (False, True):
-        assert _fixed_loss(res.ema, config, stows, null) < 0.2 * _fixed_loss(
-            initial, config, stows, null), null
-
-
 def _vae_ceiling(vae, samples) -> tuple[float, float]:
     """N-IoU and O-IoU of the VAE's own reconstruction of the true post slots: what a world
     model that samples the exact post latents would score (the VAE caps every prediction)."""
@@ -152,14 +133,13 @@ def test_tiny_model_reproduces_its_training_stows(trained_vae, test_seed, object
     assert niou > 0.7 and oiou > 0.7, (niou, oiou)         # and the fixture is not degenerate
 
 
-@pytest.mark.parametrize('sampler', ['ddim', 'ddpm'])
-def test_zero_residual_predicts_the_prior(trained_vae, sampler):
+def test_zero_residual_predicts_the_prior(trained_vae):
     """residual_prior: a model with nothing to add returns old items unchanged and the new
     item at its copy-paste+gravity placement, up to the VAE's reconstruction."""
     config, samples, vae_res = trained_vae
     assert config.residual_prior
     vae = vae_res.vae.eval()
-    sampling = SamplingConfig(steps=10, seed=1, sampler=sampler)
+    sampling = SamplingConfig(steps=10, seed=1)
     model = WorldModel(config, ZeroResidualDiT(config), vae,
                        sampling=sampling.with_(prior_decode=True))
     plain = WorldModel(config, model.dit, vae, sampling=sampling)

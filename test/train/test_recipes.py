@@ -2,14 +2,21 @@
 """Training recipes as data: round trips, overrides, and the shipped checkpoint's recipe."""
 
 import argparse
+from dataclasses import MISSING, fields, is_dataclass
 
 import pytest
 import torch
 
 from forest_model.errors import ConfigError
 from forest_model.train import cli as train_cli
-from forest_model.train.recipes import RECIPES, Recipe, recipe
+from forest_model.train.recipes import RECIPES, RETIRED_FIELDS, Recipe, recipe
 from forest_model.world.model import WorldModel
+from forest_model.world.sampling import RETIRED_FIELDS as RETIRED_SAMPLING
+from forest_model.world.sampling import SamplingConfig
+
+#: fields that hold a value, not a switch: a seed is a seed at 0 too; init is filled in by
+#: `forest train --init` at run time, never by a recipe.
+NOT_SWITCHES = {'seed', 'init'}
 
 
 @pytest.mark.parametrize('name', sorted(RECIPES))
@@ -64,3 +71,47 @@ def test_a_model_without_priors_is_given_sampling_from_pure_noise():
     # with either prior the recipe's SDEdit sampling stays
     one = train_cli.resolve_recipe(parser.parse_args(base[:-1]))
     assert one.sampling == recipe('cpu').sampling
+
+
+def _switches(obj, prefix=''):
+    """(path, default, value) of every field of a recipe part whose default switches it off
+    (False, 0, 0.0, None, empty), nested parts included."""
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        if is_dataclass(value):
+            yield from _switches(value, f'{prefix}{f.name}.')
+            continue
+        default = f.default if f.default is not MISSING else (
+            f.default_factory() if f.default_factory is not MISSING else value)
+        if f.name not in NOT_SWITCHES and not default:
+            yield f'{prefix}{f.name}', default
+
+
+def test_every_switch_is_turned_on_by_some_recipe():
+    """Lean by rule: a setting that is off by default and that no recipe turns on is a knob
+    nobody uses; it goes (with its record in docs/experiments/2026-12-18-retired-knobs.md)."""
+    unused = []
+    for path, default in _switches(recipe('cpu')):
+        values = []
+        for rec in RECIPES.values():
+            value = rec
+            for part in path.split('.'):
+                value = getattr(value, part)
+            values.append(value)
+        if all(v == default for v in values):
+            unused.append(f'{path} (default {default!r})')
+    assert not unused, 'settings no recipe turns on: ' + ', '.join(unused)
+
+
+def test_recipes_and_sampling_with_retired_fields_load_at_their_one_value():
+    """A checkpoint written before a knob was retired carries it at the value that means what
+    the code does now: it loads; any other value is refused, naming the field."""
+    cpu = recipe('cpu').to_dict()
+    old = {**cpu, 'world': {**cpu['world'], **RETIRED_FIELDS['world']}}
+    assert Recipe.from_dict(old) == recipe('cpu')
+    with pytest.raises(ConfigError, match='world.cond_dropout is retired'):
+        Recipe.from_dict({**cpu, 'world': {**cpu['world'], 'cond_dropout': 0.1}})
+    sampling = recipe('cpu').sampling
+    assert SamplingConfig.from_dict({**sampling.to_dict(), **RETIRED_SAMPLING}) == sampling
+    with pytest.raises(ConfigError, match='sampler is retired'):
+        SamplingConfig.from_dict({**sampling.to_dict(), 'sampler': 'ddpm'})

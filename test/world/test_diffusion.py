@@ -47,12 +47,12 @@ def test_first_steps_of_sdedit_strengths():
 
 
 @pytest.mark.parametrize('prediction', ['epsilon', 'v'])
-@pytest.mark.parametrize('kind,steps', [('ddim', 10), ('ddpm', 1000)])
-def test_oracle_denoiser_recovers_x0(kind, steps, prediction):
-    """With the true epsilon (or v) as the model output, both schedulers land on x0."""
+@pytest.mark.parametrize('steps', [10, 1000])
+def test_oracle_denoiser_recovers_x0(steps, prediction):
+    """With the true epsilon (or v) as the model output, DDIM lands on x0."""
     s = DiffusionSchedule(1000)
     x0 = torch.randn(2, 4, 4, 4, dtype=torch.float64)
-    scheduler = Scheduler(s, kind, prediction=prediction)
+    scheduler = Scheduler(s, prediction=prediction)
     scheduler.set_timesteps(steps)
     g = torch.Generator().manual_seed(0)
     x = torch.randn(x0.shape, generator=g, dtype=torch.float64)
@@ -60,7 +60,7 @@ def test_oracle_denoiser_recovers_x0(kind, steps, prediction):
         a = s.alphas_cumprod[t]
         eps = (x - math.sqrt(a) * x0) / math.sqrt(1 - a)          # the ideal denoiser
         out = eps if prediction == 'epsilon' else math.sqrt(a) * eps - math.sqrt(1 - a) * x0
-        step = scheduler.step(out, t, x, generator=g)
+        step = scheduler.step(out, t, x)
         torch.testing.assert_close(step.pred_original_sample, x0, atol=1e-6, rtol=1e-6)
         x = step.prev_sample
     torch.testing.assert_close(x, x0, atol=1e-6, rtol=1e-6)
@@ -84,18 +84,3 @@ def test_training_timesteps_are_uniform():
     t = schedule.sample_timesteps(20000, torch.Generator().manual_seed(0))
     assert t.dtype == torch.int64 and int(t.min()) == 0 and int(t.max()) == 999
     assert abs(float((t < 500).float().mean()) - 0.5) < 0.02
-
-
-def test_ddpm_seeded():
-    """The same seed gives the same chain: one process, one machine, the same computation."""
-    s = DiffusionSchedule(100)
-    outs = []
-    for _ in range(2):
-        scheduler = Scheduler(s, 'ddpm')
-        scheduler.set_timesteps(20)
-        g = torch.Generator().manual_seed(5)
-        x = torch.randn(3, 4, generator=g)
-        for t in scheduler.timesteps:
-            x = scheduler.step(torch.zeros_like(x), t, x, generator=g).prev_sample
-        outs.append(x)
-    assert torch.equal(outs[0], outs[1])
