@@ -23,7 +23,13 @@ from forest_model.evaluation.predictors import (
     placement_predictor,
 )
 from forest_model.evaluation.report import write_plots, write_report
-from forest_model.evaluation.runner import dlo_table, per_event_records, score_events
+from forest_model.evaluation.runner import (
+    dlo_table,
+    headline,
+    per_event_records,
+    reliability,
+    score_events,
+)
 from forest_model.stage1.build import Stage1Config
 from forest_model.stage1.cache import SampleCache
 from forest_model.stage1.cli import add_induct_arguments
@@ -31,7 +37,15 @@ from forest_model.stage1.dataset import build_dataset
 from forest_model.world.model import WorldModel
 from forest_model.world.sampling import PAPER_SAMPLING, SAMPLERS, SamplingConfig
 
-__all__ = ['add_arguments', 'evaluate', 'finite_json', 'run', 'stage1_samples']
+__all__ = ['NODE_BASELINE', 'PROTOCOL_BASELINES', 'PROTOCOL_ITEMS', 'add_arguments',
+           'evaluate', 'finite_json', 'run', 'stage1_samples']
+
+#: Copy-paste + gravity on the item read from the induct image (the node's item): the
+#: baseline of the product protocol and what foresight_node's fallback publishes.
+NODE_BASELINE = 'cp_gravity_node'
+#: The new item each protocol scores (stage1.sample.ITEM_SOURCES) and its baseline method.
+PROTOCOL_ITEMS = {'product': 'induct', 'paper': 'post'}
+PROTOCOL_BASELINES = {'product': NODE_BASELINE, 'paper': 'cp_gravity'}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -162,20 +176,30 @@ def evaluate(args: argparse.Namespace) -> dict:
         raise InvalidInputError('--device: cuda requested but no CUDA device is available')
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    predictors = baseline_predictors()
+    # The paper's protocol scores the paper's proxy for the item (the post-stow mask); the
+    # product's scores the item read from the induct image as foresight_node reads it, beside
+    # copy-paste + gravity on that same item (what the node's fallback answers with).
+    predictors = baseline_predictors('post')
+    predictors[NODE_BASELINE] = baseline_predictors('induct')['cp_gravity']
     model = None
     protocols: dict[str, dict] = {}
+    confidences: dict[str, dict[str, float]] = {}
     if args.checkpoint:
         model = WorldModel.load(args.checkpoint, device=device)
         if model.placement is not None:       # what its diffusion starts from, on its own
-            predictors['placement'] = placement_predictor(model.placement)
+            predictors['placement'] = placement_predictor(model.placement, item='induct')
         chosen = {'paper': ('forest_paper', PAPER_SAMPLING.with_(seed=args.seed)),
                   'product': ('forest', sampling_of(args, model))}
         for name in (('paper', 'product') if args.protocol == 'both' else (args.protocol,)):
             method, sampling = chosen[name]
-            predictors[method] = forest_predictor(model, sampling)
+            item = PROTOCOL_ITEMS[name]
+            confidences[method] = {}
+            predictors[method] = forest_predictor(model, sampling, item=item,
+                                                  as_node=name == 'product',
+                                                  confidences=confidences[method])
             protocols[method] = {'protocol': name, 'sampling': sampling.to_dict(),
-                                 'describe': sampling.describe()}
+                                 'describe': sampling.describe(), 'item': item,
+                                 'baseline': PROTOCOL_BASELINES[name]}
     resolution = model.resolution if model is not None else 64
     cache_dir = Path(args.cache) if args.cache else out / 'cache'
     summary, samples, failed, skipped = stage1_samples(
@@ -196,6 +220,8 @@ def evaluate(args: argparse.Namespace) -> dict:
         },
         'methods': methods,
         'post_iou': scored.table(),
+        'headline': headline(scored, protocols),
+        'reliability': {m: reliability(scored, m, conf) for m, conf in confidences.items()},
     }
     swapped = [m for m in methods if m != 'copy_paste']
     dlo_path = _dlo_path(args)
@@ -215,6 +241,8 @@ def evaluate(args: argparse.Namespace) -> dict:
         metrics['multistow'] = run_multistow(chains, {m: predictors[m] for m in swapped},
                                              modes=modes, teacher=scored.preds)
     metrics['per_event'] = per_event_records(scored)
+    for row in metrics['per_event']:
+        row['confidence'] = {m: c.get(row['stow_id']) for m, c in confidences.items()}
     if getattr(args, 'unseen_bags', None):
         metrics['unseen'] = _evaluate_unseen(args, out)
     metrics['inputs']['seconds'] = time.perf_counter() - t0
@@ -237,7 +265,8 @@ def _evaluate_unseen(args: argparse.Namespace, out: Path) -> dict:
     return {'bags': got['inputs']['bags'], 'events': got['inputs']['events'],
             'induct_px_per_m': sub.induct_px_per_m, 'report': 'unseen/report.md',
             'stage1_events': got['inputs']['stage1_events'],
-            'stage1_kept': got['inputs']['stage1_kept'], 'post_iou': got['post_iou']}
+            'stage1_kept': got['inputs']['stage1_kept'], 'post_iou': got['post_iou'],
+            'headline': got['headline']}
 
 
 def finite_json(obj: Any) -> Any:

@@ -56,7 +56,7 @@ from forest_model.types import StowIntent, StowMode
 
 __all__ = ['ClosedLoopConfig', 'Decision', 'POLICIES', 'PLANNER_SAMPLES', 'PLANNER_STEPS',
            'Policy', 'StowRecord', 'StowState', 'build_policies', 'cpg_dlo', 'execute_from',
-           'oracle_scores', 'run_bin', 'run_closed_loop', 'stow_score']
+           'VALIDATION_SEED', 'oracle_scores', 'run_bin', 'run_closed_loop', 'stow_score']
 
 #: Policy names in report order. forest: FOREST at the planner's sampling, chosen by
 #: ``planning.choose`` under the run's objective (by default planner_node's: the geometric
@@ -74,11 +74,15 @@ NOISE, RENDER, INDUCT, ORACLE, RANDOM, ITEMS = range(6)
 _MARGIN_CM = 1.0
 
 
+#: The simulator seed on which closed-loop choices are made (bags/README.md: validation).
+VALIDATION_SEED = 6000
+
+
 @dataclass(frozen=True)
 class ClosedLoopConfig:
     """What is evaluated: bins first_bin..first_bin+bins-1 of ``seed``."""
 
-    seed: int = 2000
+    seed: int = VALIDATION_SEED
     bins: int = 30
     first_bin: int = 0
     budget: int = 8              # stows per bin at most

@@ -22,6 +22,7 @@ from forest_model.evaluation.closed_loop import (
     PLANNER_SAMPLES,
     PLANNER_STEPS,
     POLICIES,
+    VALIDATION_SEED,
     ClosedLoopConfig,
     Policy,
     build_policies,
@@ -52,8 +53,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         'every candidate): the same bins, items and execution-noise seeds for every policy. '
         'Writes DIR/report.md, DIR/metrics.json (with every stow) and DIR/closed_loop.png.')
     parser.add_argument('--out', required=True, metavar='DIR', help='output directory')
-    parser.add_argument('--seed', type=int, default=2000, metavar='S',
-                        help='simulator seed of the bins (default 2000, a test seed)')
+    parser.add_argument('--seed', type=int, default=VALIDATION_SEED, metavar='S',
+                        help=f'simulator seed of the bins (default {VALIDATION_SEED}, the '
+                             "validation seed, on which choices such as the planner's "
+                             'objective are made; report on a test seed, e.g. 2000, once)')
     parser.add_argument('--bins', type=int, default=30, metavar='N',
                         help='number of bins (default 30)')
     parser.add_argument('--first-bin', type=int, default=0, metavar='N',

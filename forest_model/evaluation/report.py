@@ -55,9 +55,13 @@ PAPER = {
     ],
 }
 
-LABELS = {'copy_paste': 'Copy-Paste', 'cp_gravity': 'CP+G', 'forest': 'FOREST',
+LABELS = {'copy_paste': 'Copy-Paste', 'cp_gravity': 'CP+G',
+          'cp_gravity_node': "CP+G (node's item)", 'forest': 'FOREST',
           'forest_paper': 'FOREST (paper protocol)', 'placement': 'Placement prior (U-Net)',
           'gt': 'GT'}
+#: What each protocol's new item is, in words.
+ITEM_WORDS = {'induct': 'read from the induct image, as foresight_node reads it',
+              'post': "the post-stow mask canonicalized (the paper's proxy)"}
 MODE_TITLES = {'direct_insert': 'Direct insert', 'sweep_insert': 'Sweep insert'}
 
 
@@ -180,6 +184,52 @@ def _sets_md(metrics: Mapping, methods: Sequence[str]) -> list[str]:
     return lines + ['']
 
 
+def _headline_md(metrics: Mapping) -> list[str]:
+    """FOREST against its protocol's baseline per mode, with paired 95 % intervals."""
+    sets = [('test (--bags)', metrics.get('headline') or {})]
+    if metrics.get('unseen'):
+        sets.append(('unseen world', metrics['unseen'].get('headline') or {}))
+    if not any(h for _, h in sets):
+        return []
+    lines = ['## Headline: FOREST against copy-paste + gravity', '',
+             "Each protocol scores FOREST and CP+G on the same new item: the product's is "
+             f"{ITEM_WORDS['induct']}; the paper's is {ITEM_WORDS['post']}. Difference: mean "
+             'N-IoU difference with its paired 95 % bootstrap interval over bins. '
+             'O-IoU in brackets.', '',
+             '| set | protocol | mode | n | FOREST | CP+G | difference [95 % interval] |',
+             '|---|---|---|---|---|---|---|']
+    for name, head in sets:
+        for protocol, entry in head.items():
+            for mode in MODE_NAMES:
+                if mode not in entry:
+                    continue
+                e, d = entry[mode], entry[mode]['difference']
+                lines.append(f'| {name} | {protocol} | {MODE_TITLES[mode]} | {e["count"]} | '
+                             f'{_f(e["n_iou"], 3)} ({_f(e["o_iou"], 3)}) | '
+                             f'{_f(e["baseline_n_iou"], 3)} ({_f(e["baseline_o_iou"], 3)}) | '
+                             f'{d["mean"]:+.3f} [{d["lo"]:+.3f}, {d["hi"]:+.3f}] |')
+    return lines + ['']
+
+
+def _reliability_md(rel: Mapping) -> list[str]:
+    """Confidence against N-IoU: Spearman per mode and N-IoU by confidence decile."""
+    if not rel:
+        return []
+    lines = ['## Confidence reliability', '',
+             "How well a prediction's `confidence` ranks its N-IoU: Spearman's rank "
+             'correlation, and the mean N-IoU in each decile of confidence (lowest first; '
+             'each cell: mean confidence -> mean N-IoU).', '']
+    for method, per_mode in rel.items():
+        for mode, entry in per_mode.items():
+            cells = ' | '.join(f'{_f(g["confidence"], 2)} -> {_f(g["n_iou"], 2)}'
+                               for g in entry['groups'])
+            lines += [f'- {LABELS.get(method, method)}, {MODE_TITLES[mode]} ({entry["count"]} '
+                      f'events): Spearman {_f(entry["spearman"], 3)}', '',
+                      '| ' + ' | '.join(f'd{i + 1}' for i in range(len(entry['groups'])))
+                      + ' |', '|' + '---|' * len(entry['groups']), f'| {cells} |', '']
+    return lines
+
+
 def write_report(out_dir: str | Path, metrics: Mapping, plots: Sequence[str] = ()) -> Path:
     """Write out_dir/report.md from a metrics dict (see forest_model.evaluation.cli)."""
     out = Path(out_dir)
@@ -191,12 +241,15 @@ def write_report(out_dir: str | Path, metrics: Mapping, plots: Sequence[str] = (
              f'{info["sweep_insert"]} sweep insert; successful stows only, '
              f'{info.get("skipped_failed_stows", 0)} failed stows left out)',
              f'- checkpoint: {info.get("checkpoint") or "none (baselines only)"}',
-             *[f'- {LABELS.get(m, m)}: {p["describe"]}'
+             *[f'- {LABELS.get(m, m)}: {p["describe"]}; new item '
+               f'{ITEM_WORDS.get(p.get("item", "post"), p.get("item"))}'
                for m, p in info.get('protocols', {}).items()],
              f'- DLO predictor: {info.get("dlo") or "none"}',
              f'- wall time: {info["seconds"]:.1f} s', '']
+    lines += _headline_md(metrics)
     if metrics.get('unseen'):
         lines += _sets_md(metrics, methods)
+    lines += _reliability_md(metrics.get('reliability') or {})
     lines += _post_iou_md(metrics['post_iou'], methods)
     lines += _dlo_md(metrics.get('dlo'), [m for m in methods if m != 'copy_paste'])
     lines += _multistow_md(metrics.get('multistow'),
@@ -267,6 +320,33 @@ def _plot_buckets(table: Mapping, methods: Sequence[str], path: Path) -> None:
     axes[0][0].legend(loc='upper left')
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+
+
+def _plot_reliability(rel: Mapping, path: Path) -> bool:
+    """Mean N-IoU against mean confidence per confidence decile, one panel per mode."""
+    modes = [m for m in MODE_NAMES if any(m in per for per in rel.values())]
+    if not modes:
+        return False
+    fig, axes = _subplots(1, len(modes), figsize=(5.2 * len(modes), 4.2), squeeze=False)
+    for ax, mode in zip(axes[0], modes):
+        for method, per in rel.items():
+            if mode not in per:
+                continue
+            g = per[mode]['groups']
+            ax.plot([x['confidence'] for x in g], [x['n_iou'] for x in g], 'o-',
+                    label=f'{LABELS.get(method, method)} (Spearman '
+                          f'{_f(per[mode]["spearman"], 2)})')
+        ax.plot([0, 1], [0, 1], ':', color='grey', lw=1)
+        ax.set_xlim(0, 1)
+        ax.set_ylim(0, 1)
+        ax.set_xlabel('confidence (decile mean)')
+        ax.set_ylabel('N-IoU (decile mean)')
+        ax.set_title(f'{MODE_TITLES[mode]}: confidence reliability')
+        ax.grid(alpha=0.3)
+        ax.legend(loc='upper left', fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return True
 
 
 def _plot_dlo(dlo: Mapping, methods: Sequence[str], path: Path) -> None:
@@ -392,6 +472,10 @@ def write_plots(out_dir: str | Path, metrics: Mapping, samples: Sequence[Sample]
         path = out / 'multistow.png'
         _plot_multistow(ms, swapped, path)
         written.append(str(path))
+    if metrics.get('reliability'):
+        path = out / 'reliability.png'
+        if _plot_reliability(metrics['reliability'], path):
+            written.append(str(path))
     for mode in MODE_NAMES:
         path = out / f'qualitative_{mode}.png'
         if _plot_qualitative(samples, metrics['per_event'], preds, mode, path,

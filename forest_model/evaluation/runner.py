@@ -7,6 +7,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.stats import spearmanr
 from tqdm import tqdm
 
 from forest_model.dlo import DloPredictor, encode_samples
@@ -14,6 +15,7 @@ from forest_model.evaluation.metrics import (
     MODE_NAMES,
     difficulty_bucket,
     linear_fit,
+    paired_bootstrap,
     post_iou_table,
     size_buckets,
     size_ratio,
@@ -22,7 +24,11 @@ from forest_model.evaluation.predictors import Predictor
 from forest_model.geometry import n_iou, o_iou
 from forest_model.stage1.sample import Sample
 
-__all__ = ['Scored', 'dlo_table', 'per_event_records', 'score_events']
+__all__ = ['RELIABILITY_GROUPS', 'Scored', 'dlo_table', 'headline', 'per_event_records',
+           'reliability', 'score_events']
+
+#: Confidence groups of the reliability table (deciles).
+RELIABILITY_GROUPS = 10
 
 
 @dataclass
@@ -122,4 +128,58 @@ def dlo_table(dlo: DloPredictor, scored: Scored, methods: Sequence[str], *,
             'points': {'truth': truth[idx].tolist(),
                        **{k: v[idx].tolist() for k, v in preds.items()}},
         }
+    return out
+
+
+def headline(scored: Scored, protocols: Mapping[str, Mapping]) -> dict:
+    """FOREST against its protocol's baseline per mode, paired over the same stows.
+
+    :param protocols: method -> {'protocol', 'item', 'baseline', ...} (forest eval's).
+    :returns: {protocol: {'method', 'baseline', 'item', mode: {'count', 'n_iou',
+        'baseline_n_iou', 'o_iou', 'baseline_o_iou', 'difference': paired_bootstrap over
+        bins of the N-IoU differences}}}.
+    """
+    out: dict = {}
+    bins = np.array([s.bin_id for s in scored.samples])
+    modes = np.array(scored.modes)
+    for method, info in protocols.items():
+        base = info['baseline']
+        entry: dict = {'method': method, 'baseline': base, 'item': info['item']}
+        for mode, name in enumerate(MODE_NAMES):
+            idx = np.flatnonzero(modes == mode)
+            if idx.size == 0:
+                continue
+            f, b = (np.asarray(scored.scores[m]['n_iou'])[idx] for m in (method, base))
+            entry[name] = {
+                'count': int(idx.size), 'n_iou': float(f.mean()),
+                'baseline_n_iou': float(b.mean()),
+                'o_iou': float(np.mean(np.asarray(scored.scores[method]['o_iou'])[idx])),
+                'baseline_o_iou': float(np.mean(np.asarray(scored.scores[base]['o_iou'])[idx])),
+                'difference': paired_bootstrap(f, b, bins[idx])}
+        out[info['protocol']] = entry
+    return out
+
+
+def reliability(scored: Scored, method: str, confidences: Mapping[str, float], *,
+                groups: int = RELIABILITY_GROUPS) -> dict:
+    """How well a method's confidence ranks its N-IoU, per mode: Spearman's rank correlation
+    and the mean N-IoU of each confidence group (deciles by rank, ties split by order).
+
+    :returns: {mode: {'count', 'spearman', 'groups': [{'confidence', 'n_iou', 'count'}]}}.
+    """
+    out: dict = {}
+    modes = np.array(scored.modes)
+    conf = np.array([confidences.get(s.stow_id, np.nan) for s in scored.samples])
+    niou = np.asarray(scored.scores[method]['n_iou'], dtype=np.float64)
+    for mode, name in enumerate(MODE_NAMES):
+        idx = np.flatnonzero((modes == mode) & np.isfinite(conf))
+        if idx.size < 3:
+            continue
+        c, n = conf[idx], niou[idx]
+        rho = float(spearmanr(c, n).statistic) if np.ptp(c) > 0 else float('nan')
+        order = np.argsort(c, kind='stable')
+        parts = [p for p in np.array_split(order, min(groups, idx.size)) if p.size]
+        out[name] = {'count': int(idx.size), 'spearman': rho,
+                     'groups': [{'confidence': float(c[p].mean()), 'n_iou': float(n[p].mean()),
+                                 'count': int(p.size)} for p in parts]}
     return out

@@ -34,9 +34,9 @@ from forest_model.stage1.build import (
 )
 from forest_model.stage1.canonical import (
     INDUCT_THRESHOLD,
+    check_item_fits,
     item_from_mask,
     item_mask_from_induct,
-    segment_induct,
 )
 from forest_model.stage1.filtering import Rejection
 from forest_model.types import ItemProps, StowIntent
@@ -44,7 +44,7 @@ from forest_model.world.model import WorldModel
 from forest_model.world.sampling import SamplingConfig
 
 __all__ = ['AUTO_ONE_THREAD_UP_TO', 'Foresight', 'ForesightEngine', 'SelfScore', 'StowQuery',
-           'check_induct', 'check_item_fits', 'overlay_path']
+           'overlay_path', 'slots_to_image']
 
 #: threads=0 (auto) runs a request of at most this many candidate samples (K x samples) on one
 #: torch thread. In-process one and two threads tie at K = 1 (bench/bench_world.py); in the
@@ -52,10 +52,6 @@ __all__ = ['AUTO_ONE_THREAD_UP_TO', 'Foresight', 'ForesightEngine', 'SelfScore',
 #: answers in 222 ms instead of 262 ms (bench/bench_ros.py --torch-threads 0 vs 2).
 AUTO_ONE_THREAD_UP_TO = 1
 
-#: Plausibility of an induct image: at most this fraction of its border may differ from the
-#: tray colour, and the item may cover at most this fraction of the image.
-INDUCT_MAX_OFF_TRAY_BORDER = 0.25
-INDUCT_MAX_ITEM_FRACTION = 0.9
 #: Overlay file names keep at most this many characters of the (sanitized) stow_id.
 OVERLAY_ID_CHARS = 64
 _UNSAFE = re.compile(r'[^A-Za-z0-9._-]')
@@ -214,14 +210,9 @@ class ForesightEngine:
             mask = np.asarray(query.item_mask, dtype=bool)
             check_item_fits(mask, px_per_m, query.bin_width_m, query.bin_height_m, 'item_mask')
             item = item_from_mask(mask, **size)
-        elif query.induct_rgb is not None:
-            induct = np.asarray(query.induct_rgb)
-            if induct.ndim != 3 or induct.shape[2] != 3:
-                raise InvalidInputError(f'induct_image: expected (H, W, 3), got {induct.shape}')
-            threshold = self.stage1.induct_threshold
-            check_item_fits(check_induct(induct, threshold), px_per_m, query.bin_width_m,
-                            query.bin_height_m, 'induct_image')
-            item = item_mask_from_induct(induct, **size, threshold=threshold)
+        elif query.induct_rgb is not None:     # the one reading of an induct image (stage 1)
+            item = item_mask_from_induct(np.asarray(query.induct_rgb), **size,
+                                         threshold=self.stage1.induct_threshold)
         else:
             raise InvalidInputError('induct_image: neither an induct image nor an item mask')
         return _Prepared(pre_slots, pre_rgb, item)
@@ -288,7 +279,7 @@ class ForesightEngine:
         results = []
         for intent, prob, post, confidence, dlo, geo in zip(intents, probs, posts, confidences,
                                                             learned, geometric):
-            labels, slot_masks, new_prob = _to_image(prob, height, width)
+            labels, slot_masks, new_prob = slots_to_image(post, prob, height, width)
             results.append(Foresight(
                 intent=intent, slot_masks=slot_masks, label_image=labels,
                 new_item_probability=new_prob, slots_model=post,
@@ -327,41 +318,6 @@ class ForesightEngine:
         cv2.imwrite(str(path), cv2.cvtColor(overlay, cv2.COLOR_RGB2BGR))
 
 
-def check_induct(induct_rgb: np.ndarray, threshold: float = INDUCT_THRESHOLD) -> np.ndarray:
-    """Segment an induct image and check that it shows one plausible item on a tray.
-
-    :returns: the (H, W) bool item mask.
-    :raises InvalidInputError: no uniform tray at the border (noise, a wrong camera), or an
-        item that fills the image.
-    """
-    lab = cv2.cvtColor(induct_rgb, cv2.COLOR_RGB2LAB).astype(np.float32)       # (H, W, 3)
-    border = np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]])          # (B, 3)
-    off_tray = float((np.linalg.norm(border - np.median(border, axis=0), axis=1)
-                      > threshold).mean())
-    if off_tray > INDUCT_MAX_OFF_TRAY_BORDER:
-        raise InvalidInputError(f'induct_image: no uniform tray around the item ({off_tray:.0%} '
-                                f'of the border differs from the tray colour, at most '
-                                f'{INDUCT_MAX_OFF_TRAY_BORDER:.0%} expected)')
-    mask = segment_induct(induct_rgb, threshold)
-    if mask.mean() > INDUCT_MAX_ITEM_FRACTION:
-        raise InvalidInputError(f'induct_image: the item covers {mask.mean():.0%} of the image '
-                                f'(at most {INDUCT_MAX_ITEM_FRACTION:.0%}): no tray visible')
-    return mask
-
-
-def check_item_fits(mask: np.ndarray, px_per_m: float, bin_width_m: float,
-                    bin_height_m: float, field: str) -> None:
-    """Refuse an item (silhouette at induct scale) that fits the bin in no orientation."""
-    ys, xs = np.nonzero(mask)
-    if xs.size == 0:
-        raise InvalidInputError(f'{field}: no item')
-    w = (xs.max() - xs.min() + 1) / px_per_m
-    h = (ys.max() - ys.min() + 1) / px_per_m
-    if (w > bin_width_m or h > bin_height_m) and (h > bin_width_m or w > bin_height_m):
-        raise InvalidInputError(f'{field}: item {w:.3f} x {h:.3f} m is larger than the bin '
-                                f'({bin_width_m:.3f} x {bin_height_m:.3f} m)')
-
-
 def overlay_path(folder: str | os.PathLike, stamp_ns: int, stow_id: str) -> Path:
     """The overlay file of a stow in folder: the name never comes from the stow_id alone.
 
@@ -376,14 +332,21 @@ def overlay_path(folder: str | os.PathLike, stamp_ns: int, stow_id: str) -> Path
     return path
 
 
-def _to_image(prob: np.ndarray, height: int, width: int):
-    """(S, R, R) occupancy probabilities -> label image, slot masks, new-item probability."""
-    up = np.stack([cv2.resize(p, (width, height), interpolation=cv2.INTER_LINEAR)
-                   for p in prob])                                   # (S, H, W)
+def slots_to_image(slots: np.ndarray, prob: np.ndarray, height: int, width: int):
+    """The prediction at the image size: (label image, slot masks, new-item probability).
+
+    The label image and slot masks are the predicted (S, R, R) slots (the medoid sample's)
+    resized (bilinear, then each pixel to its strongest slot where that reaches 0.5); the
+    new item's probability is its (R, R) occupancy over all samples, resized.
+    """
+    up = np.stack([cv2.resize(m.astype(np.float32), (width, height),
+                              interpolation=cv2.INTER_LINEAR) for m in slots])   # (S, H, W)
     best = up.argmax(axis=0)                                         # (H, W)
     labels = np.where(up.max(axis=0) >= 0.5, best + 1, 0).astype(np.uint16)
-    slot_masks = labels[None] == np.arange(1, prob.shape[0] + 1)[:, None, None]
-    return labels, slot_masks, up[0].astype(np.float32)
+    slot_masks = labels[None] == np.arange(1, slots.shape[0] + 1)[:, None, None]
+    new_prob = cv2.resize(np.asarray(prob[0], np.float32), (width, height),
+                          interpolation=cv2.INTER_LINEAR)
+    return labels, slot_masks, new_prob
 
 
 def render_overlay(rgb: np.ndarray, labels: np.ndarray, intent: StowIntent) -> np.ndarray:

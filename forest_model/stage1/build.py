@@ -203,10 +203,10 @@ def build_sample(event: StowEvent, config: Stage1Config = Stage1Config(), *,
         return tag(slots)
     r = config.resolution
     try:
-        _, induct = item_from_induct(event.induct_rgb, induct_px_per_m=induct_px_per_m(config),
-                                     bin_width_m=event.bin_width_m,
-                                     bin_height_m=event.bin_height_m, resolution=r,
-                                     threshold=config.induct_threshold)
+        induct_item, induct = item_from_induct(
+            event.induct_rgb, induct_px_per_m=induct_px_per_m(config),
+            bin_width_m=event.bin_width_m, bin_height_m=event.bin_height_m, resolution=r,
+            threshold=config.induct_threshold)
     except InvalidInputError as exc:
         return tag(Rejection(RejectReason.BAD_INDUCT, str(exc)))
     intent = coerce_intent(event.intent)
@@ -215,7 +215,7 @@ def build_sample(event: StowEvent, config: Stage1Config = Stage1Config(), *,
         chain_prev='', chain_step=0,
         intent=intent.as_vector(), props=event.props.as_array(),
         pre_slots=slots.pre_slots, post_slots=slots.post_slots, pre_rgb=slots.pre_rgb,
-        item=slots.item, induct_rgb=induct,
+        item=slots.item, induct_rgb=induct, induct_item=induct_item,
         bin_width_m=float(event.bin_width_m), bin_height_m=float(event.bin_height_m),
         lo_before_m=float(event.lo_before_m), lo_after_m=float(event.lo_after_m),
         success=bool(event.success))

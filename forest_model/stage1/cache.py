@@ -26,7 +26,8 @@ __all__ = [
     'write_shard',
 ]
 
-CACHE_VERSION = 1
+#: 2: samples carry the induct-image item (Sample.induct_item).
+CACHE_VERSION = 2
 INDEX_NAME = 'index.json'
 LINKS_NAME = 'links.npz'
 
@@ -52,6 +53,7 @@ def pack_samples(samples: list[Sample]) -> dict[str, np.ndarray]:
         'pre_slots': bits([s.pre_slots for s in samples]),
         'post_slots': bits([s.post_slots for s in samples]),
         'item': bits([s.item[None] for s in samples]),
+        'induct_item': bits([s.induct_item[None] for s in samples]),
         'pre_rgb': np.stack([s.pre_rgb for s in samples]).astype(np.uint8),
         'induct_rgb': np.stack([s.induct_rgb for s in samples]).astype(np.uint8),
         'bin_size_m': np.array([[s.bin_width_m, s.bin_height_m] for s in samples], np.float64),
@@ -84,6 +86,7 @@ def unpack_sample(arrays: dict[str, np.ndarray], offsets: np.ndarray, i: int,
         pre_slots=unbits('pre_slots', a, b), post_slots=unbits('post_slots', a, b),
         pre_rgb=arrays['pre_rgb'][i].copy(), item=unbits('item', i, i + 1)[0],
         induct_rgb=arrays['induct_rgb'][i].copy(),
+        induct_item=unbits('induct_item', i, i + 1)[0],
         bin_width_m=float(arrays['bin_size_m'][i, 0]),
         bin_height_m=float(arrays['bin_size_m'][i, 1]),
         lo_before_m=float(arrays['lo_m'][i, 0]), lo_after_m=float(arrays['lo_m'][i, 1]),

@@ -12,6 +12,8 @@ __all__ = [
     'canonical_affine',
     'canonicalize_item',
     'canonicalize_rgb',
+    'check_induct',
+    'check_item_fits',
     'item_from_induct',
     'item_from_mask',
     'item_mask_from_induct',
@@ -154,13 +156,17 @@ def segment_induct(induct_rgb: np.ndarray, threshold: float = INDUCT_THRESHOLD) 
     return item.astype(bool)
 
 
-def _scaled_item(mask: np.ndarray, *, induct_px_per_m: float, bin_width_m: float,
-                 bin_height_m: float, resolution: int) -> tuple[np.ndarray, tuple[int, int]]:
-    """An induct-scale silhouette resized onto the bin's model grid: ((h, w) bool, (w, h))."""
+def _check_scales(induct_px_per_m: float, bin_width_m: float, bin_height_m: float) -> None:
     for name, value in (('induct_px_per_m', induct_px_per_m), ('bin_width_m', bin_width_m),
                         ('bin_height_m', bin_height_m)):
         if not (np.isfinite(value) and value > 0):
             raise InvalidInputError(f'{name}: must be a positive number, got {value}')
+
+
+def _scaled_item(mask: np.ndarray, *, induct_px_per_m: float, bin_width_m: float,
+                 bin_height_m: float, resolution: int) -> tuple[np.ndarray, tuple[int, int]]:
+    """An induct-scale silhouette resized onto the bin's model grid: ((h, w) bool, (w, h))."""
+    _check_scales(induct_px_per_m, bin_width_m, bin_height_m)
     if mask.ndim != 2 or not mask.any():
         raise InvalidInputError(f'item mask: expected a non-empty (H, W) mask, got {mask.shape}')
     h, w = mask.shape
@@ -184,27 +190,79 @@ def item_from_mask(mask: np.ndarray, *, induct_px_per_m: float, bin_width_m: flo
     return canonicalize_item(small, resolution)
 
 
+#: Plausibility of an induct image: at most this fraction of its border may differ from the
+#: tray colour, and the item may cover at most this fraction of the image.
+INDUCT_MAX_OFF_TRAY_BORDER = 0.25
+INDUCT_MAX_ITEM_FRACTION = 0.9
+
+
+def check_induct(induct_rgb: np.ndarray, threshold: float = INDUCT_THRESHOLD) -> np.ndarray:
+    """Segment an induct image and check that it shows one plausible item on a tray.
+
+    :returns: the (H, W) bool item mask (segment_induct).
+    :raises InvalidInputError: not an (H, W, 3) image, no uniform tray at the border (noise,
+        a wrong camera), no item, or an item that fills the image.
+    """
+    induct_rgb = np.asarray(induct_rgb)
+    if induct_rgb.ndim != 3 or induct_rgb.shape[2] != 3 or induct_rgb.dtype != np.uint8:
+        raise InvalidInputError(f'induct_image: expected (H, W, 3) uint8, got '
+                                f'{induct_rgb.shape} {induct_rgb.dtype}')
+    lab = cv2.cvtColor(induct_rgb, cv2.COLOR_RGB2LAB).astype(np.float32)       # (H, W, 3)
+    border = np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]])          # (B, 3)
+    off_tray = float((np.linalg.norm(border - np.median(border, axis=0), axis=1)
+                      > threshold).mean())
+    if off_tray > INDUCT_MAX_OFF_TRAY_BORDER:
+        raise InvalidInputError(f'induct_image: no uniform tray around the item ({off_tray:.0%} '
+                                f'of the border differs from the tray colour, at most '
+                                f'{INDUCT_MAX_OFF_TRAY_BORDER:.0%} expected)')
+    mask = segment_induct(induct_rgb, threshold)
+    if mask.mean() > INDUCT_MAX_ITEM_FRACTION:
+        raise InvalidInputError(f'induct_image: the item covers {mask.mean():.0%} of the image '
+                                f'(at most {INDUCT_MAX_ITEM_FRACTION:.0%}): no tray visible')
+    return mask
+
+
+def check_item_fits(mask: np.ndarray, px_per_m: float, bin_width_m: float,
+                    bin_height_m: float, field: str) -> None:
+    """Refuse an item (silhouette at induct scale) that fits the bin in no orientation."""
+    ys, xs = np.nonzero(mask)
+    if xs.size == 0:
+        raise InvalidInputError(f'{field}: no item')
+    w = (xs.max() - xs.min() + 1) / px_per_m
+    h = (ys.max() - ys.min() + 1) / px_per_m
+    if (w > bin_width_m or h > bin_height_m) and (h > bin_width_m or w > bin_height_m):
+        raise InvalidInputError(f'{field}: item {w:.3f} x {h:.3f} m is larger than the bin '
+                                f'({bin_width_m:.3f} x {bin_height_m:.3f} m)')
+
+
 def item_from_induct(induct_rgb: np.ndarray, *, induct_px_per_m: float, bin_width_m: float,
                      bin_height_m: float, resolution: int, threshold: float = INDUCT_THRESHOLD
                      ) -> tuple[np.ndarray, np.ndarray]:
-    """Canonical (R, R) bool mask and (R, R, 3) uint8 RGB of the item in an induct image.
+    """Canonical (R, R) bool mask and (R, R, 3) uint8 RGB of the item in an induct image: the
+    new item exactly as foresight_node, planner_node, plan-eval and stage 1 read it.
 
-    The induct image (``induct_px_per_m`` pixels per metre) is rescaled to the bin's model
-    grid (R cells across ``bin_width_m``, R down ``bin_height_m``) and then canonicalized;
-    ``threshold``: the item/tray colour distance (Lab) of segment_induct.
+    The induct image is checked (check_induct: a plausible item on a uniform tray;
+    check_item_fits: the item fits the bin in some orientation), segmented (``threshold``:
+    the item/tray colour distance, Lab, of segment_induct), rescaled from
+    ``induct_px_per_m`` pixels per metre to the bin's model grid (R cells across
+    ``bin_width_m``, R down ``bin_height_m``) and canonicalized.
+
+    :raises InvalidInputError: naming what is wrong with the image or the sizes.
     """
-    small, size = _scaled_item(segment_induct(induct_rgb, threshold),
-                               induct_px_per_m=induct_px_per_m,
+    _check_scales(induct_px_per_m, bin_width_m, bin_height_m)
+    mask = check_induct(induct_rgb, threshold)
+    check_item_fits(mask, induct_px_per_m, bin_width_m, bin_height_m, 'induct_image')
+    small, size = _scaled_item(mask, induct_px_per_m=induct_px_per_m,
                                bin_width_m=bin_width_m, bin_height_m=bin_height_m,
                                resolution=resolution)
-    rgb = cv2.resize(induct_rgb, size, interpolation=cv2.INTER_AREA)
+    rgb = cv2.resize(np.asarray(induct_rgb), size, interpolation=cv2.INTER_AREA)
     return _canonical_pair(rgb, small, int(resolution))
 
 
 def item_mask_from_induct(induct_rgb: np.ndarray, *, induct_px_per_m: float,
                           bin_width_m: float, bin_height_m: float, resolution: int,
                           threshold: float = INDUCT_THRESHOLD) -> np.ndarray:
-    """Canonical (R, R) bool new-item mask from the induct image (online, no post mask)."""
+    """The canonical (R, R) bool mask of item_from_induct (online, no post mask)."""
     mask, _ = item_from_induct(induct_rgb, induct_px_per_m=induct_px_per_m,
                                bin_width_m=bin_width_m, bin_height_m=bin_height_m,
                                resolution=resolution, threshold=threshold)

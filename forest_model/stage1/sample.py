@@ -3,11 +3,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-__all__ = ['Sample']
+__all__ = ['ITEM_SOURCES', 'Sample', 'item_of', 'with_item']
 
 
 @dataclass
@@ -38,16 +39,22 @@ class Sample:
     post_slots: np.ndarray
     #: (R, R, 3) uint8 pre-stow RGB resized to the model grid.
     pre_rgb: np.ndarray
-    #: (R, R) bool canonical new-item mask (centred, principal axis upright, bin pixel scale).
+    #: (R, R) bool canonical new-item mask (centred, principal axis upright, bin pixel scale)
+    #: derived from its post-stow mask: the paper's proxy for the item (its appendix), which
+    #: no node has before the stow.
     item: np.ndarray
-    #: (R, R, 3) uint8 induct image of the item, resized into the canonical canvas
-    #: (used to synthesize post-stow RGB in multi-stow rollout).
+    #: (R, R, 3) uint8 induct image of the item, resized into the canonical canvas and aligned
+    #: with ``induct_item`` (used to synthesize post-stow RGB in multi-stow rollout).
     induct_rgb: np.ndarray
     bin_width_m: float
     bin_height_m: float
     lo_before_m: float
     lo_after_m: float
     success: bool = True
+    #: (R, R) bool canonical new-item mask read from the induct image exactly as
+    #: foresight_node reads it (stage1.canonical.item_from_induct with the cache's
+    #: Stage1Config); None only for samples built by hand.
+    induct_item: np.ndarray | None = None
 
     @property
     def mode(self) -> int:
@@ -61,3 +68,28 @@ class Sample:
     @property
     def dlo_m(self) -> float:
         return self.lo_after_m - self.lo_before_m
+
+
+#: Where the new item's mask comes from: 'induct' (the induct image, what foresight_node has
+#: before a stow) or 'post' (the post-stow mask canonicalized, the paper's proxy).
+ITEM_SOURCES = ('induct', 'post')
+
+
+def item_of(sample: Sample, source: str) -> np.ndarray:
+    """The sample's (R, R) bool new-item mask from ``source`` (ITEM_SOURCES)."""
+    if source == 'post':
+        return sample.item
+    if source != 'induct':
+        raise ValueError(f'item source: expected one of {ITEM_SOURCES}, got {source!r}')
+    if sample.induct_item is None:
+        raise ValueError(f'{sample.stow_id}: no induct item (a sample cache of version >= 2 '
+                         'has one; rebuild it)')
+    return sample.induct_item
+
+
+def with_item(samples: Iterable[Sample], source: str) -> list[Sample]:
+    """The samples with ``item`` taken from ``source``: what a model trained or scored on
+    them sees as the new item ('post': unchanged)."""
+    if source == 'post':
+        return list(samples)
+    return [replace(s, item=item_of(s, source)) for s in samples]

@@ -50,6 +50,7 @@ import torch
 
 from forest_model.errors import CheckpointError, ConfigError, InvalidInputError
 from forest_model.stage1.cache import SampleCache
+from forest_model.stage1.sample import ITEM_SOURCES, with_item
 from forest_model.train import distributed, dlo_train
 from forest_model.train.curves import save_curves
 from forest_model.train.data import encode_samples, select_samples, slot_masks, split_holdout
@@ -116,6 +117,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       'processes) or events (dlo) per step')
     over.add_argument('--lr', type=float, help='peak learning rate; warm-up then cosine decay')
     over.add_argument('--seed', type=int, help='random seed')
+    over.add_argument('--item', choices=ITEM_SOURCES,
+                      help="placement/world: the new item learned from: 'induct' (read from "
+                           "the induct image, as foresight_node reads it) or 'post' (the "
+                           "post-stow mask, the paper's proxy)")
     over.add_argument('--eval-every', type=int,
                       help='world: steps between held-out evaluations and checkpoints')
     over.add_argument('--holdout', type=int, help='world: held-out stows for them')
@@ -240,7 +245,7 @@ def resolve_recipe(args: argparse.Namespace, init: dict[str, Any] | None = None)
                                   f'residual prior samples from pure noise (strength 1), got '
                                   f'{value}')
         sampling = sampling.with_(direct_strength=1.0, sweep_strength=1.0, prior_decode=False)
-    out = base.with_(model=model, seed=args.seed,
+    out = base.with_(model=model, seed=args.seed, item=getattr(args, 'item', None),
                      sampling=sampling.with_(direct_strength=args.direct_strength,
                                              sweep_strength=args.sweep_strength,
                                              snap_iou=args.snap_iou,
@@ -264,7 +269,8 @@ def resolve_recipe(args: argparse.Namespace, init: dict[str, Any] | None = None)
                      cond_dropout=dropout, mix_fraction=mix)
 
 
-def _load_samples(args, config: WorldConfig):
+def _load_samples(args, config: WorldConfig, item: str = 'post'):
+    """The usable stows of --cache, their new item from ``item`` (Recipe.item)."""
     if not Path(args.cache).is_dir():
         raise InvalidInputError(f'--cache: no such directory {args.cache!r}')
     samples = select_samples(SampleCache(args.cache), resolution=config.resolution,
@@ -274,7 +280,10 @@ def _load_samples(args, config: WorldConfig):
     if len(samples) < 20:
         raise InvalidInputError(f'--cache: only {len(samples)} usable samples in '
                                 f'{args.cache!r} for variant {config.variant}')
-    return samples
+    try:
+        return with_item(samples, item)
+    except ValueError as exc:
+        raise InvalidInputError(f'--cache: {exc}') from exc
 
 
 def _run_vae(args, rec: Recipe) -> int:
@@ -301,7 +310,7 @@ def _run_placement(args, rec: Recipe) -> int:
     if init is not None and init.config.resolution != config.resolution:
         raise ConfigError(f'--init: a placement network for R = {init.config.resolution}, '
                           f'the recipe has R = {config.resolution}')
-    samples = _load_samples(args, config)
+    samples = _load_samples(args, config, rec.item)
     # The world stage's split: the placement prior never sees the world's held-out stows.
     train, held = split_holdout(samples, rec.world.holdout, rec.seed, min_train=MIN_TRAIN_STOWS)
     res = train_placement(train, held, PlacementConfig(resolution=config.resolution),
@@ -407,7 +416,7 @@ def _run_world(args, rec: Recipe, init: dict[str, Any] | None) -> int:
                       f"{args.init}; the DiT starts from weights trained on the latter's "
                       f'latents', file=sys.stderr)
         placement = _placement_for(args, config, init)
-        samples = _load_samples(args, config)
+        samples = _load_samples(args, config, rec.item)
         train, held = split_holdout(samples, rec.world.holdout, rec.seed,
                                     min_train=MIN_TRAIN_STOWS)
         if len(held) < rec.world.holdout and info.is_main:

@@ -30,6 +30,9 @@ class LatentStow:
     #: (S, R, R) bool, inference only: the slot priors as masks (slot 0 the new item's
     #: prior placement, slot k its pre-stow mask), for prior-corrected decoding (model.py).
     prior_masks: np.ndarray | None = None
+    #: (R, R) float32, inference only: the learned placement prior's probabilities of the
+    #: new item (world/placement.py), for the prediction's confidence; None without one.
+    prior_prob: np.ndarray | None = None
 
     @property
     def n_slots(self) -> int:

@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from forest_model.world.batch import LatentStow
-from forest_model.world.placement import PlacementNet, predict_placements
+from forest_model.world.placement import PlacementNet, placement_probabilities
 from forest_model.world.prior import new_item_prior
 from forest_model.world.vae import MaskVAE
 
@@ -51,8 +51,8 @@ def encode_stows(vae: MaskVAE, stows: Sequence[StowMasks], *, prior_masks: bool 
         masks, rows = [], []                      # rows[i] = (pre, item, prior0, post) offsets
         shared: dict[tuple[int, int], tuple[int, int]] = {}
         n = 0
-        learned = (predict_placements(placement, [(s.pre_slots, s.item, s.intent)
-                                                  for s in part], chunk=chunk)
+        learned = (placement_probabilities(placement, [(s.pre_slots, s.item, s.intent)
+                                                       for s in part], chunk=chunk)
                    if placement is not None else None)
         for j, s in enumerate(part):
             key = (id(s.pre_slots), id(s.item))
@@ -60,7 +60,7 @@ def encode_stows(vae: MaskVAE, stows: Sequence[StowMasks], *, prior_masks: bool 
                 shared[key] = (n, n + len(s.pre_slots) - 1)
                 masks += [s.pre_slots[1:], s.item[None]]
                 n += len(s.pre_slots)
-            prior = (learned[j] if learned is not None
+            prior = (learned[j][0] if learned is not None
                      else new_item_prior(s.pre_slots, s.item, s.intent))
             masks.append(prior[None])
             post = None
@@ -68,15 +68,16 @@ def encode_stows(vae: MaskVAE, stows: Sequence[StowMasks], *, prior_masks: bool 
                 masks.append(s.post_slots)
                 post = n + 1
             n_post = len(s.post_slots) if s.post_slots is not None else 0
-            rows.append((*shared[key], n, post, n_post, prior))
+            rows.append((*shared[key], n, post, n_post, prior,
+                         learned[j][1] if learned is not None and prior_masks else None))
             n += 1 + n_post
         flat = torch.from_numpy(np.concatenate(masks).astype(np.float32)).to(device)
         z = vae.encode(flat).cpu().numpy()                                # (n, c, h, w)
-        for s, (pre, item, prior0, post, n_post, prior) in zip(part, rows):
+        for s, (pre, item, prior0, post, n_post, prior, prob) in zip(part, rows):
             out.append(LatentStow(
                 z[pre:item], z[item], s.pre_rgb, np.asarray(s.props, np.float32),
                 np.asarray(s.intent, np.float32),
                 post=z[post:post + n_post] if post is not None else None, prior0=z[prior0],
                 prior_masks=np.concatenate([prior[None], s.pre_slots[1:]])
-                if prior_masks else None))
+                if prior_masks else None, prior_prob=prob))
     return out

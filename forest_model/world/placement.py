@@ -29,7 +29,8 @@ from forest_model.geometry import copy_paste, copy_paste_gravity
 from forest_model.world.checkpoint import float_state
 
 __all__ = ['FEATURES', 'PlacementConfig', 'PlacementNet', 'placement_features',
-           'placement_from_dict', 'placement_mask', 'placement_to_dict', 'predict_placements',
+           'placement_from_dict', 'placement_mask',
+           'placement_probabilities', 'placement_to_dict', 'predict_placements',
            'project_to_item']
 
 #: input planes of the network, in order (two coordinate planes are added inside it).
@@ -173,23 +174,33 @@ def project_to_item(prob: np.ndarray, item: np.ndarray) -> np.ndarray | None:
 
 
 @torch.no_grad()
-def predict_placements(net: PlacementNet, stows: Sequence[tuple[np.ndarray, np.ndarray,
-                                                                 np.ndarray]],
-                       chunk: int = 64) -> list[np.ndarray]:
-    """The learned new-item prior of each (pre_slots, item, intent): (R, R) bool. With
-    config.project the item's own shape where the U-Net's probabilities put it
-    (project_to_item), else the U-Net's mask at probability 0.5; copy-paste + gravity's
+def placement_probabilities(net: PlacementNet, stows: Sequence[tuple[np.ndarray, np.ndarray,
+                                                                     np.ndarray]],
+                            chunk: int = 64) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The learned new-item prior of each (pre_slots, item, intent) with the U-Net's
+    probabilities it came from: [((R, R) bool prior, (R, R) float32 probabilities)].
+
+    The prior: with config.project the item's own shape where the U-Net's probabilities put
+    it (project_to_item), else the U-Net's mask at probability 0.5; copy-paste + gravity's
     placement where that is empty (an item is always somewhere)."""
     net.eval()
     device = next(net.parameters()).device
-    out: list[np.ndarray] = []
+    out: list[tuple[np.ndarray, np.ndarray]] = []
     for start in range(0, len(stows), chunk):
         part = stows[start:start + chunk]
         planes = torch.from_numpy(np.stack([placement_features(*s) for s in part]))
-        probs = torch.sigmoid(net(planes.to(device))).cpu().numpy()
-        out += [placement_mask(prob, plane[1] > 0.5, net.config.project)
+        probs = torch.sigmoid(net(planes.to(device))).float().cpu().numpy()
+        out += [(placement_mask(prob, plane[1] > 0.5, net.config.project), prob)
                 for plane, prob in zip(planes.numpy(), probs)]
     return out
+
+
+def predict_placements(net: PlacementNet, stows: Sequence[tuple[np.ndarray, np.ndarray,
+                                                                 np.ndarray]],
+                       chunk: int = 64) -> list[np.ndarray]:
+    """The learned new-item prior of each (pre_slots, item, intent): (R, R) bool (the masks
+    of placement_probabilities)."""
+    return [mask for mask, _ in placement_probabilities(net, stows, chunk)]
 
 
 def placement_mask(prob: np.ndarray, cp_gravity: np.ndarray, project: bool) -> np.ndarray:

@@ -57,7 +57,8 @@ def make_chain(rng: np.random.Generator, *, r: int = 32, length: int = 1, n0: in
             stow_id=sid, bin_id=bin_id, stamp_ns=step * 14_000_000_000, chain_prev=prev,
             chain_step=step, intent=np.array([mode, *box, *sweep], dtype=np.float32),
             props=np.zeros(6, dtype=np.float32), pre_slots=pre_slots, post_slots=post_slots,
-            pre_rgb=rgb.copy(), item=canon, induct_rgb=induct, bin_width_m=width_m,
+            pre_rgb=rgb.copy(), item=canon, induct_item=canon, induct_rgb=induct,
+            bin_width_m=width_m,
             bin_height_m=0.3, lo_before_m=before, lo_after_m=after))
         rgb = rgb.copy()
         rgb[new] = induct[canon][0]

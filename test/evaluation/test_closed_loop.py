@@ -230,8 +230,9 @@ def test_fill_max_empties_the_same_bins_and_the_default_fill_is_the_generators(t
     stows, bins = {}, (3, 4, 5)
     for fill in ('default', '0.25'):
         out = tmp_path / fill
-        argv = ['plan-eval', '--out', str(out), '--bins', '3', '--first-bin', '3',
-                '--policies', 'heuristic', '--oracle-seeds', '1', '--no-progress']
+        argv = ['plan-eval', '--out', str(out), '--seed', '2000', '--bins', '3',
+                '--first-bin', '3', '--policies', 'heuristic', '--oracle-seeds', '1',
+                '--no-progress']
         assert main(argv + ([] if fill == 'default' else ['--fill-max', fill])) == 0
         metrics = json.loads((out / 'metrics.json').read_text())
         summaries = metrics['bin_summaries']

@@ -68,7 +68,8 @@ def test_forest_eval_on_the_sample_test_bag(tmp_path, capsys):
     printed = json.loads(capsys.readouterr().out)
     on_disk = json.loads((out / 'metrics.json').read_text())
     assert printed == on_disk
-    assert on_disk['methods'] == ['copy_paste', 'cp_gravity'] and on_disk['dlo'] is None
+    assert on_disk['methods'] == ['copy_paste', 'cp_gravity', 'cp_gravity_node']
+    assert on_disk['dlo'] is None and on_disk['headline'] == {}
     assert on_disk['inputs']['events'] == 40 == len(on_disk['per_event'])
     for mode, entry in on_disk['post_iou'].items():
         assert 0 <= entry['methods']['cp_gravity']['n_iou'] <= 1, mode
@@ -103,9 +104,31 @@ def test_forest_eval_scores_both_protocols_side_by_side(tmp_path, capsys, world_
     assert rc == 0
     metrics = json.loads((out / 'metrics.json').read_text())
     # the shipped model's learned placement prior is scored on its own too
-    assert metrics['methods'] == ['copy_paste', 'cp_gravity', 'placement', 'forest_paper',
-                                  'forest']
+    assert metrics['methods'] == ['copy_paste', 'cp_gravity', 'cp_gravity_node', 'placement',
+                                  'forest_paper', 'forest']
     protocols = metrics['inputs']['protocols']
+    # each protocol names its item and is paired with CP+G on that same item
+    assert (protocols['forest']['item'], protocols['forest']['baseline']) == (
+        'induct', 'cp_gravity_node')
+    assert (protocols['forest_paper']['item'], protocols['forest_paper']['baseline']) == (
+        'post', 'cp_gravity')
+    head = metrics['headline']
+    assert set(head) == {'product', 'paper'}
+    for entry in head.values():
+        for mode in ('direct_insert', 'sweep_insert'):
+            if mode in entry:
+                e = entry[mode]
+                got = metrics['post_iou'][mode]['methods']
+                assert abs(e['n_iou'] - got[entry['method']]['n_iou']) < 1e-9
+                assert abs(e['baseline_n_iou'] - got[entry['baseline']]['n_iou']) < 1e-9
+                d = e['difference']
+                assert d['lo'] <= d['mean'] + 1e-9 and d['mean'] <= d['hi'] + 1e-9
+    # confidence reliability per mode, and each event's confidence
+    assert set(metrics['reliability']) == {'forest', 'forest_paper'}
+    for per_mode in metrics['reliability'].values():
+        for entry in per_mode.values():
+            assert sum(g['count'] for g in entry['groups']) == entry['count']
+    assert all(0.0 <= r['confidence']['forest'] <= 1.0 for r in metrics['per_event'])
     paper, product = protocols['forest_paper']['sampling'], protocols['forest']['sampling']
     assert (paper['steps'], paper['samples'], paper['direct_strength'], paper['prior_decode'],
             paper['snap_iou']) == (50, 1, 1.0, False, 0.0)
@@ -113,6 +136,8 @@ def test_forest_eval_scores_both_protocols_side_by_side(tmp_path, capsys, world_
             product['sweep_strength'], product['prior_decode'], product['snap_iou'],
             product['new_snap_iou']) == (10, 2, 0.4, 0.8, True, 0.6, 0.3)
     report = (out / 'report.md').read_text()
+    assert '## Headline: FOREST against copy-paste + gravity' in report
+    assert '## Confidence reliability' in report
     assert protocols['forest']['describe'] in report
     assert protocols['forest_paper']['describe'] in report
     for entry in metrics['post_iou'].values():

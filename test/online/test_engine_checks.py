@@ -6,7 +6,8 @@ import pytest
 
 from forest_model.bag import iter_events
 from forest_model.errors import InvalidInputError
-from forest_model.online.engine import check_induct, check_item_fits, overlay_path
+from forest_model.online.engine import overlay_path
+from forest_model.stage1.canonical import check_induct, check_item_fits
 
 
 @pytest.mark.parametrize('stow_id', ['../x', '/etc/passwd', 'a/b/c', 'L' * 300, 'ünï/cødé ✓',

@@ -56,7 +56,7 @@ def packed_stows(n: int, seed: int) -> list[Sample]:
         out.append(Sample(
             stow_id=f'p{i}', bin_id=f'b{i}', stamp_ns=i, chain_prev='', chain_step=0,
             intent=intent.as_vector(), props=ItemProps().as_array(), pre_slots=pre,
-            post_slots=post, pre_rgb=np.zeros((R, R, 3), np.uint8), item=item,
+            post_slots=post, pre_rgb=np.zeros((R, R, 3), np.uint8), item=item, induct_item=item,
             induct_rgb=np.zeros((R, R, 3), np.uint8), bin_width_m=0.4, bin_height_m=0.4,
             lo_before_m=0.2, lo_after_m=0.1))
     return out

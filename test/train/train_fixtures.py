@@ -47,6 +47,7 @@ def make_samples(n: int, r: int = 16, seed: int = 0) -> list[Sample]:
             stow_id=f's{i}', bin_id='b', stamp_ns=i, chain_prev='', chain_step=0,
             intent=intent.as_vector(), props=ItemProps(rigid=bool(i % 2)).as_array(),
             pre_slots=np.stack(pre), post_slots=np.stack(post), pre_rgb=rgb, item=item,
+            induct_item=item,
             induct_rgb=np.zeros((r, r, 3), np.uint8), bin_width_m=0.4, bin_height_m=0.4,
             lo_before_m=0.2, lo_after_m=0.1))
     return out
