@@ -9,8 +9,8 @@ foresight_node:
     steps: 10
     samples: 16
     seed: 0
-    direct_strength: 0.0
-    sweep_strength: 0.0
+    direct_strength: -1.0
+    sweep_strength: -1.0
     prior_decode: checkpoint
     snap_iou: -1.0
     new_snap_iou: -1.0
@@ -30,7 +30,7 @@ foresight_node:
     status_period_s: 2.0
     default_bin_width_m: 0.45
     default_bin_height_m: 0.32
-    induct_px_per_m: 0.0
+    induct_px_per_m: 400.0
     induct_threshold: 40.0
     fallback: 'off'
     fallback_window: 50
@@ -41,7 +41,7 @@ planner_node:
   ros__parameters:
     service_name: forest/predict_stow
     positions: 5
-    induct_px_per_m: 0.0
+    induct_px_per_m: 400.0
     induct_threshold: 40.0
     sweeps: 3
     steps: 2

@@ -14,10 +14,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from forest_model.errors import ConfigError, InvalidInputError
+from forest_model.errors import InvalidInputError
+from forest_model.settings import check, setting
 from forest_model.types import StowIntent, StowMode
 
-__all__ = ['DLO_SOURCES', 'PLANNER_OBJECTIVE', 'Choice', 'Objective', 'choose', 'free_gaps',
+__all__ = ['DLO_SOURCES', 'PLANNER', 'PLANNER_OBJECTIVE', 'Choice', 'Objective',
+           'PlannerConfig', 'choose', 'free_gaps',
            'propose_candidates']
 
 
@@ -109,19 +111,17 @@ class Objective:
     docs/experiments/2026-12-15-closed-loop-objective.md.)
     """
 
-    dlo: str = 'geometric'
-    confidence_weight: float = 0.02
-    sweep_cost_m: float = 0.0
+    dlo: str = setting('geometric', "the DLO the choice ranks by: 'geometric' (the LO change "
+                       "of the predicted masks) or 'learned' (the DLO predictor's on the "
+                       'predicted masks; it stows fewer items in the closed loop)',
+                       choices=DLO_SOURCES)
+    confidence_weight: float = setting(0.02, 'meters of DLO traded for a confidence of 1',
+                                       low=0.0, metavar='M')
+    sweep_cost_m: float = setting(0.0, "meters subtracted from a sweep candidate's score",
+                                  low=0.0, metavar='M')
 
     def __post_init__(self) -> None:
-        if self.dlo not in DLO_SOURCES:
-            raise ConfigError(f'objective.dlo: expected one of {", ".join(DLO_SOURCES)}, '
-                              f'got {self.dlo!r}')
-        for name in ('confidence_weight', 'sweep_cost_m'):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and 0 <= value < float('inf')):
-                raise ConfigError(f'objective.{name}: expected a finite number >= 0, '
-                                  f'got {value!r}')
+        check(self, 'objective.')
 
     def describe(self) -> str:
         """The score's terms in words, e.g. 'learned DLO + 0.02 x confidence'."""
@@ -138,6 +138,30 @@ class Objective:
 
 #: planner_node's default objective (forest_ros/params.py, table 'planner').
 PLANNER_OBJECTIVE = Objective()
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """How many candidates the planner proposes per stow and how it asks FOREST about them
+    (planner_node's parameters, `forest plan-eval`'s FOREST policies)."""
+
+    positions: int = setting(5, 'direct-insert candidate positions per stow', low=1, high=16,
+                             metavar='N')
+    sweeps: int = setting(3, 'sweep-insert candidates per stow', low=0, high=16, metavar='N')
+    steps: int = setting(
+        2, "diffusion steps per planning call. Each insert runs the last strength x steps of "
+        "them from its slot prior (the checkpoint's SDEdit strengths): at 2 steps and "
+        'strength 0.4 a direct insert starts at t = 0 and comes back as its slot prior, at '
+        '0.8 a sweep insert jumps from pure noise', low=1, high=1000, metavar='N')
+    samples: int = setting(4, 'samples per candidate (K = 8 x 4 at 2 steps answers in about '
+                           '0.3 s on a 2-core CPU)', low=1, high=16, metavar='N')
+
+    def __post_init__(self) -> None:
+        check(self, 'planner.')
+
+
+#: planner_node's defaults.
+PLANNER = PlannerConfig()
 
 
 @dataclass(frozen=True)

@@ -3,10 +3,11 @@
 
 from __future__ import annotations
 
+import math
 import struct
 
 from builtin_interfaces.msg import Time
-from forest_interfaces.msg import ItemProperties
+from forest_interfaces.msg import ForesightResult, ItemProperties
 from forest_interfaces.msg import StowIntent as StowIntentMsg
 from forest_interfaces.srv import PredictStow
 import numpy as np
@@ -16,6 +17,7 @@ from std_msgs.msg import Header
 
 from forest_model.bag.image import MAX_IMAGE_PIXELS, decode_image, encode_image
 from forest_model.errors import InvalidInputError
+from forest_model.online.engine import StowQuery
 from forest_model.types import (
     PROPERTY_NAMES,
     ItemProps,
@@ -26,7 +28,13 @@ from forest_model.types import (
 )
 
 __all__ = [
+    'LABEL_ENCODINGS',
+    'RGB_ENCODINGS',
     'decode_message',
+    'decode_part',
+    'query_from_parts',
+    'query_from_request',
+    'result_msg',
     'raw_stamp_ns',
     'image_to_array',
     'array_to_image',
@@ -66,6 +74,78 @@ def decode_message(data: bytes, cls, *, topic: str):
         detail = str(exc).splitlines()[0][:200] if str(exc) else ''
         raise InvalidInputError(f'{topic}: cannot decode {len(data)} bytes as {cls.__name__}'
                                 f'{where}: {type(exc).__name__} {detail}'.rstrip()) from exc
+
+
+#: the encodings accepted for colour images and for label images.
+RGB_ENCODINGS = ('rgb8', 'bgr8')
+LABEL_ENCODINGS = ('mono16', 'mono8')
+
+
+def decode_part(part: str, msg, *, max_pixels: int):
+    """The value of one validated stow part (forest_model.online.tracker's parts): the
+    context and outcome messages checked, images as arrays. InvalidInputError names the
+    field."""
+    if part == 'outcome':
+        for name in ('lo_before_m', 'lo_after_m'):
+            if not math.isfinite(getattr(msg, name)):
+                raise InvalidInputError(f'{name}: not finite ({getattr(msg, name)})')
+        return msg
+    if part == 'context':
+        if not msg.stow_id:
+            raise InvalidInputError('stow_id: empty')
+        intent_from_msg(msg.intent)   # validates the boxes now
+        return msg
+    encodings = RGB_ENCODINGS if part.endswith('image') else LABEL_ENCODINGS
+    return image_to_array(msg, field=part, encodings=encodings, max_pixels=max_pixels)
+
+
+def query_from_request(request, *, max_pixels: int, bin_width_m: float,
+                       bin_height_m: float) -> StowQuery:
+    """The stow of a PredictStow request: its images decoded (at most max_pixels each; the
+    item from item_mask when given, else from the induct image), the bin size of the request
+    or the given one where it says 0."""
+    def image(msg, field, encodings):
+        return image_to_array(msg, field=field, encodings=encodings, max_pixels=max_pixels)
+    mask = request.item_mask
+    item_mask = image(mask, 'item_mask', ('mono8',)) > 0 if (
+        mask.height or mask.width or mask.data) else None
+    return StowQuery(
+        stow_id=request.stow_id,
+        pre_rgb=image(request.pre_image, 'pre_image', RGB_ENCODINGS),
+        pre_labels=image(request.pre_masks, 'pre_masks', LABEL_ENCODINGS),
+        induct_rgb=image(request.induct_image, 'induct_image', RGB_ENCODINGS)
+        if item_mask is None else None,
+        item_mask=item_mask, props=props_from_msg(request.item),
+        bin_width_m=float(request.bin_width_m) or bin_width_m,
+        bin_height_m=float(request.bin_height_m) or bin_height_m)
+
+
+def query_from_parts(parts: dict) -> StowQuery:
+    """The stow of a complete set of topic parts (decode_part's values first)."""
+    context = parts['context'][0]
+    return StowQuery(
+        stow_id=context.stow_id, pre_rgb=parts['pre_image'][0],
+        pre_labels=parts['pre_masks'][0], induct_rgb=parts['induct_image'][0],
+        props=props_from_msg(context.item), bin_width_m=float(context.bin_width_m),
+        bin_height_m=float(context.bin_height_m))
+
+
+def result_msg(header: Header, stow_id: str, result, model: str,
+               fallback: tuple[str, str] | None = None) -> ForesightResult:
+    """A successful ForesightResult of an engine's Foresight; fallback: the (model,
+    message) of a CP+G answer."""
+    msg = ForesightResult(header=header, stow_id=stow_id, success=True)
+    msg.intent = intent_to_msg(result.intent)
+    msg.slot_masks = [array_to_image(m.astype('uint8') * 255, 'mono8', header)
+                      for m in result.slot_masks]
+    msg.label_image = array_to_image(result.label_image, 'mono16', header)
+    msg.new_item_probability = array_to_image(result.new_item_probability, '32FC1', header)
+    msg.dlo_m, msg.dlo_geometric_m = float(result.dlo_m), float(result.dlo_geometric_m)
+    msg.confidence, msg.latency_ms = float(result.confidence), float(result.latency_ms)
+    msg.steps, msg.samples, msg.model = result.steps, result.samples, model
+    if fallback is not None:
+        msg.model, msg.message = fallback
+    return msg
 
 
 def image_to_array(msg: Image, *, field: str, encodings: tuple[str, ...],

@@ -1,9 +1,17 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""Declared ROS parameters of the nodes: defaults, descriptions and validation in one table."""
+"""The nodes' ROS parameters, generated from the settings they set (forest_model.settings):
+name, default, description and range come from each field's declaration, so that a
+parameter, a command-line option and the config it sets are declared once.
+
+A parameter left to the checkpoint (a sampling setting with ``from_checkpoint``) has the
+checkpoint marker of its ROS type as default: -1.0 for a number, 'checkpoint' for an on/off
+switch (a string parameter then: 'on', 'off' or 'checkpoint'); ``setting_values`` maps it to
+``forest_model.settings.CHECKPOINT`` for ``override``.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 import os
 from typing import Any
@@ -11,10 +19,174 @@ from typing import Any
 from rcl_interfaces.msg import ParameterDescriptor
 
 from forest_model.checkpoints import default_dlo_path, default_world_model_path
-from forest_model.planning import DLO_SOURCES
-from forest_model.stage1.canonical import INDUCT_PX_PER_M, INDUCT_THRESHOLD
+from forest_model.errors import ConfigError
+from forest_model.online.fallback import FallbackRule
+from forest_model.online.policy import RequestLimits
+from forest_model.planning import Objective, PlannerConfig
+from forest_model.settings import (
+    CHECKPOINT,
+    default_of,
+    kind_of,
+    must_be,
+    override,
+    range_text,
+    setting,
+    settings_of,
+)
+from forest_model.stage1.build import Stage1Config
+from forest_model.world.sampling import SamplingConfig
 
-__all__ = ['PARAMETERS', 'Spec', 'declare_parameters', 'model_paths', 'validate_parameter']
+__all__ = ['MARKERS', 'PARAMETERS', 'SOURCES', 'ForesightNodeSettings', 'PlannerNodeSettings',
+           'ReplaySettings', 'Spec', 'declare_parameters', 'model_paths', 'node_sampling',
+           'policy_settings', 'setting_values', 'validate_parameter']
+
+#: the checkpoint marker of each setting type.
+MARKERS = {float: -1.0, bool: 'checkpoint'}
+
+
+def _optional_file(v: str) -> str | None:
+    return None if not v or os.path.isfile(v) else f'no such file: {v!r}'
+
+
+def _dlo_file(v: str) -> str | None:
+    return None if v == 'off' else _optional_file(v)
+
+
+@dataclass(frozen=True)
+class ForesightNodeSettings:
+    """foresight_node's own settings: its model files, threads, queues and topics."""
+
+    model_path: str = setting('', "world-model checkpoint (.pt); '' = the shipped cpu "
+                              'FOREST-J')
+    dlo_model_path: str = setting('', "DLO predictor checkpoint; '' = the shipped one, 'off' "
+                                  '= geometric DLO only')
+    device: str = setting('cpu', 'torch device', choices=('cpu', 'cuda'))
+    torch_threads: int = setting(0, 'torch threads per prediction; 0 = auto (one thread for a '
+                                 'single candidate sample, where it is faster, else all)',
+                                 low=0, high=1024)
+    sync_timeout_s: float = setting(5.0, 'drop a stow whose parts are incomplete after this '
+                                    'long', low=0.0, low_open=True)
+    max_pending: int = setting(32, 'most incomplete stows buffered at once', low=1,
+                               high=10000)
+    max_backlog: int = setting(64, 'most complete topic stows (predictions and scores) queued '
+                               'for the inference worker; beyond it the oldest is dropped with '
+                               'a warning. PredictStow calls go before this queue', low=1,
+                               high=100000)
+    queue_depth: int = setting(100, 'subscription and publisher queue depth (a burst of this '
+                               'many messages per topic is absorbed)', low=1, high=10000)
+    image_qos: str = setting('reliable', 'QoS of image topics',
+                             choices=('reliable', 'sensor_data'))
+    service_name: str = setting('forest/predict_stow', 'name of the PredictStow service')
+    record_path: str = setting('', 'record every observed stow and prediction to this MCAP '
+                               "bag directory ('' = off)")
+    overlay_dir: str = setting('', "also write each overlay as PNG into this folder ('' = "
+                               'off)')
+    status_period_s: float = setting(2.0, 'period of the /diagnostics status', low=0.0,
+                                     low_open=True)
+    default_bin_width_m: float = setting(0.45, 'bin width used when a request gives 0',
+                                         low=0.0, low_open=True)
+    default_bin_height_m: float = setting(0.32, 'bin height used when a request gives 0',
+                                          low=0.0, low_open=True)
+    fallback: str = setting('off', "'auto': a stow mode where FOREST's online self-score is "
+                            'measured worse than copy-paste+gravity (CP+G) is answered from '
+                            "CP+G (flagged in the result) until FOREST is no longer worse; "
+                            "'off': always FOREST. The comparison runs and is in /diagnostics "
+                            'either way', choices=('off', 'auto'))
+
+
+@dataclass(frozen=True)
+class PlannerNodeSettings:
+    """planner_node's own settings."""
+
+    service_name: str = setting('forest/predict_stow', 'PredictStow service to call')
+    deadline_s: float = setting(5.0, 'deadline of every PredictStow call, from the stow being '
+                                'complete; past it (or at once when the service is not '
+                                'available) the stow gets a planner/choice with success=false '
+                                'and the reason', low=0.0, low_open=True)
+    sync_timeout_s: float = setting(5.0, 'drop a stow whose parts are incomplete after this '
+                                    'long', low=0.0, low_open=True)
+    choices_path: str = setting('', "append every choice as one JSON line to this file ('' = "
+                                'off)')
+
+
+@dataclass(frozen=True)
+class ReplaySettings:
+    """bag_replay's settings."""
+
+    bag: str = setting('', 'ARMBench-as-bag directory or .mcap file to replay')
+    rate: float = setting(2.0, 'stow events per second', low=0.0, low_open=True)
+    wait_for_subscribers: int = setting(1, 'wait until each pre-stow topic has this many '
+                                        'subscribers (post-stow topics: one)', low=0, high=100)
+    wait_timeout_s: float = setting(30.0, 'give up waiting for subscribers after this long',
+                                    low=0.0, low_open=True)
+    max_events: int = setting(0, 'stop after this many events (0 = all)', low=0, high=10**9)
+    include_post: bool = setting(True, 'also publish the post-stow topics')
+
+
+@dataclass(frozen=True)
+class Source:
+    """Where some of a node's parameters come from: settings of cls, named as parameters
+    prefix + name (or as rename says), with the node's own defaults where given."""
+
+    cls: type
+    names: tuple[str, ...] | None = None
+    prefix: str = ''
+    rename: Mapping[str, str] | None = None
+    defaults: Mapping[str, Any] | None = None
+    read_only: bool = False
+    #: what the node does with a setting, added to its description.
+    notes: Mapping[str, str] | None = None
+
+    def parameters(self) -> dict[str, str]:
+        """parameter name -> field name."""
+        return {(self.rename or {}).get(n, self.prefix + n): n
+                for n in settings_of(self.cls, self.names)}
+
+
+_INDUCT = Source(Stage1Config, ('induct_px_per_m', 'induct_threshold'), read_only=True)
+#: table -> the settings its parameters set, in declaration order.
+SOURCES: dict[str, tuple[Source, ...]] = {
+    'foresight': (
+        Source(ForesightNodeSettings, ('model_path', 'dlo_model_path', 'device'),
+               read_only=True),
+        Source(SamplingConfig, defaults={'steps': 10, 'samples': 16, 'seed': 0},
+               notes={n: 'of topic-driven predictions and of PredictStow requests that '
+                         'give 0' + (' (seed: < 0)' if n == 'seed' else '')
+                      for n in ('steps', 'samples', 'seed')}),
+        Source(ForesightNodeSettings, ('torch_threads',), read_only=True),
+        Source(RequestLimits, ('max_candidates',)),
+        Source(ForesightNodeSettings, ('sync_timeout_s', 'max_pending', 'max_backlog')),
+        Source(RequestLimits, ('max_work', 'max_image_pixels', 'max_response_mb')),
+        Source(ForesightNodeSettings, ('queue_depth', 'image_qos', 'service_name',
+                                       'record_path'), read_only=True),
+        Source(ForesightNodeSettings, ('overlay_dir',)),
+        Source(ForesightNodeSettings, ('status_period_s',), read_only=True),
+        Source(ForesightNodeSettings, ('default_bin_width_m', 'default_bin_height_m')),
+        _INDUCT,
+        Source(ForesightNodeSettings, ('fallback',)),
+        Source(FallbackRule, prefix='fallback_'),
+    ),
+    'planner': (
+        Source(PlannerNodeSettings, ('service_name',), read_only=True),
+        Source(PlannerConfig, ('positions',)),
+        _INDUCT,
+        Source(PlannerConfig, ('sweeps', 'steps', 'samples')),
+        Source(Objective, rename={'dlo': 'objective'}),
+        Source(PlannerNodeSettings, ('deadline_s', 'sync_timeout_s')),
+        Source(PlannerNodeSettings, ('choices_path',), read_only=True),
+    ),
+    'replay': (
+        Source(ReplaySettings, ('bag',), read_only=True),
+        Source(ReplaySettings, ('rate',)),
+        Source(ReplaySettings, ('wait_for_subscribers', 'wait_timeout_s'), read_only=True),
+        Source(ReplaySettings, ('max_events', 'include_post')),
+    ),
+}
+#: further checks of single parameters (files that must exist).
+_CHECKS: dict[tuple[str, str], Callable[[Any], str | None]] = {
+    ('foresight', 'model_path'): _optional_file,
+    ('foresight', 'dlo_model_path'): _dlo_file,
+}
 
 
 @dataclass(frozen=True)
@@ -25,188 +197,81 @@ class Spec:
     description: str
     check: Callable[[Any], str | None] = lambda value: None
     read_only: bool = False
+    #: the setting it sets: (dataclass, field name).
+    field: tuple[type, str] | None = None
 
 
-def _int_range(lo, hi):
-    return lambda v: None if isinstance(v, int) and lo <= v <= hi else f'must be {lo}..{hi}'
+def _spec(source: Source, name: str, extra: Callable[[Any], str | None] | None) -> Spec:
+    s = settings_of(source.cls, [name])[name]
+    kind = kind_of(source.cls, name)
+    rng = range_text(s)
+    if s.from_checkpoint:
+        marker = MARKERS[kind]
+        default = marker
+        if kind is bool:
+            text = f"{s.help}: 'on', 'off' or 'checkpoint' (the checkpoint's)"
+        else:
+            text = f"{s.help} ({rng}); {marker:g} = the checkpoint's"
+    else:
+        marker = object()
+        default = (source.defaults or {}).get(name, default_of(source.cls, name))
+        if default is None:
+            default = s.none_means
+        text = s.help + (f' ({rng})' if rng and s.choices is None else
+                         f" ({' or '.join(repr(c) for c in s.choices)})" if s.choices else '')
+
+    def check(value: Any) -> str | None:
+        if value == marker:
+            return None
+        got = (value == 'on') if kind is bool and value in ('on', 'off') else value
+        if kind is bool and s.from_checkpoint and value not in ('on', 'off'):
+            return "must be one of ('checkpoint', 'on', 'off')"
+        if not s.accepts(got):
+            return must_be(s) + (f" (or {marker:g}, the checkpoint's)"
+                                 if s.from_checkpoint else '')
+        return extra(value) if extra else None
+
+    note = (source.notes or {}).get(name)
+    if note:
+        text = f'{text}; {note}'
+    return Spec(default, text, check, source.read_only, (source.cls, name))
 
 
-def _positive(v):
-    return None if isinstance(v, (int, float)) and v > 0 else 'must be > 0'
+def _table(table: str) -> dict[str, Spec]:
+    out: dict[str, Spec] = {}
+    for source in SOURCES[table]:
+        for param, name in source.parameters().items():
+            out[param] = _spec(source, name, _CHECKS.get((table, param)))
+    return out
 
 
-def _non_negative(v):
-    return None if isinstance(v, (int, float)) and 0 <= v < 1e9 else 'must be >= 0'
+PARAMETERS: dict[str, dict[str, Spec]] = {table: _table(table) for table in SOURCES}
 
 
-def _finite_non_negative(v):
-    return None if isinstance(v, float) and 0 <= v < float('inf') else 'must be >= 0'
+def setting_values(table: str, cls: type, get: Callable[[str], Any],
+                   names: Iterable[str] | None = None) -> dict[str, Any]:
+    """field -> value of the settings of cls that table's parameters set (get: parameter
+    name -> value), CHECKPOINT for those at their checkpoint marker; for ``override``."""
+    wanted = None if names is None else set(names)
+    out = {}
+    for param, spec in PARAMETERS[table].items():
+        if spec.field is None or spec.field[0] is not cls:
+            continue
+        name = spec.field[1]
+        if wanted is not None and name not in wanted:
+            continue
+        value = get(param)
+        s = settings_of(cls, [name])[name]
+        kind = kind_of(cls, name)
+        if s.from_checkpoint and value == MARKERS[kind]:
+            value = CHECKPOINT
+        elif kind is bool and isinstance(value, str):
+            value = value == 'on'
+        out[name] = value
+    return out
 
 
-def _lab_distance(v):
-    return None if isinstance(v, float) and 0 < v < 200 else 'must be in (0, 200)'
-
-
-def _open_unit_above_half(v):
-    return None if isinstance(v, float) and 0.5 < v < 1.0 else 'must be in (0.5, 1)'
-
-
-def _one_of(*choices):
-    return lambda v: None if v in choices else f'must be one of {choices}'
-
-
-def _snap(v):
-    return None if isinstance(v, float) and (v == -1.0 or 0 <= v <= 1) else \
-        'must be -1 or in [0, 1]'
-
-
-def _strength(v):
-    return None if isinstance(v, float) and 0.0 <= v <= 1.0 else 'must be in [0, 1] (0 = ' \
-        "the checkpoint's)"
-
-
-def _dlo_file(v):
-    return None if v == 'off' else _optional_file(v)
-
-
-def _optional_file(v):
-    return None if not v or os.path.isfile(v) else f'no such file: {v!r}'
-
-
-PARAMETERS: dict[str, dict[str, Spec]] = {
-    'foresight': {
-        'model_path': Spec('', "world-model checkpoint (.pt); '' = the shipped cpu FOREST-J",
-                           _optional_file, read_only=True),
-        'dlo_model_path': Spec('', "DLO predictor checkpoint; '' = the shipped one, 'off' = "
-                               'geometric DLO only', _dlo_file, read_only=True),
-        'device': Spec('cpu', "torch device: 'cpu' or 'cuda'", _one_of('cpu', 'cuda'),
-                       read_only=True),
-        'steps': Spec(10, 'diffusion sampling steps (DDIM) of topic-driven predictions and '
-                      'of PredictStow requests that give 0', _int_range(1, 1000)),
-        'samples': Spec(16, 'samples per prediction: the masks of the sample that agrees best '
-                        'with the others are returned; occupancy probability and confidence '
-                        'come from all (16 at 10 steps: about the latency of 1 at 50 steps)',
-                        _int_range(1, 16)),
-        'seed': Spec(0, 'sampling seed', _int_range(0, 2**31 - 1)),
-        'direct_strength': Spec(0.0, "SDEdit strength of direct inserts in (0, 1] (1 = from "
-                                "pure noise, the paper); 0 = the checkpoint's", _strength),
-        'sweep_strength': Spec(0.0, "the same for sweep inserts; 0 = the checkpoint's",
-                               _strength),
-        'prior_decode': Spec('checkpoint', "prior-corrected decoding: 'on', 'off' or "
-                             "'checkpoint' (the checkpoint's)",
-                             _one_of('checkpoint', 'on', 'off')),
-        'snap_iou': Spec(-1.0, 'keep-in-place threshold in [0, 1] (0 = off); -1 = the '
-                         "checkpoint's", _snap),
-        'new_snap_iou': Spec(-1.0, "the new item's keep-at-prior threshold in [0, 1] (0 = "
-                             "off); -1 = the checkpoint's", _snap),
-        'torch_threads': Spec(0, 'torch threads per prediction; 0 = auto (one thread for a '
-                              'single candidate sample, where it is faster, else all)',
-                              _int_range(0, 1024), read_only=True),
-        'max_candidates': Spec(16, 'largest K accepted by PredictStow', _int_range(1, 64)),
-        'sync_timeout_s': Spec(5.0, 'drop a stow whose parts are incomplete after this long',
-                               _positive),
-        'max_pending': Spec(32, 'most incomplete stows buffered at once', _int_range(1, 10000)),
-        'max_backlog': Spec(64, 'most complete topic stows (predictions and scores) queued for '
-                            'the inference worker; beyond it the oldest is dropped with a '
-                            'warning. PredictStow calls go before this queue',
-                            _int_range(1, 100000)),
-        'max_work': Spec(3200, 'work budget of one prediction: K candidates x samples x steps '
-                         '(the planner default 8 x 4 x 2 = 64, the topic default 1 x 16 x 10 = '
-                         '160); larger requests are refused with success=false',
-                         _int_range(1, 10**7)),
-        'max_image_pixels': Spec(2048 * 2048, 'largest input image (width x height) accepted on '
-                                 'any topic or request; also bounds the size of every output '
-                                 'image', _int_range(1, 4096 * 4096)),
-        'max_response_mb': Spec(256, 'largest PredictStow response (K x (slots + 6) bytes per '
-                                'pixel) accepted, in MB', _int_range(1, 65536)),
-        'queue_depth': Spec(100, 'subscription and publisher queue depth (a burst of this many '
-                            'messages per topic is absorbed)', _int_range(1, 10000),
-                            read_only=True),
-        'image_qos': Spec('reliable', "QoS of image topics: 'reliable' or 'sensor_data'",
-                          _one_of('reliable', 'sensor_data'), read_only=True),
-        'service_name': Spec('forest/predict_stow', 'name of the PredictStow service',
-                             read_only=True),
-        'record_path': Spec('', "record every observed stow and prediction to this MCAP bag "
-                            "directory ('' = off)", read_only=True),
-        'overlay_dir': Spec('', "also write each overlay as PNG into this folder ('' = off)"),
-        'status_period_s': Spec(2.0, 'period of the /diagnostics status', _positive,
-                                read_only=True),
-        'default_bin_width_m': Spec(0.45, 'bin width used when a request gives 0', _positive),
-        'default_bin_height_m': Spec(0.32, 'bin height used when a request gives 0', _positive),
-        'induct_px_per_m': Spec(0.0, 'induct camera scale in pixels per meter, with which '
-                                "item sizes are read from induct images; 0 = the default "
-                                f"cell's ({INDUCT_PX_PER_M:g}, the simulator's base world)",
-                                _non_negative, read_only=True),
-        'induct_threshold': Spec(INDUCT_THRESHOLD, 'item/tray colour distance (CIE Lab) above '
-                                 'which an induct pixel is the item; the tray colour is '
-                                 'measured on the image border', _lab_distance, read_only=True),
-        'fallback': Spec('off', "'auto': a stow mode where FOREST's online self-score is "
-                         'measured worse than copy-paste+gravity (CP+G) is answered from CP+G '
-                         "(flagged in the result) until FOREST is no longer worse; 'off': "
-                         'always FOREST. The comparison runs and is in /diagnostics either way',
-                         _one_of('off', 'auto')),
-        'fallback_window': Spec(50, 'the last this many scored stows of a mode are compared',
-                                _int_range(2, 100000)),
-        'fallback_min_count': Spec(20, 'no switch to CP+G on fewer scored stows of the mode '
-                                   '(2..fallback_window)', _int_range(2, 100000)),
-        'fallback_confidence': Spec(0.95, 'confidence of the one-sided upper bound (Student t) '
-                                    'of the mean N-IoU difference FOREST - CP+G that must lie '
-                                    'below fallback_margin to switch', _open_unit_above_half),
-        'fallback_margin': Spec(0.0, 'N-IoU by which FOREST must beat CP+G; back to FOREST '
-                                "when the window's mean difference reaches it",
-                                lambda v: None if isinstance(v, float) and -1 <= v <= 1
-                                else 'must be in [-1, 1]'),
-    },
-    'planner': {
-        'service_name': Spec('forest/predict_stow', 'PredictStow service to call',
-                             read_only=True),
-        'positions': Spec(5, 'direct-insert candidate positions per stow', _int_range(1, 16)),
-        'induct_px_per_m': Spec(0.0, 'induct camera scale in pixels per meter (as the '
-                                "foresight node's); 0 = the default cell's "
-                                f'({INDUCT_PX_PER_M:g})', _non_negative, read_only=True),
-        'induct_threshold': Spec(INDUCT_THRESHOLD, 'item/tray colour distance (CIE Lab) of the '
-                                 'induct segmentation', _lab_distance, read_only=True),
-        'sweeps': Spec(3, 'sweep-insert candidates per stow', _int_range(0, 16)),
-        'steps': Spec(2, 'diffusion steps per planning call. Each insert runs the last '
-                      "strength x steps of them from its slot prior (the checkpoint's SDEdit "
-                      'strengths): at 2 steps and strength 0.4 a direct insert starts at '
-                      't = 0 and comes back as its slot prior, at 0.8 a sweep insert jumps '
-                      'from pure noise', _int_range(1, 1000)),
-        'samples': Spec(4, 'samples per candidate (K = 8 x 4 at 2 steps answers in about '
-                        '0.3 s here)', _int_range(1, 16)),
-        'objective': Spec('geometric', "the DLO the choice ranks by: 'geometric' (the LO "
-                          "change of the predicted masks) or 'learned' (the DLO predictor's on "
-                          'the predicted masks; it stows fewer items in the closed loop); '
-                          'score = DLO + confidence_weight x confidence - sweep_cost_m for a '
-                          'sweep (forest_model.planning.Objective)', _one_of(*DLO_SOURCES)),
-        'confidence_weight': Spec(0.02, 'meters of DLO traded for a confidence of 1',
-                                  _finite_non_negative),
-        'sweep_cost_m': Spec(0.0, "meters subtracted from a sweep candidate's score",
-                             _finite_non_negative),
-        'deadline_s': Spec(5.0, 'deadline of every PredictStow call, from the stow being '
-                           'complete; past it (or at once when the service is not available) '
-                           'the stow gets a planner/choice with success=false and the reason',
-                           _positive),
-        'sync_timeout_s': Spec(5.0, 'drop a stow whose parts are incomplete after this long',
-                               _positive),
-        'choices_path': Spec('', "append every choice as one JSON line to this file ('' = off)",
-                             read_only=True),
-    },
-    'replay': {
-        'bag': Spec('', 'ARMBench-as-bag directory or .mcap file to replay', read_only=True),
-        'rate': Spec(2.0, 'stow events per second', _positive),
-        'wait_for_subscribers': Spec(1, 'wait until each pre-stow topic has this many '
-                                     'subscribers (post-stow topics: one)',
-                                     _int_range(0, 100), read_only=True),
-        'wait_timeout_s': Spec(30.0, 'give up waiting for subscribers after this long',
-                               _positive, read_only=True),
-        'max_events': Spec(0, 'stop after this many events (0 = all)', _int_range(0, 10**9)),
-        'include_post': Spec(True, 'also publish the post-stow topics'),
-    },
-}
-
-
-def declare_parameters(node, table: str) -> None:
+def declare_parameters(node: Any, table: str) -> None:
     """Declare every parameter of the table on node; raise ValueError on invalid values."""
     for name, spec in PARAMETERS[table].items():
         node.declare_parameter(name, spec.default, ParameterDescriptor(
@@ -216,19 +281,20 @@ def declare_parameters(node, table: str) -> None:
             raise ValueError(f'parameter {name}: {error}')
 
 
-def validate_parameter(table: str, name: str, value) -> str | None:
+def validate_parameter(table: str, name: str, value: Any) -> str | None:
     """Return an error text naming the parameter, or None when value is acceptable."""
     spec = PARAMETERS[table].get(name)
     if spec is None:
         return None
     if type(value) is not type(spec.default) and not (
-            isinstance(spec.default, float) and isinstance(value, int)):
+            isinstance(spec.default, float) and isinstance(value, int)
+            and not isinstance(value, bool)):
         return f'{name}: expected {type(spec.default).__name__}, got {value!r}'
     error = spec.check(value)
     return f'{name}: {error}' if error else None
 
 
-def model_paths(node) -> tuple[str, str | None]:
+def model_paths(node: Any) -> tuple[str, str | None]:
     """The world-model and DLO checkpoint paths of a foresight node ('' = shipped)."""
     model = node.get_parameter('model_path').value or str(default_world_model_path())
     dlo = node.get_parameter('dlo_model_path').value
@@ -237,3 +303,24 @@ def model_paths(node) -> tuple[str, str | None]:
     if not dlo:
         dlo = str(default_dlo_path()) if default_dlo_path().is_file() else None
     return model, dlo
+
+
+def policy_settings(get: Callable[[str], Any]) -> dict[str, Any]:
+    """ServingPolicy.configure's settings from foresight_node's parameters (get: name ->
+    value); ConfigError naming the parameter when they clash."""
+    from_checkpoint = [n for n, s in settings_of(SamplingConfig).items() if s.from_checkpoint]
+    try:
+        rule = FallbackRule(**setting_values('foresight', FallbackRule, get))
+    except ConfigError as exc:
+        raise ConfigError(f'fallback_{exc}') from exc
+    return {'limits': RequestLimits(**setting_values('foresight', RequestLimits, get)),
+            'sampling_settings': setting_values('foresight', SamplingConfig, get,
+                                                from_checkpoint),
+            'fallback_mode': get('fallback'), 'rule': rule}
+
+
+def node_sampling(get: Callable[[str], Any], base: SamplingConfig) -> SamplingConfig:
+    """foresight_node's steps, samples and seed (its topic predictions, and requests that
+    give 0) on base (the checkpoint's sampling config)."""
+    return override(base, setting_values('foresight', SamplingConfig, get,
+                                         ('steps', 'samples', 'seed')))

@@ -36,7 +36,7 @@ from forest_model.stage1.build import Stage1Config, induct_px_per_m, prepare_pre
 from forest_model.stage1.canonical import item_mask_from_induct
 from forest_ros import convert
 from forest_ros.lifecycle import run_node
-from forest_ros.params import declare_parameters, validate_parameter
+from forest_ros.params import declare_parameters, setting_values, validate_parameter
 
 PARTS = ('context', 'pre_image', 'pre_masks', 'induct_image')
 _DEADLINE_CHECK_S = 0.1
@@ -67,8 +67,7 @@ class PlannerNode(Node):
         self._calls: dict = {}   # future -> (context, intents, start, deadline)
         self._calls_lock = threading.Lock()
         self.create_timer(_DEADLINE_CHECK_S, self.deadline_callback, callback_group=self.group)
-        self.px_per_m = induct_px_per_m(Stage1Config(
-            induct_px_per_m=self._p('induct_px_per_m') or None))
+        self.px_per_m = induct_px_per_m(Stage1Config(induct_px_per_m=self._p('induct_px_per_m')))
         self.planned = 0
         self._choices = None
         if self._p('choices_path'):
@@ -87,9 +86,7 @@ class PlannerNode(Node):
 
     def objective(self) -> Objective:
         """The choice rule of the current parameters."""
-        return Objective(dlo=self._p('objective'),
-                         confidence_weight=float(self._p('confidence_weight')),
-                         sweep_cost_m=float(self._p('sweep_cost_m')))
+        return Objective(**setting_values('planner', Objective, self._p))
 
     def part_callback(self, part: str, cls, data: bytes) -> None:
         try:

@@ -20,14 +20,14 @@ DESIGN = REPO / 'docs' / 'design.md'
 #: EXACT names that module alone (the package forest_model is base, its new modules are not).
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ('base', ('forest_model', 'forest_model.types', 'forest_model.errors',
-              'forest_model.geometry', 'forest_model.checkpoints')),
+              'forest_model.settings', 'forest_model.geometry', 'forest_model.checkpoints')),
     ('data', ('forest_model.sim', 'forest_model.bag', 'forest_model.stage1',
               'forest_model.armbench')),
     ('model', ('forest_model.world', 'forest_model.dlo')),
     ('application', ('forest_model.train', 'forest_model.online', 'forest_model.planning')),
     ('evaluation', ('forest_model.evaluation',)),
-    ('cli', ('forest_model.cli', 'forest_model.bench_cli', 'forest_model.demo',
-             'forest_model.launch')),
+    ('cli', ('forest_model.cli', 'forest_model.commands', 'forest_model.bench_cli',
+             'forest_model.demo', 'forest_model.launch')),
     ('ros', ('forest_ros',)),
     ('scripts', ('bench', 'tools')),
 )
@@ -43,7 +43,7 @@ ROS_SUFFIXES = ('_msgs', '_srvs', '_interfaces')
 
 #: The only module that imports by name at run time: `forest` loads just the subcommand it
 #: runs, so that `forest --help` does not import torch.
-DYNAMIC_IMPORTS_ALLOWED = {'forest_model.cli'}
+DYNAMIC_IMPORTS_ALLOWED = {'forest_model.commands'}
 
 
 def _modules() -> dict[str, Path]:
@@ -138,6 +138,8 @@ def test_no_module_imports_a_higher_layer():
     wrong = []
     for module, path in MODULES.items():
         own = layer_of(module)
+        if own is None:   # test_every_module_has_a_layer names it
+            continue
         for imp in _imports(module, path):
             for target in imp.targets:
                 theirs = layer_of(target)

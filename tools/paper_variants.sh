@@ -3,10 +3,11 @@
 #
 # Train the FOREST variants of the paper's tables (`forest paper-tables --variants WORK_DIR`):
 #   tools/paper_variants.sh [WORK_DIR] [NAME...]      (default /tmp/forest_variants, all)
-# NAME: J (the reference, trained like the others), DI, SI, J-noRGB, J-noProp, J-noRGB-noProp,
-# paper-arch (no slot prior, no intent map, no residual prior, epsilon prediction). Each is
-# WORK_DIR/forest_<NAME>.pt (about 4.6 MB; not tracked), trained with the recipe cpu-ablation
-# (forest_model/train/recipes.py: the cpu recipe at 2000 world steps) on the cpu recipe's data
+# NAME: a variant of forest_model/train/recipes.py's ABLATIONS (J, the reference trained like
+# the others, DI, SI, J-noRGB, J-noProp, J-noRGB-noProp, paper-arch), each a recipe of its own
+# (ABLATION_RECIPES: cpu-ablation, the cpu recipe at 2000 world steps, with the variant's
+# switches). Each is WORK_DIR/forest_<NAME>.pt (about 4.6 MB; not tracked), trained on the cpu
+# recipe's data
 # (simulated into WORK_DIR by forest_model/train/make_checkpoint.sh's data steps, or reused
 # when WORK_DIR/cache exists) with the shipped model's mask VAE, so that the variants differ
 # in the one switch only. About 9 minutes per variant on a 2-core CPU; an existing file is
@@ -16,24 +17,19 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 work="${1:-/tmp/forest_variants}"
 shift || true
-names=("$@")
-[ ${#names[@]} -gt 0 ] || names=(J DI SI J-noRGB J-noProp J-noRGB-noProp paper-arch)
 mkdir -p "$work"
 [ -f "$work/cache/index.json" ] || STAGES=data "$root/forest_model/train/make_checkpoint.sh" "$work"
-for name in "${names[@]}"; do
-  case "$name" in
-    J) flags=() ;;
-    DI|SI) flags=(--variant "$name") ;;
-    J-noRGB) flags=(--no-rgb) ;;
-    J-noProp) flags=(--no-props) ;;
-    J-noRGB-noProp) flags=(--no-rgb --no-props) ;;
-    paper-arch) flags=(--no-slot-prior --no-residual-prior --no-intent-map --prediction epsilon) ;;
-    *) echo "paper_variants.sh: unknown variant $name" >&2; exit 2 ;;
-  esac
+# name recipe, one line per variant asked for (all by default); an unknown name is an error
+"$root/.venv/bin/python" -c 'import sys
+from forest_model.train.recipes import ABLATION_RECIPES as R
+bad = [n for n in sys.argv[1:] if n not in R]
+sys.exit(f"paper_variants.sh: unknown variant(s) {bad}; expected {list(R)}") if bad else None
+print("\n".join(f"{n} {R[n]}" for n in (sys.argv[1:] or R)))' "$@" |
+while read -r name recipe; do
   [ -f "$work/forest_$name.pt" ] && { echo "$work/forest_$name.pt exists, kept"; continue; }
-  echo "== $name"
+  echo "== $name (recipe $recipe)"
   "$root/.venv/bin/torchrun" --standalone --nproc-per-node 2 -m forest_model.cli \
-      train --stage world --recipe cpu-ablation --cache "$work/cache" --threads 1 \
+      train --stage world --recipe "$recipe" --cache "$work/cache" --threads 1 \
       --vae "$root/forest_model/checkpoints/forest_cpu_j.pt" --out "$work/$name.full.pt" \
-      --export "$work/forest_$name.pt" ${ITERS:+--iters "$ITERS"} "${flags[@]}"
+      --export "$work/forest_$name.pt" ${ITERS:+--iters "$ITERS"} </dev/null
 done

@@ -29,13 +29,15 @@ from forest_model.evaluation.runner import (
     score_events,
 )
 from forest_model.evaluation.samples import finite_json, stage1_samples
+from forest_model.settings import add_arguments as add_arguments_of
+from forest_model.settings import override, values_from
 from forest_model.stage1.build import Stage1Config
 from forest_model.stage1.options import add_induct_arguments
 from forest_model.world.model import WorldModel
 from forest_model.world.sampling import PAPER_SAMPLING, SamplingConfig
 
-__all__ = ['NODE_BASELINE', 'PROTOCOL_BASELINES', 'PROTOCOL_ITEMS', 'add_arguments',
-           'evaluate', 'run']
+__all__ = ['NODE_BASELINE', 'PRODUCT_SETTINGS', 'PROTOCOL_BASELINES', 'PROTOCOL_ITEMS',
+           'add_arguments', 'evaluate', 'run']
 
 #: Copy-paste + gravity on the item read from the induct image (the node's item): the
 #: baseline of the product protocol and what foresight_node's fallback publishes.
@@ -43,6 +45,9 @@ NODE_BASELINE = 'cp_gravity_node'
 #: The new item each protocol scores (stage1.sample.ITEM_SOURCES) and its baseline method.
 PROTOCOL_ITEMS = {'product': 'induct', 'paper': 'post'}
 PROTOCOL_BASELINES = {'product': NODE_BASELINE, 'paper': 'cp_gravity'}
+#: the sampling settings of the product protocol the command line sets (--seed: both).
+PRODUCT_SETTINGS = ('steps', 'samples', 'direct_strength', 'sweep_strength', 'prior_decode',
+                    'snap_iou', 'new_snap_iou')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -63,22 +68,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "'forest'), at the paper's (1 sample of 50 DDIM steps from pure "
                              "noise, plain decoding, no keep-in-place; method 'forest_paper'), "
                              'or both side by side (default)')
-    parser.add_argument('--seed', type=int, default=0, help='sampling seed (default 0)')
+    add_arguments_of(parser, SamplingConfig, ['seed'])
     prod = parser.add_argument_group(
         "the product protocol's settings (default: the checkpoint's sampling config)")
-    prod.add_argument('--steps', type=int, metavar='N', help='denoising steps')
-    prod.add_argument('--samples', type=int, metavar='N',
-                      help='samples per prediction (the medoid sample is scored)')
-    prod.add_argument('--direct-strength', type=float, metavar='S',
-                      help='SDEdit strength of direct inserts in (0, 1] (1: from pure noise)')
-    prod.add_argument('--sweep-strength', type=float, metavar='S',
-                      help='the same for sweep inserts')
-    prod.add_argument('--prior-decode', choices=('on', 'off'),
-                      help='prior-corrected decoding')
-    prod.add_argument('--snap-iou', type=float, metavar='IOU',
-                      help='keep-in-place threshold, 0 = off')
-    prod.add_argument('--new-snap-iou', type=float, metavar='IOU',
-                      help="the new item's keep-at-prior threshold, 0 = off")
+    add_arguments_of(prod, SamplingConfig, PRODUCT_SETTINGS, from_checkpoint=True)
     add_induct_arguments(parser)
     unseen = parser.add_argument_group(
         'a second test set from another world (reported beside --bags; nothing is chosen on it)')
@@ -118,13 +111,8 @@ def _dlo_path(args: argparse.Namespace) -> Path | None:
 
 def sampling_of(args: argparse.Namespace, model: WorldModel) -> SamplingConfig:
     """The checkpoint's sampling config with the command line's settings."""
-    prior = None if args.prior_decode is None else args.prior_decode == 'on'
     try:
-        return model.sampling.with_(steps=args.steps, samples=args.samples, seed=args.seed,
-                                    direct_strength=args.direct_strength,
-                                    sweep_strength=args.sweep_strength, prior_decode=prior,
-                                    snap_iou=args.snap_iou,
-                                    new_snap_iou=getattr(args, 'new_snap_iou', None))
+        return override(model.sampling, values_from(args, SamplingConfig))
     except ConfigError as exc:
         raise InvalidInputError(f'sampling: {exc}') from exc
 

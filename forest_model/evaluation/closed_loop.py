@@ -44,7 +44,13 @@ from forest_model.dlo import DloPredictor
 from forest_model.errors import ConfigError, ForestError, InvalidInputError
 from forest_model.geometry import copy_paste_gravity, lo_from_masks, lo_from_state
 from forest_model.online.engine import ForesightEngine, StowQuery
-from forest_model.planning import PLANNER_OBJECTIVE, Objective, choose, propose_candidates
+from forest_model.planning import (
+    PLANNER,
+    PLANNER_OBJECTIVE,
+    Objective,
+    choose,
+    propose_candidates,
+)
 from forest_model.sim.catalogue import ItemSpec, sample_bin, sample_item
 from forest_model.sim.family import BASE, CellSetting, draw_cell, family
 from forest_model.sim.generate import cell_physics, fill_bin, world_pieces
@@ -66,7 +72,7 @@ __all__ = ['ClosedLoopConfig', 'Decision', 'POLICIES', 'PLANNER_SAMPLES', 'PLANN
 POLICIES = ('random', 'heuristic', 'cp_gravity', 'dlo_cpg', 'forest', 'forest_geometric',
             'forest_node', 'oracle')
 #: planner_node's defaults (forest_ros/params.py, table 'planner'): 2 steps x 4 samples.
-PLANNER_STEPS, PLANNER_SAMPLES = 2, 4
+PLANNER_STEPS, PLANNER_SAMPLES = PLANNER.steps, PLANNER.samples
 #: The grid the candidates and the CP+G masks are laid out on (planner_node's).
 GRID = 64
 #: Purposes of the seed sequences [seed, bin, (stow,) purpose, ...].
@@ -87,8 +93,8 @@ class ClosedLoopConfig:
     first_bin: int = 0
     budget: int = 8              # stows per bin at most
     oracle_seeds: int = 3
-    positions: int = 5           # direct-insert candidates (planner_node's default)
-    sweeps: int = 3              # sweep candidates
+    positions: int = PLANNER.positions   # direct-insert candidates (planner_node's default)
+    sweeps: int = PLANNER.sweeps         # sweep candidates
     height_px: int = 64          # rendered image height (the cpu recipe's data)
     max_items: int = 15          # items a bin may hold (the world model's capacity)
     score_all: bool = True       # record the oracle's values of every policy's candidates

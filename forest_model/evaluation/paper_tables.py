@@ -41,18 +41,18 @@ from forest_model.evaluation.multistow import build_chains, rollout_chains
 from forest_model.evaluation.predictors import Predictor, baseline_predictors, forest_predictor
 from forest_model.evaluation.runner import Scored, dlo_table, score_events
 from forest_model.stage1.sample import Sample
+from forest_model.train.recipes import ABLATIONS
 from forest_model.world.model import WorldModel
 from forest_model.world.sampling import PAPER_SAMPLING
 
 __all__ = ['LABELS', 'PAPER_EXTRA', 'SHIPPED', 'VARIANTS', 'Rollouts', 'claims', 'compute',
            'model_predictors']
 
-#: the variants tools/paper_variants.sh writes as DIR/forest_<name>.pt, and their labels.
-VARIANTS = {
-    'J': 'J (2k)', 'DI': 'DI (2k)', 'SI': 'SI (2k)', 'J-noRGB': 'J w/o RGB (2k)',
-    'J-noProp': 'J w/o Prop (2k)', 'J-noRGB-noProp': 'J w/o RGB + Prop (2k)',
-    'paper-arch': "J, paper's architecture (2k)",
-}
+#: the variants (train/recipes.ABLATIONS) tools/paper_variants.sh writes as
+#: DIR/forest_<name>.pt, and their labels.
+_VARIANT_LABELS = {'J-noRGB': 'J w/o RGB', 'J-noProp': 'J w/o Prop',
+                   'J-noRGB-noProp': 'J w/o RGB + Prop', 'paper-arch': "J, paper's architecture"}
+VARIANTS = {name: f'{_VARIANT_LABELS.get(name, name)} (2k)' for name in ABLATIONS}
 #: the shipped checkpoint's name in the tables.
 SHIPPED = 'J-shipped'
 LABELS = {'copy_paste': 'CP', 'cp_gravity': 'CP+G', 'DI+SI': 'DI / SI (2k)',

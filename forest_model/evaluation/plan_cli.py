@@ -6,7 +6,6 @@ from __future__ import annotations
 import argparse
 from functools import partial
 import json
-import math
 from pathlib import Path
 import shlex
 import sys
@@ -18,8 +17,6 @@ from forest_model.checkpoints import default_dlo_path, default_world_model_path
 from forest_model.dlo import DloPredictor
 from forest_model.errors import InvalidInputError
 from forest_model.evaluation.closed_loop import (
-    PLANNER_SAMPLES,
-    PLANNER_STEPS,
     POLICIES,
     VALIDATION_SEED,
     ClosedLoopConfig,
@@ -36,7 +33,9 @@ from forest_model.evaluation.closed_loop_report import (
 )
 from forest_model.evaluation.samples import finite_json
 from forest_model.online.engine import ForesightEngine
-from forest_model.planning import DLO_SOURCES, PLANNER_OBJECTIVE, Objective
+from forest_model.planning import Objective, PlannerConfig
+from forest_model.settings import add_arguments as add_arguments_of
+from forest_model.settings import values_from
 from forest_model.sim.family import BASE, FAMILIES, family
 from forest_model.stage1.build import Stage1Config
 from forest_model.world.model import WorldModel
@@ -44,6 +43,8 @@ from forest_model.world.model import WorldModel
 __all__ = ['add_arguments', 'load_policies', 'run']
 
 DEFAULT_POLICIES = tuple(p for p in POLICIES if p != 'forest_node')
+#: plan-eval's names of the Objective settings (planner_node: objective, sweep_cost_m).
+OBJECTIVE_FLAGS = {'dlo': '--objective', 'sweep_cost_m': '--sweep-cost'}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -77,30 +78,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--oracle-seeds', type=int, default=3, metavar='N',
                         help="noise seeds the oracle executes each candidate with (its own, "
                              "never the evaluation's; default 3)")
-    parser.add_argument('--positions', type=int, default=5, metavar='N',
-                        help="direct-insert candidates per stow (default 5, planner_node's)")
-    parser.add_argument('--sweeps', type=int, default=3, metavar='N',
-                        help="sweep candidates per stow (default 3, planner_node's)")
-    parser.add_argument('--steps', type=int, default=PLANNER_STEPS, metavar='N',
-                        help=f"FOREST's denoising steps (default {PLANNER_STEPS}, the planner's)")
-    parser.add_argument('--samples', type=int, default=PLANNER_SAMPLES, metavar='N',
-                        help=f"FOREST's samples per candidate (default {PLANNER_SAMPLES}, the "
-                             "planner's)")
-    default = PLANNER_OBJECTIVE
-    parser.add_argument('--objective', choices=DLO_SOURCES, default=default.dlo,
-                        help="the DLO the forest policies rank by: the learned DLO predictor's "
-                             'on the predicted masks or their geometric DLO (default '
-                             f"{default.dlo}, the planner's; forest_geometric always uses the "
-                             'geometric one)')
-    parser.add_argument('--confidence-weight', type=float, default=default.confidence_weight,
-                        metavar='M',
-                        help="meters of DLO traded for a confidence of 1 in the forest "
-                             f"policies' choice (default {default.confidence_weight:g}, the "
-                             "planner's)")
-    parser.add_argument('--sweep-cost', type=float, default=default.sweep_cost_m, metavar='M',
-                        help="meters subtracted from a sweep candidate's score in the forest "
-                             f"policies' choice (default {default.sweep_cost_m:g}, the "
-                             "planner's)")
+    add_arguments_of(parser, PlannerConfig, note="the planner's:")
+    add_arguments_of(parser, Objective, note="the forest policies' choice (the planner's):",
+                     flags=OBJECTIVE_FLAGS)
     parser.add_argument('--checkpoint', metavar='CKPT',
                         help='FOREST world-model checkpoint (default: the shipped one)')
     parser.add_argument('--dlo', metavar='DLO.pt',
@@ -137,14 +117,9 @@ def _check(args: argparse.Namespace) -> tuple[str, ...]:
     if not names or unknown:
         raise InvalidInputError(f'--policies: unknown {unknown or "(none given)"}; expected '
                                 f'a comma-separated list of {", ".join(POLICIES)}')
-    for flag, value, low in (('--steps', args.steps, 1), ('--samples', args.samples, 1),
-                             ('--workers', args.workers, 1), ('--threads', args.threads, 1)):
+    for flag, value, low in (('--workers', args.workers, 1), ('--threads', args.threads, 1)):
         if value < low:
             raise InvalidInputError(f'{flag}: expected >= {low}, got {value}')
-    for flag, value in (('--confidence-weight', args.confidence_weight),
-                        ('--sweep-cost', args.sweep_cost)):
-        if not 0 <= value < math.inf:
-            raise InvalidInputError(f'{flag}: expected a finite number >= 0, got {value}')
     if args.fill_max is not None and not 0.05 <= args.fill_max <= 1:
         raise InvalidInputError(f'--fill-max: expected in [0.05, 1], got {args.fill_max}')
     for flag, path in (('--checkpoint', args.checkpoint), ('--dlo', args.dlo)):
@@ -156,17 +131,17 @@ def _check(args: argparse.Namespace) -> tuple[str, ...]:
 def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     names = _check(args)
+    planner = PlannerConfig(**values_from(args, PlannerConfig))
+    objective = Objective(**values_from(args, Objective, flags=OBJECTIVE_FLAGS))
     cfg = ClosedLoopConfig(seed=args.seed, bins=args.bins, first_bin=args.first_bin,
                            budget=args.budget, oracle_seeds=args.oracle_seeds,
                            positions=args.positions, sweeps=args.sweeps,
                            height_px=args.height, fill_max=args.fill_max, family=args.world)
     cfg.validate()
-    objective = Objective(dlo=args.objective, confidence_weight=args.confidence_weight,
-                          sweep_cost_m=args.sweep_cost)
     torch.set_num_threads(args.threads)
     checkpoint = args.checkpoint or str(default_world_model_path())
     dlo_path = args.dlo or str(default_dlo_path())
-    make = partial(load_policies, names, checkpoint, dlo_path, args.steps, args.samples,
+    make = partial(load_policies, names, checkpoint, dlo_path, planner.steps, planner.samples,
                    objective, family(args.world).induct_px_per_m)
     records, summaries = run_closed_loop(cfg, make, workers=args.workers,
                                          progress=not args.no_progress, keep_snapshots=True)
@@ -176,8 +151,8 @@ def run(args: argparse.Namespace) -> int:
         if Path(sys.argv[0]).name == 'forest' else 'forest plan-eval (called in process)',
         **{k: v for k, v in cfg.__dict__.items() if k != 'physics'},
         'policies': list(names), 'checkpoint': checkpoint, 'dlo': dlo_path,
-        'forest': f'{args.steps} steps x {args.samples} samples, seed 0, K candidates in one '
-                  'batched call, planning.choose',
+        'forest': f'{planner.steps} steps x {planner.samples} samples, seed 0, K candidates '
+                  'in one batched call, planning.choose',
         'objective': objective.to_dict(),
         'workers': args.workers}
     metrics['seconds'] = time.perf_counter() - t0

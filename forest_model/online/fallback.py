@@ -33,6 +33,7 @@ import threading
 from scipy import stats
 
 from forest_model.errors import ConfigError
+from forest_model.settings import check, setting
 from forest_model.types import StowMode
 
 __all__ = ['FALLBACK_MODEL', 'FallbackMonitor', 'FallbackRule', 'ModeComparison', 'mode_name',
@@ -49,29 +50,24 @@ def mode_name(mode: StowMode | int) -> str:
 
 @dataclass(frozen=True)
 class FallbackRule:
-    """The decision rule's settings (see the module docstring).
+    """The decision rule's settings (see the module docstring)."""
 
-    :param window: the last this many scored stows of a mode are compared.
-    :param min_count: no switch to fallback on fewer scored stows of the mode.
-    :param confidence: level of the one-sided upper bound, in (0.5, 1).
-    :param margin: N-IoU by which FOREST must beat CP+G.
-    """
-
-    window: int = 50
-    min_count: int = 20
-    confidence: float = 0.95
-    margin: float = 0.0
+    window: int = setting(50, 'the last this many scored stows of a mode are compared',
+                          low=2, high=100000)
+    min_count: int = setting(20, 'no switch to CP+G on fewer scored stows of the mode '
+                             '(2..window)', low=2, high=100000)
+    confidence: float = setting(0.95, 'confidence of the one-sided upper bound (Student t) of '
+                                'the mean N-IoU difference FOREST - CP+G that must lie below '
+                                'the margin to switch', low=0.5, high=1.0, low_open=True,
+                                high_open=True)
+    margin: float = setting(0.0, 'N-IoU by which FOREST must beat CP+G; back to FOREST when '
+                            "the window's mean difference reaches it", low=-1.0, high=1.0)
 
     def __post_init__(self):
-        if not int(self.window) >= 2:
-            raise ConfigError(f'window: expected >= 2 stows, got {self.window}')
+        check(self)
         if not 2 <= int(self.min_count) <= int(self.window):
             raise ConfigError(f'min_count: expected 2..window ({self.window}), got '
                               f'{self.min_count}')
-        if not 0.5 < float(self.confidence) < 1.0:
-            raise ConfigError(f'confidence: expected in (0.5, 1), got {self.confidence}')
-        if not -1.0 <= float(self.margin) <= 1.0:
-            raise ConfigError(f'margin: expected N-IoU in [-1, 1], got {self.margin}')
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ['Backlog', 'Dropped', 'EventSynchronizer', 'LatencyStats', 'PriorityGate']
+__all__ = ['Backlog', 'Counts', 'Dropped', 'EventSynchronizer', 'LatencyStats', 'PriorityGate']
 
 
 @dataclass(frozen=True)
@@ -93,6 +93,27 @@ class EventSynchronizer:
         present = tuple(n for n in self.required if n in parts)
         missing = tuple(n for n in self.required if n not in parts)
         return Dropped(key, present, missing, reason)
+
+
+class Counts:
+    """Named event counters of a node; thread-safe."""
+
+    def __init__(self, names: Iterable[str]):
+        self._values = dict.fromkeys(names, 0)
+        self._lock = threading.Lock()
+
+    def add(self, *names: str) -> None:
+        with self._lock:
+            for name in names:
+                self._values[name] += 1
+
+    def __getitem__(self, name: str) -> int:
+        with self._lock:
+            return self._values[name]
+
+    def snapshot(self) -> dict[str, int]:
+        with self._lock:
+            return dict(self._values)
 
 
 class LatencyStats:

@@ -30,7 +30,7 @@ from typing import Any
 
 from forest_model.online.sync import Dropped, EventSynchronizer
 
-__all__ = ['POST_PARTS', 'PRE_PARTS', 'Action', 'StowTracker']
+__all__ = ['POST_PARTS', 'PRE_PARTS', 'Action', 'StowTracker', 'stow_of']
 
 PRE_PARTS = ('context', 'pre_image', 'pre_masks', 'induct_image')
 POST_PARTS = ('post_image', 'post_masks')
@@ -90,7 +90,7 @@ class StowTracker:
             new = self._stow_id_of(value) if part == 'context' else ''
             if key in self._conflicted:
                 return Action('reject', key, new, message=(
-                    f'stamp {key}: {part}{_of(new)} refused, the stamp is used by two stows '
+                    f'stamp {key}: {part}{stow_of(new)} refused, the stamp is used by two stows '
                     '(duplicate stamp)'), stow_ids=(new,) if new else ())
             known = self._known_stow(key)
             if known is not None:
@@ -104,7 +104,7 @@ class StowTracker:
                 self._failed[key] = known
                 return Action('conflict', key, known, stow_ids=tuple(i for i in (known, new) if i),
                               message=(
-                    f'duplicate stamp {key}: a second {part}{_of(new)} arrived for stow '
+                    f'duplicate stamp {key}: a second {part}{stow_of(new)} arrived for stow '
                     f'{known!r}, which is complete already; both refused and the prediction '
                     f'of {known!r} retracted (parts of two stows cannot be told apart)'))
             present = self._pre.get(key) or {}
@@ -116,7 +116,7 @@ class StowTracker:
                 self._pre.discard(key)
                 self._conflict(key, now)
                 return Action('conflict', key, ids[0] if ids else '', stow_ids=ids, message=(
-                    f'duplicate stamp {key}: a second {part}{_of(new)} arrived while stow(s) '
+                    f'duplicate stamp {key}: a second {part}{stow_of(new)} arrived while stow(s) '
                     f'{", ".join(repr(i) for i in ids) or "(no context yet)"} pending; both '
                     f'refused (parts of two stows cannot be told apart)'))
             complete, _ = self._pre.add(key, part, value, now)
@@ -308,5 +308,6 @@ class StowTracker:
             store.popitem(last=False)
 
 
-def _of(stow_id: str) -> str:
-    return f' of stow {stow_id!r}' if stow_id else ''
+def stow_of(stow_id: str) -> str:
+    """' (stow 'ID')' for messages, '' when the stow is not known."""
+    return f' (stow {stow_id!r})' if stow_id else ''

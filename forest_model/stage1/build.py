@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 
 from forest_model.errors import ConfigError, InvalidInputError
+from forest_model.settings import check, setting
 from forest_model.stage1.canonical import (
     INDUCT_PX_PER_M,
     INDUCT_THRESHOLD,
@@ -65,18 +66,20 @@ class Stage1Config:
     match: MatchConfig = field(default_factory=MatchConfig)
     filter: FilterConfig = field(default_factory=FilterConfig)
     embedder: str = 'opencv'
-    induct_px_per_m: float | None = None
-    induct_threshold: float = INDUCT_THRESHOLD
+    induct_px_per_m: float | None = setting(
+        None, 'induct camera scale in pixels per meter at the tray, with which item sizes are '
+        "read from induct images (the simulator's base world renders at the default; a real "
+        "cell's induct camera sets its own)", low=0.0, low_open=True, metavar='PX',
+        none_means=INDUCT_PX_PER_M)
+    induct_threshold: float = setting(
+        INDUCT_THRESHOLD, 'item/tray colour distance (CIE Lab) above which an induct pixel is '
+        "the item's; the tray colour is measured on the image border", low=0.0, high=200.0,
+        low_open=True, high_open=True, metavar='LAB')
 
     def __post_init__(self):
         if not 8 <= int(self.resolution) <= 1024:
             raise ConfigError(f'resolution: expected 8..1024, got {self.resolution}')
-        if self.induct_px_per_m is not None and not float(self.induct_px_per_m) > 0:
-            raise ConfigError(f'induct_px_per_m: expected > 0 pixels per meter, got '
-                              f'{self.induct_px_per_m}')
-        if not 0 < float(self.induct_threshold) < 200:
-            raise ConfigError(f'induct_threshold: expected a Lab distance in (0, 200), got '
-                              f'{self.induct_threshold}')
+        check(self)
 
     def to_dict(self) -> dict:
         return asdict(self)

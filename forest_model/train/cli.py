@@ -49,13 +49,15 @@ from typing import Any
 import torch
 
 from forest_model.errors import CheckpointError, ConfigError, InvalidInputError
+from forest_model.settings import add_arguments as add_arguments_of
+from forest_model.settings import override, values_from
 from forest_model.stage1.cache import SampleCache
 from forest_model.stage1.sample import ITEM_SOURCES, with_item
 from forest_model.train import distributed, dlo_train
 from forest_model.train.curves import save_curves
 from forest_model.train.data import encode_samples, select_samples, slot_masks, split_holdout
 from forest_model.train.placement_train import train_placement
-from forest_model.train.recipes import RECIPES, InitFrom, Recipe, recipe
+from forest_model.train.recipes import RECIPES, InitFrom, Recipe, prior_free_sampling, recipe
 from forest_model.train.vae_train import train_vae
 from forest_model.train.world_train import export_checkpoint, train_world
 from forest_model.world.checkpoint import (
@@ -76,8 +78,11 @@ from forest_model.world.placement import (
 from forest_model.world.sampling import SamplingConfig
 from forest_model.world.vae import load_vae, vae_from_state
 
-__all__ = ['MIN_TRAIN_STOWS', 'add_arguments', 'auto_threads', 'load_placement',
+__all__ = ['MIN_TRAIN_STOWS', 'TRAIN_SAMPLING', 'add_arguments', 'auto_threads', 'load_placement',
            'resolve_recipe', 'run']
+
+#: the sampling settings `forest train` stores in a world checkpoint other than the recipe's.
+TRAIN_SAMPLING = ('direct_strength', 'sweep_strength', 'snap_iou', 'new_snap_iou')
 
 #: world stage: the fewest stows the held-out split leaves for training.
 MIN_TRAIN_STOWS = 20
@@ -151,16 +156,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     over.add_argument('--width', type=int, help='world: DiT token width (a multiple of heads)')
     over.add_argument('--patch', type=int, help='world: patch size on the latent grid (must '
                       'divide R / 8)')
-    over.add_argument('--direct-strength', type=float,
-                      help='world: SDEdit strength of direct inserts stored in the checkpoint '
-                           '(1 = from pure noise, the paper)')
-    over.add_argument('--sweep-strength', type=float,
-                      help='world: the same for sweep inserts')
-    over.add_argument('--snap-iou', type=float,
-                      help='world: keep-in-place threshold stored in the checkpoint (0 = off)')
-    over.add_argument('--new-snap-iou', type=float,
-                      help="world: the new item's keep-at-prior threshold stored in the "
-                           'checkpoint (0 = off)')
+    add_arguments_of(over, SamplingConfig, TRAIN_SAMPLING, from_checkpoint=True,
+                     note='world: stored in the checkpoint:', left_to="the recipe's")
     parser.add_argument('--resume', action='store_true',
                         help='continue from --out if it exists (same recipe and --iters)')
     parser.add_argument('--export', help='world only: also write the slim shipped file '
@@ -219,20 +216,16 @@ def resolve_recipe(args: argparse.Namespace, init: dict[str, Any] | None = None)
         sampling = SamplingConfig.from_dict(init['sampling'])
         base = base.with_(init=InitFrom.of_file(args.init, init.get('step', 0)))
     if not (model.slot_prior or model.residual_prior):
-        # No prior to start SDEdit from or to decode against (the paper's architecture): the
-        # checkpoint samples from pure noise with plain decoding.
         for flag in ('direct_strength', 'sweep_strength'):
             value = getattr(args, flag)
             if value is not None and value != 1.0:
                 raise ConfigError(f'--{flag.replace("_", "-")}: a model without slot prior and '
                                   f'residual prior samples from pure noise (strength 1), got '
                                   f'{value}')
-        sampling = sampling.with_(direct_strength=1.0, sweep_strength=1.0, prior_decode=False)
+    sampling = prior_free_sampling(model, sampling)
     out = base.with_(model=model, seed=args.seed, item=getattr(args, 'item', None),
-                     sampling=sampling.with_(direct_strength=args.direct_strength,
-                                             sweep_strength=args.sweep_strength,
-                                             snap_iou=args.snap_iou,
-                                             new_snap_iou=getattr(args, 'new_snap_iou', None)))
+                     sampling=override(sampling, values_from(args, SamplingConfig,
+                                                             TRAIN_SAMPLING)))
     out = out.with_(args.stage, iters=args.iters, batch_size=args.batch_size, lr=args.lr)
     return out.with_('world', eval_every=args.eval_every, holdout=args.holdout)
 

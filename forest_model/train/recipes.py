@@ -19,8 +19,9 @@ from forest_model.stage1.sample import ITEM_SOURCES
 from forest_model.world.config import WorldConfig, preset
 from forest_model.world.sampling import PAPER_SAMPLING, SamplingConfig
 
-__all__ = ['DataRecipe', 'DloRecipe', 'InitFrom', 'PlacementRecipe', 'RECIPES',
-           'RETIRED_FIELDS', 'Recipe', 'VAERecipe', 'WorldRecipe', 'recipe']
+__all__ = ['ABLATIONS', 'ABLATION_RECIPES', 'DataRecipe', 'DloRecipe', 'InitFrom',
+           'PAPER_ARCHITECTURE', 'PlacementRecipe', 'RECIPES', 'RETIRED_FIELDS', 'Recipe',
+           'VAERecipe', 'WorldRecipe', 'prior_free_sampling', 'recipe']
 
 #: fields of earlier recipes that are gone (docs/experiments/2026-12-18-retired-knobs.md),
 #: per stage, with the value that means what the code does now: a stored recipe carrying it
@@ -210,6 +211,21 @@ _CPU = Recipe(name='cpu', model=preset('cpu'), processes=2,
                                       sweep_strength=0.8, prior_decode=True, snap_iou=0.6,
                                       new_snap_iou=0.3))
 
+#: the paper's architecture as written: no slot prior, no intent map, no residual prior,
+#: epsilon prediction (and so no learned placement prior).
+PAPER_ARCHITECTURE = {'prediction': 'epsilon', 'slot_prior': False, 'residual_prior': False,
+                      'intent_map': False, 'learned_prior': False}
+
+
+def prior_free_sampling(model: WorldConfig, sampling: SamplingConfig) -> SamplingConfig:
+    """sampling fit for model: a model with neither slot prior nor residual prior has no
+    prior to start SDEdit from or to decode against, so it samples from pure noise with plain
+    decoding; other models keep sampling."""
+    if model.slot_prior or model.residual_prior:
+        return sampling
+    return sampling.with_(direct_strength=1.0, sweep_strength=1.0, prior_decode=False)
+
+
 RECIPES: dict[str, Recipe] = {
     'cpu': _CPU,
     # The paper's architecture as written (no slot prior, no intent map, no residual prior,
@@ -217,9 +233,7 @@ RECIPES: dict[str, Recipe] = {
     # protocol: the baseline the cpu recipe's deviations are measured against.
     'cpu-paper-arch': Recipe(
         name='cpu-paper-arch', processes=2, sampling=PAPER_SAMPLING,
-        model=preset('cpu').with_(name='cpu-paper-arch', prediction='epsilon',
-                                  slot_prior=False, residual_prior=False, intent_map=False,
-                                  learned_prior=False)),
+        model=preset('cpu').with_(name='cpu-paper-arch', **PAPER_ARCHITECTURE)),
     # The cpu recipe at a quarter of its world-model budget, for the paper's variant and
     # ablation tables (tools/paper_variants.sh): every variant (DI, SI, J w/o RGB, w/o Prop,
     # w/o both, the paper's architecture) and a FOREST-J reference are trained alike on the
@@ -252,6 +266,26 @@ RECIPES: dict[str, Recipe] = {
                  .with_('dlo', iters=500, lr=3e-4)
                  .with_('placement', iters=500, lr=5e-4),
 }
+
+
+#: The variants of the paper's tables (`forest paper-tables --variants`, trained by
+#: tools/paper_variants.sh): name -> the model switches its recipe changes on cpu-ablation
+#: (J: none, the reference trained alike).
+ABLATIONS: dict[str, dict[str, Any]] = {
+    'J': {}, 'DI': {'variant': 'DI'}, 'SI': {'variant': 'SI'}, 'J-noRGB': {'use_rgb': False},
+    'J-noProp': {'use_props': False}, 'J-noRGB-noProp': {'use_rgb': False, 'use_props': False},
+    'paper-arch': PAPER_ARCHITECTURE,
+}
+#: variant name -> its recipe.
+ABLATION_RECIPES = {name: 'cpu-ablation' if not changes else f'cpu-ablation-{name}'
+                    for name, changes in ABLATIONS.items()}
+for _name, _changes in ABLATIONS.items():
+    if _changes:
+        _base = RECIPES['cpu-ablation']
+        _model = _base.model.with_(**_changes)
+        RECIPES[ABLATION_RECIPES[_name]] = _base.with_(
+            name=ABLATION_RECIPES[_name], model=_model,
+            sampling=prior_free_sampling(_model, _base.sampling))
 
 
 def recipe(name: str) -> Recipe:

@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 from forest_model.errors import ConfigError
+from forest_model.settings import check, setting
 
 __all__ = ['PAPER_SAMPLING', 'RETIRED_FIELDS', 'SamplingConfig']
 
@@ -24,42 +25,34 @@ RETIRED_FIELDS = {'sampler': 'ddim', 'direct_guidance': 1.0, 'sweep_guidance': 1
 class SamplingConfig:
     """Steps, samples and decoding switches of one prediction."""
 
-    #: denoiser passes of a chain started from pure noise (fewer at strength < 1).
-    steps: int = 50
-    #: samples per intent; with several, the medoid sample's masks are returned.
-    samples: int = 1
-    seed: int = 0
-    #: SDEdit strength in (0, 1] of direct inserts: 1 starts the chain from pure noise (the
-    #: paper); s < 1 starts it from the slot prior noised to the timestep at fraction s of
-    #: the chain and runs only the last s of the steps.
-    direct_strength: float = 1.0
-    #: the same for sweep inserts.
-    sweep_strength: float = 1.0
-    #: prior-corrected decoding (world/model.py): a slot's probability is its prior mask plus
-    #: what the decoder changes between the prior latent and the sampled one.
-    prior_decode: bool = False
-    #: keep-in-place threshold (0 = off): a pre-existing slot predicted with IoU >= snap_iou
-    #: to its pre-stow mask is returned as that mask.
-    snap_iou: float = 0.0
-    #: keep-at-prior threshold of the new item (0 = off): a new item sampled with IoU >=
-    #: new_snap_iou to its slot prior (copy-paste + gravity, or the learned placement prior
-    #: of a model with learned_prior) is returned as that prior mask; the pre-existing items
-    #: keep the sample's.
-    new_snap_iou: float = 0.0
+    steps: int = setting(50, 'denoising steps (DDIM) of a chain started from pure noise '
+                         '(fewer run at strength < 1)', low=1, high=1000, metavar='N')
+    samples: int = setting(1, 'samples per prediction: the masks of the sample that agrees '
+                           'best with the others (the medoid) are returned', low=1, high=64,
+                           metavar='N')
+    seed: int = setting(0, 'sampling seed', low=0, high=2**31 - 1, metavar='S')
+    direct_strength: float = setting(
+        1.0, 'SDEdit strength of direct inserts: 1 starts the chain from pure noise (the '
+        'paper), s < 1 from the slot prior noised to the timestep at fraction s of the chain, '
+        'running only the last s of the steps', low=0.0, high=1.0, low_open=True, metavar='S',
+        from_checkpoint=True)
+    sweep_strength: float = setting(1.0, 'the same for sweep inserts', low=0.0, high=1.0,
+                                    low_open=True, metavar='S', from_checkpoint=True)
+    prior_decode: bool = setting(
+        False, "prior-corrected decoding (world/model.py): a slot's probability is its prior "
+        'mask plus what the decoder changes between the prior latent and the sampled one',
+        from_checkpoint=True)
+    snap_iou: float = setting(
+        0.0, 'keep-in-place threshold: a pre-existing item predicted with IoU >= it to its '
+        'pre-stow mask is returned as that mask (0 = off)', low=0.0, high=1.0, metavar='IOU',
+        from_checkpoint=True)
+    new_snap_iou: float = setting(
+        0.0, "the new item's keep-at-prior threshold: a new item sampled with IoU >= it to its "
+        'slot prior (copy-paste + gravity, or the learned placement prior) is returned as '
+        'that prior mask (0 = off)', low=0.0, high=1.0, metavar='IOU', from_checkpoint=True)
 
     def __post_init__(self):
-        if int(self.steps) < 1:
-            raise ConfigError(f'steps: expected >= 1, got {self.steps}')
-        if int(self.samples) < 1:
-            raise ConfigError(f'samples: expected >= 1, got {self.samples}')
-        for name in ('direct_strength', 'sweep_strength'):
-            value = float(getattr(self, name))
-            if not 0.0 < value <= 1.0:
-                raise ConfigError(f'{name}: must be in (0, 1], got {value}')
-        for name in ('snap_iou', 'new_snap_iou'):
-            value = float(getattr(self, name))
-            if not 0.0 <= value <= 1.0:
-                raise ConfigError(f'{name}: must be in [0, 1], got {value}')
+        check(self)
 
     @property
     def strengths(self) -> tuple[float, float]:

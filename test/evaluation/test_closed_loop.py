@@ -181,7 +181,7 @@ def test_cli_writes_outputs_and_refuses_bad_input(tmp_path, capsys):
                       ('--fill-max', '0.01')):
         assert main(['plan-eval', '--out', str(tmp_path), '--policies', 'heuristic', flag,
                      bad]) == 1
-        assert f'error: {flag}: expected' in capsys.readouterr().err, flag
+        assert f'error: {flag}: ' in capsys.readouterr().err, flag
 
 
 def test_forest_policies_choose_under_the_objective(engine, run):

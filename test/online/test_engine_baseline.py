@@ -4,33 +4,18 @@
 import numpy as np
 import pytest
 
-from forest_model.bag import iter_events
 from forest_model.errors import InvalidInputError
 from forest_model.geometry import copy_paste_gravity
-from forest_model.online.engine import ForesightEngine, StowQuery
+from forest_model.online.engine import ForesightEngine
 from forest_model.types import StowMode
 
-
-def _query(event):
-    return StowQuery(stow_id=event.stow_id, pre_rgb=event.pre_rgb, pre_labels=event.pre_labels,
-                     induct_rgb=event.induct_rgb, props=event.props,
-                     bin_width_m=event.bin_width_m, bin_height_m=event.bin_height_m)
-
-
-@pytest.fixture(scope='module')
-def events(sample_test_bag):
-    out = {}
-    for event in iter_events(sample_test_bag):
-        out.setdefault(event.intent.mode, event)
-        if len(out) == 2:
-            return out
-    raise AssertionError('sample bag lacks a mode')
+from .conftest import stow_query
 
 
 def test_baseline_answers_like_forest_with_cpg_masks(world_checkpoint, events):
     engine = ForesightEngine.load(world_checkpoint)
     for mode in StowMode:
-        query, intent = _query(events[mode]), events[mode].intent
+        query, intent = stow_query(events[mode]), events[mode].intent
         forest = engine.predict(query, [intent], steps=1, samples=1)[0]
         base = engine.predict_baseline(query, [intent, intent])
         assert len(base) == 2
@@ -48,7 +33,7 @@ def test_baseline_answers_like_forest_with_cpg_masks(world_checkpoint, events):
 
 
 def test_induct_scale_decides_the_item_size(world_checkpoint, events):
-    query = _query(events[StowMode.DIRECT_INSERT])
+    query = stow_query(events[StowMode.DIRECT_INSERT])
     default = ForesightEngine.load(world_checkpoint)
     assert default.stage1.induct_px_per_m is None
     item = default.prepare(query).item

@@ -17,22 +17,22 @@ def test_induct_scale_changes_what_the_node_accepts(ros_context, world_checkpoin
                                                     sample_test_bag):
     event = next(iter(iter_events(sample_test_bag)))
     answers = {}
-    for scale in (0.0, 800.0, 20.0):
+    for scale in (400.0, 800.0, 20.0):
         node = ForesightNode(context=ros_context, parameter_overrides=[
             Parameter('model_path', value=str(world_checkpoint)),
             Parameter('induct_px_per_m', value=scale)])
         try:
-            assert node.engine.stage1.induct_px_per_m == (scale or None)
+            assert node.engine.stage1.induct_px_per_m == scale
             answers[scale] = node.predict_stow_callback(
                 predict_request(event, 'scale', [event.intent]), PredictStow.Response())
         finally:
             node.destroy_node()
-    assert answers[0.0].success and answers[800.0].success, answers[800.0].message
+    assert answers[400.0].success and answers[800.0].success, answers[800.0].message
     # At 800 px/m the same induct pixels are a smaller item than at the default 400.
     new_item = {s: convert.image_to_array(answers[s].results[0].slot_masks[0], field='new',
                                           encodings=('mono8',)).astype(bool).sum()
-                for s in (0.0, 800.0)}
-    assert 0 < new_item[800.0] < new_item[0.0], new_item
+                for s in (400.0, 800.0)}
+    assert 0 < new_item[800.0] < new_item[400.0], new_item
     # At 20 px/m the item is metres long: refused, naming the reason.
     assert not answers[20.0].success and 'larger than the bin' in answers[20.0].message
     with pytest.raises(ValueError, match='induct_px_per_m'):

@@ -12,7 +12,7 @@ def test_sampling_parameters_override_the_checkpoints(ros_context, world_checkpo
     shipped = WorldModel.load(world_checkpoint).sampling
     node = ForesightNode(context=ros_context)
     try:
-        assert node._sampling(steps=3) == shipped.with_(steps=3)     # all left at default
+        assert node.policy.sampling(steps=3) == shipped.with_(steps=3)     # all left at default
     finally:
         node.destroy_node()
     node = ForesightNode(context=ros_context, parameter_overrides=[
@@ -20,7 +20,7 @@ def test_sampling_parameters_override_the_checkpoints(ros_context, world_checkpo
         Parameter('prior_decode', value='off'), Parameter('snap_iou', value=0.0),
         Parameter('new_snap_iou', value=0.4)])
     try:
-        got = node._sampling(steps=4, samples=2, seed=7)
+        got = node.policy.sampling(steps=4, samples=2, seed=7)
         assert got == shipped.with_(steps=4, samples=2, seed=7, direct_strength=1.0,
                                     sweep_strength=0.5, prior_decode=False, snap_iou=0.0,
                                     new_snap_iou=0.4)
@@ -29,6 +29,6 @@ def test_sampling_parameters_override_the_checkpoints(ros_context, world_checkpo
             result = node.set_parameters([Parameter(name, value=bad)])[0]
             assert not result.successful and 'must be' in result.reason, (name, result)
         assert node.set_parameters([Parameter('snap_iou', value=0.9)])[0].successful
-        assert node._sampling().snap_iou == 0.9
+        assert node.policy.sampling().snap_iou == 0.9
     finally:
         node.destroy_node()

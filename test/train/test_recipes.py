@@ -9,7 +9,14 @@ import torch
 
 from forest_model.errors import ConfigError
 from forest_model.train import cli as train_cli
-from forest_model.train.recipes import RECIPES, RETIRED_FIELDS, Recipe, recipe
+from forest_model.train.recipes import (
+    ABLATION_RECIPES,
+    ABLATIONS,
+    RECIPES,
+    RETIRED_FIELDS,
+    Recipe,
+    recipe,
+)
 from forest_model.world.model import WorldModel
 from forest_model.world.sampling import RETIRED_FIELDS as RETIRED_SAMPLING
 from forest_model.world.sampling import SamplingConfig
@@ -52,7 +59,7 @@ def test_command_line_overrides_single_values_of_the_recipe():
     assert rec.vae == cpu.vae and rec.world.batch_size == cpu.world.batch_size
     vae = train_cli.resolve_recipe(_args(stage='vae', iters=5))
     assert vae.vae.iters == 5 and vae.world == cpu.world
-    with pytest.raises(ConfigError, match='direct_strength'):
+    with pytest.raises(ConfigError, match='--direct-strength: must be in'):
         train_cli.resolve_recipe(_args(direct_strength=1.5))
     with pytest.raises(ConfigError, match='recipe'):
         recipe('gpu')
@@ -115,3 +122,22 @@ def test_recipes_and_sampling_with_retired_fields_load_at_their_one_value():
     assert SamplingConfig.from_dict({**sampling.to_dict(), **RETIRED_SAMPLING}) == sampling
     with pytest.raises(ConfigError, match='sampler is retired'):
         SamplingConfig.from_dict({**sampling.to_dict(), 'sampler': 'ddpm'})
+
+
+@pytest.mark.parametrize('name', sorted(ABLATIONS))
+def test_an_ablation_recipe_is_cpu_ablation_with_its_switches(name):
+    """The paper tables' variants are recipes: each is what `--recipe cpu-ablation` with the
+    variant's flags made (the flags tools/paper_variants.sh passed before they were data)."""
+    flags = {'J': [], 'DI': ['--variant', 'DI'], 'SI': ['--variant', 'SI'],
+             'J-noRGB': ['--no-rgb'], 'J-noProp': ['--no-props'],
+             'J-noRGB-noProp': ['--no-rgb', '--no-props'],
+             'paper-arch': ['--no-slot-prior', '--no-residual-prior', '--no-intent-map',
+                            '--prediction', 'epsilon']}[name]
+    parser = argparse.ArgumentParser()
+    train_cli.add_arguments(parser)
+    base = ['--stage', 'world', '--cache', 'c', '--out', 'o']
+    by_flags = train_cli.resolve_recipe(parser.parse_args(base + ['--recipe', 'cpu-ablation',
+                                                                  *flags]))
+    own = train_cli.resolve_recipe(parser.parse_args(base + ['--recipe',
+                                                             ABLATION_RECIPES[name]]))
+    assert own.with_(name='cpu-ablation') == by_flags
