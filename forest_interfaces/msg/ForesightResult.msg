@@ -23,7 +23,9 @@ sensor_msgs/Image new_item_probability
 float32 dlo_m
 # The geometric LO change computed from the predicted masks (cross-check), in meters.
 float32 dlo_geometric_m
-# Agreement of the samples in [0, 1] (1 = every sample predicts the same new-item mask).
+# How far the new item's mask is to be trusted, in [0, 1]: the soft IoU of the learned
+# placement prior's probabilities to the returned new-item mask (a model without that prior:
+# the samples' agreement on it). Ranks the N-IoU; it is not a calibrated probability.
 float32 confidence
 # Wall time spent on this request, in milliseconds.
 float32 latency_ms

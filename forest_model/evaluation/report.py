@@ -14,7 +14,8 @@ import numpy as np
 from forest_model.evaluation.metrics import DIFFICULTY_BUCKETS, MODE_NAMES, SIZE_BUCKETS
 from forest_model.stage1.sample import Sample
 
-__all__ = ['PAPER', 'colorize_slots', 'image_row', 'write_plots', 'write_report']
+__all__ = ['ITEM_WORDS', 'PAPER', 'colorize_slots', 'headline_cells', 'headline_rows',
+           'image_row', 'write_plots', 'write_report']
 
 #: Numbers from the paper (forest_paper.tex): Table 1 (FOREST = FOREST-J), Table 2, Fig. 4
 #: R^2 quoted in section 4.3, Table 4 (multi-stow, FOREST-J).
@@ -184,31 +185,44 @@ def _sets_md(metrics: Mapping, methods: Sequence[str]) -> list[str]:
     return lines + ['']
 
 
+def headline_cells(entry: Mapping, mode: str) -> str:
+    """One mode of a protocol's headline (runner.headline) as one table cell: FOREST vs
+    CP+G N-IoU, the paired difference and its 95 % interval (README and report.md)."""
+    if mode not in entry:
+        return '-'
+    e, d = entry[mode], entry[mode]['difference']
+    return (f'{e["n_iou"]:.3f} vs {e["baseline_n_iou"]:.3f} ({d["mean"]:+.3f} '
+            f'[{d["lo"]:+.3f}, {d["hi"]:+.3f}])')
+
+
+def headline_rows(metrics: Mapping, name: str) -> list[str]:
+    """Markdown rows ``| name, n stows | protocol | direct cell | sweep cell |`` of a metrics
+    dict's headline, one per protocol (product first): README's "Where it stands" table is
+    made of these rows, and a test checks it against the committed metrics files."""
+    head = metrics.get('headline') or {}
+    rows = []
+    for protocol in sorted(head, key=lambda p: p != 'product'):
+        entry = head[protocol]
+        n = sum(entry[m]['count'] for m in MODE_NAMES if m in entry)
+        rows.append(f'| {name}, {n} | {protocol} | ' + ' | '.join(
+            headline_cells(entry, mode) for mode in MODE_NAMES) + ' |')
+    return rows
+
+
 def _headline_md(metrics: Mapping) -> list[str]:
     """FOREST against its protocol's baseline per mode, with paired 95 % intervals."""
-    sets = [('test (--bags)', metrics.get('headline') or {})]
+    sets = [('test (--bags)', metrics)]
     if metrics.get('unseen'):
-        sets.append(('unseen world', metrics['unseen'].get('headline') or {}))
-    if not any(h for _, h in sets):
+        sets.append(('unseen world', metrics['unseen']))
+    rows = [row for name, m in sets for row in headline_rows(m, name)]
+    if not rows:
         return []
-    lines = ['## Headline: FOREST against copy-paste + gravity', '',
-             "Each protocol scores FOREST and CP+G on the same new item: the product's is "
-             f"{ITEM_WORDS['induct']}; the paper's is {ITEM_WORDS['post']}. Difference: mean "
-             'N-IoU difference with its paired 95 % bootstrap interval over bins. '
-             'O-IoU in brackets.', '',
-             '| set | protocol | mode | n | FOREST | CP+G | difference [95 % interval] |',
-             '|---|---|---|---|---|---|---|']
-    for name, head in sets:
-        for protocol, entry in head.items():
-            for mode in MODE_NAMES:
-                if mode not in entry:
-                    continue
-                e, d = entry[mode], entry[mode]['difference']
-                lines.append(f'| {name} | {protocol} | {MODE_TITLES[mode]} | {e["count"]} | '
-                             f'{_f(e["n_iou"], 3)} ({_f(e["o_iou"], 3)}) | '
-                             f'{_f(e["baseline_n_iou"], 3)} ({_f(e["baseline_o_iou"], 3)}) | '
-                             f'{d["mean"]:+.3f} [{d["lo"]:+.3f}, {d["hi"]:+.3f}] |')
-    return lines + ['']
+    return ['## Headline: FOREST against copy-paste + gravity', '',
+            "Each protocol scores FOREST and CP+G on the same new item: the product's is "
+            f"{ITEM_WORDS['induct']}; the paper's is {ITEM_WORDS['post']}. Each cell: FOREST "
+            'vs CP+G N-IoU (mean difference [its paired 95 % bootstrap interval over bins]).',
+            '', '| stows | protocol | direct insert | sweep insert |', '|---|---|---|---|',
+            *rows, '']
 
 
 def _reliability_md(rel: Mapping) -> list[str]:

@@ -22,10 +22,14 @@ def resolve_labels(prob: torch.Tensor, threshold: float = 0.5) -> torch.Tensor:
 
 
 def confidence(prob_new: torch.Tensor, mask_new: torch.Tensor) -> torch.Tensor:
-    """Soft IoU of the new item's mean occupancy (over samples) to its final mask.
+    """Soft IoU of an occupancy probability map of the new item to its final mask.
 
-    Samples that disagree, or a decoder unsure of the boundary, pull it below 1; 0 when no
-    new item is predicted. (..., R, R) -> (...).
+    WorldModel gives it the learned placement prior's probabilities where the model has one
+    (a U-Net unsure where the item goes spreads them, and a mask away from their mass scores
+    low: on validation this ranks the N-IoU, the samples' agreement does not on direct
+    inserts, whose samples mostly return the prior), else the samples' mean occupancy
+    (samples that disagree, or a decoder unsure of the boundary, pull it below 1). 0 when
+    no new item is predicted. (..., R, R) -> (...).
     """
     m = mask_new.float()
     inter = (prob_new * m).flatten(-2).sum(-1)

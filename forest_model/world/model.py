@@ -39,7 +39,10 @@ class Prediction:
     prob: np.ndarray
     #: (R, R) uint16: 0 background, 1 new item, k + 1 slot k (the same sample as slots).
     labels: np.ndarray
-    #: in [0, 1]: soft IoU of the new item's occupancy to its mask (see decode.confidence).
+    #: in [0, 1]: how far the new item's returned mask is to be trusted (decode.confidence):
+    #: the soft IoU of the learned placement prior's probabilities to that mask (ranks the
+    #: N-IoU on validation stows, docs/experiments/2026-12-18-product-figures.md); for a
+    #: model without that prior, of the samples' mean occupancy to it.
     confidence: float
 
 
@@ -226,9 +229,11 @@ class WorldModel:
             slots = labels[:, None] == torch.arange(1, p.shape[1] + 1)[:, None, None]
             best = medoid_sample(slots)
             prob = p.mean(0)
+            prior_prob = stows[g * samples].prior_prob
+            occupancy = prob[0] if prior_prob is None else torch.from_numpy(prior_prob)
             out.append(Prediction(slots[best].numpy(), prob.numpy().astype(np.float32),
                                   labels[best].numpy().astype(np.uint16),
-                                  float(confidence(prob[0], slots[best][0]))))
+                                  float(confidence(occupancy, slots[best][0]))))
         return out
 
     # -- the public API ----------------------------------------------------------------------
