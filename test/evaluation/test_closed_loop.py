@@ -207,8 +207,8 @@ def test_the_unseen_world_runs_with_its_own_cells_and_induct_camera(tmp_path):
     out = {}
     for world in ('base', 'unseen'):
         path = tmp_path / world
-        assert main(['plan-eval', '--out', str(path), '--bins', '2', '--first-bin', '1',
-                     '--budget', '2', '--policies', 'heuristic,forest', '--steps', '1',
+        assert main(['plan-eval', '--out', str(path), '--seed', '2000', '--bins', '2',
+                     '--first-bin', '1', '--budget', '2', '--policies', 'heuristic,forest', '--steps', '1',
                      '--samples', '1', '--oracle-seeds', '1', '--world', world,
                      '--no-progress']) == 0
         out[world] = json.loads((path / 'metrics.json').read_text())

@@ -193,7 +193,8 @@ def test_forest_train_placement_then_world_with_the_learned_prior(tmp_path):
                  '--cache', str(cache), '--steps', '1', '--samples', '1', '--no-dlo',
                  '--no-multistow', '--qualitative', '0', '--threads', '1']) == 0
     methods = json.loads((ev / 'metrics.json').read_text())['methods']
-    assert methods[:3] == ['copy_paste', 'cp_gravity', 'placement'] and 'forest' in methods
+    assert methods[:4] == ['copy_paste', 'cp_gravity', 'cp_gravity_node', 'placement']
+    assert 'forest' in methods
     assert 'Placement prior (U-Net)' in (ev / 'report.md').read_text()
     # a world checkpoint holding a network serves as --placement too
     assert main([*args, '--learned-prior', '--placement', str(world), '--out',
