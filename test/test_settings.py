@@ -56,7 +56,7 @@ RUN_INPUTS = {
 #: the field of the stage being trained.
 FIELD_OPTIONS = {
     'train': {'--iters': (VAERecipe, 'iters'), '--batch-size': (VAERecipe, 'batch_size'),
-              '--lr': (VAERecipe, 'lr'), '--seed': (Recipe, 'seed'), '--item': (Recipe, 'item'),
+              '--lr': (VAERecipe, 'lr'), '--seed': (Recipe, 'seed'),
               '--eval-every': (WorldRecipe, 'eval_every'),
               '--holdout': (WorldRecipe, 'holdout'), '--variant': (WorldConfig, 'variant'),
               '--no-rgb': (WorldConfig, 'use_rgb'), '--no-props': (WorldConfig, 'use_props'),

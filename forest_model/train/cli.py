@@ -52,7 +52,6 @@ from forest_model.errors import CheckpointError, ConfigError, InvalidInputError
 from forest_model.settings import add_arguments as add_arguments_of
 from forest_model.settings import override, values_from
 from forest_model.stage1.cache import SampleCache
-from forest_model.stage1.sample import ITEM_SOURCES, with_item
 from forest_model.train import distributed, dlo_train
 from forest_model.train.curves import save_curves
 from forest_model.train.data import encode_samples, select_samples, slot_masks, split_holdout
@@ -121,10 +120,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       'processes) or events (dlo) per step')
     over.add_argument('--lr', type=float, help='peak learning rate; warm-up then cosine decay')
     over.add_argument('--seed', type=int, help='random seed')
-    over.add_argument('--item', choices=ITEM_SOURCES,
-                      help="placement/world: the new item learned from: 'induct' (read from "
-                           "the induct image, as foresight_node reads it) or 'post' (the "
-                           "post-stow mask, the paper's proxy)")
     over.add_argument('--eval-every', type=int,
                       help='world: steps between held-out evaluations and checkpoints')
     over.add_argument('--holdout', type=int, help='world: held-out stows for them')
@@ -223,15 +218,14 @@ def resolve_recipe(args: argparse.Namespace, init: dict[str, Any] | None = None)
                                   f'residual prior samples from pure noise (strength 1), got '
                                   f'{value}')
     sampling = prior_free_sampling(model, sampling)
-    out = base.with_(model=model, seed=args.seed, item=getattr(args, 'item', None),
+    out = base.with_(model=model, seed=args.seed,
                      sampling=override(sampling, values_from(args, SamplingConfig,
                                                              TRAIN_SAMPLING)))
     out = out.with_(args.stage, iters=args.iters, batch_size=args.batch_size, lr=args.lr)
     return out.with_('world', eval_every=args.eval_every, holdout=args.holdout)
 
 
-def _load_samples(args, config: WorldConfig, item: str = 'post'):
-    """The usable stows of --cache, their new item from ``item`` (Recipe.item)."""
+def _load_samples(args, config: WorldConfig):
     if not Path(args.cache).is_dir():
         raise InvalidInputError(f'--cache: no such directory {args.cache!r}')
     samples = select_samples(SampleCache(args.cache), resolution=config.resolution,
@@ -241,10 +235,7 @@ def _load_samples(args, config: WorldConfig, item: str = 'post'):
     if len(samples) < 20:
         raise InvalidInputError(f'--cache: only {len(samples)} usable samples in '
                                 f'{args.cache!r} for variant {config.variant}')
-    try:
-        return with_item(samples, item)
-    except ValueError as exc:
-        raise InvalidInputError(f'--cache: {exc}') from exc
+    return samples
 
 
 def _run_vae(args, rec: Recipe) -> int:
@@ -271,7 +262,7 @@ def _run_placement(args, rec: Recipe) -> int:
     if init is not None and init.config.resolution != config.resolution:
         raise ConfigError(f'--init: a placement network for R = {init.config.resolution}, '
                           f'the recipe has R = {config.resolution}')
-    samples = _load_samples(args, config, rec.item)
+    samples = _load_samples(args, config)
     # The world stage's split: the placement prior never sees the world's held-out stows.
     train, held = split_holdout(samples, rec.world.holdout, rec.seed, min_train=MIN_TRAIN_STOWS)
     res = train_placement(train, held, PlacementConfig(resolution=config.resolution),
@@ -363,7 +354,7 @@ def _run_world(args, rec: Recipe, init: dict[str, Any] | None) -> int:
                       f"{args.init}; the DiT starts from weights trained on the latter's "
                       f'latents', file=sys.stderr)
         placement = _placement_for(args, config, init)
-        samples = _load_samples(args, config, rec.item)
+        samples = _load_samples(args, config)
         train, held = split_holdout(samples, rec.world.holdout, rec.seed,
                                     min_train=MIN_TRAIN_STOWS)
         if len(held) < rec.world.holdout and info.is_main:

@@ -15,7 +15,6 @@ from pathlib import Path
 from typing import Any
 
 from forest_model.errors import ConfigError
-from forest_model.stage1.sample import ITEM_SOURCES
 from forest_model.world.config import WorldConfig, preset
 from forest_model.world.sampling import PAPER_SAMPLING, SamplingConfig
 
@@ -137,11 +136,6 @@ class Recipe:
     #: DDP processes the world stage is meant to run on (torchrun --nproc-per-node).
     processes: int = 1
     seed: int = 0
-    #: the new item the placement and world stages learn from (stage1.sample.ITEM_SOURCES):
-    #: 'induct', read from the induct image as foresight_node reads it, or 'post', the
-    #: post-stow mask canonicalized (the paper's proxy; checkpoints before the field). The
-    #: mask VAE learns item shapes from the post-stow masks either way.
-    item: str = 'post'
     #: None: from scratch; else the checkpoint the world weights started from.
     init: InitFrom | None = None
 
@@ -151,9 +145,6 @@ class Recipe:
                 if int(getattr(stage, name)) < 1:
                     raise ConfigError(f'recipe {self.name}: {type(stage).__name__}.{name} '
                                       f'must be >= 1, got {getattr(stage, name)}')
-        if self.item not in ITEM_SOURCES:
-            raise ConfigError(f'recipe {self.name}: item must be one of {ITEM_SOURCES}, got '
-                              f'{self.item!r}')
         if self.world.batch_size % max(1, self.processes):
             raise ConfigError(f'recipe {self.name}: world batch {self.world.batch_size} does '
                               f'not divide over {self.processes} processes')
