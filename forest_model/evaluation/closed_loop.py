@@ -45,11 +45,11 @@ from forest_model.errors import ConfigError, ForestError, InvalidInputError
 from forest_model.geometry import copy_paste_gravity, lo_from_masks, lo_from_state
 from forest_model.online.engine import ForesightEngine, StowQuery
 from forest_model.planning import PLANNER_OBJECTIVE, Objective, choose, propose_candidates
-from forest_model.sim.catalogue import ItemSpec, sample_bin, sample_item
 from forest_model.sim.family import BASE, CellSetting, draw_cell, family
-from forest_model.sim.generate import cell_physics, fill_bin, world_pieces
-from forest_model.sim.render import render_bin, render_induct
-from forest_model.sim.world import CM, PhysicsConfig, StowOutcome, StowWorld
+from forest_model.sim.pymunk.catalogue import ItemSpec, sample_bin, sample_item
+from forest_model.sim.pymunk.engine import cell_physics, fill_bin, world_pieces
+from forest_model.sim.pymunk.render import render_bin, render_induct
+from forest_model.sim.pymunk.world import CM, PhysicsConfig, StowOutcome, StowWorld
 from forest_model.stage1.build import prepare_pre_state
 from forest_model.stage1.canonical import item_mask_from_induct
 from forest_model.types import StowIntent, StowMode

@@ -26,11 +26,11 @@ from forest_model.evaluation.closed_loop import (
     seeded,
 )
 from forest_model.planning import Objective
-from forest_model.sim.catalogue import ItemSpec
 from forest_model.sim.family import BASE
-from forest_model.sim.generate import world_pieces
-from forest_model.sim.render import render_bin
-from forest_model.sim.world import StowWorld
+from forest_model.sim.pymunk.catalogue import ItemSpec
+from forest_model.sim.pymunk.engine import world_pieces
+from forest_model.sim.pymunk.render import render_bin
+from forest_model.sim.pymunk.world import StowWorld
 from forest_model.types import StowIntent, StowMode
 
 __all__ = ['BIN_METRICS', 'DIFFERENCE_METRICS', 'REFERENCES', 'closed_loop_metrics',

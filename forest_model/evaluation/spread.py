@@ -2,7 +2,7 @@
 """How well can any model do on the simulator? The outcome spread of repeated stows.
 
 The simulator adds execution noise that no observation shows (release error, release
-angle; forest_model.sim.world.PhysicsConfig). Replaying one stow several times from the same
+angle; forest_model.sim.pymunk.world.PhysicsConfig). Replaying one stow several times from the same
 pre-stow state (forest_model.sim.branch_outcomes) and scoring the outcomes against each
 other gives two ceilings for the metrics of forest eval:
 

@@ -10,7 +10,7 @@ from pathlib import Path
 from forest_model.armbench import write_stow_dir
 from forest_model.bag import BagWriter
 from forest_model.errors import InvalidInputError
-from forest_model.sim.family import FAMILIES
+from forest_model.sim.engines import ENGINE_FAMILIES
 from forest_model.sim.generate import SimConfig, generate_events, phenomenon_rates
 
 __all__ = ['add_arguments', 'run']
@@ -20,7 +20,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of `forest sim`."""
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.description = (
-        'Generate simulated stow events (pymunk stow world) into a rosbag2 MCAP bag.\n'
+        'Generate simulated stow events into a rosbag2 MCAP bag, from one of two stow worlds\n'
+        '(--engine): pymunk, a frontal-plane bin in 2D rendered flat; bullet, a 3D pod bin on\n'
+        'PyBullet seen through a perspective bin camera (rectified to the opening) and a\n'
+        'top-down induct camera at 300 px/m (describe it with --induct-px-per-m 300).\n'
         'Deterministic per --seed whatever --workers is (each bin has its own seed).\n'
         'With --armbench-dir also writes our ASSUMED ARMBench-style layout\n'
         '(Stows/<stow-id>/{PreStowRGB.jpg, PostStowRGB.jpg, InductRGB.jpg, annotation.json,\n'
@@ -36,10 +39,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--chain-max', type=int, default=5,
                         help='longest multi-stow chain per bin (default 5)')
     parser.add_argument('--height', type=int, default=256, help='bin image height in px')
-    parser.add_argument('--world', default='base', choices=sorted(FAMILIES),
-                        help='world family each bin is drawn from (default base, the original '
-                             'world; randomized: the training family; unseen: the held-out '
-                             'family, induct scale 320 px/m; see bags/README.md)')
+    parser.add_argument('--engine', default='pymunk', choices=sorted(ENGINE_FAMILIES),
+                        help='the stow world: pymunk (default) or bullet (bags/README.md)')
+    parser.add_argument('--world', default='base',
+                        choices=sorted({n for f in ENGINE_FAMILIES.values() for n in f}),
+                        help='world family of the engine each bin is drawn from (default '
+                             'base, fixed values; randomized: the training family; unseen: the '
+                             'held-out family; pymunk unseen has its induct camera at 320 '
+                             'px/m; see bags/README.md)')
     parser.add_argument('--armbench-dir', type=Path, default=None,
                         help='also write the ARMBench-style directory here')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
@@ -59,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out.exists():
         raise InvalidInputError(f'--out: {args.out} exists already')
     config = SimConfig(height_px=args.height, chain_min=args.chain_min,
-                       chain_max=args.chain_max, family=args.world)
+                       chain_max=args.chain_max, family=args.world, engine=args.engine)
     summary = []
     with BagWriter(args.out) as writer:
         for ev in generate_events(args.events, args.seed, config=config, workers=args.workers,

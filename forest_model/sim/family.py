@@ -18,14 +18,16 @@ holds many cells. Three families:
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
 
 import numpy as np
 
 from forest_model.errors import ConfigError
 
 __all__ = ['BASE', 'CellSetting', 'FAMILIES', 'RANDOMIZED', 'UNSEEN', 'UNSEEN_DISJOINT',
-           'WorldFamily', 'draw_cell', 'family']
+           'WorldFamily', 'check_families', 'draw_cell', 'family']
 
 #: The base world's item families and draw weights (catalogue.KINDS).
 _KIND_NAMES = ('book', 'tall', 'flat', 'box', 'round', 'soft')
@@ -91,18 +93,23 @@ Spec = dict[str, object]
 
 @dataclass(frozen=True)
 class WorldFamily:
-    """A distribution over cells: setting name -> fixed value or uniform range."""
+    """A distribution over cells: setting name -> fixed value or uniform range.
+
+    ``base`` is the cell every draw starts from: its dataclass is the engine's cell
+    (:class:`CellSetting` for pymunk, ``sim.bullet.cell.BulletCell`` for bullet).
+    """
 
     name: str
     ranges: tuple[tuple[str, object], ...] = ()
     kind_concentration: float = 0.0  # > 0: Dirichlet item mix around kind_weights
     kind_weights: tuple[float, ...] = _BASE_KIND_WEIGHTS
     tray_jitter: int = 0  # +- per channel on the tray colour
+    base: Any = BASE
 
-    def draw(self, rng: np.random.Generator) -> CellSetting:
+    def draw(self, rng: np.random.Generator) -> Any:
         """One cell of this family."""
         if not self.ranges and not self.kind_concentration and not self.tray_jitter:
-            return replace(BASE, kind_weights=self.kind_weights)
+            return replace(self.base, kind_weights=self.kind_weights)
         values: dict[str, object] = {}
         for name, spec in self.ranges:
             values[name] = _draw(spec, rng)
@@ -111,7 +118,7 @@ class WorldFamily:
             weights = rng.dirichlet(self.kind_concentration * weights / weights.sum())
             weights = np.maximum(weights, 0.02)  # every family stays possible
         values['kind_weights'] = tuple(float(w) for w in weights / weights.sum())
-        cell = replace(BASE, **values)
+        cell = replace(self.base, **values)
         if self.tray_jitter:
             tray = np.array(cell.tray_rgb) + rng.integers(-self.tray_jitter,
                                                           self.tray_jitter + 1, 3)
@@ -127,7 +134,7 @@ class WorldFamily:
 
     def range_of(self, name: str) -> tuple[float, float]:
         """The (lo, hi) of a scalar setting in this family (fixed values: (v, v))."""
-        spec = dict(self.ranges).get(name, getattr(BASE, name))
+        spec = dict(self.ranges).get(name, getattr(self.base, name))
         flat = np.asarray(spec, dtype=np.float64).ravel()
         pad = self.tray_jitter if name == 'tray_rgb' else 0
         return float(flat.min()) - pad, float(flat.max()) + pad
@@ -213,29 +220,31 @@ FAMILIES = {'base': WorldFamily('base'), 'randomized': RANDOMIZED, 'unseen': UNS
 CELL_STREAM = 0xCE11
 
 
-def family(name: str) -> WorldFamily:
-    """The family called ``name``."""
+def family(name: str, families: Mapping[str, WorldFamily] = FAMILIES) -> WorldFamily:
+    """The family called ``name`` (of an engine's ``families``; default pymunk's)."""
     try:
-        return FAMILIES[name]
+        return families[name]
     except KeyError:
-        raise ConfigError(f'world family: expected one of {sorted(FAMILIES)}, got '
+        raise ConfigError(f'world family: expected one of {sorted(families)}, got '
                           f'{name!r}') from None
 
 
-def draw_cell(name: str, seed: int, bin_index: int) -> CellSetting:
-    """The cell of bin ``bin_index`` of ``seed`` in family ``name`` (BASE for 'base')."""
-    fam = family(name)
+def draw_cell(name: str, seed: int, bin_index: int,
+              families: Mapping[str, WorldFamily] = FAMILIES) -> Any:
+    """The cell of bin ``bin_index`` of ``seed`` in family ``name`` (its base for 'base')."""
+    fam = family(name, families)
     if name == 'base':
-        return BASE
+        return fam.draw(np.random.default_rng(0))  # fixed: draws nothing
     return fam.draw(np.random.default_rng(np.random.SeedSequence(
         [int(seed), int(bin_index), CELL_STREAM])))
 
 
-def _check() -> None:  # every range names a real setting
-    names = {f.name for f in fields(CellSetting)}
-    for fam in FAMILIES.values():
+def check_families(families: Mapping[str, WorldFamily]) -> None:
+    """Every range of every family names a real setting of its base cell."""
+    for fam in families.values():
+        names = {f.name for f in fields(fam.base)}
         for name, _ in fam.ranges:
-            assert name in names, name
+            assert name in names, f'{fam.name}: {name}'
 
 
-_check()
+check_families(FAMILIES)

@@ -4,22 +4,22 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from functools import partial
 import multiprocessing as mp
 
 import numpy as np
 from tqdm import tqdm
 
-from forest_model.sim.catalogue import sample_bin, sample_item
-from forest_model.sim.family import BASE, CellSetting, draw_cell, family
+from forest_model.sim.engines import engine, families_of
+from forest_model.sim.family import draw_cell, family
 from forest_model.sim.planner import plan_intent
-from forest_model.sim.render import render_bin, render_induct
-from forest_model.sim.world import CM, PhysicsConfig, StowWorld
+from forest_model.sim.protocol import Engine
+from forest_model.sim.pymunk.world import PhysicsConfig
 from forest_model.types import GroundTruth, StowEvent
 
-__all__ = ['PHENOMENA', 'SimConfig', 'branch_outcomes', 'cell_physics', 'fill_bin',
-           'generate_events', 'phenomenon_rates', 'simulate_bin', 'world_pieces']
+__all__ = ['PHENOMENA', 'SimConfig', 'branch_outcomes', 'generate_events', 'phenomenon_rates',
+           'simulate_bin']
 
 #: Outcome flags recorded in StowEvent.extras['phenomena'] (plus 'failed' = not success).
 PHENOMENA = ('tipping', 'sliding', 'leaning', 'multi_shift', 'failed')
@@ -29,76 +29,19 @@ EPOCH_NS = 1_767_225_600 * 1_000_000_000
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Generation settings; ``family`` names the world family (sim/family.py) each bin's
-    cell is drawn from."""
+    """Generation settings; ``engine`` names the physics engine (sim/engines.py) and
+    ``family`` the world family of that engine each bin's cell is drawn from. ``world`` is
+    the pymunk engine's physics (the bullet engine's comes from its cell)."""
 
     height_px: int = 256
     chain_min: int = 1
     chain_max: int = 5
     world: PhysicsConfig = PhysicsConfig()
     family: str = 'base'
+    engine: str = 'pymunk'
 
     def __post_init__(self):
-        family(self.family)  # a clear error for an unknown name
-
-
-def cell_physics(cell: CellSetting, physics: PhysicsConfig) -> PhysicsConfig:
-    """The physics and actuation settings of a cell, on top of ``physics``."""
-    if cell == BASE:
-        return physics
-    return replace(physics, place_sigma=cell.place_sigma, angle_sigma_deg=cell.angle_sigma_deg,
-                   plank_speed=cell.plank_speed, elasticity=cell.elasticity,
-                   soft_stiffness=cell.soft_stiffness, wall_spring=cell.wall_spring,
-                   release_gap_cm=cell.release_gap_cm, plank_friction=cell.plank_friction)
-
-
-def world_pieces(world: StowWorld) -> list[tuple[int, object, list]]:
-    """Render input: per item (uid, spec, [(x, y, angle, pw, ph, tex_x0, tex_y0)]) in cm."""
-    out = []
-    for it in world.items:
-        w, h = it.spec.width_m * CM, it.spec.height_m * CM
-        n = len(it.bodies)
-        plist = []
-        for k, b in enumerate(it.bodies):
-            if n == 1:
-                tx0, ty0 = 0.0, 0.0
-            elif w >= h:
-                tx0, ty0 = k * it.piece_w, 0.0
-            else:
-                tx0, ty0 = 0.0, h - (k + 1) * it.piece_h
-            plist.append((float(b.position.x), float(b.position.y), float(b.angle),
-                          it.piece_w, it.piece_h, tx0, ty0))
-        out.append((it.uid, it.spec, plist))
-    return out
-
-
-def fill_bin(world: StowWorld, rng: np.random.Generator, cell: CellSetting = BASE) -> None:
-    """Pre-existing items of the cell: dropped into free gaps until the target fill
-    fraction (0.05 to the cell's fill_max)."""
-    target = rng.uniform(0.05, cell.fill_max) * world.W
-    for _ in range(14):
-        occupied = sum(b - a for a, b in world.occupied_intervals())
-        if occupied >= target:
-            break
-        spec = sample_item(rng, cell)
-        if spec.height_m * CM > world.H - 1.0:
-            continue
-        w = spec.width_m * CM + 0.4
-        fits = [g for g in world.free_gaps() if g[1] - g[0] >= w]
-        if not fits:
-            continue
-        g0, g1 = fits[int(rng.integers(len(fits)))]
-        # Workers push items against a wall or a neighbour most of the time.
-        side = rng.random()
-        x = (g0 + w / 2 if side < 0.35 else g1 - w / 2 if side < 0.7
-             else rng.uniform(g0 + w / 2, g1 - w / 2))
-        item = world.add_item(spec, x / CM, (spec.height_m * CM / 2 + 0.3) / CM,
-                              float(np.radians(rng.normal(0, 2))))
-        world.settle()
-        x0, _, x1, y1 = world.item_extent(item)
-        if x0 < -1 or x1 > world.W + 1 or y1 > world.H:
-            world.remove_item(item)
-    world.settle()
+        family(self.family, families_of(self.engine))  # a clear error for an unknown name
 
 
 def simulate_bin(seed: int, bin_index: int, config: SimConfig = SimConfig()
@@ -125,22 +68,30 @@ def branch_outcomes(seed: int, bin_index: int, step: int, n: int,
 
 def _chain(seed: int, bin_index: int, config: SimConfig,
            branch: tuple[int, int] | None = None) -> list[StowEvent]:
+    eng = engine(config.engine)
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(bin_index)]))
-    cell = draw_cell(config.family, seed, bin_index)
-    bin_spec = sample_bin(rng, cell)
-    world = StowWorld(bin_spec, config=cell_physics(cell, config.world))
-    fill_bin(world, rng, cell)
+    cell = draw_cell(config.family, seed, bin_index, eng.families)
+    world = eng.new_world(rng, cell, config.world)
+    try:
+        return _run_chain(eng, world, cell, rng, seed, bin_index, config, branch)
+    finally:
+        eng.close(world)
+
+
+def _run_chain(eng: Engine, world, cell, rng: np.random.Generator, seed: int, bin_index: int,
+               config: SimConfig, branch: tuple[int, int] | None) -> list[StowEvent]:
+    eng.fill_bin(world, rng, cell)
     length = int(rng.integers(config.chain_min, config.chain_max + 1))
     bin_id = f'bin-{seed}-{bin_index:06d}'
     textures: dict = {}
     events: list[StowEvent] = []
     stamp = 0
     for step in range(length):
-        spec = sample_item(rng, cell)
+        spec = eng.sample_item(rng, cell)
         intent = plan_intent(world, spec, rng, cell)
-        pre_rgb, pre_labels, pre_of = render_bin(bin_spec, world_pieces(world), config.height_px,
-                                                 rng, textures=textures, cell=cell)
-        induct = render_induct(spec, rng, cell)
+        pre_rgb, pre_labels, pre_of = eng.render_bin(world, config.height_px, rng, textures,
+                                                     cell)
+        induct = eng.render_induct(world, spec, rng, cell)
 
         pre = (pre_rgb, pre_labels, pre_of, induct)
         stow_id = f'stow-{seed}-{bin_index:06d}-{step}'
@@ -151,26 +102,26 @@ def _chain(seed: int, bin_index: int, config: SimConfig,
                 world.restore(snap)
                 b_rng = np.random.default_rng(np.random.SeedSequence(
                     [int(seed), int(bin_index), step, b]))
-                outcomes.append(_stow(world, spec, intent, pre, b_rng, textures, config, cell,
-                                      f'{stow_id}-b{b}', bin_id, stamp, step))
+                outcomes.append(_stow(eng, world, spec, intent, pre, b_rng, textures, config,
+                                      cell, f'{stow_id}-b{b}', bin_id, stamp, step))
             return outcomes
-        events.append(_stow(world, spec, intent, pre, rng, textures, config, cell, stow_id,
-                            bin_id, stamp, step))
+        events.append(_stow(eng, world, spec, intent, pre, rng, textures, config, cell,
+                            stow_id, bin_id, stamp, step))
         stamp += int(rng.integers(12_000, 16_001)) * 1_000_000
         if not events[-1].success:
             break
     return [] if branch is not None else events
 
 
-def _stow(world: StowWorld, spec, intent, pre: tuple, rng: np.random.Generator,
-          textures: dict, config: SimConfig, cell: CellSetting, stow_id: str, bin_id: str,
+def _stow(eng: Engine, world, spec, intent, pre: tuple, rng: np.random.Generator,
+          textures: dict, config: SimConfig, cell, stow_id: str, bin_id: str,
           stamp: int, step: int) -> StowEvent:
     """Execute one stow in ``world`` and render its post-stow state into a StowEvent."""
     pre_rgb, pre_labels, pre_of, induct = pre
     bin_spec = world.bin
     outcome, item = world.execute(intent, spec, rng)
-    post_rgb, post_labels, post_of = render_bin(bin_spec, world_pieces(world), config.height_px,
-                                                rng, textures=textures, cell=cell)
+    post_rgb, post_labels, post_of = eng.render_bin(world, config.height_px, rng, textures,
+                                                    cell)
     by_pre = {lab: uid for uid, lab in pre_of.items()}
     gt = GroundTruth(
         post_label_of_pre=np.array([post_of.get(by_pre[i + 1], 0)
@@ -185,7 +136,8 @@ def _stow(world: StowWorld, spec, intent, pre: tuple, rng: np.random.Generator,
         success=outcome.success, lo_before_m=float(np.float32(outcome.lo_before_m)),
         lo_after_m=float(np.float32(outcome.lo_after_m)), ground_truth=gt,
         extras={'phenomena': phen, 'moved': outcome.moved, 'reason': outcome.reason,
-                'kind': spec.kind, 'chain_step': step, 'family': config.family})
+                'kind': spec.kind, 'chain_step': step, 'family': config.family,
+                'engine': config.engine})
 
 
 def generate_events(n_events: int, seed: int, *, config: SimConfig = SimConfig(),

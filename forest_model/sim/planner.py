@@ -8,14 +8,15 @@ the start side of the sweep box, in the space the plank clears.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
-from forest_model.sim.catalogue import ItemSpec
-from forest_model.sim.family import BASE, CellSetting
-from forest_model.sim.world import CM, StowWorld
+from forest_model.sim.family import BASE
+from forest_model.sim.protocol import CM, World
 from forest_model.types import StowIntent, StowMode
 
-__all__ = ['plan_intent']
+__all__ = ['plan_intent', 'sweep_path']
 
 
 def _norm_box(x0: float, y0: float, x1: float, y1: float) -> tuple[float, ...]:
@@ -23,12 +24,14 @@ def _norm_box(x0: float, y0: float, x1: float, y1: float) -> tuple[float, ...]:
     return tuple(float(v) for v in box)
 
 
-def plan_intent(world: StowWorld, spec: ItemSpec, rng: np.random.Generator,
-                cell: CellSetting = BASE) -> StowIntent:
+def plan_intent(world: World, spec: Any, rng: np.random.Generator, cell: Any = BASE
+                ) -> StowIntent:
     """Choose an intent as the cell's planner would, from the current free gaps.
 
-    The cell's planner conventions: how often it sweeps although a gap fits, placement box
-    width and sweep travel over the item's width, and the plank's reach.
+    The cell's planner conventions (fields of every engine's cell): how often it sweeps
+    although a gap fits (``p_sweep_anyway``), placement box width and sweep travel over the
+    item's width (``box_factor``, ``sweep_factor``), and the plank's reach
+    (``plank_depth``). ``spec`` needs ``width_m`` and ``height_m`` (its frontal extent).
     """
     W, H = world.W, world.H
     need = spec.width_m * CM + 1.0
@@ -59,3 +62,16 @@ def plan_intent(world: StowWorld, spec: ItemSpec, rng: np.random.Generator,
     sx0, sx1 = sorted((xs, xe))
     return StowIntent(StowMode.SWEEP_INSERT, _norm_box(px0 / W, top, px1 / W, 1.0),
                       _norm_box(sx0 / W, plank_top, sx1 / W, 1.0))
+
+
+def sweep_path(intent: StowIntent) -> tuple[float, float, float]:
+    """The plank's path of a sweep intent, normalized: (x from, x to, top above the floor).
+
+    It enters at the sweep-box edge on the placement box's side and travels to the
+    opposite edge (the sweep convention above).
+    """
+    px1, _, px2, _ = intent.placement_box
+    sx1, sy1, sx2, _ = intent.sweep_box
+    rightward = 0.5 * (px1 + px2) <= 0.5 * (sx1 + sx2)
+    xa, xb = (sx1, sx2) if rightward else (sx2, sx1)
+    return xa, xb, 1.0 - sy1

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 
 from forest_model.errors import ConfigError, InvalidInputError
-from forest_model.sim.render import INDUCT_PX_PER_M
+from forest_model.sim.pymunk.render import INDUCT_PX_PER_M
 from forest_model.stage1.canonical import (
     INDUCT_THRESHOLD,
     canonicalize_item,

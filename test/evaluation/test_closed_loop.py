@@ -32,9 +32,9 @@ from forest_model.evaluation.closed_loop_report import (
 )
 from forest_model.online.engine import ForesightEngine
 from forest_model.planning import Objective
-from forest_model.sim.catalogue import ItemSpec, sample_bin
-from forest_model.sim.generate import fill_bin
-from forest_model.sim.world import StowWorld
+from forest_model.sim.pymunk.catalogue import ItemSpec, sample_bin
+from forest_model.sim.pymunk.engine import fill_bin
+from forest_model.sim.pymunk.world import StowWorld
 from forest_model.types import StowIntent
 from forest_model.world.config import WorldConfig
 from forest_model.world.dit import ForestDiT

@@ -4,7 +4,7 @@
 import numpy as np
 
 from forest_model.sim import INDUCT_PX_PER_M, TRAY_RGB, sample_item
-from forest_model.sim.render import render_induct
+from forest_model.sim.pymunk.render import render_induct
 
 
 def test_induct_silhouette_has_documented_scale():

@@ -4,9 +4,9 @@
 import numpy as np
 
 from forest_model.sim import PHENOMENA, SimConfig, StowWorld, generate_events, phenomenon_rates
-from forest_model.sim.catalogue import sample_item
 from forest_model.sim.generate import simulate_bin
 from forest_model.sim.planner import plan_intent
+from forest_model.sim.pymunk.catalogue import sample_item
 
 CFG = SimConfig(height_px=48)
 
@@ -39,8 +39,8 @@ def test_snapshot_restore_replays_identically():
 
 
 def _filled_world():
-    from forest_model.sim.catalogue import sample_bin
-    from forest_model.sim.generate import fill_bin
+    from forest_model.sim.pymunk.catalogue import sample_bin
+    from forest_model.sim.pymunk.engine import fill_bin
     rng = np.random.default_rng(11)
     world = StowWorld(sample_bin(rng))
     fill_bin(world, rng)

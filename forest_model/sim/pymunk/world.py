@@ -8,19 +8,21 @@ normalized bin coordinates (y down from the top of the opening), as types.StowIn
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import math
 
 import numpy as np
 import pymunk
 
 from forest_model.geometry import lo_from_state
-from forest_model.sim.catalogue import BinSpec, ItemSpec
+from forest_model.sim.opening import free_gaps, merge_spans, release_x
+from forest_model.sim.planner import sweep_path
+from forest_model.sim.protocol import CM, StowOutcome
+from forest_model.sim.pymunk.catalogue import BinSpec, ItemSpec
 from forest_model.types import StowIntent, StowMode
 
-__all__ = ['Item', 'StowOutcome', 'StowWorld', 'PhysicsConfig']
+__all__ = ['CM', 'Item', 'StowOutcome', 'StowWorld', 'PhysicsConfig']
 
-CM = 100.0  # physics units per meter
 _ITEM_CAT, _WALL_CAT, _PLANK_CAT = 0b001, 0b010, 0b100
 
 
@@ -56,19 +58,6 @@ class Item:
     shapes: list[pymunk.Shape]
     piece_w: float  # cm, width of one piece (soft items: one chain link)
     piece_h: float
-
-
-@dataclass
-class StowOutcome:
-    """What happened in one executed stow."""
-
-    success: bool
-    reason: str
-    item_uid: int
-    lo_before_m: float
-    lo_after_m: float
-    phenomena: dict[str, bool] = field(default_factory=dict)
-    moved: int = 0  # pre-existing items displaced by more than 2 cm
 
 
 def _ignore_gravity(body, gravity, damping, dt):
@@ -266,33 +255,12 @@ class StowWorld:
 
     def occupied_intervals(self, exclude: Item | None = None) -> list[tuple[float, float]]:
         """Merged x-intervals (cm, clipped to the bin) occupied by any item at any height."""
-        spans = []
-        for it in self.items:
-            if it is exclude:
-                continue
-            x0, _, x1, _ = self.item_extent(it)
-            x0, x1 = max(0.0, x0), min(self.W, x1)
-            if x1 > x0:
-                spans.append((x0, x1))
-        spans.sort()
-        merged: list[list[float]] = []
-        for a, b in spans:
-            if merged and a <= merged[-1][1]:
-                merged[-1][1] = max(merged[-1][1], b)
-            else:
-                merged.append([a, b])
-        return [(a, b) for a, b in merged]
+        return merge_spans(((x0, x1) for it in self.items if it is not exclude
+                            for x0, _, x1, _ in [self.item_extent(it)]), self.W)
 
     def free_gaps(self, exclude: Item | None = None) -> list[tuple[float, float]]:
         """Free x-intervals (cm) along the floor axis."""
-        gaps, x = [], 0.0
-        for a, b in self.occupied_intervals(exclude):
-            if a > x:
-                gaps.append((x, a))
-            x = max(x, b)
-        if x < self.W:
-            gaps.append((x, self.W))
-        return gaps
+        return free_gaps(self.occupied_intervals(exclude), self.W)
 
     # ----------------------------------------------------------------- dynamics
     def step(self, n: int = 1) -> None:
@@ -343,19 +311,15 @@ class StowWorld:
         before = {it.uid: self.pose(it) for it in self.items}
         px1, py1, px2, py2 = intent.placement_box
         if intent.mode == StowMode.SWEEP_INSERT:
-            sx1, sy1, sx2, sy2 = intent.sweep_box
-            rightward = 0.5 * (px1 + px2) <= 0.5 * (sx1 + sx2)
-            xa, xb = (sx1, sx2) if rightward else (sx2, sx1)
-            self.sweep(xa * self.W, xb * self.W, (1.0 - sy1) * self.H)
+            xa, xb, top = sweep_path(intent)
+            self.sweep(xa * self.W, xb * self.W, top * self.H)
         mid_sweep = {it.uid: self.pose(it) for it in self.items}
         # Release pose: the robot packs the item against the side of the placement box that
         # faces the nearest neighbour or wall (bookshelf packing), with a small error scaled
         # by the free width of the box.
         w, h = spec.width_m * CM, spec.height_m * CM
-        cx = self._packed_x(px1 * self.W, px2 * self.W, w)
-        box_w = (px2 - px1) * self.W
-        cx += rng.normal(0.0, cfg.place_sigma * max(box_w - w, 0.5 * w))
-        cx = float(np.clip(cx, w / 2 + 0.2, self.W - w / 2 - 0.2)) if w < self.W else self.W / 2
+        cx = release_x(self.occupied_intervals(), self.W, px1 * self.W, px2 * self.W, w,
+                       cfg.place_sigma, rng)
         angle = math.radians(rng.normal(0.0, cfg.angle_sigma_deg))
         y = (1.0 - py2) * self.H + h / 2 + cfg.release_gap_cm
         item = self.add_item(spec, cx / CM, y / CM, angle)
@@ -379,20 +343,6 @@ class StowWorld:
         phen = self._phenomena(item, angle, before, mid_sweep, intent)
         moved = phen.pop('_moved')
         return StowOutcome(not reason, reason, item.uid, lo_before, lo_after, phen, moved), item
-
-    def _packed_x(self, x1: float, x2: float, w: float) -> float:
-        """Centre x (cm) of an item of width w packed inside [x1, x2] towards the nearest
-        obstacle (an item's side or a wall) as seen from the box centre."""
-        centre = 0.5 * (x1 + x2)
-        spans = self.occupied_intervals()
-        left = max([0.0] + [b for a, b in spans if b <= centre])
-        right = min([self.W] + [a for a, b in spans if a >= centre])
-        lo, hi = x1 + w / 2, x2 - w / 2
-        if hi < lo:                       # box narrower than the item: centre it
-            return centre
-        if centre - left <= right - centre:
-            return float(np.clip(left + w / 2 + 0.3, lo, hi))
-        return float(np.clip(right - w / 2 - 0.3, lo, hi))
 
     def _phenomena(self, item: Item, release_angle: float, before: dict, mid: dict,
                    intent: StowIntent) -> dict:

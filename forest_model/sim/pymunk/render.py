@@ -14,14 +14,14 @@ import math
 import cv2
 import numpy as np
 
-from forest_model.sim.catalogue import BinSpec, ItemSpec
 from forest_model.sim.family import BASE, CellSetting
+from forest_model.sim.opening import number_labels
+from forest_model.sim.pymunk.catalogue import BinSpec, ItemSpec
 
 __all__ = ['INDUCT_PX_PER_M', 'TRAY_RGB', 'item_texture', 'render_bin', 'render_induct']
 
 INDUCT_PX_PER_M = BASE.induct_px_per_m
 TRAY_RGB = BASE.tray_rgb
-_MIN_VISIBLE_PX = 6
 
 
 def item_texture(spec: ItemSpec, w_px: int, h_px: int) -> np.ndarray:
@@ -145,14 +145,8 @@ def render_bin(bin_spec: BinSpec, pieces: list[tuple[int, ItemSpec, list]], heig
         lit *= np.asarray(cell.colour_cast)[None, None, :]
     lit += rng.normal(0, cell.noise_sigma, img.shape)
     rgb = np.clip(lit, 0, 255, out=lit).astype(np.uint8)
-    counts = np.bincount(owner.ravel())  # pixels per uid; index 0 = background
-    visible = [u for u in range(1, len(counts)) if counts[u] >= _MIN_VISIBLE_PX]
-    order = rng.permutation(len(visible))
-    label_of = {visible[i]: int(k + 1) for k, i in enumerate(order)}
-    lut = np.zeros(len(counts), np.uint16)
-    for u, lab in label_of.items():
-        lut[u] = lab
-    return rgb, np.take(lut, owner), label_of
+    labels, label_of = number_labels(owner, rng)
+    return rgb, labels, label_of
 
 
 def render_induct(spec: ItemSpec, rng: np.random.Generator, cell: CellSetting = BASE
