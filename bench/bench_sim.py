@@ -2,11 +2,13 @@
 """Simulator benchmark: events per second per core, phenomena, CP+gravity N-IoU per mode.
 
 Usage: python bench/bench_sim.py [--events 200] [--height 256] [--difficulty-events 1000]
+       [--engine pymunk|bullet] [--world base|randomized|unseen]
 """
 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 import sys
 import time
 
@@ -46,19 +48,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--height', type=int, default=256)
     p.add_argument('--difficulty-events', type=int, default=1000)
     p.add_argument('--seed', type=int, default=2000, help='default: the test seed')
+    p.add_argument('--engine', default='pymunk', help='pymunk (default) or bullet')
+    p.add_argument('--world', default='base', help="the engine's world family (default base)")
     args = p.parse_args(argv)
+    sim = SimConfig(height_px=args.height, engine=args.engine, family=args.world)
     rates = []
     for rep in range(3):
         t = time.perf_counter()
-        n = sum(1 for _ in generate_events(args.events, 50 + rep,
-                                           config=SimConfig(height_px=args.height),
+        n = sum(1 for _ in generate_events(args.events, 50 + rep, config=sim,
                                            progress=False))
         rates.append(n / (time.perf_counter() - t))
-    print(f'sim: {np.median(rates):.1f} events/s on one core (median of 3, '
-          f'{args.events} events, {args.height} px; goal >= 20)')
+    print(f'sim ({args.engine} {args.world}): {np.median(rates):.1f} events/s on one core '
+          f'(median of 3, {args.events} events, {args.height} px; goal >= 20)')
     if args.difficulty_events:
         evs = list(generate_events(args.difficulty_events, args.seed,
-                                   config=SimConfig(height_px=64), progress=True))
+                                   config=replace(sim, height_px=64), progress=True))
         print('phenomena:', ', '.join(f'{k} {v:.1%}' for k, v in phenomenon_rates(evs).items()))
         scores: dict[int, list[float]] = {0: [], 1: []}
         for e in evs:

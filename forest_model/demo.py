@@ -53,6 +53,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--planner-steps', type=int, default=None,
                         help="diffusion steps of the planner's PredictStow calls "
                              "(default: the node's)")
+    parser.add_argument('--induct-px-per-m', type=float, default=None,
+                        help="the bag's induct camera scale, pixels per meter (default: the "
+                             "nodes' induct_px_per_m, the pymunk simulator's 400; "
+                             'bags/sample_bullet*: 300)')
     parser.add_argument('--no-planner', action='store_true', help='do not start planner_node')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID (default: random)')
@@ -158,12 +162,14 @@ def run(args: argparse.Namespace) -> int:
     try:
         foresight = NodeProcess('foresight_node', _given(
             model_path=checkpoint, record_path=str(recording),
-            overlay_dir=str(out / 'overlays'), steps=args.steps, samples=args.samples),
+            overlay_dir=str(out / 'overlays'), steps=args.steps, samples=args.samples,
+            induct_px_per_m=args.induct_px_per_m),
             env=env, log_path=out / 'foresight_node.log')
         nodes.append(foresight)
         if not args.no_planner:
             nodes.append(NodeProcess('planner_node', _given(
-                choices_path=str(choices), steps=args.planner_steps), env=env,
+                choices_path=str(choices), steps=args.planner_steps,
+                induct_px_per_m=args.induct_px_per_m), env=env,
                 log_path=out / 'planner_node.log'))
         if not foresight.wait_for_log('ready', timeout=120):
             raise ForestError(f'foresight_node did not start; see {foresight.log_path}:\n'
