@@ -50,9 +50,10 @@ def main() -> None:
               f"{row['medoid_n_iou']:.3f} | {row['cp_gravity_n_iou']:.3f} | "
               f"{row['pairwise_o_iou']:.3f} | {row['medoid_o_iou']:.3f} | "
               f"{row['cp_gravity_o_iou']:.3f} |")
-    if args.json:
+    if args.json:  # the table, and every stow's scores (for intervals over bins)
+        stows = [{'stow_id': s.stow_id, 'mode': s.mode, 'scores': s.scores} for s in spreads]
         with open(args.json, 'w') as f:
-            json.dump(table, f, indent=2)
+            json.dump({**table, 'stows': stows}, f, indent=2)
 
 
 if __name__ == '__main__':
