@@ -170,6 +170,8 @@ def generate_events(n_events: int, seed: int, *, config: SimConfig = SimConfig()
                     bar.update(1)
                 if chain:
                     t0 = chain[-1].stamp_ns + int(rng.integers(20_000, 60_001)) * 1_000_000
+                if count >= n_events:
+                    break  # the rest of the batch is not needed (nor simulated)
     finally:
         bar.close()
         if pool is not None:

@@ -2,12 +2,15 @@
 """The bullet stow cell: real PyBullet worlds, a handful of stows, the bag contract's view."""
 
 import ast
+from itertools import islice
 from pathlib import Path
 
 import numpy as np
 import pybullet as pb
 import pytest
 
+from forest_model.bag import iter_events
+from forest_model.cli import main
 from forest_model.sim import SimConfig, branch_outcomes, generate_events
 from forest_model.sim.bullet.cell import (
     FAMILIES,
@@ -24,6 +27,7 @@ from forest_model.stage1.canonical import INDUCT_THRESHOLD, check_induct
 from forest_model.stage1.filtering import Rejection
 
 SIM = Path(__file__).resolve().parents[2] / 'forest_model' / 'sim'
+BAGS = Path(__file__).resolve().parents[2] / 'bags'
 CFG = SimConfig(height_px=48, engine='bullet', family='randomized')
 
 
@@ -50,7 +54,7 @@ def test_events_follow_the_bag_contract(events):
 
 
 def test_generation_is_deterministic(events):
-    again = list(generate_events(3, 11, config=CFG, progress=False))
+    again = list(generate_events(2, 11, config=CFG, progress=False))
     for a, b in zip(events, again):
         assert a.stow_id == b.stow_id
         assert np.array_equal(a.pre_labels, b.pre_labels)
@@ -120,3 +124,29 @@ def test_neither_engine_imports_the_other():
                 for name in names:
                     assert not name.startswith(f'forest_model.sim.{other}'), (path, name)
                     assert name != other, (path, name)
+
+
+def test_the_sample_bag_regenerates():
+    """The first stows of bags/sample_bullet come back from their seed: the same labels and
+    outcomes, the images within rounding (TinyRenderer and OpenCV's warp on this CPU)."""
+    stored = list(islice(iter_events(BAGS / 'sample_bullet'), 2))
+    fresh = list(generate_events(2, 7400, config=SimConfig(height_px=64, engine='bullet',
+                                                            family='randomized'),
+                                 progress=False))
+    for a, b in zip(stored, fresh):
+        assert (a.stow_id, a.stamp_ns, a.success) == (b.stow_id, b.stamp_ns, b.success)
+        assert a.intent.as_vector().tolist() == b.intent.as_vector().tolist()
+        for f in ('pre_labels', 'post_labels'):
+            assert np.mean(getattr(a, f) != getattr(b, f)) < 0.01, (a.stow_id, f)
+        for f in ('pre_rgb', 'post_rgb', 'induct_rgb'):
+            diff = np.abs(getattr(a, f).astype(int) - getattr(b, f).astype(int))
+            assert diff.mean() < 1.0, (a.stow_id, f)
+
+
+def test_forest_sim_writes_a_bullet_bag(tmp_path, capsys):
+    out = tmp_path / 'bag'
+    assert main(['sim', '--events', '1', '--out', str(out), '--engine', 'bullet', '--height',
+                 '32', '--seed', '11', '--chain-max', '1', '--no-progress']) == 0
+    assert 'wrote 1 events' in capsys.readouterr().out
+    events = list(iter_events(out))
+    assert len(events) == 1 and events[0].pre_rgb.shape[0] == 32
