@@ -5,11 +5,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 import sys
 import time
-from typing import Any
 
 import torch
 
@@ -30,15 +28,16 @@ from forest_model.evaluation.runner import (
     reliability,
     score_events,
 )
+from forest_model.evaluation.samples import finite_json, stage1_samples
+from forest_model.settings import add_arguments as add_arguments_of
+from forest_model.settings import override, values_from
 from forest_model.stage1.build import Stage1Config
-from forest_model.stage1.cache import SampleCache
-from forest_model.stage1.cli import add_induct_arguments
-from forest_model.stage1.dataset import build_dataset
+from forest_model.stage1.options import add_induct_arguments
 from forest_model.world.model import WorldModel
-from forest_model.world.sampling import PAPER_SAMPLING, SAMPLERS, SamplingConfig
+from forest_model.world.sampling import PAPER_SAMPLING, SamplingConfig
 
-__all__ = ['NODE_BASELINE', 'PROTOCOL_BASELINES', 'PROTOCOL_ITEMS', 'add_arguments',
-           'evaluate', 'finite_json', 'run', 'stage1_samples']
+__all__ = ['NODE_BASELINE', 'PRODUCT_SETTINGS', 'PROTOCOL_BASELINES', 'PROTOCOL_ITEMS',
+           'add_arguments', 'evaluate', 'run']
 
 #: Copy-paste + gravity on the item read from the induct image (the node's item): the
 #: baseline of the product protocol and what foresight_node's fallback publishes.
@@ -46,6 +45,9 @@ NODE_BASELINE = 'cp_gravity_node'
 #: The new item each protocol scores (stage1.sample.ITEM_SOURCES) and its baseline method.
 PROTOCOL_ITEMS = {'product': 'induct', 'paper': 'post'}
 PROTOCOL_BASELINES = {'product': NODE_BASELINE, 'paper': 'cp_gravity'}
+#: the sampling settings of the product protocol the command line sets (--seed: both).
+PRODUCT_SETTINGS = ('steps', 'samples', 'direct_strength', 'sweep_strength', 'prior_decode',
+                    'snap_iou', 'new_snap_iou')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -66,27 +68,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "'forest'), at the paper's (1 sample of 50 DDIM steps from pure "
                              "noise, plain decoding, no keep-in-place; method 'forest_paper'), "
                              'or both side by side (default)')
-    parser.add_argument('--seed', type=int, default=0, help='sampling seed (default 0)')
+    add_arguments_of(parser, SamplingConfig, ['seed'])
     prod = parser.add_argument_group(
         "the product protocol's settings (default: the checkpoint's sampling config)")
-    prod.add_argument('--steps', type=int, metavar='N', help='denoising steps')
-    prod.add_argument('--samples', type=int, metavar='N',
-                      help='samples per prediction (the medoid sample is scored)')
-    prod.add_argument('--sampler', choices=SAMPLERS)
-    prod.add_argument('--direct-strength', type=float, metavar='S',
-                      help='SDEdit strength of direct inserts in (0, 1] (1: from pure noise)')
-    prod.add_argument('--sweep-strength', type=float, metavar='S',
-                      help='the same for sweep inserts')
-    prod.add_argument('--direct-guidance', type=float, metavar='W',
-                      help='classifier-free guidance scale of direct inserts (1 = none)')
-    prod.add_argument('--sweep-guidance', type=float, metavar='W',
-                      help='the same for sweep inserts')
-    prod.add_argument('--prior-decode', choices=('on', 'off'),
-                      help='prior-corrected decoding')
-    prod.add_argument('--snap-iou', type=float, metavar='IOU',
-                      help='keep-in-place threshold, 0 = off')
-    prod.add_argument('--new-snap-iou', type=float, metavar='IOU',
-                      help="the new item's keep-at-prior threshold, 0 = off")
+    add_arguments_of(prod, SamplingConfig, PRODUCT_SETTINGS, from_checkpoint=True)
     add_induct_arguments(parser)
     unseen = parser.add_argument_group(
         'a second test set from another world (reported beside --bags; nothing is chosen on it)')
@@ -126,42 +111,10 @@ def _dlo_path(args: argparse.Namespace) -> Path | None:
 
 def sampling_of(args: argparse.Namespace, model: WorldModel) -> SamplingConfig:
     """The checkpoint's sampling config with the command line's settings."""
-    prior = None if args.prior_decode is None else args.prior_decode == 'on'
     try:
-        return model.sampling.with_(steps=args.steps, samples=args.samples, seed=args.seed,
-                                    sampler=args.sampler, direct_strength=args.direct_strength,
-                                    sweep_strength=args.sweep_strength, prior_decode=prior,
-                                    direct_guidance=getattr(args, 'direct_guidance', None),
-                                    sweep_guidance=getattr(args, 'sweep_guidance', None),
-                                    snap_iou=args.snap_iou,
-                                    new_snap_iou=getattr(args, 'new_snap_iou', None))
+        return override(model.sampling, values_from(args, SamplingConfig))
     except ConfigError as exc:
         raise InvalidInputError(f'sampling: {exc}') from exc
-
-
-def stage1_samples(args: argparse.Namespace, cache_dir: Path, resolution: int,
-                   max_slots: int | None) -> tuple[Any, list, int, int]:
-    """Stage 1 on args.bags into cache_dir (built or reused), then the stows to score: the
-    successful ones (as the paper), the first args.max_events of them, those with at most
-    max_slots slots. InvalidInputError when none is left.
-
-    :returns: (build summary, samples, failed stows left out, stows with too many slots).
-    """
-    summary = build_dataset(args.bags, cache_dir, Stage1Config(
-        resolution=resolution, induct_px_per_m=args.induct_px_per_m,
-        induct_threshold=args.induct_threshold))
-    cached = list(SampleCache(cache_dir))
-    samples = [s for s in cached if s.success]  # the paper keeps successful stows only
-    failed = len(cached) - len(samples)
-    if args.max_events is not None:
-        samples = samples[:max(0, args.max_events)]
-    skipped = 0
-    if max_slots is not None:
-        kept = [s for s in samples if s.n_slots <= max_slots]
-        skipped, samples = len(samples) - len(kept), kept
-    if not samples:
-        raise InvalidInputError(f'--bags: stage 1 kept no samples from {args.bags}')
-    return summary, samples, failed, skipped
 
 
 def evaluate(args: argparse.Namespace) -> dict:
@@ -202,8 +155,13 @@ def evaluate(args: argparse.Namespace) -> dict:
                                  'baseline': PROTOCOL_BASELINES[name]}
     resolution = model.resolution if model is not None else 64
     cache_dir = Path(args.cache) if args.cache else out / 'cache'
-    summary, samples, failed, skipped = stage1_samples(
-        args, cache_dir, resolution, None if model is None else model.max_slots)
+    chosen_samples = stage1_samples(
+        args.bags, cache_dir, Stage1Config(resolution=resolution,
+                                           induct_px_per_m=args.induct_px_per_m,
+                                           induct_threshold=args.induct_threshold),
+        max_slots=None if model is None else model.max_slots, max_events=args.max_events)
+    summary, samples = chosen_samples.summary, chosen_samples.samples
+    failed, skipped = chosen_samples.failed, chosen_samples.too_many_slots
 
     scored = score_events(samples, predictors)
     methods = list(predictors)
@@ -267,17 +225,6 @@ def _evaluate_unseen(args: argparse.Namespace, out: Path) -> dict:
             'stage1_events': got['inputs']['stage1_events'],
             'stage1_kept': got['inputs']['stage1_kept'], 'post_iou': got['post_iou'],
             'headline': got['headline']}
-
-
-def finite_json(obj: Any) -> Any:
-    """NaN/inf -> None so that metrics.json is strict JSON."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {str(k): finite_json(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [finite_json(v) for v in obj]
-    return obj
 
 
 def run(args: argparse.Namespace) -> int:

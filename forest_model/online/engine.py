@@ -332,7 +332,8 @@ def overlay_path(folder: str | os.PathLike, stamp_ns: int, stow_id: str) -> Path
     return path
 
 
-def slots_to_image(slots: np.ndarray, prob: np.ndarray, height: int, width: int):
+def slots_to_image(slots: np.ndarray, prob: np.ndarray, height: int, width: int
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The prediction at the image size: (label image, slot masks, new-item probability).
 
     The label image and slot masks are the predicted (S, R, R) slots (the medoid sample's)

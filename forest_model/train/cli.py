@@ -49,13 +49,15 @@ from typing import Any
 import torch
 
 from forest_model.errors import CheckpointError, ConfigError, InvalidInputError
+from forest_model.settings import add_arguments as add_arguments_of
+from forest_model.settings import override, values_from
 from forest_model.stage1.cache import SampleCache
 from forest_model.stage1.sample import ITEM_SOURCES, with_item
 from forest_model.train import distributed, dlo_train
 from forest_model.train.curves import save_curves
 from forest_model.train.data import encode_samples, select_samples, slot_masks, split_holdout
 from forest_model.train.placement_train import train_placement
-from forest_model.train.recipes import RECIPES, InitFrom, Recipe, recipe
+from forest_model.train.recipes import RECIPES, InitFrom, Recipe, prior_free_sampling, recipe
 from forest_model.train.vae_train import train_vae
 from forest_model.train.world_train import export_checkpoint, train_world
 from forest_model.world.checkpoint import (
@@ -63,7 +65,6 @@ from forest_model.world.checkpoint import (
     FORMAT_VAE,
     FORMAT_WORLD,
     VERSION,
-    float_state,
     load_checkpoint,
     save_checkpoint,
 )
@@ -75,10 +76,13 @@ from forest_model.world.placement import (
     placement_to_dict,
 )
 from forest_model.world.sampling import SamplingConfig
-from forest_model.world.vae import MaskVAE
+from forest_model.world.vae import load_vae, vae_from_state
 
-__all__ = ['MIN_TRAIN_STOWS', 'add_arguments', 'auto_threads', 'load_placement', 'load_vae',
+__all__ = ['MIN_TRAIN_STOWS', 'TRAIN_SAMPLING', 'add_arguments', 'auto_threads', 'load_placement',
            'resolve_recipe', 'run']
+
+#: the sampling settings `forest train` stores in a world checkpoint other than the recipe's.
+TRAIN_SAMPLING = ('direct_strength', 'sweep_strength', 'snap_iou', 'new_snap_iou')
 
 #: world stage: the fewest stows the held-out split leaves for training.
 MIN_TRAIN_STOWS = 20
@@ -124,13 +128,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     over.add_argument('--eval-every', type=int,
                       help='world: steps between held-out evaluations and checkpoints')
     over.add_argument('--holdout', type=int, help='world: held-out stows for them')
-    parser.add_argument('--mix-cache', metavar='DIR',
-                        help='world: rehearsal cache (e.g. the simulator stows the --init '
-                             'checkpoint was trained on): a --mix-fraction of every batch is '
-                             'drawn from it, against forgetting while adapting')
-    over.add_argument('--mix-fraction', type=float, metavar='F',
-                      help='world: fraction of each batch from --mix-cache (default 0.5 when '
-                           '--mix-cache is given)')
     parser.add_argument('--max-stows', type=int, metavar='N',
                         help='train on the first N usable stows of the cache only (cache '
                              'order = bag order; for learning curves over the amount of data)')
@@ -159,25 +156,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     over.add_argument('--width', type=int, help='world: DiT token width (a multiple of heads)')
     over.add_argument('--patch', type=int, help='world: patch size on the latent grid (must '
                       'divide R / 8)')
-    over.add_argument('--direct-strength', type=float,
-                      help='world: SDEdit strength of direct inserts stored in the checkpoint '
-                           '(1 = from pure noise, the paper)')
-    over.add_argument('--sweep-strength', type=float,
-                      help='world: the same for sweep inserts')
-    over.add_argument('--snap-iou', type=float,
-                      help='world: keep-in-place threshold stored in the checkpoint (0 = off)')
-    over.add_argument('--new-snap-iou', type=float,
-                      help="world: the new item's keep-at-prior threshold stored in the "
-                           'checkpoint (0 = off)')
-    over.add_argument('--cond-dropout', type=float, metavar='P',
-                      help='world: train this fraction of stows on the null condition (intent, '
-                           'RGB, properties zeroed) so that classifier-free guidance can '
-                           'sample (0 = off)')
-    over.add_argument('--direct-guidance', type=float, metavar='W',
-                      help='world: guidance scale of direct inserts stored in the checkpoint '
-                           '(1 = none)')
-    over.add_argument('--sweep-guidance', type=float, metavar='W',
-                      help='world: the same for sweep inserts')
+    add_arguments_of(over, SamplingConfig, TRAIN_SAMPLING, from_checkpoint=True,
+                     note='world: stored in the checkpoint:', left_to="the recipe's")
     parser.add_argument('--resume', action='store_true',
                         help='continue from --out if it exists (same recipe and --iters)')
     parser.add_argument('--export', help='world only: also write the slim shipped file '
@@ -236,37 +216,18 @@ def resolve_recipe(args: argparse.Namespace, init: dict[str, Any] | None = None)
         sampling = SamplingConfig.from_dict(init['sampling'])
         base = base.with_(init=InitFrom.of_file(args.init, init.get('step', 0)))
     if not (model.slot_prior or model.residual_prior):
-        # No prior to start SDEdit from or to decode against (the paper's architecture): the
-        # checkpoint samples from pure noise with plain decoding.
         for flag in ('direct_strength', 'sweep_strength'):
             value = getattr(args, flag)
             if value is not None and value != 1.0:
                 raise ConfigError(f'--{flag.replace("_", "-")}: a model without slot prior and '
                                   f'residual prior samples from pure noise (strength 1), got '
                                   f'{value}')
-        sampling = sampling.with_(direct_strength=1.0, sweep_strength=1.0, prior_decode=False)
+    sampling = prior_free_sampling(model, sampling)
     out = base.with_(model=model, seed=args.seed, item=getattr(args, 'item', None),
-                     sampling=sampling.with_(direct_strength=args.direct_strength,
-                                             sweep_strength=args.sweep_strength,
-                                             snap_iou=args.snap_iou,
-                                             new_snap_iou=getattr(args, 'new_snap_iou', None),
-                                             direct_guidance=getattr(args, 'direct_guidance',
-                                                                     None),
-                                             sweep_guidance=getattr(args, 'sweep_guidance',
-                                                                    None)))
+                     sampling=override(sampling, values_from(args, SamplingConfig,
+                                                             TRAIN_SAMPLING)))
     out = out.with_(args.stage, iters=args.iters, batch_size=args.batch_size, lr=args.lr)
-    dropout = getattr(args, 'cond_dropout', None)
-    if dropout is not None and not 0.0 <= dropout < 1.0:
-        raise InvalidInputError(f'--cond-dropout: must be in [0, 1), got {dropout}')
-    mix = getattr(args, 'mix_fraction', None)
-    if mix is None and getattr(args, 'mix_cache', None):
-        mix = 0.5
-    if mix is not None and not 0.0 <= mix < 1.0:
-        raise InvalidInputError(f'--mix-fraction: must be in [0, 1), got {mix}')
-    if mix and not getattr(args, 'mix_cache', None):
-        raise InvalidInputError('--mix-fraction: needs --mix-cache')
-    return out.with_('world', eval_every=args.eval_every, holdout=args.holdout,
-                     cond_dropout=dropout, mix_fraction=mix)
+    return out.with_('world', eval_every=args.eval_every, holdout=args.holdout)
 
 
 def _load_samples(args, config: WorldConfig, item: str = 'post'):
@@ -369,24 +330,6 @@ def _placement_for(args, config: WorldConfig, init: dict[str, Any] | None
     return net
 
 
-def load_vae(path: str | os.PathLike | None, config: WorldConfig) -> MaskVAE:
-    """The mask VAE of a `forest train --stage vae` checkpoint, or of a world checkpoint (the
-    VAE it was trained on), checked against config."""
-    if not path:
-        raise InvalidInputError('--vae: required for --stage world (unless --init gives one)')
-    data = load_checkpoint(path, (FORMAT_VAE, FORMAT_WORLD), required=('vae',))
-    return _vae_of(data, config, f'--vae: {path}')
-
-
-def _vae_of(data: dict[str, Any], config: WorldConfig, source: str) -> MaskVAE:
-    got = WorldConfig.from_dict(data['config']).vae
-    if got != config.vae:
-        raise ConfigError(f'{source} holds a mask VAE for {got}, the model needs {config.vae}')
-    vae = MaskVAE(config.vae)
-    vae.load_state_dict(float_state(data['vae']))
-    return vae.eval()
-
-
 def _same_weights(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
     return a.keys() == b.keys() and all(torch.equal(a[k].float(), b[k].float()) for k in a)
 
@@ -407,9 +350,13 @@ def _run_world(args, rec: Recipe, init: dict[str, Any] | None) -> int:
     try:
         config = rec.model
         if init is not None and not args.vae:
-            vae = _vae_of(init, config, f'--init: {args.init}')
+            vae = vae_from_state({'config': init['config'], 'state': init['vae']}, config.vae,
+                                 f'--init: {args.init}')
+        elif not args.vae:
+            raise InvalidInputError('--vae: required for --stage world (unless --init gives '
+                                    'one)')
         else:
-            vae = load_vae(args.vae, config)
+            vae, _ = load_vae(args.vae, config.vae)
             if (init is not None and info.is_main
                     and not _same_weights(vae.state_dict(), init['vae'])):
                 print(f'note: --vae {args.vae} has other weights than the VAE of --init '
@@ -437,17 +384,9 @@ def _run_world(args, rec: Recipe, init: dict[str, Any] | None) -> int:
                 raise ConfigError(f'--resume: {args.out} was trained with another recipe '
                                   f'(only --iters may change)')
         weights = None if init is None else init.get('model', init.get('ema'))
-        mix = None
-        if getattr(args, 'mix_cache', None):
-            mixed = _load_samples(argparse.Namespace(cache=args.mix_cache, max_stows=None),
-                                  config)
-            mix = encode_samples(vae, mixed, placement=placement)
-            if info.is_main:
-                print(f'rehearsal: {len(mix)} stows of {args.mix_cache}, '
-                      f'{rec.world.mix_fraction:.0%} of each batch')
         res = train_world(stows, held, rec, vae, device=args.device,
                           out=args.out if info.is_main else None, resume=resume,
-                          init=weights, dist=info, progress=not args.no_progress, mix=mix,
+                          init=weights, dist=info, progress=not args.no_progress,
                           placement=placement)
         if info.is_main:
             if args.export:

@@ -19,8 +19,14 @@ from forest_model.stage1.sample import ITEM_SOURCES
 from forest_model.world.config import WorldConfig, preset
 from forest_model.world.sampling import PAPER_SAMPLING, SamplingConfig
 
-__all__ = ['DataRecipe', 'DloRecipe', 'InitFrom', 'PlacementRecipe', 'RECIPES', 'Recipe',
-           'VAERecipe', 'WorldRecipe', 'recipe']
+__all__ = ['ABLATIONS', 'ABLATION_RECIPES', 'DataRecipe', 'DloRecipe', 'InitFrom',
+           'PAPER_ARCHITECTURE', 'PlacementRecipe', 'RECIPES', 'RETIRED_FIELDS', 'Recipe',
+           'VAERecipe', 'WorldRecipe', 'prior_free_sampling', 'recipe']
+
+#: fields of earlier recipes that are gone (docs/experiments/2026-12-18-retired-knobs.md),
+#: per stage, with the value that means what the code does now: a stored recipe carrying it
+#: loads (the field dropped), any other value is refused.
+RETIRED_FIELDS = {'world': {'cond_dropout': 0.0, 'mix_fraction': 0.0, 'weight_decay': 0.0}}
 
 
 @dataclass(frozen=True)
@@ -63,7 +69,8 @@ class PlacementRecipe:
 
 @dataclass(frozen=True)
 class WorldRecipe:
-    """World model: AdamW, linear warm-up then cosine decay to final_lr of lr, EMA weights."""
+    """World model: AdamW without weight decay, linear warm-up then cosine decay to final_lr of
+    lr, EMA weights."""
 
     iters: int = 8000
     #: stows per step over all processes (each of P processes takes batch_size / P).
@@ -72,7 +79,6 @@ class WorldRecipe:
     warmup: int = 100
     #: the learning rate at the end of the cosine, as a fraction of lr.
     final_lr: float = 0.1
-    weight_decay: float = 0.0
     grad_clip: float = 1.0
     ema_decay: float = 0.999
     #: steps between held-out evaluations and checkpoints.
@@ -81,14 +87,6 @@ class WorldRecipe:
     holdout: int = 48
     #: DDIM steps of each held-out evaluation (one sample).
     eval_steps: int = 25
-    #: condition dropout: the fraction of stows trained on the null condition (intent, RGB
-    #: and properties zeroed, StowBatch.without_condition) so that classifier-free
-    #: guidance can sample (SamplingConfig.direct_guidance / sweep_guidance); 0 = off.
-    cond_dropout: float = 0.0
-    #: rehearsal: the fraction of each batch drawn from a second cache (`forest train
-    #: --mix-cache`, e.g. the simulator stows the init checkpoint was trained on) while
-    #: adapting to new recordings, against forgetting; 0 = off (no second cache read).
-    mix_fraction: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -184,6 +182,14 @@ class Recipe:
         if unknown:
             raise ConfigError(f'recipe: unknown fields {unknown}')
         data = dict(data)
+        for stage, retired in RETIRED_FIELDS.items():
+            if stage not in data:
+                continue
+            data[stage] = dict(data[stage])
+            for name, same in retired.items():
+                if name in data[stage] and data[stage].pop(name) != same:
+                    raise ConfigError(f'recipe: {stage}.{name} is retired (only {same!r} '
+                                      'remains, docs/experiments/2026-12-18-retired-knobs.md)')
         data['model'] = WorldConfig.from_dict(data['model'])
         data['sampling'] = SamplingConfig.from_dict(data['sampling'])
         for name, kind in parts.items():
@@ -205,21 +211,29 @@ _CPU = Recipe(name='cpu', model=preset('cpu'), processes=2,
                                       sweep_strength=0.8, prior_decode=True, snap_iou=0.6,
                                       new_snap_iou=0.3))
 
+#: the paper's architecture as written: no slot prior, no intent map, no residual prior,
+#: epsilon prediction (and so no learned placement prior).
+PAPER_ARCHITECTURE = {'prediction': 'epsilon', 'slot_prior': False, 'residual_prior': False,
+                      'intent_map': False, 'learned_prior': False}
+
+
+def prior_free_sampling(model: WorldConfig, sampling: SamplingConfig) -> SamplingConfig:
+    """sampling fit for model: a model with neither slot prior nor residual prior has no
+    prior to start SDEdit from or to decode against, so it samples from pure noise with plain
+    decoding; other models keep sampling."""
+    if model.slot_prior or model.residual_prior:
+        return sampling
+    return sampling.with_(direct_strength=1.0, sweep_strength=1.0, prior_decode=False)
+
+
 RECIPES: dict[str, Recipe] = {
     'cpu': _CPU,
-    # The cpu recipe on the randomized world family (domain randomization: items, materials,
-    # bins, actuation, planner conventions and cameras drawn per bin, bags/README.md), at
-    # seeds of its own; every other setting as cpu.
-    'cpu-randomized': _CPU.with_(name='cpu-randomized').with_(
-        'data', family='randomized', seeds=(121, 122, 123, 124)),
     # The paper's architecture as written (no slot prior, no intent map, no residual prior,
     # epsilon prediction) at the cpu recipe's size and budget, sampled at the paper's
     # protocol: the baseline the cpu recipe's deviations are measured against.
     'cpu-paper-arch': Recipe(
         name='cpu-paper-arch', processes=2, sampling=PAPER_SAMPLING,
-        model=preset('cpu').with_(name='cpu-paper-arch', prediction='epsilon',
-                                  slot_prior=False, residual_prior=False, intent_map=False,
-                                  learned_prior=False)),
+        model=preset('cpu').with_(name='cpu-paper-arch', **PAPER_ARCHITECTURE)),
     # The cpu recipe at a quarter of its world-model budget, for the paper's variant and
     # ablation tables (tools/paper_variants.sh): every variant (DI, SI, J w/o RGB, w/o Prop,
     # w/o both, the paper's architecture) and a FOREST-J reference are trained alike on the
@@ -252,6 +266,26 @@ RECIPES: dict[str, Recipe] = {
                  .with_('dlo', iters=500, lr=3e-4)
                  .with_('placement', iters=500, lr=5e-4),
 }
+
+
+#: The variants of the paper's tables (`forest paper-tables --variants`, trained by
+#: tools/paper_variants.sh): name -> the model switches its recipe changes on cpu-ablation
+#: (J: none, the reference trained alike).
+ABLATIONS: dict[str, dict[str, Any]] = {
+    'J': {}, 'DI': {'variant': 'DI'}, 'SI': {'variant': 'SI'}, 'J-noRGB': {'use_rgb': False},
+    'J-noProp': {'use_props': False}, 'J-noRGB-noProp': {'use_rgb': False, 'use_props': False},
+    'paper-arch': PAPER_ARCHITECTURE,
+}
+#: variant name -> its recipe.
+ABLATION_RECIPES = {name: 'cpu-ablation' if not changes else f'cpu-ablation-{name}'
+                    for name, changes in ABLATIONS.items()}
+for _name, _changes in ABLATIONS.items():
+    if _changes:
+        _base = RECIPES['cpu-ablation']
+        _model = _base.model.with_(**_changes)
+        RECIPES[ABLATION_RECIPES[_name]] = _base.with_(
+            name=ABLATION_RECIPES[_name], model=_model,
+            sampling=prior_free_sampling(_model, _base.sampling))
 
 
 def recipe(name: str) -> Recipe:

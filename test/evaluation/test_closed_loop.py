@@ -13,7 +13,6 @@ from forest_model.checkpoints import default_dlo_path
 from forest_model.cli import main
 from forest_model.dlo import DloPredictor
 from forest_model.evaluation import closed_loop
-from forest_model.evaluation.cli import finite_json
 from forest_model.evaluation.closed_loop import (
     NOISE,
     ORACLE,
@@ -30,6 +29,7 @@ from forest_model.evaluation.closed_loop_report import (
     plot_closed_loop,
     write_closed_loop_report,
 )
+from forest_model.evaluation.samples import finite_json
 from forest_model.online.engine import ForesightEngine
 from forest_model.planning import Objective
 from forest_model.sim.pymunk.catalogue import ItemSpec, sample_bin
@@ -181,7 +181,7 @@ def test_cli_writes_outputs_and_refuses_bad_input(tmp_path, capsys):
                       ('--fill-max', '0.01')):
         assert main(['plan-eval', '--out', str(tmp_path), '--policies', 'heuristic', flag,
                      bad]) == 1
-        assert f'error: {flag}: expected' in capsys.readouterr().err, flag
+        assert f'error: {flag}: ' in capsys.readouterr().err, flag
 
 
 def test_forest_policies_choose_under_the_objective(engine, run):
@@ -207,8 +207,9 @@ def test_the_unseen_world_runs_with_its_own_cells_and_induct_camera(tmp_path):
     out = {}
     for world in ('base', 'unseen'):
         path = tmp_path / world
-        assert main(['plan-eval', '--out', str(path), '--bins', '2', '--first-bin', '1',
-                     '--budget', '2', '--policies', 'heuristic,forest', '--steps', '1',
+        assert main(['plan-eval', '--out', str(path), '--seed', '2000', '--bins', '2',
+                     '--first-bin', '1', '--budget', '2', '--policies', 'heuristic,forest',
+                     '--steps', '1',
                      '--samples', '1', '--oracle-seeds', '1', '--world', world,
                      '--no-progress']) == 0
         out[world] = json.loads((path / 'metrics.json').read_text())
