@@ -32,9 +32,9 @@ from forest_model.evaluation.closed_loop_report import (
 from forest_model.evaluation.samples import finite_json
 from forest_model.online.engine import ForesightEngine
 from forest_model.planning import Objective
-from forest_model.sim.catalogue import ItemSpec, sample_bin
-from forest_model.sim.generate import fill_bin
-from forest_model.sim.world import StowWorld
+from forest_model.sim.pymunk.catalogue import ItemSpec, sample_bin
+from forest_model.sim.pymunk.engine import fill_bin
+from forest_model.sim.pymunk.world import StowWorld
 from forest_model.types import StowIntent
 from forest_model.world.config import WorldConfig
 from forest_model.world.dit import ForestDiT
@@ -208,7 +208,8 @@ def test_the_unseen_world_runs_with_its_own_cells_and_induct_camera(tmp_path):
     for world in ('base', 'unseen'):
         path = tmp_path / world
         assert main(['plan-eval', '--out', str(path), '--seed', '2000', '--bins', '2',
-                     '--first-bin', '1', '--budget', '2', '--policies', 'heuristic,forest', '--steps', '1',
+                     '--first-bin', '1', '--budget', '2', '--policies', 'heuristic,forest',
+                     '--steps', '1',
                      '--samples', '1', '--oracle-seeds', '1', '--world', world,
                      '--no-progress']) == 0
         out[world] = json.loads((path / 'metrics.json').read_text())
