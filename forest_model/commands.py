@@ -20,6 +20,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     'build-dataset': ('forest_model.stage1.cli', 'stage 1: bags -> slot-aligned sample cache'),
     'train': ('forest_model.train.cli', 'train the mask VAE, the world model or the DLO '
               'predictor'),
+    'pipeline': ('forest_model.train.pipeline', "a recipe's stages in order: simulated stows "
+                 '-> stage 1 -> VAE, placement prior, world model, DLO predictor'),
     'eval': ('forest_model.evaluation.cli', 'score baselines and a checkpoint: tables, '
              'metrics.json, plots'),
     'paper-tables': ('forest_model.evaluation.paper_tables_cli', "the paper's tables and appendix "

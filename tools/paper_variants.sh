@@ -8,7 +8,7 @@
 # (ABLATION_RECIPES: cpu-ablation, the cpu recipe at 2000 world steps, with the variant's
 # switches). Each is WORK_DIR/forest_<NAME>.pt (about 4.6 MB; not tracked), trained on the cpu
 # recipe's data
-# (simulated into WORK_DIR by forest_model/train/make_checkpoint.sh's data steps, or reused
+# (simulated into WORK_DIR by `forest pipeline --stages data`, or reused
 # when WORK_DIR/cache exists) with the shipped model's mask VAE, so that the variants differ
 # in the one switch only. About 9 minutes per variant on a 2-core CPU; an existing file is
 # kept (delete it to retrain). ITERS=8000 trains at the cpu recipe's full world budget.
@@ -18,7 +18,7 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 work="${1:-/tmp/forest_variants}"
 shift || true
 mkdir -p "$work"
-[ -f "$work/cache/index.json" ] || STAGES=data "$root/forest_model/train/make_checkpoint.sh" "$work"
+[ -f "$work/cache/index.json" ] || "$root/.venv/bin/forest" pipeline --stages data --work "$work"
 # name recipe, one line per variant asked for (all by default); an unknown name is an error
 "$root/.venv/bin/python" -c 'import sys
 from forest_model.train.recipes import ABLATION_RECIPES as R

@@ -1,0 +1,54 @@
+# Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
+"""`forest pipeline`: a recipe's stages in order, each the command a person would type."""
+
+import json
+
+from forest_model.checkpoints import default_world_model_path
+from forest_model.cli import main
+from forest_model.train.pipeline import STAGES, plan, run_plan
+from forest_model.train.recipes import recipe
+
+
+def test_the_cpu_plan_is_the_recipe_from_nothing_to_the_shipped_files(tmp_path):
+    rec = recipe('cpu')
+    steps = plan(rec, tmp_path)
+    assert [s.stage for s in steps] == ['data', 'data', 'vae', 'placement', 'world', 'dlo']
+    sims = steps[0].commands
+    assert len(sims) == len(rec.data.seeds)             # the seeds are simulated side by side
+    for seed, cmd in zip(rec.data.seeds, sims):
+        assert cmd[1:] == ('sim', '--events', str(rec.data.events_per_seed), '--seed', str(seed),
+                           '--height', str(rec.data.height_px), '--world', rec.data.family,
+                           '--out', str(tmp_path / f'bag_{seed}'), '--no-progress')
+    build = steps[1].commands[0]
+    assert build[1] == 'build-dataset' and build[-4:] == ('--out', str(tmp_path / 'cache'),
+                                                          '--workers', '2')
+    world = steps[4].commands[0]
+    assert world[0].endswith('torchrun') and world[3] == str(rec.processes)
+    shipped = default_world_model_path()
+    assert world[world.index('--export') + 1] == str(shipped)
+    assert world[world.index('--placement') + 1] == str(tmp_path / 'placement.pt')
+    dlo = steps[5].commands[0]
+    assert dlo[dlo.index('--out') + 1] == str(shipped.parent / 'dlo_cpu.pt')
+    # another recipe writes into the work directory, never over the shipped files
+    other = plan(recipe('adapt'), tmp_path, stages=('world',))[0].commands[0]
+    assert other[other.index('--export') + 1] == str(tmp_path / 'forest_adapt_j.pt')
+
+
+def test_the_data_stage_runs_for_real_and_resumes(tmp_path):
+    rec = recipe('cpu').with_('data', seeds=(11,), events_per_seed=6)
+    run_plan(plan(rec, tmp_path, stages=('data',)), progress=False)
+    index = json.loads((tmp_path / 'cache' / 'index.json').read_text())
+    assert index['counts']['events'] == 6 and index['counts']['kept'] > 0
+    # a bag already there is not simulated again
+    again = plan(rec, tmp_path, stages=('data',))
+    assert again[0].commands == ()
+
+
+def test_forest_pipeline_dry_run_prints_the_steps(tmp_path, capsys):
+    assert main(['pipeline', '--recipe', 'cpu', '--work', str(tmp_path), '--dry-run']) == 0
+    out = capsys.readouterr().out
+    assert out.count('[data] ') == len(recipe('cpu').data.seeds) + 1
+    for stage in STAGES[1:]:
+        assert f'[{stage}] ' in out
+    assert main(['pipeline', '--work', str(tmp_path), '--stages', 'vae,nope',
+                 '--dry-run']) == 1
