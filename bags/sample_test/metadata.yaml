@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 1917810000000
+    nanoseconds: 1866072000000
   files:
   - duration:
-      nanoseconds: 1917810000000
+      nanoseconds: 1866072000000
     message_count: 640
     path: sample_test.mcap
     starting_time:
-      nanoseconds_since_epoch: 2018131200000000000
+      nanoseconds_since_epoch: 1776556800000000000
   message_count: 640
   relative_file_paths:
   - sample_test.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 2018131200000000000
+    nanoseconds_since_epoch: 1776556800000000000
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 80

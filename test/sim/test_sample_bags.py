@@ -15,7 +15,7 @@ ARRAYS = ('pre_rgb', 'post_rgb', 'induct_rgb', 'pre_labels', 'post_labels')
 
 
 @pytest.mark.parametrize('name, seed, n, chain, family', [
-    ('sample_test', 7000, 12, (1, 5), 'base'), ('sample_chains', 3000, 8, (2, 5), 'base'),
+    ('sample_test', 8300, 12, (1, 5), 'base'), ('sample_chains', 3000, 8, (2, 5), 'base'),
     ('sample_unseen', 9300, 8, (1, 5), 'unseen')])
 def test_regenerated_events_match_committed_bag(name, seed, n, chain, family):
     config = SimConfig(height_px=64, chain_min=chain[0], chain_max=chain[1], family=family)
