@@ -212,7 +212,9 @@ def test_duplicate_stamps_are_not_joined(harness, events):
     start, collector, sender = harness
     node = start()
     stamp = BASE + 400
-    a, b = stow_messages(events[0], stamp, 'dup-a'), stow_messages(events[1], stamp, 'dup-b')
+    # two stows of the same images (a pair of parts from either one is a consistent stow, so
+    # only the stamp can refuse them)
+    a, b = stow_messages(events[0], stamp, 'dup-a'), stow_messages(events[0], stamp, 'dup-b')
     for part, msgs in (('context', a), ('pre_image', b), ('context', b), ('pre_masks', a),
                        ('induct_image', b), ('pre_image', a), ('pre_masks', b),
                        ('induct_image', a)):
@@ -232,12 +234,13 @@ def test_duplicate_stamps_are_not_joined(harness, events):
         assert results and not results[-1].success, [(r.success, r.message) for r in results]
         assert 'duplicate stamp' in results[-1].message
 
-    # a post phase is scored only against the prediction of its own stow
-    own = BASE + 402
-    sender.send(events[3], own, 'own', parts=('context', 'pre_image', 'pre_masks',
-                                              'induct_image'))
+    # a post phase is scored only against the prediction of its own stow (a successful stow:
+    # a failed one is not scored at all)
+    own, scored = BASE + 402, next(e for e in events[3:] if e.success)
+    sender.send(scored, own, 'own', parts=('context', 'pre_image', 'pre_masks',
+                                           'induct_image'))
     assert collector.spin_until(lambda: _results(collector, 'own'), 60)
-    other = stow_messages(events[3], own, 'someone-else')
+    other = stow_messages(scored, own, 'someone-else')
     sender.publish('outcome', other['outcome'])
     assert collector.spin_until(lambda: int(collector.status_value('outcomes') or 0) >= 1, 30)
     sender.publish('post_image', other['post_image'])
