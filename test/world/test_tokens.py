@@ -15,9 +15,9 @@ def test_patchify_round_trip(tiny_config):
     x = torch.randn(5, 4, 8, 8)
     tok = patchify(x, 2)
     assert tok.shape == (5, 16, 16)
-    assert torch.equal(unpatchify(tok, 2, 4), x)
+    assert torch.equal(unpatchify(tok, 2, 4), x)  # exact: a reshape moves values, no arithmetic
     # token 1 is the patch right of token 0
-    assert torch.equal(tok[0, 1].view(4, 2, 2), x[0, :, 0:2, 2:4])
+    assert torch.equal(tok[0, 1].view(4, 2, 2), x[0, :, 0:2, 2:4])  # exact: pure indexing
 
 
 def test_sincos_shapes():
@@ -43,7 +43,7 @@ def test_token_streams_shapes_and_segments(tiny_config):
     assert per_stow == expected and cond.shape == (sum(expected), cfg.width)
     layout = tok.layout(batch.n_slots, per_stow)
     assert layout.q_seg.tolist() == sum(([i] * s * t for i, s in enumerate(batch.n_slots)), [])
-    assert torch.equal(torch.bincount(layout.kv_seg), torch.tensor(expected))
+    assert torch.equal(torch.bincount(layout.kv_seg), torch.tensor(expected))  # exact: ints
     # stows 1 and 2 have equal lengths and form one group
     assert [g.n for g in layout.groups] == [1, 2, 1]
     mask = layout.q_seg[:, None] == layout.kv_seg[None, :]     # block diagonal
@@ -69,10 +69,10 @@ def test_slot_shuffling_same_on_pre_and_post(tiny_config):
     for batch in (a, b):
         post = batch.post_ids.view(2, 6)
         assert (post[:, 0] == 0).all()                          # new item keeps slot 0
-        assert torch.equal(post[:, 1:].flatten(), batch.pre_ids)
+        assert torch.equal(post[:, 1:].flatten(), batch.pre_ids)  # exact: integer slot ids
         for row in post[:, 1:]:
             assert len(set(row.tolist())) == 5 and row.min() >= 1 and row.max() <= 7
-    assert not torch.equal(a.post_ids, b.post_ids)              # a new draw every step
+    assert not torch.equal(a.post_ids, b.post_ids)  # exact: integer ids; a new draw every step
     fixed = collate(stows, max_slots=8)
     assert fixed.post_ids.tolist() == [0, 1, 2, 3, 4, 5] * 2
 
