@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import os
 from pathlib import Path
+import re
 import sys
 import tempfile
 import time
@@ -35,10 +36,13 @@ import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
+from torch.profiler import ProfilerActivity, profile
 
 from forest_model.bag import iter_events
-from forest_model.checkpoints import default_world_model_path
+from forest_model.checkpoints import default_dlo_path, default_world_model_path
 from forest_model.launch import NodeProcess, local_ros_env
+from forest_model.online.engine import ForesightEngine, StowQuery
+from forest_model.world.precision import PRECISIONS
 from forest_ros import convert
 from forest_ros.params import PARAMETERS
 
@@ -79,6 +83,11 @@ def main(argv=None) -> int:
                         '1:1:10 8:1:10 1:8:10 1:16:10 8:4:10)')
     p.add_argument('--soak-steps', type=int, default=10,
                    help='steps of the soak (and backlog) topic predictions')
+    p.add_argument('--precision', nargs='+', default=['auto'],
+                   choices=PRECISIONS, help='one node per precision, called in turn '
+                   '(default auto; e.g. --precision fp32 auto for the fp32 path beside)')
+    p.add_argument('--breakdown', action='store_true',
+                   help='also time the stages of each K = 1 and K = 8 setting in process')
     p.add_argument('--backlog', type=int, default=0, metavar='N',
                    help='time planner-size calls behind N queued topic stows (0 = latency table '
                         'and soak instead)')
@@ -91,51 +100,63 @@ def main(argv=None) -> int:
 
 
     events = [e for _, e in zip(range(40), iter_events(args.bag))]
-    log = Path(env['ROS_LOG_DIR']) / 'foresight_node.log'
-    node = NodeProcess('foresight_node', {'model_path': args.checkpoint,
-                                          'steps': args.soak_steps, 'max_pending': 64,
-                                          'max_backlog': max(64, args.backlog),
-                                          'status_period_s': 0.5,
-                                          'torch_threads': args.torch_threads},
-                       env=env, log_path=log)
+    nodes = {}
+    for prec in args.precision:         # one node per precision, called in turn
+        log = Path(env['ROS_LOG_DIR']) / f'foresight_node_{prec}.log'
+        nodes[prec] = NodeProcess('foresight_node', {
+            'model_path': args.checkpoint, 'steps': args.soak_steps, 'max_pending': 64,
+            'max_backlog': max(64, args.backlog), 'status_period_s': 0.5,
+            'torch_threads': args.torch_threads, 'precision': prec,
+            'service_name': f'forest/predict_stow_{prec}'}, env=env, log_path=log)
+    node = nodes[args.precision[0]]
     rclpy.init()
     client_node = rclpy.create_node('bench_ros_client')
     try:
-        if not node.wait_for_log('ready', timeout=180):
-            print(node.output(), file=sys.stderr)
-            return 1
-        client = client_node.create_client(PredictStow, 'forest/predict_stow')
-        assert client.wait_for_service(timeout_sec=60)
+        for one in nodes.values():
+            if not one.wait_for_log('ready', timeout=180):
+                print(one.output(), file=sys.stderr)
+                return 1
+        clients = {prec: client_node.create_client(PredictStow, f'forest/predict_stow_{prec}')
+                   for prec in nodes}
+        for c in clients.values():
+            assert c.wait_for_service(timeout_sec=60)
+        used = {prec: _precision_of(one.output()) for prec, one in nodes.items()}
 
         def request(event, k, samples, steps):
             return convert.predict_request(event, [event.intent] * k, steps=steps,
                                            samples=samples, seed=0)
 
-        def call(req):
+        def call(req, prec=args.precision[0]):
             t0 = time.perf_counter()
-            future = client.call_async(req)
+            future = clients[prec].call_async(req)
             rclpy.spin_until_future_complete(client_node, future, timeout_sec=120)
             resp = future.result()
             assert resp is not None and resp.success, resp and resp.message
             return (time.perf_counter() - t0) * 1e3, resp.latency_ms
 
-        call(request(events[0], 1, 1, 10))   # warm-up
+        for prec in nodes:
+            call(request(events[0], 1, 1, 10), prec)   # warm-up
         if args.backlog:
             return _backlog_bench(args, client_node, node, events, request, call)
-        rows = {s: [] for s in args.settings}
+        rows = {(prec, *s): [] for s in args.settings for prec in nodes}
         for i in range(args.calls):       # interleaved: settings share the machine's noise
-            for k, n, steps in args.settings:
-                rows[(k, n, steps)].append(call(request(events[i % len(events)], k, n, steps)))
+            for prec, k, n, steps in rows:
+                rows[(prec, k, n, steps)].append(
+                    call(request(events[i % len(events)], k, n, steps), prec))
         h, w = events[0].pre_rgb.shape[:2]
         print(f'PredictStow over DDS, {args.calls} calls per setting, image {w}x{h}, '
-              f'checkpoint {Path(args.checkpoint).name}, torch_threads {args.torch_threads}')
-        print('| K | samples | steps | round trip median (ms) | p95 (ms) | in-node median (ms) |')
-        print('|---|---|---|---|---|---|')
-        for (k, n, steps), values in rows.items():
+              f'checkpoint {Path(args.checkpoint).name}, torch_threads {args.torch_threads}, '
+              f'{os.cpu_count()} CPUs')
+        print('| precision | K | samples | steps | round trip median (ms) | p95 (ms) | '
+              'in-node median (ms) |')
+        print('|---|---|---|---|---|---|---|')
+        for (prec, k, n, steps), values in rows.items():
             rt = np.array([v[0] for v in values])
             inside = np.array([v[1] for v in values])
-            print(f'| {k} | {n} | {steps} | {np.median(rt):.0f} | {np.percentile(rt, 95):.0f} | '
-                  f'{np.median(inside):.0f} |')
+            print(f'| {used[prec]} ({prec}) | {k} | {n} | {steps} | {np.median(rt):.0f} | '
+                  f'{np.percentile(rt, 95):.0f} | {np.median(inside):.0f} |')
+        if args.breakdown:
+            _breakdown(args, events, rows)
 
         if args.soak_minutes > 0:
             qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -191,8 +212,60 @@ def main(argv=None) -> int:
     finally:
         client_node.destroy_node()
         rclpy.try_shutdown()
-        node.stop()
+        for one in nodes.values():
+            one.stop()
     return 0
+
+
+def _precision_of(log: str) -> str:
+    """The precision a node reported at start-up ('loaded ... , bf16 (auto: ...)')."""
+    found = re.search(r'loaded .* on \S+, (bf16|fp32) \(', log)
+    return found.group(1) if found else '?'
+
+
+#: the stages ForesightEngine.predict marks (torch.profiler.record_function), in order.
+STAGES = (('forest.prepare', 'stage-1 inputs (pre masks, induct item)'),
+          ('forest.encode', 'VAE encode + placement U-Net'),
+          ('forest.sample', 'DiT sampling'),
+          ('forest.decode', 'VAE decode (+ priors)'),
+          ('forest.select', 'keep-in-place, labels, medoid'),
+          ('forest.dlo', 'DLO (geometric + learned)'),
+          ('forest.to_image', 'masks back to image size'))
+
+
+def _breakdown(args, events, rows) -> None:
+    """Per-stage medians of each K = 1 and K = 8 setting in this process (the nodes idle),
+    beside the same setting's DDS round trip: the rest is messages, conversion and DDS."""
+    print('\nin-process breakdown (ForesightEngine.predict, torch profiler on; median ms per '
+          'call over the same events):')
+    header = ' | '.join(f'{label}' for _, label in STAGES)
+    print(f'| precision | K x samples x steps | {header} | in-process total | DDS round trip |')
+    print('|' + '---|' * (len(STAGES) + 4))
+    for prec in args.precision:
+        engine = ForesightEngine.load(args.checkpoint,
+                                      dlo_path=str(default_dlo_path()), precision=prec,
+                                      threads=args.torch_threads)
+        for k, n, steps in args.settings:
+            if k not in (1, 8):
+                continue
+            per_call = {name: [] for name, _ in STAGES}
+            totals = []
+            for i in range(min(args.calls, 10)):
+                e = events[i % len(events)]
+                query = StowQuery('bench', e.pre_rgb, e.pre_labels, e.induct_rgb, e.props,
+                                  e.bin_width_m, e.bin_height_m)
+                with profile(activities=[ProfilerActivity.CPU]) as prof:
+                    t0 = time.perf_counter()
+                    engine.predict(query, [e.intent] * k, steps=steps, samples=n, seed=0)
+                    totals.append((time.perf_counter() - t0) * 1e3)
+                times = {a.key: a.cpu_time_total / 1e3 for a in prof.key_averages()
+                         if a.key.startswith('forest.')}
+                for name in per_call:
+                    per_call[name].append(times.get(name, 0.0))
+            rt = np.median([v[0] for v in rows[(prec, k, n, steps)]])
+            cells = ' | '.join(f'{np.median(v):.1f}' for v in per_call.values())
+            print(f'| {engine.model.precision.name} ({prec}) | {k} x {n} x {steps} | {cells} | '
+                  f'{np.median(totals):.0f} | {rt:.0f} |')
 
 
 def _backlog_bench(args, client_node, node, events, request, call) -> int:

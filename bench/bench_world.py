@@ -1,9 +1,12 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
 """Benchmark the world model on CPU: prediction latency, training samples/s of the packed
-attention variants, achieved FLOP/s during sampling against a measured fp32 matmul peak.
+attention variants, achieved FLOP/s during sampling against the measured fp32 and bf16
+matmul peaks; every row at each --precision side by side (default fp32 and auto, which is
+bf16 on a CPU with AMX or AVX512-BF16).
 
   .venv/bin/python bench/bench_world.py [--checkpoint PT] [--cache CACHE] [--threads N]
       [--latency-only] [--candidates K ...] [--samples N ...] [--steps T]
+      [--precision fp32 auto bf16]
 """
 
 from __future__ import annotations
@@ -25,6 +28,13 @@ from forest_model.world.diffusion import DiffusionSchedule
 from forest_model.world.dit import ForestDiT
 from forest_model.world.model import WorldModel
 from forest_model.world.placement import PlacementConfig, PlacementNet
+from forest_model.world.precision import (
+    FP32,
+    PRECISIONS,
+    Precision,
+    bf16_hardware,
+    resolve_precision,
+)
 from forest_model.world.vae import MaskVAE
 
 #: Slot counts (new item + pre-existing items) of 495 samples (every 10th) of the sim cache
@@ -43,9 +53,10 @@ def median_time(fn, repeats: int, warmup: int = 1) -> float:
     return statistics.median(times)
 
 
-def matmul_peak(n: int = 1024, repeats: int = 10) -> float:
-    """Measured fp32 matmul FLOP/s (median)."""
-    a, b = torch.randn(n, n), torch.randn(n, n)
+def matmul_peak(n: int = 1024, repeats: int = 10, dtype: torch.dtype = torch.float32
+                ) -> float:
+    """Measured matmul FLOP/s (median) in dtype."""
+    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
     return 2 * n ** 3 / median_time(lambda: a @ b, repeats, warmup=3)
 
 
@@ -100,10 +111,12 @@ def _random_stows(cfg, counts: dict[int, int], n: int, seed: int) -> list[Latent
 def packed_loss(dit: ForestDiT, batch: StowBatch, schedule, t, noise, mode='grouped'):
     x_t = schedule.add_noise(batch.post, noise,
                              t.repeat_interleave(torch.tensor(batch.n_slots)))
-    return F.mse_loss(dit(x_t, t, dit.context(batch, mode)), noise)
+    return F.mse_loss(dit(x_t, t, dit.context(batch, mode)).float(), noise)
 
 
-def bench_training(cfg, counts, batch_size: int, steps: int) -> dict[str, float]:
+def bench_training(cfg, counts, batch_size: int, steps: int,
+                   precision: Precision = FP32, kinds=('grouped', 'mask', 'loop')
+                   ) -> dict[str, float]:
     torch.manual_seed(0)
     dit = ForestDiT(cfg)
     opt = torch.optim.AdamW(dit.parameters(), lr=1e-4)
@@ -117,7 +130,8 @@ def bench_training(cfg, counts, batch_size: int, steps: int) -> dict[str, float]
             batch = collate(stows, max_slots=cfg.max_slots, generator=g)
             t = torch.randint(0, cfg.diffusion_steps, (batch.size,), generator=g)
             noise = torch.randn(batch.post.shape, generator=g)
-            loss = packed_loss(dit, batch, schedule, t, noise, kind)
+            with precision.autocast():
+                loss = packed_loss(dit, batch, schedule, t, noise, kind)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -129,7 +143,7 @@ def bench_training(cfg, counts, batch_size: int, steps: int) -> dict[str, float]
             times.append(time.perf_counter() - t0)
         return batch_size / statistics.median(times)
 
-    for kind in ('grouped', 'mask', 'loop'):
+    for kind in kinds:
         results[kind] = run(kind)
     return results
 
@@ -156,6 +170,9 @@ def main(argv=None) -> int:
     parser.add_argument('--n-pre', type=int, default=3,
                         help='pre-existing items in the latency request (default 3, the '
                              'median of the sim cache)')
+    parser.add_argument('--precision', nargs='+', default=['fp32', 'auto'], choices=PRECISIONS,
+                        help='latency and training rows at each precision, side by side '
+                             '(default fp32 auto)')
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -167,33 +184,46 @@ def main(argv=None) -> int:
         placement = PlacementNet(PlacementConfig(cfg.resolution)) if cfg.learned_prior else None
         model = WorldModel(cfg, ForestDiT(cfg), MaskVAE(cfg.vae), placement=placement)
     cfg = model.config
+    precisions = [resolve_precision(p) for p in args.precision]
     print(f'# bench_world: {model.name}, threads={torch.get_num_threads()}, '
-          f'DiT {sum(p.numel() for p in model.dit.parameters()) / 1e6:.2f} M params')
-    peak = matmul_peak()
-    print(f'fp32 matmul peak (1024^3, median): {peak / 1e9:.1f} GFLOP/s')
+          f'DiT {sum(p.numel() for p in model.dit.parameters()) / 1e6:.2f} M params; '
+          f'precisions: {", ".join(p.describe() for p in precisions)}')
+    peaks = {'fp32': matmul_peak(), 'bf16': matmul_peak(dtype=torch.bfloat16)}
+    native, why = bf16_hardware()
+    print(f'matmul peak (1024^3, median): fp32 {peaks["fp32"] / 1e9:.1f} GFLOP/s, bf16 '
+          f'{peaks["bf16"] / 1e9:.1f} GFLOP/s ({"native" if native else "emulated"}: {why})')
     pre, rgb, item, props = _inputs(cfg.resolution, args.n_pre)
     for k in args.candidates:
         for n in args.samples:
             intents = _intents(k)
+            for prec in precisions:
+                model.precision = prec
 
-            def call(i=intents, n=n):
-                return model.predict(pre, rgb, item, props, i, steps=args.steps, samples=n)
-            lat = median_time(call, args.repeats)
-            with FlopCounterMode(display=False) as fc:
-                call()
-            flops = fc.get_total_flops()
-            print(f'predict {args.steps} steps, {k} candidate(s) x {n} sample(s), '
-                  f'S={args.n_pre + 1}: median {lat * 1e3:.0f} ms; {flops / 1e9:.2f} GFLOP -> '
-                  f'{flops / lat / 1e9:.1f} GFLOP/s = {100 * flops / lat / peak:.0f}% of matmul '
-                  f'peak')
+                def call(i=intents, n=n):
+                    return model.predict(pre, rgb, item, props, i, steps=args.steps,
+                                         samples=n)
+                lat = median_time(call, args.repeats)
+                with FlopCounterMode(display=False) as fc:
+                    call()
+                flops = fc.get_total_flops()
+                rate = flops / lat
+                print(f'predict {args.steps} steps, {k} candidate(s) x {n} sample(s), '
+                      f'S={args.n_pre + 1}, {prec.describe()}: median {lat * 1e3:.0f} ms; '
+                      f'{flops / 1e9:.2f} GFLOP -> {rate / 1e9:.1f} GFLOP/s = '
+                      f'{100 * rate / peaks["fp32"]:.0f}% of the fp32 matmul peak, '
+                      f'{100 * rate / peaks["bf16"]:.0f}% of the bf16 peak')
     if args.latency_only:
         return 0
     counts = _slot_counts(args.cache)
     mean_s = sum(k * v for k, v in counts.items()) / sum(counts.values())
-    res = bench_training(cfg, counts, args.batch_size, args.train_steps)
-    print(f'training, batch {args.batch_size}, slot counts of the sim cache (mean '
-          f'{mean_s:.2f}), median samples/s: packed (grouped) {res["grouped"]:.1f}, packed '
-          f'with block-diagonal mask {res["mask"]:.1f}, per-stow loop {res["loop"]:.1f}')
+    for prec in precisions:
+        kinds = ('grouped', 'mask', 'loop') if prec is precisions[0] else ('grouped',)
+        res = bench_training(cfg, counts, args.batch_size, args.train_steps, prec, kinds)
+        print(f'training, batch {args.batch_size}, slot counts of the sim cache (mean '
+              f'{mean_s:.2f}), {prec.describe()}, median samples/s: packed (grouped) '
+              f'{res["grouped"]:.1f}' + (f', packed with block-diagonal mask {res["mask"]:.1f}, '
+                                         f'per-stow loop {res["loop"]:.1f}'
+                                         if 'mask' in res else ''))
     return 0
 
 

@@ -15,6 +15,7 @@ foresight_node:
     snap_iou: -1.0
     new_snap_iou: -1.0
     torch_threads: 0
+    precision: auto
     max_candidates: 16
     sync_timeout_s: 5.0
     max_pending: 32
@@ -44,8 +45,8 @@ planner_node:
     induct_px_per_m: 400.0
     induct_threshold: 40.0
     sweeps: 3
-    steps: 2
-    samples: 4
+    steps: 10
+    samples: 16
     objective: geometric
     confidence_weight: 0.02
     sweep_cost_m: 0.0

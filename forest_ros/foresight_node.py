@@ -58,7 +58,8 @@ class ForesightNode(Node):
         self.engine = ForesightEngine.load(model_path, dlo_path=dlo_path, device=p('device'),
                                            threads=p('torch_threads'),
                                            induct_px_per_m=p('induct_px_per_m'),
-                                           induct_threshold=p('induct_threshold'))
+                                           induct_threshold=p('induct_threshold'),
+                                           precision=p('precision'))
         self.get_logger().info(f'loaded {self.engine.describe()}')
         self.policy = ServingPolicy(self.engine)
         self.policy.configure(**policy_settings(p), log=self.get_logger().info)
@@ -273,6 +274,7 @@ class ForesightNode(Node):
     def status_callback(self) -> None:
         pct, tracked = self.latency.percentiles(), self.tracker.counts()
         values = {'model': self.engine.name, 'device': self.engine.device,
+                  'precision': self.engine.model.precision.describe(),
                   **{f'latency_p{q}_ms': f'{pct[q]:.1f}' for q in (50, 90, 99)},
                   'backlog': str(len(self.backlog)),
                   'requests_waiting': str(self.gate.urgent_waiting),

@@ -34,6 +34,7 @@ from forest_model.settings import (
     settings_of,
 )
 from forest_model.stage1.build import Stage1Config
+from forest_model.world.precision import PrecisionSettings
 from forest_model.world.sampling import SamplingConfig
 
 __all__ = ['MARKERS', 'PARAMETERS', 'SOURCES', 'ForesightNodeSettings', 'PlannerNodeSettings',
@@ -154,6 +155,7 @@ SOURCES: dict[str, tuple[Source, ...]] = {
                          'give 0' + (' (seed: < 0)' if n == 'seed' else '')
                       for n in ('steps', 'samples', 'seed')}),
         Source(ForesightNodeSettings, ('torch_threads',), read_only=True),
+        Source(PrecisionSettings, read_only=True),
         Source(RequestLimits, ('max_candidates',)),
         Source(ForesightNodeSettings, ('sync_timeout_s', 'max_pending', 'max_backlog')),
         Source(RequestLimits, ('max_work', 'max_image_pixels', 'max_response_mb')),

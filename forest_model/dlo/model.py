@@ -21,6 +21,7 @@ __all__ = [
     'DloInputs',
     'DloNet',
     'collate_inputs',
+    'encode_candidates',
     'encode_inputs',
     'encode_samples',
 ]
@@ -80,20 +81,28 @@ def _check_inputs(pre_rgb: np.ndarray, pre_slots: np.ndarray, post_slots: np.nda
 def encode_inputs(encoder: MaskEncoder, cfg: DloConfig, pre_rgb: np.ndarray,
                   pre_slots: np.ndarray, post_slots: np.ndarray) -> DloInputs:
     """Run the frozen backbones on one example (slot 0 = new item, empty before the stow)."""
+    return encode_candidates(encoder, cfg, pre_rgb, pre_slots, [post_slots])[0]
+
+
+def encode_candidates(encoder: MaskEncoder, cfg: DloConfig, pre_rgb: np.ndarray,
+                      pre_slots: np.ndarray, posts: Sequence[np.ndarray]) -> list[DloInputs]:
+    """encode_inputs for several candidate post states of one pre-stow state: the pre-stow
+    features once, every mask in one encoder call."""
     pre_slots = np.asarray(pre_slots, dtype=bool)
-    post_slots = np.asarray(post_slots, dtype=bool)
-    _check_inputs(np.asarray(pre_rgb), pre_slots, post_slots, cfg.resolution)
+    posts = [np.asarray(p, dtype=bool) for p in posts]
+    for post in posts:
+        _check_inputs(np.asarray(pre_rgb), pre_slots, post, cfg.resolution)
     pre_masks = np.concatenate([pre_slots.any(axis=0)[None], pre_slots[1:]])  # (N_pre+1, R, R)
-    post_masks = np.concatenate([post_slots.any(axis=0)[None], post_slots])  # (S+1, R, R)
-    feats = encoder(np.concatenate([pre_masks, post_masks]))
+    post_masks = [np.concatenate([p.any(axis=0)[None], p]) for p in posts]   # (S+1, R, R)
+    feats = encoder(np.concatenate([pre_masks, *post_masks]))
     n_pre = pre_masks.shape[0]
-    s = post_slots.shape[0]
-    return DloInputs(
-        rgb=rgb_tokens(np.asarray(pre_rgb), cfg.rgb_grid),
-        pre=feats[:n_pre],
-        pre_roles=np.array([ROLE_UNION] + [ROLE_OLD] * (n_pre - 1), dtype=np.int64),
-        post=feats[n_pre:],
-        post_roles=np.array([ROLE_UNION, ROLE_NEW] + [ROLE_OLD] * (s - 1), dtype=np.int64))
+    s = pre_slots.shape[0]
+    rgb = rgb_tokens(np.asarray(pre_rgb), cfg.rgb_grid)
+    pre_roles = np.array([ROLE_UNION] + [ROLE_OLD] * (n_pre - 1), dtype=np.int64)
+    post_roles = np.array([ROLE_UNION, ROLE_NEW] + [ROLE_OLD] * (s - 1), dtype=np.int64)
+    return [DloInputs(rgb=rgb, pre=feats[:n_pre], pre_roles=pre_roles,
+                      post=feats[n_pre + i * (s + 1):n_pre + (i + 1) * (s + 1)],
+                      post_roles=post_roles) for i in range(len(posts))]
 
 
 def encode_samples(samples: Sequence[Sample], encoder: MaskEncoder, cfg: DloConfig,

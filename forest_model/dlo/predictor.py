@@ -17,7 +17,7 @@ from forest_model.dlo.model import (
     DloInputs,
     DloNet,
     collate_inputs,
-    encode_inputs,
+    encode_candidates,
 )
 from forest_model.errors import CheckpointError, InvalidInputError
 from forest_model.world.checkpoint import FORMAT_DLO, VERSION, load_checkpoint
@@ -90,8 +90,16 @@ class DloPredictor:
             raise InvalidInputError('predict_batch: pre_rgb, pre_slots, post_slots lengths '
                                     f'differ: {len(pre_rgb)}, {len(pre_slots)}, '
                                     f'{len(post_slots)}')
-        inputs = [encode_inputs(self.encoder, self.cfg, r, p, q)
-                  for r, p, q in zip(pre_rgb, pre_slots, post_slots)]
+        inputs: list[DloInputs] = []
+        i = 0
+        while i < len(post_slots):      # a run of examples sharing one pre state: encoded once
+            j = i + 1
+            while j < len(post_slots) and pre_rgb[j] is pre_rgb[i] \
+                    and pre_slots[j] is pre_slots[i]:
+                j += 1
+            inputs += encode_candidates(self.encoder, self.cfg, pre_rgb[i], pre_slots[i],
+                                        post_slots[i:j])
+            i = j
         width = self.bin_width_m if bin_width_m is None else bin_width_m
         return self.predict_fraction(inputs) * np.asarray(width, dtype=np.float64)
 

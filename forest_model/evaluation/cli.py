@@ -34,6 +34,7 @@ from forest_model.settings import override, values_from
 from forest_model.stage1.build import Stage1Config
 from forest_model.stage1.options import add_induct_arguments
 from forest_model.world.model import WorldModel
+from forest_model.world.precision import PrecisionSettings
 from forest_model.world.sampling import PAPER_SAMPLING, SamplingConfig
 
 __all__ = ['NODE_BASELINE', 'PRODUCT_SETTINGS', 'PROTOCOL_BASELINES', 'PROTOCOL_ITEMS',
@@ -83,6 +84,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     unseen.add_argument('--unseen-induct-px-per-m', type=float, metavar='PX',
                         help="that world's induct camera scale (the unseen simulator family: "
                              '320; default: --induct-px-per-m)')
+    add_arguments_of(parser, PrecisionSettings)
     parser.add_argument('--threads', type=int, default=0, metavar='N',
                         help="torch CPU threads (default 0: torch's own choice, one per core)")
     parser.add_argument('--device', default='cpu', choices=('cpu', 'cuda'),
@@ -138,7 +140,8 @@ def evaluate(args: argparse.Namespace) -> dict:
     protocols: dict[str, dict] = {}
     confidences: dict[str, dict[str, float]] = {}
     if args.checkpoint:
-        model = WorldModel.load(args.checkpoint, device=device)
+        model = WorldModel.load(args.checkpoint, device=device,
+                                precision=args.precision)
         if model.placement is not None:       # what its diffusion starts from, on its own
             predictors['placement'] = placement_predictor(model.placement, item='induct')
         chosen = {'paper': ('forest_paper', PAPER_SAMPLING.with_(seed=args.seed)),
@@ -152,6 +155,7 @@ def evaluate(args: argparse.Namespace) -> dict:
                                                   confidences=confidences[method])
             protocols[method] = {'protocol': name, 'sampling': sampling.to_dict(),
                                  'describe': sampling.describe(), 'item': item,
+                                 'precision': model.precision.describe(),
                                  'baseline': PROTOCOL_BASELINES[name]}
     resolution = model.resolution if model is not None else 64
     cache_dir = Path(args.cache) if args.cache else out / 'cache'

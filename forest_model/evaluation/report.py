@@ -251,6 +251,7 @@ def write_report(out_dir: str | Path, metrics: Mapping, plots: Sequence[str] = (
              f'- checkpoint: {info.get("checkpoint") or "none (baselines only)"}',
              *[f'- {LABELS.get(m, m)}: {p["describe"]}; new item '
                f'{ITEM_WORDS.get(p.get("item", "post"), p.get("item"))}'
+               + (f'; precision {p["precision"]}' if p.get('precision') else '')
                for m, p in info.get('protocols', {}).items()],
              f'- DLO predictor: {info.get("dlo") or "none"}',
              f'- wall time: {info["seconds"]:.1f} s', '']

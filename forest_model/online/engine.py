@@ -22,6 +22,7 @@ import time
 import cv2
 import numpy as np
 import torch
+from torch.profiler import record_function
 
 from forest_model.dlo import DloPredictor
 from forest_model.errors import InvalidInputError
@@ -144,13 +145,15 @@ class ForesightEngine:
     def load(cls, model_path: str | os.PathLike, *,
              dlo_path: str | os.PathLike | None = None, device: str = 'cpu',
              threads: int = 0, induct_px_per_m: float | None = None,
-             induct_threshold: float = INDUCT_THRESHOLD) -> ForesightEngine:
+             induct_threshold: float = INDUCT_THRESHOLD,
+             precision: str = 'fp32') -> ForesightEngine:
         """Load the world model (and the DLO predictor when dlo_path names a file).
 
         :param induct_px_per_m: the induct camera's scale; None: the simulator's.
         :param induct_threshold: item/tray colour distance of the induct segmentation.
+        :param precision: the world model's arithmetic (world/precision.py).
         """
-        model = WorldModel.load(model_path, device=device)
+        model = WorldModel.load(model_path, device=device, precision=precision)
         dlo = DloPredictor.load(dlo_path, device=device) if dlo_path else None
         stage1 = Stage1Config(resolution=model.resolution, induct_px_per_m=induct_px_per_m,
                               induct_threshold=induct_threshold)
@@ -181,7 +184,7 @@ class ForesightEngine:
     def describe(self) -> str:
         dlo = 'learned DLO predictor' if self.dlo is not None else 'geometric DLO only'
         return (f'{self.name} (R={self.model.resolution}, max {self.model.max_slots - 1} '
-                f'items, {dlo}) on {self.device}')
+                f'items, {dlo}) on {self.device}, {self.model.precision.describe()}')
 
     # -- inputs ----------------------------------------------------------------------------
     def prepare(self, query: StowQuery) -> _Prepared:
@@ -232,7 +235,8 @@ class ForesightEngine:
             raise InvalidInputError('intents: none given')
         sampling = self.model.resolve(sampling, steps=steps, samples=samples, seed=seed)
         steps, samples = sampling.steps, sampling.samples
-        prep = self.prepare(query)
+        with record_function('forest.prepare'):
+            prep = self.prepare(query)
         with self._threads(len(intents) * int(samples)):
             predictions = self.model.predict(prep.pre_slots, prep.pre_rgb, prep.item,
                                              query.props.as_array(), intents,
@@ -266,20 +270,23 @@ class ForesightEngine:
                  posts: list[np.ndarray], probs: list[np.ndarray], confidences: list[float],
                  start: float, *, steps: int, samples: int) -> list[Foresight]:
         """Predicted model-grid slots -> Foresights at the image size, with their DLO."""
-        lo_pre = lo_from_masks(prep.pre_slots, query.bin_width_m)
-        geometric = [lo_from_masks(post, query.bin_width_m) - lo_pre for post in posts]
-        if self.dlo is not None:
-            learned = self.dlo.predict_batch([prep.pre_rgb] * len(posts),
-                                             [prep.pre_slots] * len(posts), posts,
-                                             query.bin_width_m)
-        else:
-            learned = geometric
+        with record_function('forest.dlo'):
+            lo_pre = lo_from_masks(prep.pre_slots, query.bin_width_m)
+            geometric = [lo_from_masks(post, query.bin_width_m) - lo_pre for post in posts]
+            if self.dlo is not None:
+                learned = self.dlo.predict_batch([prep.pre_rgb] * len(posts),
+                                                 [prep.pre_slots] * len(posts), posts,
+                                                 query.bin_width_m)
+            else:
+                learned = geometric
         height, width = query.pre_rgb.shape[:2]
+        with record_function('forest.to_image'):
+            images = [slots_to_image(post, prob, height, width)
+                      for post, prob in zip(posts, probs)]
         latency_ms = (time.perf_counter() - start) * 1e3
         results = []
-        for intent, prob, post, confidence, dlo, geo in zip(intents, probs, posts, confidences,
-                                                            learned, geometric):
-            labels, slot_masks, new_prob = slots_to_image(post, prob, height, width)
+        for intent, (labels, slot_masks, new_prob), post, confidence, dlo, geo in zip(
+                intents, images, posts, confidences, learned, geometric):
             results.append(Foresight(
                 intent=intent, slot_masks=slot_masks, label_image=labels,
                 new_item_probability=new_prob, slots_model=post,

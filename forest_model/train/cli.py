@@ -74,6 +74,7 @@ from forest_model.world.placement import (
     placement_from_dict,
     placement_to_dict,
 )
+from forest_model.world.precision import PrecisionSettings, resolve_precision
 from forest_model.world.sampling import SamplingConfig
 from forest_model.world.vae import load_vae, vae_from_state
 
@@ -158,6 +159,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--export', help='world only: also write the slim shipped file '
                         '(EMA weights fp16 + VAE) here')
     parser.add_argument('--device', default='cpu', choices=('cpu', 'cuda'))
+    add_arguments_of(parser, PrecisionSettings, note='world:')
     parser.add_argument('--threads', type=int, default=0,
                         help='torch CPU threads per process (default 0: the cores of this '
                              'machine shared among the processes torchrun starts on it, at '
@@ -363,11 +365,13 @@ def _run_world(args, rec: Recipe, init: dict[str, Any] | None) -> int:
                   f'at least {MIN_TRAIN_STOWS} are kept for training')
         t0 = time.perf_counter()
         stows = encode_samples(vae, train, placement=placement)
+        precision = resolve_precision(args.precision, args.device)
         if info.is_main:
             start = '' if rec.init is None else (f', from {rec.init.path} (step '
                                                   f'{rec.init.step})')
             print(f'{config.model_name} (recipe {rec.name}{start}): {len(train)} train / '
-                  f'{len(held)} held-out stows encoded in {time.perf_counter() - t0:.1f} s')
+                  f'{len(held)} held-out stows encoded in {time.perf_counter() - t0:.1f} s; '
+                  f'precision {precision.describe()}')
         resume = None
         if args.resume and Path(args.out).is_file():
             resume = load_checkpoint(args.out, FORMAT_WORLD, required=('model', 'optimizer'))
@@ -378,7 +382,7 @@ def _run_world(args, rec: Recipe, init: dict[str, Any] | None) -> int:
         res = train_world(stows, held, rec, vae, device=args.device,
                           out=args.out if info.is_main else None, resume=resume,
                           init=weights, dist=info, progress=not args.no_progress,
-                          placement=placement)
+                          placement=placement, precision=precision)
         if info.is_main:
             if args.export:
                 full = load_checkpoint(args.out, FORMAT_WORLD, required=('ema',))
@@ -389,6 +393,7 @@ def _run_world(args, rec: Recipe, init: dict[str, Any] | None) -> int:
             last = res.eval_history[-1] if res.eval_history else (res.step, None, None)
             print(json.dumps({'stage': 'world', 'recipe': rec.name, 'model': config.model_name,
                               'out': args.out, 'steps': res.step,
+                              'precision': precision.name,
                               'samples_per_s': round(res.samples_per_s, 1),
                               'seconds': round(res.seconds, 1), 'held_out_n_iou': last[1],
                               'held_out_o_iou': last[2],

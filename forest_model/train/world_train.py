@@ -35,6 +35,7 @@ from forest_model.world.diffusion import DiffusionSchedule
 from forest_model.world.dit import ForestDiT
 from forest_model.world.model import WorldModel
 from forest_model.world.placement import PlacementNet, placement_to_dict
+from forest_model.world.precision import Precision, resolve_precision
 from forest_model.world.sampling import SamplingConfig
 from forest_model.world.vae import MaskVAE
 
@@ -64,7 +65,7 @@ class DenoiseLoss(nn.Module):
         x_t = self.schedule.add_noise(x0, noise, t_slot)                  # (sum S, c, h, w)
         ctx = self.dit.context(batch, self.attention)
         target = self.schedule.target(x0, noise, t_slot, self.dit.config.prediction)
-        return F.mse_loss(self.dit(x_t, t, ctx), target)
+        return F.mse_loss(self.dit(x_t, t, ctx).float(), target)
 
 
 @dataclass
@@ -140,7 +141,8 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
                 out: str | os.PathLike | None = None,
                 resume: dict[str, Any] | None = None,
                 init: dict[str, torch.Tensor] | None = None, dist: DistInfo | None = None,
-                progress: bool = True, placement: PlacementNet | None = None) -> WorldResult:
+                progress: bool = True, placement: PlacementNet | None = None,
+                precision: Precision | str = 'fp32') -> WorldResult:
     """Train ForestDiT (recipe.model) on latent stows with recipe.world's settings; rank 0
     evaluates on held (recipe.sampling, one sample) and writes out.
 
@@ -151,7 +153,12 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
         --init`); resume, when given, takes precedence.
     :param placement: the learned placement prior the stows were encoded with (required
         when recipe.model.learned_prior); held-out evaluation and checkpoints use it.
+    :param precision: the forward passes' arithmetic (world/precision.py): under bf16
+        autocast the loss, the gradients, the optimizer and the weights stay float32; the
+        held-out evaluation runs at the same precision.
     """
+    precision = (precision if isinstance(precision, Precision)
+                 else resolve_precision(precision, device))
     dist = dist or DistInfo()
     config, opt_cfg = recipe.model, recipe.world
     seed = recipe.seed if seed is None else int(seed)
@@ -198,7 +205,8 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
                         generator=gen).to(device)
         t = schedule.sample_timesteps(batch.size, gen).to(device)
         noise = torch.randn(batch.post.shape, generator=gen).to(device)
-        loss = loss_fn(batch, t, noise)
+        with precision.autocast():
+            loss = loss_fn(batch, t, noise)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         nn.utils.clip_grad_norm_(model.parameters(), opt_cfg.grad_clip)
@@ -219,7 +227,8 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
         if dist.is_main and ((every and (step + 1) % every == 0) or last):
             if held:
                 wm = WorldModel(config, copy.deepcopy(ema).cpu(), copy.deepcopy(vae).cpu(),
-                                sampling=eval_sampling, placement=placement)
+                                sampling=eval_sampling, placement=placement,
+                                precision=precision)
                 niou, oiou = evaluate_world(wm, held)
                 result.eval_history.append((step + 1, niou, oiou))
                 tqdm.write(f'step {step + 1}: held-out N-IoU {niou:.3f} O-IoU {oiou:.3f} '

@@ -79,6 +79,15 @@ class StowBatch:
             prior[first] = self.prior0                                    # new-item placement
         return prior
 
+    def repeat_index(self, repeats: int) -> torch.Tensor:
+        """(sum S * repeats,) index into the packed slots that runs every stow ``repeats``
+        times (the samples of one candidate): stow by stow, each stow's slots once per
+        repeat, so the copies of a stow are adjacent."""
+        counts = torch.tensor(self.n_slots)
+        first = torch.cumsum(counts, 0) - counts
+        return torch.cat([torch.arange(f, f + c).repeat(repeats)
+                          for f, c in zip(first.tolist(), self.n_slots)])
+
     def to(self, device: torch.device | str) -> StowBatch:
         moved = {k: (v.to(device) if isinstance(v, torch.Tensor) else v)
                  for k, v in self.__dict__.items()}

@@ -3,10 +3,7 @@
 
 from __future__ import annotations
 
-import numpy as np
 import torch
-
-from forest_model.geometry import iou_matrix
 
 __all__ = ['confidence', 'medoid_sample', 'resolve_labels']
 
@@ -49,8 +46,11 @@ def medoid_sample(slots: torch.Tensor) -> int:
     n, s = slots.shape[:2]
     if n < 3:
         return 0
-    masks = slots.numpy()
-    iou = np.stack([iou_matrix(masks[:, k], masks[:, k]) for k in range(s)])   # (S, n, n)
-    agree = iou[0] + (iou[1:].mean(0) if s > 1 else 0.0)                       # (n, n)
-    np.fill_diagonal(agree, 0.0)
-    return int(np.argmax(agree.sum(1)))       # the first of equal maxima
+    f = slots.flatten(2).transpose(0, 1).float()                           # (S, n, P)
+    inter = f @ f.transpose(1, 2)                 # (S, n, n) pixel counts, exact in float32
+    area = f.sum(-1)
+    union = area[:, :, None] + area[:, None, :] - inter
+    iou = torch.where(union > 0, inter / union.clamp_min(1.0), torch.ones_like(union))
+    agree = iou[0] + (iou[1:].mean(0) if s > 1 else 0.0)                   # (n, n)
+    agree.fill_diagonal_(0.0)
+    return int(torch.argmax(agree.sum(1)))    # the first of equal maxima

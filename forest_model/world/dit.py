@@ -76,11 +76,18 @@ class DiTBlock(nn.Module):
         self.adaLN_modulation = nn.Sequential(nn.SiLU(), nn.Linear(d, 9 * d))
 
     def forward(self, x: torch.Tensor, mod: torch.Tensor,
-                kv: tuple[torch.Tensor, torch.Tensor], layout: PackedLayout) -> torch.Tensor:
-        """x (Nq, d) tokens; mod (B, 9d) = adaLN_modulation(xi), one row per stow."""
+                kv: tuple[torch.Tensor, torch.Tensor], layout: PackedLayout,
+                self_layout: PackedLayout | None = None) -> torch.Tensor:
+        """x (Nq, d) tokens; mod (B, 9d) = adaLN_modulation(xi), one row per stow.
+
+        :param layout: the stows' layout (cross-attention, modulations).
+        :param self_layout: the self-attention's, when the stows run several samples each
+            (DiTContext); default ``layout``.
+        """
         mod = torch.index_select(mod, 0, layout.q_seg)                   # (Nq, 9d)
         sh1, sc1, g1, sh2, sc2, g2, sh3, sc3, g3 = mod.chunk(9, dim=-1)   # (Nq, d) each
-        x = torch.addcmul(x, g1, self.attn(modulate(self.norm1(x), sh1, sc1), layout))
+        x = torch.addcmul(x, g1, self.attn(modulate(self.norm1(x), sh1, sc1),
+                                           self_layout or layout))
         x = torch.addcmul(x, g2, self.cross(modulate(self.norm2(x), sh2, sc2), kv, layout))
         return torch.addcmul(x, g3, self.mlp(modulate(self.norm3(x), sh3, sc3)))
 
@@ -102,12 +109,19 @@ class FinalLayer(nn.Module):
 
 @dataclass
 class DiTContext:
-    """Everything about a batch that does not change across diffusion steps."""
+    """Everything about a batch that does not change across diffusion steps.
 
-    layout: PackedLayout
-    slot_tokens: torch.Tensor                             # (sum S, T, d)
+    With ``repeats`` > 1 every stow is sampled that many times (its copies adjacent): the
+    condition tokens, their keys and values and the intent embedding are computed once per
+    stow; only the noisy tokens (and their self-attention) are per copy.
+    """
+
+    layout: PackedLayout                                  # per stow, copies joined
+    slot_tokens: torch.Tensor                             # (sum S * repeats, T, d)
     psi_intent: torch.Tensor                              # (B, d): Psi_place + Psi_push
     kv: list[tuple[torch.Tensor, torch.Tensor]]           # per block: (Nk, H, dh) x2
+    self_layout: PackedLayout | None = None               # per copy; None: layout
+    repeats: int = 1
 
 
 class ForestDiT(nn.Module):
@@ -143,14 +157,24 @@ class ForestDiT(nn.Module):
             nn.init.zeros_(layer.weight)
             nn.init.zeros_(layer.bias)
 
-    def context(self, batch: StowBatch, mode: str = 'grouped') -> DiTContext:
-        """Condition tokens, their keys/values in every block, and the intent embedding."""
+    def context(self, batch: StowBatch, mode: str = 'grouped', repeats: int = 1
+                ) -> DiTContext:
+        """Condition tokens, their keys/values in every block, and the intent embedding.
+
+        :param repeats: samples per stow (sampling): the noisy tokens are then
+            sum S * repeats slots, packed as StowBatch.repeat_index orders them.
+        """
         spatial = self.tokenizer.spatial_tokens(batch)                    # (B, T, d) | None
         cond, kv_lens = self.tokenizer.condition_tokens(batch, spatial)   # (Nk, d)
-        layout = self.tokenizer.layout(batch.n_slots, kv_lens, mode)
+        layout = self.tokenizer.layout(batch.n_slots, kv_lens, mode, repeats)
         kv = [block.cross.keys_values(cond) for block in self.blocks]
-        return DiTContext(layout, self.tokenizer.slot_tokens(batch, spatial),
-                          self.intent_embedder(batch.intent), kv)
+        slot_tokens = self.tokenizer.slot_tokens(batch, spatial)
+        self_layout = None
+        if repeats > 1:
+            slot_tokens = slot_tokens[batch.repeat_index(repeats).to(slot_tokens.device)]
+            self_layout = self.tokenizer.self_layout(batch.n_slots, mode, repeats)
+        return DiTContext(layout, slot_tokens, self.intent_embedder(batch.intent), kv,
+                          self_layout, repeats)
 
     def modulations(self, t: torch.Tensor, psi_intent: torch.Tensor) -> list[torch.Tensor]:
         """xi = Psi_t + Psi_place + Psi_push -> AdaLN parameters of every block and the final
@@ -167,8 +191,8 @@ class ForestDiT(nn.Module):
                 mods: list[torch.Tensor] | None = None) -> torch.Tensor:
         """Predict epsilon or v (config.prediction).
 
-        :param x_t: (sum S, c, h, w) noisy post-stow slot latents, packed.
-        :param t: (B,) timesteps, one per stow.
+        :param x_t: (sum S * ctx.repeats, c, h, w) noisy post-stow slot latents, packed.
+        :param t: (B,) timesteps, one per stow (its copies share it).
         :param mods: modulations(t, ctx.psi_intent), when precomputed.
         :returns: (sum S, c, h, w).
         """
@@ -176,7 +200,7 @@ class ForestDiT(nn.Module):
             mods = self.modulations(t, ctx.psi_intent)                     # [(B, 9d)..]
         x = self.tokenizer.noisy_tokens(x_t, ctx.slot_tokens)             # (Nq, d)
         for block, kv, mod in zip(self.blocks, ctx.kv, mods):
-            x = block(x, mod, kv, ctx.layout)
+            x = block(x, mod, kv, ctx.layout, ctx.self_layout)
         out = self.final_layer(x, mods[-1], ctx.layout)                    # (Nq, c p p)
         cfg = self.config
         out = out.unflatten(0, (x_t.shape[0], cfg.tokens_per_slot))        # (sum S, T, cpp)

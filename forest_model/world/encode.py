@@ -72,7 +72,7 @@ def encode_stows(vae: MaskVAE, stows: Sequence[StowMasks], *, prior_masks: bool 
                          learned[j][1] if learned is not None and prior_masks else None))
             n += 1 + n_post
         flat = torch.from_numpy(np.concatenate(masks).astype(np.float32)).to(device)
-        z = vae.encode(flat).cpu().numpy()                                # (n, c, h, w)
+        z = vae.encode(flat).float().cpu().numpy()                        # (n, c, h, w)
         for s, (pre, item, prior0, post, n_post, prior, prob) in zip(part, rows):
             out.append(LatentStow(
                 z[pre:item], z[item], s.pre_rgb, np.asarray(s.props, np.float32),

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from torch.profiler import record_function
 
 from forest_model.errors import CheckpointError, ConfigError, InvalidInputError
 from forest_model.types import StowIntent
@@ -21,6 +22,7 @@ from forest_model.world.diffusion import DiffusionSchedule, Scheduler
 from forest_model.world.dit import ForestDiT
 from forest_model.world.encode import StowMasks, encode_stows
 from forest_model.world.placement import PlacementNet, placement_from_dict
+from forest_model.world.precision import Precision, resolve_precision
 from forest_model.world.sampling import PAPER_SAMPLING, SamplingConfig
 from forest_model.world.vae import MaskVAE
 
@@ -51,9 +53,12 @@ class WorldModel:
 
     def __init__(self, config: WorldConfig, dit: ForestDiT, vae: MaskVAE, *,
                  sampling: SamplingConfig = PAPER_SAMPLING, device: str | torch.device = 'cpu',
-                 attention: str = 'grouped', placement: PlacementNet | None = None):
+                 attention: str = 'grouped', placement: PlacementNet | None = None,
+                 precision: Precision | str = 'fp32'):
         """:param sampling: the default of predict (a checkpoint's: its recipe's choice).
         :param placement: the learned placement prior; required when config.learned_prior.
+        :param precision: the networks' arithmetic (world/precision.py): 'fp32', 'bf16',
+            'auto' (bf16 where the hardware has it), or a resolved Precision.
         """
         if config.learned_prior and placement is None:
             raise ConfigError(f'{config.model_name}: learned_prior needs its placement network')
@@ -66,9 +71,12 @@ class WorldModel:
                           if placement is not None and config.learned_prior else None)
         self.schedule = DiffusionSchedule(config.diffusion_steps)
         self.attention = attention
+        self.precision = (precision if isinstance(precision, Precision)
+                          else resolve_precision(precision, self.device))
 
     @classmethod
-    def load(cls, path: str | os.PathLike, device: str | torch.device = 'cpu') -> WorldModel:
+    def load(cls, path: str | os.PathLike, device: str | torch.device = 'cpu',
+             precision: Precision | str = 'fp32') -> WorldModel:
         """Load a world checkpoint (EMA weights) with its sampling config; CheckpointError
         when missing or broken."""
         data = load_checkpoint(path, FORMAT_WORLD, required=('ema', 'vae'))
@@ -88,7 +96,8 @@ class WorldModel:
         except (RuntimeError, ValueError, TypeError, KeyError, ConfigError) as exc:
             raise CheckpointError(f'checkpoint: {str(path)!r} does not match its config '
                                   f'({exc})') from exc
-        return cls(config, dit, vae, sampling=sampling, device=device, placement=placement)
+        return cls(config, dit, vae, sampling=sampling, device=device, placement=placement,
+                   precision=precision)
 
     @property
     def resolution(self) -> int:
@@ -107,9 +116,11 @@ class WorldModel:
                props: np.ndarray, intents: Sequence[StowIntent]) -> list[LatentStow]:
         """One LatentStow per intent (world/encode.py, the encoder training uses too); a
         model with neither slot prior nor residual prior gets no priors (the paper's)."""
-        stows = encode_stows(self.vae, [StowMasks(pre_slots, pre_rgb, item, props,
-                                                  intent.as_vector()) for intent in intents],
-                             prior_masks=True, placement=self.placement)
+        with self.precision.autocast(), record_function('forest.encode'):
+            stows = encode_stows(self.vae, [StowMasks(pre_slots, pre_rgb, item, props,
+                                                      intent.as_vector())
+                                            for intent in intents],
+                                 prior_masks=True, placement=self.placement)
         if not (self.config.slot_prior or self.config.residual_prior):
             for s in stows:
                 s.prior0 = s.prior_masks = None
@@ -117,29 +128,35 @@ class WorldModel:
 
     @torch.no_grad()
     def sample_latents(self, batch: StowBatch, generator: torch.Generator,
-                       sampling: SamplingConfig | None = None) -> torch.Tensor:
-        """Reverse diffusion for a packed batch -> post-stow latents (sum S, c, h, w).
+                       sampling: SamplingConfig | None = None, repeats: int = 1
+                       ) -> torch.Tensor:
+        """Reverse diffusion for a packed batch -> post-stow latents (sum S * repeats, c, h, w).
 
         With config.residual_prior the chain denoises the residual post - prior and the
         slot prior (batch.slot_prior()) is added back before decoding. Each stow joins the
         chain at the step of its mode's SDEdit strength (Scheduler.first_steps), from its
         slot prior noised to that step; until then its slots are left untouched.
+
+        :param repeats: chains per stow (its samples), packed as batch.repeat_index orders
+            them; what the chains share (condition tokens and their keys and values, the
+            intent embedding and the modulations) is computed once per stow.
         """
         cfg, sampling = self.config, sampling or self.sampling
         batch = batch.to(self.device)
         scheduler = Scheduler(self.schedule, cfg.prediction, cfg.clip_sample)
         scheduler.set_timesteps(sampling.steps)
         counts = torch.tensor(batch.n_slots, device=self.device)
+        index = batch.repeat_index(repeats).to(self.device)                 # (sum S * n,)
         sweep = batch.intent[:, 0] >= 0.5                                     # (B,)
         direct_s, sweep_s = (torch.tensor(s, dtype=torch.float64) for s in sampling.strengths)
         first = scheduler.first_steps(torch.where(sweep.cpu(), sweep_s, direct_s))   # (B,)
         first = first.to(self.device)
-        first_slot = first.repeat_interleave(counts)                          # (sum S,)
-        shape = (int(counts.sum()), cfg.latent_channels, cfg.latent_size, cfg.latent_size)
+        first_slot = first.repeat_interleave(counts)[index]                   # (sum S * n,)
+        shape = (len(index), cfg.latent_channels, cfg.latent_size, cfg.latent_size)
         noise = torch.randn(shape, generator=generator).to(self.device)
-        x0 = (torch.zeros_like(noise) if cfg.residual_prior
-              else batch.slot_prior().to(self.device))
-        ctx = self.dit.context(batch, self.attention)
+        prior = batch.slot_prior()[index]
+        x0 = torch.zeros_like(noise) if cfg.residual_prior else prior
+        ctx = self.dit.context(batch, self.attention, repeats)
         begin = int(first.min())
         ts = torch.tensor(scheduler.timesteps[begin:], device=self.device)   # (steps,)
         t_all = ts[:, None].expand(-1, batch.size)                           # (steps, B)
@@ -151,81 +168,93 @@ class WorldModel:
             if i > 0 and bool(starting.any()):                               # SDEdit start
                 x = x.clone()
                 x[starting] = scheduler.add_noise(x0[starting], noise[starting], t)
-            out = self.dit(x, t_all[j], ctx, [m[j] for m in mods])
+            out = self.dit(x, t_all[j], ctx, [m[j] for m in mods]).float()
             step = scheduler.step(out, t, x).prev_sample
             x = torch.where((first_slot <= i)[:, None, None, None], step, x)
         if cfg.residual_prior:
-            x = x + batch.slot_prior()
+            x = x + prior
         return x
 
     @torch.no_grad()
     def decode_prob(self, latents: torch.Tensor) -> torch.Tensor:
-        """(N, c, h, w) latents -> (N, R, R) occupancy probabilities."""
-        return torch.sigmoid(self.vae.decode(latents))
+        """(N, c, h, w) latents -> (N, R, R) occupancy probabilities (float32)."""
+        return torch.sigmoid(self.vae.decode(latents).float())
 
     @torch.no_grad()
     def decode_batch(self, latents: torch.Tensor, batch: StowBatch,
-                     stows: Sequence[LatentStow], prior_decode: bool) -> torch.Tensor:
-        """Sampled latents of a packed batch -> (sum S, R, R) slot probabilities.
+                     stows: Sequence[LatentStow], prior_decode: bool, repeats: int = 1
+                     ) -> torch.Tensor:
+        """Sampled latents of a packed batch (sample_latents) -> (sum S * repeats, R, R)
+        slot probabilities.
 
         With prior_decode (SamplingConfig; the stows need slot priors), prior-corrected
         decoding:
         p = clip(prior mask + sigmoid(D(z)) - sigmoid(D(z_prior)), 0, 1). A slot sampled at
         its prior returns its prior mask exactly; a moved slot keeps the decoder's change.
+        The priors are decoded once per stow, not once per sample.
         """
         prob = self.decode_prob(latents)
         ordered = [stows[i] for i in batch.order]
         if not prior_decode or any(s.prior_masks is None for s in ordered):
             return prob
-        prior = self.decode_prob(batch.slot_prior().to(self.device))
+        index = batch.repeat_index(repeats).to(prob.device)
+        prior = self.decode_prob(batch.slot_prior().to(self.device))[index]
         masks = torch.from_numpy(np.concatenate([s.prior_masks for s in ordered]))
-        return (masks.to(self.device, prob.dtype) + (prob - prior)).clamp_(0.0, 1.0)
+        masks = masks.to(self.device)[index]
+        return (masks.to(prob.dtype) + (prob - prior)).clamp_(0.0, 1.0)
 
     @staticmethod
     def keep_in_place(prob: torch.Tensor, prior_masks: np.ndarray | None, snap: float,
                       new_snap: float = 0.0) -> None:
         """SamplingConfig.snap_iou: a pre-existing slot (k >= 1) predicted with IoU >= snap to
         its pre-stow mask becomes that mask; SamplingConfig.new_snap_iou: the same for the
-        new item (slot 0) and its slot prior (in place on the (S, R, R) probabilities)."""
-        if prior_masks is None:
+        new item (slot 0) and its slot prior (in place on the (..., S, R, R) probabilities,
+        every sample at once)."""
+        if prior_masks is None or (snap <= 0 and new_snap <= 0):
             return
-        thresholds = torch.full((prob.shape[0],), float(snap))
+        thresholds = torch.full((prob.shape[-3],), float(snap))
         thresholds[0] = float(new_snap)
         prior = torch.from_numpy(np.asarray(prior_masks, dtype=bool))       # (S, R, R)
         pred = prob > 0.5
-        inter = (pred & prior).flatten(1).sum(1)
-        union = (pred | prior).flatten(1).sum(1)
+        inter = (pred & prior).flatten(-2).sum(-1)                          # (..., S)
+        union = (pred | prior).flatten(-2).sum(-1)
         keep = (thresholds > 0) & (union > 0) & (inter >= thresholds * union)
-        prob[keep] = prior[keep].to(prob.dtype)
+        prob[keep] = prior.to(prob.dtype).expand_as(prob)[keep]
 
-    def _predict_batch(self, stows: list[LatentStow], groups: int,
-                       sampling: SamplingConfig) -> list[Prediction]:
-        """stows = groups x sampling.samples (group-major); one packed sampling call."""
+    def _predict_batch(self, stows: list[LatentStow], sampling: SamplingConfig
+                       ) -> list[Prediction]:
+        """One Prediction per stow, its sampling.samples chains in one packed sampling call
+        (the stows' shared context computed once)."""
         samples = sampling.samples
         generator = torch.Generator().manual_seed(int(sampling.seed))
         batch = collate(stows, max_slots=self.max_slots)
-        latents = self.sample_latents(batch, generator, sampling)
-        prob = self.decode_batch(latents, batch, stows, sampling.prior_decode).cpu()
-        per_stow = list(torch.split(prob, list(batch.n_slots)))           # [(S, R, R)]
+        with self.precision.autocast():
+            with record_function('forest.sample'):
+                latents = self.sample_latents(batch, generator, sampling, samples)
+            with record_function('forest.decode'):
+                prob = self.decode_batch(latents, batch, stows, sampling.prior_decode,
+                                         samples).cpu()
+        per_stow = torch.split(prob, [samples * s for s in batch.n_slots])  # [(n S, R, R)]
         restored: list[torch.Tensor] = [None] * len(stows)                # type: ignore
         for j, i in enumerate(batch.order):
-            restored[i] = per_stow[j]
-        out = []
-        for g in range(groups):
-            p = torch.stack(restored[g * samples:(g + 1) * samples])         # (n, S, R, R)
-            for one in p:
-                self.keep_in_place(one, stows[g * samples].prior_masks, sampling.snap_iou,
-                                   sampling.new_snap_iou)
-            labels = resolve_labels(p)                                       # (n, R, R)
-            slots = labels[:, None] == torch.arange(1, p.shape[1] + 1)[:, None, None]
-            best = medoid_sample(slots)
-            prob = p.mean(0)
-            prior_prob = stows[g * samples].prior_prob
-            occupancy = prob[0] if prior_prob is None else torch.from_numpy(prior_prob)
-            out.append(Prediction(slots[best].numpy(), prob.numpy().astype(np.float32),
-                                  labels[best].numpy().astype(np.uint16),
-                                  float(confidence(occupancy, slots[best][0]))))
-        return out
+            restored[i] = per_stow[j].unflatten(0, (samples, batch.n_slots[j]))
+        with record_function('forest.select'):
+            return [self._select(stow, p, sampling) for stow, p in zip(stows, restored)]
+
+    def _select(self, stow: LatentStow, p: torch.Tensor, sampling: SamplingConfig
+                ) -> Prediction:
+        """A stow's samples' (n, S, R, R) probabilities -> its Prediction: keep-in-place,
+        overlaps resolved, the medoid sample's masks, the mean occupancy, the confidence."""
+        self.keep_in_place(p, stow.prior_masks, sampling.snap_iou, sampling.new_snap_iou)
+        labels = resolve_labels(p)                                       # (n, R, R)
+        slots = labels[:, None] == torch.arange(1, p.shape[1] + 1)[:, None, None]
+        best = medoid_sample(slots)
+        prob = p.mean(0)
+        occupancy = (prob[0] if stow.prior_prob is None
+                     else torch.from_numpy(stow.prior_prob))
+        return Prediction(slots[best].numpy(), prob.numpy().astype(np.float32),
+                          labels[best].numpy().astype(np.uint16),
+                          float(confidence(occupancy, slots[best][0])))
 
     # -- the public API ----------------------------------------------------------------------
     def resolve(self, sampling: SamplingConfig | None = None, **changes: Any) -> SamplingConfig:
@@ -261,9 +290,8 @@ class WorldModel:
         sampling = self.resolve(sampling, steps=steps, samples=samples, seed=seed)
         pre_slots, pre_rgb, item, props = self._validate(pre_slots, pre_rgb, item, props,
                                                          intents, sampling)
-        stows = [s for s in self.encode(pre_slots, pre_rgb, item, props, intents)
-                 for _ in range(sampling.samples)]
-        return self._predict_batch(stows, len(intents), sampling)
+        return self._predict_batch(self.encode(pre_slots, pre_rgb, item, props, intents),
+                                   sampling)
 
     def predict_many(self, requests: Sequence[tuple], *, sampling: SamplingConfig | None = None,
                      steps: int | None = None, samples: int | None = None,
@@ -279,12 +307,11 @@ class WorldModel:
         for pre_slots, pre_rgb, item, props, intent in requests:
             pre_slots, pre_rgb, item, props = self._validate(pre_slots, pre_rgb, item, props,
                                                              [intent], sampling)
-            stows += self.encode(pre_slots, pre_rgb, item, props, [intent]) * n
+            stows += self.encode(pre_slots, pre_rgb, item, props, [intent])
         per_call = max(1, chunk // n)
         out: list[Prediction] = []
         for start in range(0, len(requests), per_call):
-            part = stows[start * n:(start + per_call) * n]
-            out += self._predict_batch(part, len(part) // n,
+            out += self._predict_batch(stows[start:start + per_call],
                                        sampling.with_(seed=sampling.seed + start))
         return out
 

@@ -164,8 +164,18 @@ class StowTokenizer(nn.Module):
         per_stow = torch.bincount(seg, minlength=b).tolist()
         return self.norm(tokens[order]), per_stow
 
-    def layout(self, n_slots: Sequence[int], kv_lens: Sequence[int], mode: str = 'grouped'
-               ) -> PackedLayout:
+    def layout(self, n_slots: Sequence[int], kv_lens: Sequence[int], mode: str = 'grouped',
+               repeats: int = 1) -> PackedLayout:
+        """Layout of the cross-attention and the modulations: with repeats > 1 (the samples
+        of a stow, adjacent) the noisy tokens of all copies of a stow form one query
+        sequence against that stow's condition tokens, computed once."""
         t = self.config.tokens_per_slot
-        return PackedLayout.build([s * t for s in n_slots], kv_lens, mode,
+        return PackedLayout.build([repeats * s * t for s in n_slots], kv_lens, mode,
                                   device=self.pos.device)
+
+    def self_layout(self, n_slots: Sequence[int], mode: str = 'grouped', repeats: int = 1
+                    ) -> PackedLayout:
+        """Layout of the self-attention: every copy of a stow attends to itself alone."""
+        t = self.config.tokens_per_slot
+        q = [s * t for s in n_slots for _ in range(repeats)]
+        return PackedLayout.build(q, q, mode, device=self.pos.device)
