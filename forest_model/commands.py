@@ -26,6 +26,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
              'metrics.json, plots'),
     'paper-tables': ('forest_model.evaluation.paper_tables_cli', "the paper's tables and appendix "
                      'figures for the shipped model and its trained variants'),
+    'adapt': ('forest_model.evaluation.adapt_cli', "fine-tune a model on a cell's own "
+              'recordings and say whether to switch to it'),
     'plan-eval': ('forest_model.evaluation.plan_cli', 'closed-loop planning in the simulator: '
                   'FOREST vs heuristics and an oracle'),
     'demo': ('forest_model.demo', 'the main job: bag replay -> foresight_node -> planner_node'),

@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 from collections import OrderedDict
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 import json
 import os
@@ -24,6 +24,7 @@ __all__ = [
     'pack_samples',
     'unpack_sample',
     'write_shard',
+    'write_subset',
 ]
 
 #: 2: samples carry the induct-image item (Sample.induct_item).
@@ -67,6 +68,35 @@ def write_shard(path: str | os.PathLike, samples: list[Sample]) -> None:
     tmp = path.with_suffix('.tmp.npz')
     np.savez_compressed(tmp, **pack_samples(samples))
     os.replace(tmp, path)
+
+
+def write_subset(source: SampleCache, out: str | os.PathLike, keep: Iterable[int], *,
+                 shard_size: int = 256, note: str = '') -> SampleCache:
+    """A cache at ``out`` holding the samples of ``source`` at the indexes ``keep`` (in that
+    order), with their chain links and the source's stage-1 config (e.g. one split of a
+    recording). Its manifest names the source and ``note``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    for f in [out / INDEX_NAME, out / LINKS_NAME, *out.glob('shard-*.npz')]:
+        f.unlink(missing_ok=True)
+    samples = [source[i] for i in keep]
+    shards = []
+    for k in range(0, len(samples), shard_size):
+        part = samples[k:k + shard_size]
+        name = f'shard-00000-{len(shards):04d}.npz'
+        write_shard(out / name, part)
+        shards.append({'file': name, 'count': len(part), 'modes': [s.mode for s in part]})
+    np.savez(out / LINKS_NAME, stow_id=np.array([s.stow_id for s in samples], dtype=str),
+             chain_prev=np.array([s.chain_prev for s in samples], dtype=str),
+             chain_step=np.array([s.chain_step for s in samples], dtype=np.int64))
+    manifest = {'version': CACHE_VERSION, 'config': source.config,
+                'inputs': {'subset_of': str(source.path), 'note': note},
+                'counts': {'events': len(samples), 'kept': len(samples), 'rejected': 0},
+                'rejected': {}, 'shards': shards, 'rejections': [], 'skipped': []}
+    tmp = out / (INDEX_NAME + '.tmp')
+    tmp.write_text(json.dumps(manifest, indent=1))
+    os.replace(tmp, out / INDEX_NAME)
+    return SampleCache(out)
 
 
 def unpack_sample(arrays: dict[str, np.ndarray], offsets: np.ndarray, i: int,

@@ -379,10 +379,14 @@ def _run_world(args, rec: Recipe, init: dict[str, Any] | None) -> int:
                 raise ConfigError(f'--resume: {args.out} was trained with another recipe '
                                   f'(only --iters may change)')
         weights = None if init is None else init.get('model', init.get('ema'))
+        start_prior = (placement_from_dict(init['placement'])
+                       if init is not None and 'placement' in init and config.learned_prior
+                       and getattr(args, 'placement', None) else None)
         res = train_world(stows, held, rec, vae, device=args.device,
                           out=args.out if info.is_main else None, resume=resume,
                           init=weights, dist=info, progress=not args.no_progress,
-                          placement=placement, precision=precision)
+                          placement=placement, precision=precision,
+                          start_placement=start_prior)
         if info.is_main:
             if args.export:
                 full = load_checkpoint(args.out, FORMAT_WORLD, required=('ema',))
@@ -390,14 +394,25 @@ def _run_world(args, rec: Recipe, init: dict[str, Any] | None) -> int:
             save_curves(Path(args.out).with_suffix('.png'), res.loss_history,
                         res.eval_history, title=config.model_name,
                         baseline=res.baseline_n_iou)
-            last = res.eval_history[-1] if res.eval_history else (res.step, None, None)
+            kept = [e for e in res.eval_history if e[0] == res.kept_step]
+            last = (kept or res.eval_history or [(res.step, None, None)])[-1]
+            if res.start_eval is not None and last[1] is not None:
+                gain = last[1] - res.start_eval[0]
+                print(f'held-out N-IoU ({len(held)} stows): start {res.start_eval[0]:.3f} -> '
+                      f'this run (step {last[0]}) {last[1]:.3f}, {gain:+.3f}: '
+                      + ('it beats its start' if gain > 0 else
+                         'the start kept (no step beat it)' if last[0] == 0 else
+                         'it does not beat its start'))
             print(json.dumps({'stage': 'world', 'recipe': rec.name, 'model': config.model_name,
                               'out': args.out, 'steps': res.step,
                               'precision': precision.name,
                               'samples_per_s': round(res.samples_per_s, 1),
                               'seconds': round(res.seconds, 1), 'held_out_n_iou': last[1],
                               'held_out_o_iou': last[2],
-                              'cp_gravity_n_iou': res.baseline_n_iou}))
+                              'cp_gravity_n_iou': res.baseline_n_iou,
+                              'kept_step': res.kept_step,
+                              'start_n_iou': None if res.start_eval is None
+                              else res.start_eval[0]}))
     finally:
         distributed.cleanup(info)
     return 0

@@ -86,6 +86,12 @@ class WorldRecipe:
     holdout: int = 48
     #: DDIM steps of each held-out evaluation (one sample).
     eval_steps: int = 25
+    #: adaptation that never loses to its start: the held-out evaluations run at the served
+    #: sampling (the checkpoint's, on the item read from the induct image, as foresight_node
+    #: predicts), the start (`--init`, step 0) is evaluated too, and the EMA weights of the
+    #: best held-out N-IoU are what the run returns and saves (the start's, when no step
+    #: beats it). The `adapt` recipe's.
+    keep_best: bool = False
 
 
 @dataclass(frozen=True)
@@ -253,7 +259,7 @@ RECIPES: dict[str, Recipe] = {
     # yet measured on recordings of a real cell.
     'adapt': _CPU.with_(name='adapt', processes=1)
                  .with_('world', iters=1500, lr=5e-4, warmup=50, ema_decay=0.995,
-                        eval_every=500)
+                        eval_every=250, keep_best=True)
                  .with_('dlo', iters=500, lr=3e-4)
                  .with_('placement', iters=500, lr=5e-4),
 }

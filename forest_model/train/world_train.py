@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from forest_model.errors import ConfigError
 from forest_model.geometry import copy_paste_gravity, n_iou, o_iou
-from forest_model.stage1.sample import Sample
+from forest_model.stage1.sample import Sample, with_item
 from forest_model.train.distributed import DistInfo
 from forest_model.train.recipes import Recipe
 from forest_model.types import StowIntent
@@ -79,6 +79,12 @@ class WorldResult:
     samples_per_s: float = 0.0
     seconds: float = 0.0
     baseline_n_iou: float = float('nan')
+    #: held-out (N-IoU, O-IoU) of the starting weights (with init and held), at the
+    #: evaluations' sampling; None when not measured.
+    start_eval: tuple[float, float] | None = None
+    #: the step whose EMA weights ``ema`` holds (keep_best: the best held-out one; 0 = the
+    #: start's).
+    kept_step: int = 0
 
 
 def _requests(samples: list[Sample]):
@@ -87,10 +93,12 @@ def _requests(samples: list[Sample]):
 
 
 def evaluate_world(model: WorldModel, held: list[Sample],
-                   sampling: SamplingConfig | None = None) -> tuple[float, float]:
+                   sampling: SamplingConfig | None = None, item: str = 'post'
+                   ) -> tuple[float, float]:
     """Mean N-IoU and O-IoU of model predictions on held-out samples (sampling: default the
-    model's)."""
-    preds = model.predict_many(_requests(held), sampling=sampling, chunk=32)
+    model's; item: the new item's source, stage1.sample.ITEM_SOURCES)."""
+    preds = model.predict_many(_requests(with_item(held, item) if item != 'post' else held),
+                               sampling=sampling, chunk=32)
     n = [n_iou(p.slots, s.post_slots) for p, s in zip(preds, held)]
     o = [o_iou(p.slots, s.post_slots) for p, s in zip(preds, held)]
     return float(np.mean(n)), float(np.nanmean(o)) if np.isfinite(o).any() else float('nan')
@@ -125,7 +133,8 @@ def checkpoint_dict(recipe: Recipe, model: ForestDiT, ema: ForestDiT, vae: MaskV
                            'eval': [list(x) for x in result.eval_history],
                            'samples_per_s': result.samples_per_s,
                            'seconds': result.seconds,
-                           'baseline_n_iou': result.baseline_n_iou}
+                           'baseline_n_iou': result.baseline_n_iou,
+                           'kept_step': result.kept_step}
     return data
 
 
@@ -142,7 +151,8 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
                 resume: dict[str, Any] | None = None,
                 init: dict[str, torch.Tensor] | None = None, dist: DistInfo | None = None,
                 progress: bool = True, placement: PlacementNet | None = None,
-                precision: Precision | str = 'fp32') -> WorldResult:
+                precision: Precision | str = 'fp32',
+                start_placement: PlacementNet | None = None) -> WorldResult:
     """Train ForestDiT (recipe.model) on latent stows with recipe.world's settings; rank 0
     evaluates on held (recipe.sampling, one sample) and writes out.
 
@@ -153,6 +163,9 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
         --init`); resume, when given, takes precedence.
     :param placement: the learned placement prior the stows were encoded with (required
         when recipe.model.learned_prior); held-out evaluation and checkpoints use it.
+    :param start_placement: the placement prior of the init checkpoint when the run trains
+        with another one: the start (step 0) is evaluated, and with keep_best kept, with its
+        own prior (the model the run started from, as it was served).
     :param precision: the forward passes' arithmetic (world/precision.py): under bf16
         autocast the loss, the gradients, the optimizer and the weights stay float32; the
         held-out evaluation runs at the same precision.
@@ -193,7 +206,29 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
     gen = torch.Generator().manual_seed(seed * 1000 + dist.rank + 7919 * start)
     if dist.is_main and held:
         result.baseline_n_iou = baseline_n_iou(held)
-    eval_sampling = recipe.sampling.with_(steps=opt_cfg.eval_steps, samples=1)
+    keep_best = opt_cfg.keep_best and bool(held)
+    eval_sampling = (recipe.sampling if keep_best
+                     else recipe.sampling.with_(steps=opt_cfg.eval_steps, samples=1))
+    eval_item = 'induct' if keep_best and all(s.induct_item is not None for s in held) \
+        else 'post'
+
+    def held_out(weights: ForestDiT, prior: PlacementNet | None = placement
+                 ) -> tuple[float, float]:
+        wm = WorldModel(config, copy.deepcopy(weights).cpu(), copy.deepcopy(vae).cpu(),
+                        sampling=eval_sampling, placement=prior, precision=precision)
+        return evaluate_world(wm, held, item=eval_item)
+
+    first_prior = start_placement if start_placement is not None else placement
+    #: keep_best: (held-out N-IoU, step, EMA weights, the placement prior they go with)
+    best: tuple[float, int, dict[str, torch.Tensor], PlacementNet | None] | None = None
+    if dist.is_main and held and init is not None and resume is None:
+        result.start_eval = held_out(ema, first_prior)
+        result.eval_history.append((0, *result.start_eval))
+        tqdm.write(f'start: held-out N-IoU {result.start_eval[0]:.3f} O-IoU '
+                   f'{result.start_eval[1]:.3f} ({eval_sampling.describe()}, new item from '
+                   f'the {"induct image" if eval_item == "induct" else "post-stow mask"})')
+        if keep_best:
+            best = (result.start_eval[0], 0, copy.deepcopy(ema.state_dict()), first_prior)
     t0 = time.perf_counter()
     seen = 0
     bar = tqdm(range(start, iters), desc='world', disable=not (progress and dist.is_main),
@@ -226,19 +261,27 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
         every = opt_cfg.eval_every
         if dist.is_main and ((every and (step + 1) % every == 0) or last):
             if held:
-                wm = WorldModel(config, copy.deepcopy(ema).cpu(), copy.deepcopy(vae).cpu(),
-                                sampling=eval_sampling, placement=placement,
-                                precision=precision)
-                niou, oiou = evaluate_world(wm, held)
+                niou, oiou = held_out(ema)
                 result.eval_history.append((step + 1, niou, oiou))
                 tqdm.write(f'step {step + 1}: held-out N-IoU {niou:.3f} O-IoU {oiou:.3f} '
                            f'(cp+gravity N-IoU {result.baseline_n_iou:.3f}; '
                            f'{eval_sampling.describe()})')
+                if keep_best and (best is None or niou > best[0]):
+                    best = (niou, step + 1, copy.deepcopy(ema.state_dict()), placement)
             result.step = step + 1
             result.seconds = time.perf_counter() - t0
+            prior = placement
+            if last and best is not None:        # keep_best: the best held-out weights
+                ema.load_state_dict(best[2])
+                prior = best[3]
+            result.kept_step = best[1] if best is not None else step + 1
             if out is not None:
                 save_checkpoint(checkpoint_dict(recipe, model, ema, vae, step + 1, opt,
-                                                result, placement), out)
+                                                result, prior), out)
     result.step = iters
     result.seconds = time.perf_counter() - t0
+    if best is not None:
+        tqdm.write(f'keep_best: the EMA weights of step {best[1]} '
+                   + ('(the start: no step beat it on the held-out stows)' if best[1] == 0
+                      else f'(held-out N-IoU {best[0]:.3f})'))
     return result

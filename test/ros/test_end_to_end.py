@@ -29,7 +29,7 @@ def test_replay_predict_score_plan_record(ros_context, world_checkpoint, sample_
         'model_path': str(world_checkpoint), 'steps': 5, 'record_path': str(recording),
         'overlay_dir': str(tmp_path / 'overlays'), 'status_period_s': 0.5},
         env=env, log_path=tmp_path / 'foresight.log')
-    planner = NodeProcess('planner_node', {'steps': 3, 'choices_path': str(choices)},
+    planner = NodeProcess('planner_node', {'steps': 3, 'samples': 4, 'choices_path': str(choices)},
                           env=env, log_path=tmp_path / 'planner.log')
     replay = None
     try:

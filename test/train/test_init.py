@@ -5,6 +5,7 @@ checkpoints (the shipped ones) on a tiny simulated cache; flags that disagree wi
 import argparse
 import contextlib
 import io
+import json
 import re
 
 import pytest
@@ -99,6 +100,30 @@ def test_world_init_from_the_shipped_file_starts_from_its_weights(adapted, world
     assert re.search(r'--holdout: [12] held-out stows, not 48', adapted['stdout']), \
         adapted['stdout']
     assert 'from forest_cpu_j.pt (step 8000)' in adapted['stdout']
+
+
+def test_adapt_says_how_it_compares_with_its_start_and_keeps_the_start_it_cannot_beat(
+        cache, world_checkpoint, tmp_path):
+    """The adapt recipe evaluates its start on the held-out stows at the served sampling
+    and keeps the best EMA weights: steps at a learning rate that wrecks the weights do not
+    beat the start, so the run returns the start's weights exactly and says so."""
+    out = tmp_path / 'wrecked.pt'
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        assert main(['train', '--stage', 'world', '--recipe', 'adapt', '--init',
+                     str(world_checkpoint), '--out', str(out), '--iters', '4',
+                     '--eval-every', '2', '--lr', '0.5', '--batch-size', '4',
+                     *_common(cache)]) == 0
+    printed = text.getvalue()
+    report = [json.loads(line) for line in printed.splitlines() if line.startswith('{')][-1]
+    assert report['kept_step'] == 0 and report['start_n_iou'] == report['held_out_n_iou']
+    assert 'the start kept (no step beat it)' in printed, printed
+    init = load_checkpoint(world_checkpoint, FORMAT_WORLD)
+    kept = torch.load(out, weights_only=True)
+    assert kept['history']['kept_step'] == 0
+    for k, v in float_state(init['ema']).items():
+        assert torch.equal(kept['ema'][k], v), k       # exact: a copy of the start's weights
+    assert [e[0] for e in kept['history']['eval']] == [0, 2, 4]
 
 
 def test_world_init_from_a_full_checkpoint_takes_its_training_weights(adapted, cache,
