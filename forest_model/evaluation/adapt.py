@@ -123,11 +123,11 @@ def plan_adapt(out: Path, train_cache: Path, start: Path, dlo_start: Path | None
     return steps
 
 
-def stage1(recordings: Sequence[str], out: Path, config: Stage1Config, *,
+def stage1(recordings: Sequence[str], cache: Path, config: Stage1Config, *,
            progress: bool = True) -> SampleCache:
-    """Stage 1 on the recordings into OUT/cache (reused when its inputs match)."""
-    build_dataset(recordings, out / 'cache', config, progress=progress)
-    return SampleCache(out / 'cache')
+    """Stage 1 on the recordings into the cache directory (reused when its inputs match)."""
+    build_dataset(recordings, cache, config, progress=progress)
+    return SampleCache(cache)
 
 
 def write_splits(cache: SampleCache, out: Path, split: Split) -> tuple[SampleCache, SampleCache]:

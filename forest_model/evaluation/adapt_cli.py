@@ -40,6 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the DLO predictor to start from (default: the shipped one; "
                              "'off': no DLO stage)")
     add_induct_arguments(parser)
+    parser.add_argument('--cache', metavar='DIR', help="stage 1's cache of the recordings "
+                        '(default DIR/cache; reused when its inputs match, e.g. over the '
+                        'points of an adaptation curve)')
     parser.add_argument('--test-fraction', type=float, default=0.2,
                         help='share of the stows (whole bins) held out for the verdict '
                              '(default 0.2)')
@@ -61,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
     start = WorldModel.load(args.init)
     config = Stage1Config(resolution=start.resolution, induct_px_per_m=args.induct_px_per_m,
                           induct_threshold=args.induct_threshold)
-    cache = adapt.stage1(args.recordings, out, config, progress=progress)
+    cache = adapt.stage1(args.recordings, Path(args.cache) if args.cache else out / 'cache',
+                         config, progress=progress)
     if len(cache) == 0:
         raise InvalidInputError(f'recordings: stage 1 kept no stow of {args.recordings}')
     split = adapt.split_bins([s.bin_id for s in cache], args.test_fraction, args.seed)

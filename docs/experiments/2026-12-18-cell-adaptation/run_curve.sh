@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# The adaptation curve on the bullet world, as a cell would run it (docs/experiments/
+# 2026-12-18-cell-adaptation.md): bullet stows replayed through foresight_node with its
+# recording on, `forest adapt` on the first N training stows of that recording from the
+# shipped pymunk-only model, then `forest eval` (product protocol) of each model on the
+# held-out bullet test seed 7100.
+#   bash run_curve.sh WORK [N ...]     (default N: 100 300 1000)
+set -euo pipefail
+work="$1"; shift
+sizes=("${@:-100 300 1000}")
+forest=.venv/bin/forest
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+[ -d "$work/train_7600" ] || $forest sim --events 1300 --seed 7600 --engine bullet \
+  --world randomized --height 64 --out "$work/train_7600" --no-progress
+[ -d "$work/test_7100" ] || $forest sim --events 300 --seed 7100 --engine bullet \
+  --world randomized --height 64 --out "$work/test_7100" --no-progress
+[ -d "$work/cell/recording" ] || $forest demo --bag "$work/train_7600" --no-planner --events 0 \
+  --rate 4 --induct-px-per-m 300 --out "$work/cell" --timeout 1200
+eval_of() {  # checkpoint out
+  $forest eval --bags "$work/test_7100" --cache "$work/test_7100_cache" --checkpoint "$1" \
+    --out "$2" --induct-px-per-m 300 --protocol product --no-multistow --no-dlo --json
+}
+[ -f "$work/eval_0/metrics.json" ] || eval_of forest_model/checkpoints/forest_cpu_j.pt "$work/eval_0"
+for n in ${sizes[@]}; do
+  [ -f "$work/adapt_$n/adapt.json" ] || $forest adapt "$work/cell/recording" \
+    --out "$work/adapt_$n" --cache "$work/cell_cache" --induct-px-per-m 300 --max-stows "$n" \
+    --no-progress
+  [ -f "$work/eval_$n/metrics.json" ] || eval_of "$work/adapt_$n/world.pt" "$work/eval_$n"
+done
