@@ -45,8 +45,8 @@ planner_node:
     induct_px_per_m: 400.0
     induct_threshold: 40.0
     sweeps: 3
-    steps: 10
-    samples: 16
+    steps: 2
+    samples: 4
     objective: geometric
     confidence_weight: 0.02
     sweep_cost_m: 0.0

@@ -149,13 +149,15 @@ class PlannerConfig:
                              metavar='N')
     sweeps: int = setting(3, 'sweep-insert candidates per stow', low=0, high=16, metavar='N')
     steps: int = setting(
-        10, "diffusion steps per planning call, as foresight_node's own predictions. Each "
-        "insert runs the last strength x steps of them from its slot prior (the checkpoint's "
-        'SDEdit strengths; at 0.4 / 0.8 a direct insert 4, a sweep insert 8 of 10)', low=1,
-        high=1000, metavar='N')
-    samples: int = setting(16, "samples per candidate, as foresight_node's own predictions "
-                           '(K = 8 x 16 at 10 steps answers in about 0.9 s on a 2-core CPU '
-                           'in fp32, bench/bench_ros.py)', low=1, high=16, metavar='N')
+        2, "diffusion steps per planning call. Each insert runs the last strength x steps of "
+        "them from its slot prior (the checkpoint's SDEdit strengths): at 2 steps and "
+        'strength 0.4 a direct insert starts at t = 0 and comes back as its placement prior, '
+        "at 0.8 a sweep insert jumps from pure noise. The node's own 16 x 10 stowed fewer "
+        'items on validation bins (-0.09 [-0.18, -0.02] per bin, docs/experiments/'
+        '2026-12-18-speed.md)', low=1, high=1000, metavar='N')
+    samples: int = setting(4, 'samples per candidate (K = 8 x 4 at 2 steps answers in about '
+                           '0.21 s on a 2-core CPU, 8 x 16 at 10 steps in 0.9 s; '
+                           'bench/bench_ros.py)', low=1, high=16, metavar='N')
 
     def __post_init__(self) -> None:
         check(self, 'planner.')

@@ -71,7 +71,7 @@ __all__ = ['ClosedLoopConfig', 'Decision', 'POLICIES', 'PLANNER_SAMPLES', 'PLANN
 #: objective at the foresight node's (the checkpoint's) sampling.
 POLICIES = ('random', 'heuristic', 'cp_gravity', 'dlo_cpg', 'forest', 'forest_geometric',
             'forest_node', 'oracle')
-#: planner_node's defaults (forest_ros/params.py, table 'planner'): the node's 16 x 10.
+#: planner_node's defaults (forest_ros/params.py, table 'planner'): 2 steps x 4 samples.
 PLANNER_STEPS, PLANNER_SAMPLES = PLANNER.steps, PLANNER.samples
 #: The grid the candidates and the CP+G masks are laid out on (planner_node's).
 GRID = 64

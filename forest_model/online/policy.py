@@ -34,7 +34,7 @@ class RequestLimits:
 
     max_candidates: int = setting(16, 'largest K accepted by PredictStow', low=1, high=64)
     max_work: int = setting(3200, 'work budget of one prediction: K candidates x samples x '
-                            'steps (the planner default 8 x 16 x 10 = 1280, the topic default '
+                            'steps (the planner default 8 x 4 x 2 = 64, the topic default '
                             '1 x 16 x 10 = 160); larger requests are refused with '
                             'success=false', low=1, high=10**7)
     max_image_pixels: int = setting(2048 * 2048, 'largest input image (width x height) '
