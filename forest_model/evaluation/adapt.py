@@ -14,8 +14,10 @@ What the README's "Adapting to your cell" steps do, as one command:
    protocol (the node's item and sampling, each stow predicted alone), per mode with paired
    95 % intervals over bins, and the verdict (``decide``).
 
-It writes OUT/world.pt (the file foresight_node loads), OUT/dlo.pt, OUT/adapt.json and
-OUT/report.md.
+It writes OUT/world_adapted.pt and OUT/dlo_adapted.pt (what training made), OUT/world.pt
+and OUT/dlo.pt (what to serve: the adapted files on the verdict switch, copies of the start
+files on keep, so the file foresight_node loads never loses to its start on the held-out
+bins), OUT/adapt.json and OUT/report.md.
 """
 
 from __future__ import annotations
@@ -114,12 +116,13 @@ def plan_adapt(out: Path, train_cache: Path, start: Path, dlo_start: Path | None
         steps.append(Step('world', ((
             forest, 'train', '--stage', 'world', *common, '--iters', str(world_iters),
             '--eval-every', str(max(1, world_iters // EVALUATIONS)), '--init', str(start),
-            *prior, '--out', str(out / 'world_full.pt'), '--export', str(out / 'world.pt'),
+            *prior, '--out', str(out / 'world_full.pt'), '--export',
+            str(out / 'world_adapted.pt'),
             *world_args),)))
     if 'dlo' in stages and dlo_start is not None:
         steps.append(Step('dlo', ((forest, 'train', '--stage', 'dlo', *common,
                                    *iters(rec.dlo), '--init', str(dlo_start),
-                                   '--out', str(out / 'dlo.pt')),)))
+                                   '--out', str(out / 'dlo_adapted.pt')),)))
     return steps
 
 
@@ -209,7 +212,8 @@ def write_report(path: Path, result: dict) -> None:
              f'step {result["kept_step"]}; 0 = the start\'s)',
              f'- protocol: product (the item read from the induct image, each stow predicted '
              f'alone at the model\'s sampling: {result["sampling"]})', '',
-             f'**Verdict: {result["verdict"]}** — {result["why"]}', '',
+             f'**Verdict: {result["verdict"]}** — {result["why"]}. `{result["serve"]}` is '
+             f'{result["serve_is"]}.', '',
              '| mode | stows | N-IoU start | N-IoU adapted | N-IoU CP+G | adapted - start '
              '[95 %] | adapted - CP+G [95 %] |', '|---|---|---|---|---|---|---|']
     for mode, m in c['modes'].items():
@@ -219,7 +223,7 @@ def write_report(path: Path, result: dict) -> None:
                      f'{_cell(d, "adapted - start")} | {_cell(d, "adapted - cp_gravity")} |')
     lines += ['', f'Training curves: {", ".join(result["curves"]) or "none"}.', '',
               'Serve it: `ros2 run forest_ros foresight_node --ros-args -p model_path:='
-              f'{result["adapted"]}' + (f' -p dlo_model_path:={result["dlo"]}'
+              f'{result["serve"]}' + (f' -p dlo_model_path:={result["dlo"]}'
                                         if result.get('dlo') else '')
               + (f' -p induct_px_per_m:={px}' if px else '') + '`', '']
     path.write_text('\n'.join(lines))

@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+import shutil
 
 from forest_model.checkpoints import default_dlo_path, default_world_model_path
 from forest_model.errors import InvalidInputError
@@ -91,13 +92,20 @@ def run(args: argparse.Namespace) -> int:
         for cmd in step.commands:
             print(f'[{step.stage}] {" ".join(cmd)}', flush=True)
     run_plan(steps, progress=progress)
-    adapted = WorldModel.load(out / 'world.pt')
+    adapted = WorldModel.load(out / 'world_adapted.pt')
     kept_step = int(_history(out / 'world_full.pt').get('kept_step', -1))
     comparison = adapt.compare(test, {'start': start, 'adapted': adapted}, progress=progress)
     verdict, why = adapt.decide(comparison, kept_start=kept_step == 0)
+    serve = {'world.pt': out / 'world_adapted.pt' if verdict == 'switch' else Path(args.init)}
+    if dlo_start is not None and 'dlo' in stages:
+        serve['dlo.pt'] = out / 'dlo_adapted.pt' if verdict == 'switch' else dlo_start
+    for name, src in serve.items():
+        shutil.copyfile(src, out / name)
     summary = build_summary(cache)
     result = {'recordings': [str(r) for r in args.recordings], 'out': str(out),
-              'start': str(args.init), 'adapted': str(out / 'world.pt'),
+              'start': str(args.init), 'adapted': str(out / 'world_adapted.pt'),
+              'serve': str(out / 'world.pt'),
+              'serve_is': 'the adapted model' if verdict == 'switch' else 'the start',
               'dlo': str(out / 'dlo.pt') if dlo_start is not None and 'dlo' in stages
               else None,
               'seed': args.seed, 'train_stows': len(train), 'test_stows': len(test),

@@ -6,6 +6,7 @@ import json
 
 import pytest
 
+from forest_model.checkpoints import default_world_model_path
 from forest_model.cli import main
 from forest_model.errors import InvalidInputError
 from forest_model.evaluation.adapt import decide, scaled_steps, split_bins
@@ -69,6 +70,10 @@ def test_forest_adapt_end_to_end(tmp_path, capsys):
     assert f'**Verdict: {result["verdict"]}**' in report and 'adapted - start' in report
     engine = ForesightEngine.load(out / 'world.pt')              # what the node loads
     assert engine.model.resolution == 64
+    ForesightEngine.load(out / 'world_adapted.pt')                # what training made
+    served = (out / 'world.pt').read_bytes()
+    start = default_world_model_path().read_bytes()
+    assert (served == start) == (result['verdict'] == 'keep')    # keep: the start, as it was
     capsys.readouterr()
     assert main(['adapt', str(bag), '--out', str(out), '--stages', 'dlo']) != 0
     assert '--stages: some of placement, world, dlo with world' in capsys.readouterr().err

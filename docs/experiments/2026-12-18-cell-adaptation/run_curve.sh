@@ -25,5 +25,7 @@ for n in ${sizes[@]}; do
   [ -f "$work/adapt_$n/adapt.json" ] || $forest adapt "$work/cell/recording" \
     --out "$work/adapt_$n" --cache "$work/cell_cache" --induct-px-per-m 300 --max-stows "$n" \
     --no-progress
-  [ -f "$work/eval_$n/metrics.json" ] || eval_of "$work/adapt_$n/world.pt" "$work/eval_$n"
+  adapted="$work/adapt_$n/world_adapted.pt"       # what training made, whatever the verdict
+  [ -f "$adapted" ] || adapted="$work/adapt_$n/world.pt"
+  [ -f "$work/eval_$n/metrics.json" ] || eval_of "$adapted" "$work/eval_$n"
 done
