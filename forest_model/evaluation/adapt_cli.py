@@ -14,6 +14,7 @@ from forest_model.errors import InvalidInputError
 from forest_model.evaluation import adapt
 from forest_model.evaluation.samples import finite_json
 from forest_model.stage1.build import Stage1Config
+from forest_model.stage1.cache import SampleCache
 from forest_model.stage1.options import add_induct_arguments
 from forest_model.train.pipeline import run_plan
 from forest_model.world.checkpoint import FORMAT_WORLD, load_checkpoint
@@ -124,6 +125,6 @@ def _history(path: Path) -> dict:
     return load_checkpoint(path, FORMAT_WORLD).get('history', {})
 
 
-def build_summary(cache) -> dict:
+def build_summary(cache: SampleCache) -> dict:
     index = cache.index
     return {'events': int(index['counts']['events']), 'kept': int(index['counts']['kept'])}

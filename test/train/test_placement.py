@@ -208,8 +208,10 @@ def test_forest_train_placement_then_world_with_the_learned_prior(tmp_path):
     assert torch.load(tuned, weights_only=True)['recipe']['placement']['iters'] == 1
     assert main(['train', '--stage', 'placement', '--init', str(vae), '--out', str(tuned),
                  '--iters', '1', *common]) == 1                    # a VAE holds no network
+    # no held-out stows: the adapt recipe's keep_best (which may keep the start with its own
+    # network) has nothing to choose on, so the run's network is the one it trained with
     init = ['train', '--stage', 'world', '--recipe', 'adapt', '--init', str(world), '--iters',
-            '1', '--batch-size', '4', '--eval-every', '0', '--holdout', '2', *common]
+            '1', '--batch-size', '4', '--eval-every', '0', '--holdout', '0', *common]
     assert main([*init, '--out', str(tmp_path / 'a1.pt')]) == 0
     assert main([*init, '--placement', str(tuned), '--out', str(tmp_path / 'a2.pt')]) == 0
     kept = WorldModel.load(tmp_path / 'a1.pt').placement.state_dict()
