@@ -64,9 +64,10 @@ def main(argv: list[str] | None = None) -> int:
     print("Product protocol (the node's item and sampling); each cell: N-IoU, then FOREST - "
           'CP+G and FOREST - the start (N = the first point), paired 95 % intervals over bins.'
           '\n')
+    timed = ' training s |' if seconds else ''
     print('| stows | direct N-IoU | direct - CP+G | direct - start | sweep N-IoU | sweep - CP+G '
-          '| sweep - start | training s |')
-    print('|---|---|---|---|---|---|---|---|')
+          '| sweep - start |' + timed)
+    print('|---|---|---|---|---|---|---|' + ('---|' if seconds else ''))
     for n, m in rows:
         cells = []
         for mode in MODES:
@@ -75,7 +76,8 @@ def main(argv: list[str] | None = None) -> int:
             vs = _versus_start(m, start, mode)
             cells += [f'{h["n_iou"]:.3f}', f'{d["mean"]:+.3f} [{d["lo"]:+.3f}, {d["hi"]:+.3f}]',
                       f'{vs["mean"]:+.3f} [{vs["lo"]:+.3f}, {vs["hi"]:+.3f}]']
-        print(f'| {n} | ' + ' | '.join(cells) + f' | {seconds.get(n, 0):.0f} |')
+        print(f'| {n} | ' + ' | '.join(cells) + ' |'
+              + (f' {seconds.get(n, 0):.0f} |' if seconds else ''))
     return 0
 
 

@@ -52,6 +52,7 @@ from forest_model.errors import CheckpointError, ConfigError, InvalidInputError
 from forest_model.settings import add_arguments as add_arguments_of
 from forest_model.settings import override, values_from
 from forest_model.stage1.cache import SampleCache
+from forest_model.stage1.sample import with_item
 from forest_model.train import distributed, dlo_train
 from forest_model.train.curves import save_curves
 from forest_model.train.data import encode_samples, select_samples, slot_masks, split_holdout
@@ -227,13 +228,15 @@ def resolve_recipe(args: argparse.Namespace, init: dict[str, Any] | None = None)
     return out.with_('world', eval_every=args.eval_every, holdout=args.holdout)
 
 
-def _load_samples(args, config: WorldConfig):
+def _load_samples(args, config: WorldConfig, rec: Recipe | None = None):
     if not Path(args.cache).is_dir():
         raise InvalidInputError(f'--cache: no such directory {args.cache!r}')
     samples = select_samples(SampleCache(args.cache), resolution=config.resolution,
                              max_slots=config.max_slots, modes=config.modes)
     if getattr(args, 'max_stows', None) is not None:
         samples = samples[:args.max_stows]
+    if rec is not None and rec.item != 'post':
+        samples = with_item(samples, rec.item)        # the item the node will be served
     if len(samples) < 20:
         raise InvalidInputError(f'--cache: only {len(samples)} usable samples in '
                                 f'{args.cache!r} for variant {config.variant}')
@@ -264,7 +267,7 @@ def _run_placement(args, rec: Recipe) -> int:
     if init is not None and init.config.resolution != config.resolution:
         raise ConfigError(f'--init: a placement network for R = {init.config.resolution}, '
                           f'the recipe has R = {config.resolution}')
-    samples = _load_samples(args, config)
+    samples = _load_samples(args, config, rec)
     # The world stage's split: the placement prior never sees the world's held-out stows.
     train, held = split_holdout(samples, rec.world.holdout, rec.seed, min_train=MIN_TRAIN_STOWS)
     res = train_placement(train, held, PlacementConfig(resolution=config.resolution),
@@ -356,7 +359,7 @@ def _run_world(args, rec: Recipe, init: dict[str, Any] | None) -> int:
                       f"{args.init}; the DiT starts from weights trained on the latter's "
                       f'latents', file=sys.stderr)
         placement = _placement_for(args, config, init)
-        samples = _load_samples(args, config)
+        samples = _load_samples(args, config, rec)
         train, held = split_holdout(samples, rec.world.holdout, rec.seed,
                                     min_train=MIN_TRAIN_STOWS)
         if len(held) < rec.world.holdout and info.is_main:

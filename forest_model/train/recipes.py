@@ -144,6 +144,12 @@ class Recipe:
     seed: int = 0
     #: None: from scratch; else the checkpoint the world weights started from.
     init: InitFrom | None = None
+    #: the new item the placement and world stages learn from (stage1.sample.ITEM_SOURCES):
+    #: 'post', the post-stow mask canonicalized (the paper's proxy), or 'induct', the item
+    #: read from the induct image, which foresight_node serves. The adapt recipe's: a cell's
+    #: induct camera may see another face of the item than its bin camera (the bullet world's
+    #: top-down one does; docs/experiments/2026-12-18-cell-adaptation.md).
+    item: str = 'post'
 
     def __post_init__(self):
         for stage in (self.vae, self.world, self.dlo, self.placement):
@@ -151,6 +157,9 @@ class Recipe:
                 if int(getattr(stage, name)) < 1:
                     raise ConfigError(f'recipe {self.name}: {type(stage).__name__}.{name} '
                                       f'must be >= 1, got {getattr(stage, name)}')
+        if self.item not in ('post', 'induct'):
+            raise ConfigError(f"recipe {self.name}: item must be 'post' or 'induct', got "
+                              f'{self.item!r}')
         if self.world.batch_size % max(1, self.processes):
             raise ConfigError(f'recipe {self.name}: world batch {self.world.batch_size} does '
                               f'not divide over {self.processes} processes')
@@ -257,7 +266,7 @@ RECIPES: dict[str, Recipe] = {
     # predictor 500 steps at 3e-4 (cpu: 2000 at 1e-3); the placement prior (`--stage
     # placement --init CKPT`) 500 steps at 5e-4 (cpu: 1500 at 2e-3). A starting point, not
     # yet measured on recordings of a real cell.
-    'adapt': _CPU.with_(name='adapt', processes=1)
+    'adapt': _CPU.with_(name='adapt', processes=1, item='induct')
                  .with_('world', iters=1500, lr=5e-4, warmup=50, ema_decay=0.995,
                         eval_every=250, keep_best=True)
                  .with_('dlo', iters=500, lr=3e-4)

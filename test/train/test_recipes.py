@@ -141,3 +141,10 @@ def test_an_ablation_recipe_is_cpu_ablation_with_its_switches(name):
     own = train_cli.resolve_recipe(parser.parse_args(base + ['--recipe',
                                                              ABLATION_RECIPES[name]]))
     assert own.with_(name='cpu-ablation') == by_flags
+
+
+def test_the_adapt_recipe_learns_from_the_item_the_node_serves():
+    assert recipe('adapt').item == 'induct' and recipe('cpu').item == 'post'
+    assert recipe('adapt').world.keep_best and not recipe('cpu').world.keep_best
+    with pytest.raises(ConfigError, match="item must be 'post' or 'induct'"):
+        recipe('cpu').with_(item='front')
