@@ -14,7 +14,6 @@ from forest_model.errors import InvalidInputError
 from forest_model.evaluation import adapt
 from forest_model.evaluation.samples import finite_json
 from forest_model.stage1.build import Stage1Config
-from forest_model.stage1.cache import SampleCache
 from forest_model.stage1.options import add_induct_arguments
 from forest_model.train.pipeline import run_plan
 from forest_model.world.checkpoint import FORMAT_WORLD, load_checkpoint
@@ -102,7 +101,8 @@ def run(args: argparse.Namespace) -> int:
         serve['dlo.pt'] = out / 'dlo_adapted.pt' if verdict == 'switch' else dlo_start
     for name, src in serve.items():
         shutil.copyfile(src, out / name)
-    summary = build_summary(cache)
+    counts = cache.index['counts']
+    summary = {'events': int(counts['events']), 'kept': int(counts['kept'])}
     result = {'recordings': [str(r) for r in args.recordings], 'out': str(out),
               'start': str(args.init), 'adapted': str(out / 'world_adapted.pt'),
               'serve': str(out / 'world.pt'),
@@ -124,7 +124,3 @@ def run(args: argparse.Namespace) -> int:
 def _history(path: Path) -> dict:
     return load_checkpoint(path, FORMAT_WORLD).get('history', {})
 
-
-def build_summary(cache: SampleCache) -> dict:
-    index = cache.index
-    return {'events': int(index['counts']['events']), 'kept': int(index['counts']['kept'])}

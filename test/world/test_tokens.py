@@ -85,7 +85,7 @@ def test_box_coverage_rasterizes_boxes_on_the_grid():
     assert cov.shape == (3, 4, 4)
     expected = torch.zeros(4, 4)
     expected[2:, 1:3] = 1
-    assert torch.equal(cov[0], expected)
+    assert torch.equal(cov[0], expected)  # exact: edges on cell bounds give 0 and 1 exactly
     assert cov[1, 0, 0] == 0.5 and cov[1].sum() == 0.5
     assert cov[2].sum() == 0
     # total coverage = box area in cells
@@ -109,9 +109,10 @@ def test_intent_map_reaches_noisy_and_bin_state_tokens(tiny_config):
         a, b = tok.slot_tokens(batch), tok.slot_tokens(moved)
         (ca, _), (cb, _) = tok.condition_tokens(batch), tok.condition_tokens(moved)
         n_pre = (3 - 1) * tiny_config.tokens_per_slot          # stow 0's bin-state tokens
-        assert torch.equal(a, b) != on
-        assert torch.equal(ca[:n_pre], cb[:n_pre]) != on
-        assert torch.equal(ca[n_pre:ca.shape[0] // 2], cb[n_pre:cb.shape[0] // 2])
+        assert torch.equal(a, b) != on  # exact: off, the box never enters: one computation
+        assert torch.equal(ca[:n_pre], cb[:n_pre]) != on  # exact: as above
+        assert torch.equal(ca[n_pre:ca.shape[0] // 2],  # exact: no box in these tokens
+                           cb[n_pre:cb.shape[0] // 2])
 
 
 def test_intent_no_sweep_embedding():
@@ -132,5 +133,5 @@ def test_adaln_zero_blocks_start_as_identity(tiny_config):
     x = dit.tokenizer.noisy_tokens(batch.post, ctx.slot_tokens)
     mods = dit.modulations(torch.tensor([5, 50]), ctx.psi_intent)
     for block, kv, mod in zip(dit.blocks, ctx.kv, mods):
-        assert torch.equal(block(x, mod, kv, ctx.layout), x)
+        assert torch.equal(block(x, mod, kv, ctx.layout), x)  # exact: zero gates add 0
     assert torch.count_nonzero(dit(batch.post, torch.tensor([5, 50]), ctx)) == 0
