@@ -43,7 +43,7 @@ from forest_model.checkpoints import default_dlo_path, default_world_model_path
 from forest_model.launch import NodeProcess, local_ros_env
 from forest_model.online.engine import ForesightEngine, StowQuery
 from forest_model.world.precision import PRECISIONS
-from forest_ros import convert
+from forest_ros import convert, service_call
 from forest_ros.params import PARAMETERS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -134,8 +134,14 @@ def main(argv=None) -> int:
             assert resp is not None and resp.success, resp and resp.message
             return (time.perf_counter() - t0) * 1e3, resp.latency_ms
 
+        # Warm-up, resent if its answer is lost: a server that has not yet matched the
+        # client's response reader drops the answer (forest_ros.service_call).
+        executor = rclpy.get_global_executor()
+        executor.add_node(client_node)
         for prec in nodes:
-            call(request(events[0], 1, 1, 10), prec)   # warm-up
+            warm = service_call.call(executor, clients[prec], request(events[0], 1, 1, 10))
+            assert warm is not None and warm.success, warm and warm.message
+        executor.remove_node(client_node)
         if args.backlog:
             return _backlog_bench(args, client_node, node, events, request, call)
         rows = {(prec, *s): [] for s in args.settings for prec in nodes}

@@ -6,10 +6,13 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from forest_interfaces.msg import DloEstimate, ForesightResult, ForesightScore, PlannerChoice
+from forest_interfaces.srv import PredictStow
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
+
+from forest_ros import service_call
 
 OUTPUTS = {
     'forest/foresight': ForesightResult,
@@ -49,6 +52,24 @@ class Collector:
                 return True
             self.executor.spin_once(timeout_sec=0.1)
         return predicate()
+
+    def predict_client(self, name: str = 'forest/predict_stow', timeout: float = 60.0):
+        """A PredictStow client whose answers are known to reach it. Seeing the server is not
+        enough: until the server has matched the client's response reader, answers are lost
+        (see forest_ros.service_call). A K = 0 request, answered at once with an error,
+        settles that before the caller's own requests."""
+        client = self.node.create_client(PredictStow, name)
+        assert client.wait_for_service(timeout_sec=timeout), f'{name} never appeared'
+        answer = service_call.call(self.executor, client, PredictStow.Request(stow_id='hello'),
+                                   timeout_s=timeout, resend_after_s=2.0)
+        assert answer is not None and 'K = 0' in answer.message, answer
+        return client
+
+    def call(self, client, request, timeout: float = 120.0):
+        """The answer to one request (resent when lost); fails the test when none comes."""
+        answer = service_call.call(self.executor, client, request, timeout_s=timeout)
+        assert answer is not None, f'no answer from {client.srv_name} within {timeout:g} s'
+        return answer
 
     def status_value(self, key: str):
         """Latest value of a key in the foresight node's /diagnostics status."""

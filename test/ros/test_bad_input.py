@@ -88,14 +88,10 @@ def test_bad_input_gets_clear_errors_and_node_keeps_serving(ros_context, world_c
     collector = Collector(ros_context, 'bad_input_sender')
     try:
         assert node.wait_for_log('ready', timeout=120), node.output()
-        client = collector.node.create_client(PredictStow, 'forest/predict_stow')
-        assert client.wait_for_service(timeout_sec=60)
+        client = collector.predict_client()
 
         def call(req):
-            future = client.call_async(req)
-            collector.executor.spin_until_future_complete(future, timeout_sec=120)
-            assert future.result() is not None, 'no answer'
-            return future.result()
+            return collector.call(client, req)
 
         # 1. Malformed requests: each answered success=false with a reason naming it.
         cases = _bad_requests(event)

@@ -6,7 +6,6 @@ scoring FOREST, and a PredictStow call follows the switch there and back."""
 import os
 import signal
 
-from forest_interfaces.srv import PredictStow
 import numpy as np
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -68,18 +67,16 @@ def test_fallback_switches_per_mode_and_back(ros_context, world_checkpoint, samp
 
         # PredictStow follows the states: both candidates flagged, then a margin of -1 (FOREST
         # is never worse by it) switches both modes back at once.
-        client = collector.node.create_client(PredictStow, 'forest/predict_stow')
-        assert client.wait_for_service(timeout_sec=20)
+        client = collector.predict_client()
         params = AsyncParameterClient(collector.node, 'foresight_node')
         assert params.wait_for_services(timeout_sec=20)
 
         intents = [by_mode[mode][0].intent for mode in StowMode]
 
         def call(stow_id):
-            future = client.call_async(predict_request(events[0], stow_id, intents))
-            assert collector.spin_until(future.done, timeout=20)
-            assert future.result().success, future.result().message
-            return future.result().results
+            answer = collector.call(client, predict_request(events[0], stow_id, intents))
+            assert answer.success, answer.message
+            return answer.results
 
         on_fallback = call('predict-on-fallback')
         future = params.set_parameters([Parameter('fallback_margin', value=-1.0)])

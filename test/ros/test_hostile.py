@@ -8,7 +8,6 @@ import sys
 import time
 
 from forest_interfaces.msg import StowContext, StowOutcome
-from forest_interfaces.srv import PredictStow
 import numpy as np
 import pytest
 
@@ -63,13 +62,10 @@ def _most(collector, key: str) -> int:
 
 
 def _call(collector, request, timeout=120.0):
-    client = collector.node.create_client(PredictStow, 'forest/predict_stow')
-    assert client.wait_for_service(timeout_sec=60)
+    client = collector.predict_client()
     t0 = time.monotonic()
-    future = client.call_async(request)
-    collector.executor.spin_until_future_complete(future, timeout_sec=timeout)
-    assert future.result() is not None, 'no answer'
-    return future.result(), time.monotonic() - t0
+    answer = collector.call(client, request, timeout)
+    return answer, time.monotonic() - t0
 
 
 def _garbage(events):

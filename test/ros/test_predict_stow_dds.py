@@ -11,6 +11,8 @@ from forest_interfaces.srv import PredictStow
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
+from forest_ros import service_call
+
 
 def test_predict_stow_service_in_another_process(ros_context):
     server = subprocess.Popen(
@@ -30,19 +32,18 @@ def test_predict_stow_service_in_another_process(ros_context):
             StowIntent(mode=StowIntent.MODE_SWEEP_INSERT, placement_box=[0.5, 0.2, 0.7, 1.0],
                        sweep_box=[0.5, 0.0, 0.9, 1.0]),
         ]
-        future = client.call_async(request)
-        executor.spin_until_future_complete(future, timeout_sec=30.0)
-        response = future.result()
-        assert response is not None, 'no answer over DDS within 30 s'
+        response = service_call.call(executor, client, request, timeout_s=60.0,
+                                     resend_after_s=10.0)
+        assert response is not None, 'no answer over DDS within 60 s'
         assert response.success, response.message
         assert [r.intent.mode for r in response.results] == [0, 1]
         assert all(r.stow_id == 'dds-1' for r in response.results)
         assert response.results[1].label_image.width == 64
 
-        empty = client.call_async(PredictStow.Request(stow_id='dds-2'))
-        executor.spin_until_future_complete(empty, timeout_sec=30.0)
-        assert empty.result() is not None and not empty.result().success
-        assert 'K = 0' in empty.result().message
+        empty = service_call.call(executor, client, PredictStow.Request(stow_id='dds-2'),
+                                  timeout_s=60.0, resend_after_s=10.0)
+        assert empty is not None and not empty.success
+        assert 'K = 0' in empty.message
         executor.shutdown()
         node.destroy_node()
     finally:
