@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from forest_model.errors import BagFormatError
+from forest_model.errors import BagFormatError, InvalidInputError
 from forest_model.stage1.sample import Sample
 
 __all__ = [
@@ -21,6 +21,7 @@ __all__ = [
     'LINKS_NAME',
     'SampleCache',
     'chain_links',
+    'open_caches',
     'pack_samples',
     'unpack_sample',
     'write_shard',
@@ -147,6 +148,18 @@ class _ShardRef:
     file: str
     count: int
     start: int
+
+def open_caches(paths: str | os.PathLike | Iterable[str | os.PathLike], *,
+                flag: str = '--cache') -> list[SampleCache]:
+    """The caches at paths (one path or several, e.g. one per world or camera set-up);
+    InvalidInputError naming a path that is no directory."""
+    paths = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
+    if not paths:
+        raise InvalidInputError(f'{flag}: no cache given')
+    for path in paths:
+        if not Path(path).is_dir():
+            raise InvalidInputError(f'{flag}: no such directory {str(path)!r}')
+    return [SampleCache(path) for path in paths]
 
 
 class SampleCache:

@@ -51,7 +51,7 @@ import torch
 from forest_model.errors import CheckpointError, ConfigError, InvalidInputError
 from forest_model.settings import add_arguments as add_arguments_of
 from forest_model.settings import override, values_from
-from forest_model.stage1.cache import SampleCache
+from forest_model.stage1.cache import open_caches
 from forest_model.stage1.sample import with_item
 from forest_model.train import distributed, dlo_train
 from forest_model.train.curves import save_curves
@@ -100,7 +100,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--recipe', default='cpu', choices=sorted(RECIPES),
                         help='training recipe (default cpu, the shipped checkpoints: '
                              '2-core CPU; paper: the ~50M model for a GPU)')
-    parser.add_argument('--cache', required=True, help='sample cache of forest build-dataset')
+    parser.add_argument('--cache', required=True, nargs='+', metavar='DIR',
+                        help='sample cache(s) of forest build-dataset: several train on '
+                             'their stows together (e.g. one cache per world or induct camera)')
     parser.add_argument('--out', required=True, help='checkpoint to write (.pt); training '
                         'curves go next to it (.png)')
     parser.add_argument('--vae', help='mask VAE: a `forest train --stage vae` checkpoint or a '
@@ -229,17 +231,18 @@ def resolve_recipe(args: argparse.Namespace, init: dict[str, Any] | None = None)
 
 
 def _load_samples(args, config: WorldConfig, rec: Recipe | None = None):
-    if not Path(args.cache).is_dir():
-        raise InvalidInputError(f'--cache: no such directory {args.cache!r}')
-    samples = select_samples(SampleCache(args.cache), resolution=config.resolution,
-                             max_slots=config.max_slots, modes=config.modes)
+    caches = open_caches(args.cache)
+    samples = [s for cache in caches
+               for s in select_samples(cache, resolution=config.resolution,
+                                       max_slots=config.max_slots, modes=config.modes)]
     if getattr(args, 'max_stows', None) is not None:
         samples = samples[:args.max_stows]
     if rec is not None and rec.item != 'post':
         samples = with_item(samples, rec.item)        # the item the node will be served
     if len(samples) < 20:
         raise InvalidInputError(f'--cache: only {len(samples)} usable samples in '
-                                f'{args.cache!r} for variant {config.variant}')
+                                f'{" ".join(str(c.path) for c in caches)} for variant '
+                                f'{config.variant}')
     return samples
 
 

@@ -27,7 +27,7 @@ from forest_model.dlo import (
     load_vae_encoder,
 )
 from forest_model.errors import CheckpointError, ConfigError, InvalidInputError
-from forest_model.stage1.cache import SampleCache
+from forest_model.stage1.cache import open_caches
 from forest_model.stage1.sample import Sample
 from forest_model.train.data import split_holdout
 from forest_model.train.recipes import InitFrom, Recipe
@@ -161,12 +161,13 @@ def run(args: argparse.Namespace, recipe: Recipe) -> int:
     line's overrides)."""
     # One thread: the net is small and the 2 shared cores are oversubscribed otherwise.
     torch.set_num_threads(1)
-    cache = SampleCache(args.cache)
-    samples = list(tqdm(cache, total=len(cache), desc='load cache', unit='ev', leave=False))
+    caches = open_caches(args.cache)
+    samples = [s for cache in caches for s in tqdm(cache, total=len(cache), desc='load cache',
+                                                   unit='ev', leave=False)]
     if getattr(args, 'max_stows', None) is not None:
         samples = samples[:args.max_stows]
     if not samples:
-        raise InvalidInputError(f'--cache: no samples in {args.cache}')
+        raise InvalidInputError(f'--cache: no samples in {[str(c.path) for c in caches]}')
     resolution = int(samples[0].pre_slots.shape[1])
     cfg, weights, extra = None, None, {}
     if getattr(args, 'init', None):

@@ -62,38 +62,51 @@ def plan(rec: Recipe, work: Path, *, dest: Path | None = None,
     world_file = 'forest_cpu_j' if rec.name == 'cpu' else f'forest_{rec.name}_j'
     dlo_file = 'dlo_cpu' if rec.name == 'cpu' else f'dlo_{rec.name}'
     forest = _bin('forest')
-    cache = str(work / 'cache')
-    common = ('--recipe', rec.name, '--cache', cache, '--threads', '1', '--no-progress')
-    d = rec.data
-    bags = [work / f'bag_{seed}' for seed in d.seeds]
+    shipped = default_world_model_path().parent
+    datasets = (rec.data, *rec.more_data)
+    caches = [work / ('cache' if i == 0 else f'cache_{i}') for i in range(len(datasets))]
+    common = ('--recipe', rec.name, '--cache', *map(str, caches), '--threads', '1',
+              '--no-progress')
+    sims, builds = [], []
+    for d, cache in zip(datasets, caches):
+        bags = [work / f'bag_{seed}' for seed in d.seeds]
+        sims += [(forest, 'sim', '--events', str(d.events_per_seed), '--seed', str(seed),
+                  '--height', str(d.height_px), '--engine', d.engine, '--world', d.family,
+                  '--out', str(bag), '--no-progress')
+                 for seed, bag in zip(d.seeds, bags) if not bag.exists()]
+        induct = () if d.induct_px_per_m is None else ('--induct-px-per-m',
+                                                         f'{d.induct_px_per_m:g}')
+        builds.append((forest, 'build-dataset', *map(str, bags), '--out', str(cache), *induct,
+                       '--workers', '2'))
+    # fine-tuning (start_world): the VAE is the start's, placement and world begin from it
+    start = () if not rec.start_world else ('--init', str(shipped / rec.start_world))
+    vae = () if rec.start_world else ('--vae', str(work / 'vae.pt'))
+    dlo_from = (('--init', str(shipped / rec.start_dlo)) if rec.start_dlo
+                else ('--vae', str(work / 'vae.pt')))
     steps = {
-        'data': [    # a bag already in work is kept (a run can be resumed)
-            Step('data', tuple((forest, 'sim', '--events', str(d.events_per_seed), '--seed',
-                                str(seed), '--height', str(d.height_px), '--world', d.family,
-                                '--out', str(bag), '--no-progress')
-                               for seed, bag in zip(d.seeds, bags) if not bag.exists())),
-            Step('data', ((forest, 'build-dataset', *map(str, bags), '--out', cache,
-                           '--workers', '2'),))],
-        'vae': [Step('vae', ((forest, 'train', '--stage', 'vae', *common, '--out',
-                              str(work / 'vae.pt')),),
-                     ((work / 'vae.png', dest / f'{world_file}_vae_curve.png'),))],
+        # a bag already in work is kept (a run can be resumed); the sims run side by side
+        'data': [Step('data', tuple(sims)), *(Step('data', (b,)) for b in builds)],
+        'vae': [] if rec.start_world else [
+            Step('vae', ((forest, 'train', '--stage', 'vae', *common, '--out',
+                          str(work / 'vae.pt')),),
+                 ((work / 'vae.png', dest / f'{world_file}_vae_curve.png'),))],
         'placement': [Step('placement', ((forest, 'train', '--stage', 'placement', '--recipe',
-                                          rec.name, '--cache', cache, '--threads', '0',
-                                          '--no-progress', '--out',
+                                          rec.name, '--cache', *map(str, caches), '--threads',
+                                          '0', '--no-progress', *start, '--out',
                                           str(work / 'placement.pt')),),
                            ((work / 'placement.png',
                              dest / f'{world_file}_placement_curve.png'),))]
         if rec.model.learned_prior else [],
         'world': [Step('world', ((_bin('torchrun'), '--standalone', '--nproc-per-node',
                                   str(rec.processes), '-m', 'forest_model.cli', 'train',
-                                  '--stage', 'world', *common, '--vae', str(work / 'vae.pt'),
+                                  '--stage', 'world', *common, *vae, *start,
                                   *(('--placement', str(work / 'placement.pt'))
                                     if rec.model.learned_prior else ()),
                                   '--out', str(work / 'world.pt'), '--export',
                                   str(dest / f'{world_file}.pt'), *world_args),),
                        ((work / 'world.png', dest / f'{world_file}_curves.png'),))],
-        'dlo': [Step('dlo', ((forest, 'train', '--stage', 'dlo', *common, '--vae',
-                              str(work / 'vae.pt'), '--out', str(dest / f'{dlo_file}.pt')),))],
+        'dlo': [Step('dlo', ((forest, 'train', '--stage', 'dlo', *common, *dlo_from,
+                              '--out', str(dest / f'{dlo_file}.pt')),))],
     }
     return [step for stage in STAGES if stage in stages for step in steps[stage]]
 

@@ -30,14 +30,19 @@ RETIRED_FIELDS = {'world': {'cond_dropout': 0.0, 'mix_fraction': 0.0, 'weight_de
 
 @dataclass(frozen=True)
 class DataRecipe:
-    """Simulated training stows (`forest sim --events N --seed S --height H --world F` per
-    seed)."""
+    """Simulated training stows (`forest sim --events N --seed S --height H --engine E
+    --world F` per seed), built into one sample cache."""
 
     seeds: tuple[int, ...] = (101, 102, 103, 104)
     events_per_seed: int = 2500
     height_px: int = 64
     #: the simulator's world family (forest_model/sim/family.py; bags/README.md).
     family: str = 'base'
+    #: the simulator's engine (forest_model/sim/engines.py): pymunk or bullet.
+    engine: str = 'pymunk'
+    #: stage 1's induct camera scale for these bags (`forest build-dataset
+    #: --induct-px-per-m`); None: the bags' own default (400 px/m, the pymunk world's).
+    induct_px_per_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -150,6 +155,15 @@ class Recipe:
     #: induct camera may see another face of the item than its bin camera (the bullet world's
     #: top-down one does; docs/experiments/2026-12-18-cell-adaptation.md).
     item: str = 'post'
+    #: stows of further worlds, each simulated and built into a cache of its own; every
+    #: stage trains on data's cache and these together (the two-world recipe's bullet stows).
+    more_data: tuple[DataRecipe, ...] = ()
+    #: '' trains from scratch; else a shipped world checkpoint (a file name in
+    #: forest_model/checkpoints/) whose VAE is kept and whose placement prior and world
+    #: model the placement and world stages fine-tune (`forest train --init`).
+    start_world: str = ''
+    #: the shipped DLO checkpoint the dlo stage fine-tunes ('' : from scratch).
+    start_dlo: str = ''
 
     def __post_init__(self):
         for stage in (self.vae, self.world, self.dlo, self.placement):
@@ -177,6 +191,7 @@ class Recipe:
         out = asdict(self)
         out['model'] = self.model.to_dict()
         out['data']['seeds'] = list(self.data.seeds)
+        out['more_data'] = [dict(d, seeds=list(d['seeds'])) for d in out['more_data']]
         return out
 
     @classmethod
@@ -203,6 +218,8 @@ class Recipe:
                 data[name] = kind(**data[name])
         if 'data' in data:
             data['data'] = replace(data['data'], seeds=tuple(data['data'].seeds))
+        data['more_data'] = tuple(DataRecipe(**dict(d, seeds=tuple(d['seeds'])))
+                                  for d in data.get('more_data', ()))
         if data.get('init') is not None:
             data['init'] = InitFrom(**data['init'])
         return cls(**data)
@@ -271,6 +288,23 @@ RECIPES: dict[str, Recipe] = {
                         eval_every=250, keep_best=True)
                  .with_('dlo', iters=500, lr=3e-4)
                  .with_('placement', iters=500, lr=5e-4),
+    # One model for both stow worlds: the shipped model fine-tuned on its own 10,000 pymunk
+    # stows and 3,000 stows of the 3D bullet world together (`forest pipeline --recipe
+    # two-world`, about 45 minutes on a 2-core CPU after the cpu recipe's hour). The new item
+    # from the induct image, as foresight_node serves it; 4000 world steps (cpu: 8000) at half
+    # its peak learning rate after a 100-step warm-up, EMA decay 0.998 (about the last 500
+    # steps), the best held-out evaluation kept (the start's included); the placement prior
+    # and the DLO predictor 1000 steps each at half their cpu learning rates.
+    # docs/experiments/2026-12-18-two-worlds.md.
+    'two-world': _CPU.with_(name='two-world', item='induct', start_world='forest_cpu_j.pt',
+                            start_dlo='dlo_cpu.pt',
+                            more_data=(DataRecipe(seeds=(7601, 7602), events_per_seed=1500,
+                                                  engine='bullet', family='randomized',
+                                                  induct_px_per_m=300.0),))
+                     .with_('world', iters=4000, lr=1e-3, warmup=100, ema_decay=0.998,
+                            eval_every=500, keep_best=True)
+                     .with_('dlo', iters=1000, lr=5e-4)
+                     .with_('placement', iters=1000, lr=1e-3),
 }
 
 

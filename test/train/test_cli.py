@@ -1,10 +1,13 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
 """`forest train` end to end on a real (tiny) sim -> stage-1 cache; argument errors."""
 
+import re
+
 import numpy as np
 import torch
 
 from forest_model.cli import main
+from forest_model.stage1.cache import SampleCache
 from forest_model.train.recipes import recipe
 from forest_model.types import StowIntent
 from forest_model.world.model import WorldModel
@@ -54,6 +57,32 @@ def test_forest_train_vae_world_export(tmp_path):
     pred = model.predict(pre, np.zeros((64, 64, 3), np.uint8), item, np.zeros(6),
                          [StowIntent(0, (0.4, 0.3, 0.6, 1.0))], steps=2)[0]
     assert pred.slots.shape == (2, 64, 64)
+
+
+def test_forest_train_learns_from_several_caches_at_once(tmp_path, capsys):
+    """One cache per world, each with its own induct camera: a stage trains on them all."""
+    caches = []
+    for engine, seed, induct in (('pymunk', 5, []), ('bullet', 7601, ['--induct-px-per-m',
+                                                                       '300'])):
+        bag, cache = tmp_path / f'bag_{engine}', tmp_path / f'cache_{engine}'
+        assert main(['sim', '--events', '8', '--seed', str(seed), '--height', '64',
+                     '--engine', engine, '--world', 'randomized', '--out', str(bag),
+                     '--no-progress']) == 0
+        assert main(['build-dataset', str(bag), '--out', str(cache), *induct]) == 0
+        caches.append(cache)
+    capsys.readouterr()
+    out = tmp_path / 'dlo.pt'
+    assert main(['train', '--stage', 'dlo', '--cache', *map(str, caches), '--out', str(out),
+                 '--iters', '2', '--no-progress']) == 0
+    printed = capsys.readouterr().out
+    n_train, n_val = (int(x) for x in re.search(r'(\d+) train / (\d+) held-out', printed)
+                      .groups())
+    # more stows than the first cache holds: the second's were learned from too
+    assert len(SampleCache(caches[0])) < n_train + n_val <= sum(len(SampleCache(c))
+                                                                for c in caches), printed
+    assert main(['train', '--stage', 'dlo', '--cache', str(caches[0]),
+                 str(tmp_path / 'none'), '--out', str(out)]) == 1
+    assert 'none' in capsys.readouterr().err
 
 
 def test_forest_train_errors(tmp_path, capsys):

@@ -17,8 +17,9 @@ def test_the_cpu_plan_is_the_recipe_from_nothing_to_the_shipped_files(tmp_path):
     assert len(sims) == len(rec.data.seeds)             # the seeds are simulated side by side
     for seed, cmd in zip(rec.data.seeds, sims):
         assert cmd[1:] == ('sim', '--events', str(rec.data.events_per_seed), '--seed', str(seed),
-                           '--height', str(rec.data.height_px), '--world', rec.data.family,
-                           '--out', str(tmp_path / f'bag_{seed}'), '--no-progress')
+                           '--height', str(rec.data.height_px), '--engine', 'pymunk',
+                           '--world', rec.data.family, '--out', str(tmp_path / f'bag_{seed}'),
+                           '--no-progress')
     build = steps[1].commands[0]
     assert build[1] == 'build-dataset' and build[-4:] == ('--out', str(tmp_path / 'cache'),
                                                           '--workers', '2')
@@ -32,6 +33,31 @@ def test_the_cpu_plan_is_the_recipe_from_nothing_to_the_shipped_files(tmp_path):
     # another recipe writes into the work directory, never over the shipped files
     other = plan(recipe('adapt'), tmp_path, stages=('world',))[0].commands[0]
     assert other[other.index('--export') + 1] == str(tmp_path / 'forest_adapt_j.pt')
+
+
+def test_the_two_world_plan_fine_tunes_the_shipped_model_on_both_worlds(tmp_path):
+    rec = recipe('two-world')
+    steps = plan(rec, tmp_path)
+    # both worlds are simulated side by side, then each is built with its own induct camera
+    assert [s.stage for s in steps] == ['data', 'data', 'data', 'placement', 'world', 'dlo']
+    sims = steps[0].commands
+    assert len(sims) == len(rec.data.seeds) + len(rec.more_data[0].seeds)
+    engines = [cmd[cmd.index('--engine') + 1] for cmd in sims]
+    assert engines == ['pymunk'] * len(rec.data.seeds) + ['bullet'] * 2
+    pymunk, bullet = steps[1].commands[0], steps[2].commands[0]
+    assert '--induct-px-per-m' not in pymunk
+    assert bullet[bullet.index('--induct-px-per-m') + 1] == '300'
+    caches = [str(tmp_path / 'cache'), str(tmp_path / 'cache_1')]
+    shipped = default_world_model_path()
+    for step in steps[3:]:
+        cmd = step.commands[0]
+        at = cmd.index('--cache')
+        assert list(cmd[at + 1:at + 3]) == caches, step.stage     # trained on both caches
+        start = shipped.parent / ('dlo_cpu.pt' if step.stage == 'dlo' else shipped.name)
+        assert cmd[cmd.index('--init') + 1] == str(start), step.stage
+        assert '--vae' not in cmd, step.stage                      # the start's VAE is kept
+    world = steps[4].commands[0]
+    assert world[world.index('--export') + 1] == str(tmp_path / 'forest_two-world_j.pt')
 
 
 def test_the_data_stage_runs_for_real_and_resumes(tmp_path):

@@ -105,6 +105,8 @@ def test_every_switch_is_turned_on_by_some_recipe():
             for part in path.split('.'):
                 value = getattr(value, part)
             values.append(value)
+            if path.startswith('data.'):    # the further worlds' data recipes count too
+                values += [getattr(d, path[len('data.'):]) for d in rec.more_data]
         if all(v == default for v in values):
             unused.append(f'{path} (default {default!r})')
     assert not unused, 'settings no recipe turns on: ' + ', '.join(unused)
