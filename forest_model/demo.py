@@ -27,6 +27,7 @@ from forest_model.bag import bag_info, forest_typestore, iter_raw
 from forest_model.checkpoints import default_world_model_path
 from forest_model.errors import ForestError
 from forest_model.launch import NodeProcess, local_ros_env
+from forest_model.online.fallback import FALLBACK_MODEL
 
 __all__ = ['add_arguments', 'run', 'summarize']
 
@@ -57,6 +58,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the bag's induct camera scale, pixels per meter (default: the "
                              "nodes' induct_px_per_m, the pymunk simulator's 400; "
                              'bags/sample_bullet*: 300)')
+    parser.add_argument('--node-param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='one more foresight_node parameter, as `ros2 run ... -p` takes '
+                             'it (repeatable; e.g. fallback:=auto; config/forest_ros.yaml '
+                             'lists them)')
     parser.add_argument('--no-planner', action='store_true', help='do not start planner_node')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID (default: random)')
@@ -90,6 +95,9 @@ def summarize(recording: str | Path, choices_path: str | Path | None = None) -> 
                                  msgs['/forest/score'])
     scored = [s for s in scores if s.success]
     modes = {c.stow_id: int(c.intent.mode) for c in contexts}
+    # what the node published for each stow: FOREST's masks, or copy-paste + gravity on the
+    # node's item where `fallback: auto` had switched the stow's mode (scored as baseline)
+    fell_back = {r.stow_id for r in results if r.model.startswith(FALLBACK_MODEL)}
     summary: dict = {
         'events': len({c.stow_id for c in contexts}),
         'predictions': len(results),
@@ -103,6 +111,9 @@ def summarize(recording: str | Path, choices_path: str | Path | None = None) -> 
         summary[name] = {'n': len(part),
                          'forest_n_iou': _mean([s.n_iou for s in part]),
                          'cpg_n_iou': _mean([s.baseline_n_iou for s in part]),
+                         'published_n_iou': _mean([s.baseline_n_iou if s.stow_id in fell_back
+                                                   else s.n_iou for s in part]),
+                         'fallback_stows': sum(s.stow_id in fell_back for s in part),
                          'forest_o_iou': _mean([s.o_iou for s in part]),
                          'dlo_mae_m': _mean([abs(s.dlo_error_m) for s in part])}
     if choices_path is not None and Path(choices_path).is_file():
@@ -120,11 +131,13 @@ def summarize(recording: str | Path, choices_path: str | Path | None = None) -> 
 def format_summary(s: dict) -> str:
     lines = [f"events {s['events']}, predictions {s['predictions']}, scored online "
              f"{s['scored']} (not scorable: {s['not_scored']})",
-             '', '| mode | n | FOREST N-IoU | CP+G N-IoU | FOREST O-IoU | DLO MAE (m) |',
-             '|---|---|---|---|---|---|']
+             '', '| mode | n | FOREST N-IoU | CP+G N-IoU | published N-IoU (fallback stows) '
+             '| FOREST O-IoU | DLO MAE (m) |',
+             '|---|---|---|---|---|---|---|']
     for name in ('direct', 'sweep', 'all'):
         m = s[name]
         lines.append(f"| {name} | {m['n']} | {m['forest_n_iou']:.3f} | {m['cpg_n_iou']:.3f} | "
+                     f"{m['published_n_iou']:.3f} ({m['fallback_stows']}) | "
                      f"{m['forest_o_iou']:.3f} | {m['dlo_mae_m']:.4f} |")
     lat = s['latency_ms']
     lines += ['', f"foresight latency (topic path): p50 {lat['p50']:.0f} ms, "
@@ -163,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
         foresight = NodeProcess('foresight_node', _given(
             model_path=checkpoint, record_path=str(recording),
             overlay_dir=str(out / 'overlays'), steps=args.steps, samples=args.samples,
-            induct_px_per_m=args.induct_px_per_m),
+            induct_px_per_m=args.induct_px_per_m) | _node_params(args.node_param),
             env=env, log_path=out / 'foresight_node.log')
         nodes.append(foresight)
         if not args.no_planner:
@@ -252,6 +265,18 @@ def _wait_done(replay: NodeProcess, foresight: NodeProcess, recording: Path, eve
         replay.stop()
     if replay.proc.returncode not in (0, None):
         raise ForestError(f'bag_replay failed; see {replay.log_path}:\n{replay.output()[-2000:]}')
+
+
+def _node_params(given: list[str]) -> dict[str, str]:
+    """--node-param NAME:=VALUE options as {name: value text}; ForestError on a malformed one
+    (the node itself checks names, types and ranges)."""
+    out = {}
+    for text in given:
+        name, sep, value = text.partition(':=')
+        if not sep or not name.strip() or not name.replace('_', '').isalnum():
+            raise ForestError(f'--node-param: expected NAME:=VALUE, got {text!r}')
+        out[name.strip()] = value
+    return out
 
 
 def _given(**params) -> dict:

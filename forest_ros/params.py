@@ -280,7 +280,7 @@ def declare_parameters(node: Any, table: str) -> None:
             description=spec.description, read_only=spec.read_only))
         error = validate_parameter(table, name, node.get_parameter(name).value)
         if error:
-            raise ValueError(f'parameter {name}: {error}')
+            raise ValueError(f'parameter {error}')
 
 
 def validate_parameter(table: str, name: str, value: Any) -> str | None:
@@ -293,7 +293,7 @@ def validate_parameter(table: str, name: str, value: Any) -> str | None:
             and not isinstance(value, bool)):
         return f'{name}: expected {type(spec.default).__name__}, got {value!r}'
     error = spec.check(value)
-    return f'{name}: {error}' if error else None
+    return f'{name}: {error}, got {value!r}' if error else None
 
 
 def model_paths(node: Any) -> tuple[str, str | None]:

@@ -67,7 +67,7 @@ def test_objective_parameters_are_declared_with_the_planners_rule(ros_context):
         assert node.objective() == Objective('learned', 0.02, 0.05)
     finally:
         node.destroy_node()
-    with pytest.raises(ValueError, match='parameter objective: objective: must be one of'):
+    with pytest.raises(ValueError, match='parameter objective: must be one of'):
         PlannerNode(context=ros_context, parameter_overrides=[
             Parameter('objective', value='oracle')])
 
