@@ -1,10 +1,16 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""Two `forest eval` runs of the same stows side by side (e.g. --precision fp32 and bf16):
-per method and mode the N-IoU of each, and B - A with its paired 95 % bootstrap interval over
-bins; --json writes the same figures.
+"""Two `forest eval` runs of the same stows side by side (e.g. --precision fp32 and bf16, or
+two checkpoints): per method and mode the N-IoU of each, and B - A with its paired 95 %
+bootstrap interval over bins; --json writes the same figures.
 
   .venv/bin/python bench/paired_runs.py --a A/metrics.json --b B/metrics.json
       [--methods forest forest_paper] [--json OUT.json]
+
+Several sets at once (e.g. two models on each world's test and unseen seeds), one table and
+one PNG of the differences:
+
+  .venv/bin/python bench/paired_runs.py --sets NAME=A/metrics.json:B/metrics.json ...
+      --methods forest [--json OUT.json] [--png OUT.png] [--title TEXT]
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from matplotlib.figure import Figure
 import numpy as np
 
 from forest_model.evaluation.metrics import paired_bootstrap
@@ -41,13 +48,69 @@ def compare(a: dict, b: dict, methods) -> dict:
     return out
 
 
+def _sets(args) -> int:
+    """--sets: one row per set, method and mode; the differences drawn with their intervals."""
+    results = {}
+    for spec in args.sets:
+        name, _, pair = spec.partition('=')
+        path_a, _, path_b = pair.partition(':')
+        if not (name and path_a and path_b):
+            raise SystemExit(f'--sets: expected NAME=A.json:B.json, got {spec!r}')
+        a, b = (json.load(open(p)) for p in (path_a, path_b))
+        results[name] = {'a': path_a, 'b': path_b, 'compare': compare(a, b, args.methods)}
+    print('| set | method | mode | stows | N-IoU A | N-IoU B | B - A [95 %, paired over bins] |')
+    print('|---|---|---|---|---|---|---|')
+    for name, res in results.items():
+        for method, modes in res['compare'].items():
+            for mode, r in modes.items():
+                d = r['difference']
+                print(f"| {name} | {method} | {mode.replace('_', ' ')} | {r['count']} | "
+                      f"{r['a']:.3f} | {r['b']:.3f} | {d['mean']:+.3f} [{d['lo']:+.3f}, "
+                      f"{d['hi']:+.3f}] |")
+    if args.json:
+        with open(args.json, 'w') as f:
+            json.dump(results, f, indent=1)
+    if args.png:
+        fig = Figure(figsize=(1.6 + 1.3 * len(results), 3.4))
+        ax = fig.add_subplot(1, 1, 1)
+        for k, mode in enumerate(MODES):
+            xs, means, los, his = [], [], [], []
+            for i, res in enumerate(results.values()):
+                r = res['compare'][args.methods[0]].get(mode)
+                if r is not None:
+                    d = r['difference']
+                    xs.append(i + (k - 0.5) * 0.25)
+                    means.append(d['mean'])
+                    los.append(d['mean'] - d['lo'])
+                    his.append(d['hi'] - d['mean'])
+            ax.errorbar(xs, means, yerr=[los, his], fmt='o', capsize=4,
+                        label=mode.replace('_', ' '))
+        ax.axhline(0.0, color='grey', lw=0.8)
+        ax.set_xticks(range(len(results)), list(results), fontsize=8)
+        ax.set_ylabel(f'N-IoU, B - A ({args.methods[0]})')
+        ax.set_title(args.title, fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(args.png, dpi=120)
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--a', required=True, help='metrics.json of run A (e.g. fp32)')
-    ap.add_argument('--b', required=True, help='metrics.json of run B (e.g. bf16)')
+    ap.add_argument('--a', help='metrics.json of run A (e.g. fp32)')
+    ap.add_argument('--b', help='metrics.json of run B (e.g. bf16)')
+    ap.add_argument('--sets', nargs='+', metavar='NAME=A:B',
+                    help='several pairs of runs, one per set (instead of --a / --b)')
     ap.add_argument('--methods', nargs='+', default=['forest', 'forest_paper'])
     ap.add_argument('--json', help='also write the figures here')
+    ap.add_argument('--png', help='--sets: draw the differences (first method) here')
+    ap.add_argument('--title', default='B - A', help="--sets: the plot's title")
     args = ap.parse_args(argv)
+    if args.sets:
+        return _sets(args)
+    if not (args.a and args.b):
+        ap.error('--a and --b, or --sets')
     a, b = (json.load(open(p)) for p in (args.a, args.b))
     res = compare(a, b, args.methods)
     protocols = {m: p.get('precision', '?')

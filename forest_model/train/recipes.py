@@ -291,18 +291,18 @@ RECIPES: dict[str, Recipe] = {
     # One model for both stow worlds: the shipped model fine-tuned on its own 10,000 pymunk
     # stows and 3,000 stows of the 3D bullet world together (`forest pipeline --recipe
     # two-world`, about 45 minutes on a 2-core CPU after the cpu recipe's hour). The new item
-    # from the induct image, as foresight_node serves it; 4000 world steps (cpu: 8000) at half
-    # its peak learning rate after a 100-step warm-up, EMA decay 0.998 (about the last 500
-    # steps), the best held-out evaluation kept (the start's included); the placement prior
-    # and the DLO predictor 1000 steps each at half their cpu learning rates.
-    # docs/experiments/2026-12-18-two-worlds.md.
+    # from the induct image, as foresight_node serves it; 3000 world steps (cpu: 8000) at a
+    # quarter of its peak learning rate after a 100-step warm-up, EMA decay 0.998 (about the
+    # last 500 steps); the placement prior and the DLO predictor 1000 steps each at half their
+    # cpu learning rates. Whether it replaces the start is decided on validation seeds of both
+    # worlds (docs/experiments/2026-12-18-two-worlds.md).
     'two-world': _CPU.with_(name='two-world', item='induct', start_world='forest_cpu_j.pt',
                             start_dlo='dlo_cpu.pt',
                             more_data=(DataRecipe(seeds=(7601, 7602), events_per_seed=1500,
                                                   engine='bullet', family='randomized',
                                                   induct_px_per_m=300.0),))
-                     .with_('world', iters=4000, lr=1e-3, warmup=100, ema_decay=0.998,
-                            eval_every=500, keep_best=True)
+                     .with_('world', iters=3000, lr=5e-4, warmup=100, ema_decay=0.998,
+                            eval_every=500)
                      .with_('dlo', iters=1000, lr=5e-4)
                      .with_('placement', iters=1000, lr=1e-3),
 }
