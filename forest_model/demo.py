@@ -26,6 +26,7 @@ from tqdm import tqdm
 from forest_model.bag import bag_info, forest_typestore, iter_raw
 from forest_model.checkpoints import default_world_model_path
 from forest_model.errors import ForestError
+from forest_model.evaluation.metrics import paired_bootstrap
 from forest_model.launch import NodeProcess, local_ros_env
 from forest_model.online.fallback import FALLBACK_MODEL
 
@@ -95,6 +96,7 @@ def summarize(recording: str | Path, choices_path: str | Path | None = None) -> 
                                  msgs['/forest/score'])
     scored = [s for s in scores if s.success]
     modes = {c.stow_id: int(c.intent.mode) for c in contexts}
+    bins = {c.stow_id: c.bin_id for c in contexts}
     # what the node published for each stow: FOREST's masks, or copy-paste + gravity on the
     # node's item where `fallback: auto` had switched the stow's mode (scored as baseline)
     fell_back = {r.stow_id for r in results if r.model.startswith(FALLBACK_MODEL)}
@@ -108,11 +110,15 @@ def summarize(recording: str | Path, choices_path: str | Path | None = None) -> 
     }
     for name, mode in (('all', None), ('direct', 0), ('sweep', 1)):
         part = [s for s in scored if mode is None or modes.get(s.stow_id) == mode]
+        published = [s.baseline_n_iou if s.stow_id in fell_back else s.n_iou for s in part]
         summary[name] = {'n': len(part),
                          'forest_n_iou': _mean([s.n_iou for s in part]),
                          'cpg_n_iou': _mean([s.baseline_n_iou for s in part]),
-                         'published_n_iou': _mean([s.baseline_n_iou if s.stow_id in fell_back
-                                                   else s.n_iou for s in part]),
+                         'published_n_iou': _mean(published),
+                         # paired over the run's bins (stows of a bin are not independent)
+                         'published_minus_cpg': paired_bootstrap(
+                             published, [s.baseline_n_iou for s in part],
+                             [bins.get(s.stow_id, s.stow_id) for s in part]) if part else None,
                          'fallback_stows': sum(s.stow_id in fell_back for s in part),
                          'forest_o_iou': _mean([s.o_iou for s in part]),
                          'dlo_mae_m': _mean([abs(s.dlo_error_m) for s in part])}
@@ -132,12 +138,14 @@ def format_summary(s: dict) -> str:
     lines = [f"events {s['events']}, predictions {s['predictions']}, scored online "
              f"{s['scored']} (not scorable: {s['not_scored']})",
              '', '| mode | n | FOREST N-IoU | CP+G N-IoU | published N-IoU (fallback stows) '
-             '| FOREST O-IoU | DLO MAE (m) |',
-             '|---|---|---|---|---|---|---|']
+             '| published - CP+G [95 %, over bins] | FOREST O-IoU | DLO MAE (m) |',
+             '|---|---|---|---|---|---|---|---|']
     for name in ('direct', 'sweep', 'all'):
         m = s[name]
+        d = m['published_minus_cpg']
+        diff = '-' if d is None else f"{d['mean']:+.3f} [{d['lo']:+.3f}, {d['hi']:+.3f}]"
         lines.append(f"| {name} | {m['n']} | {m['forest_n_iou']:.3f} | {m['cpg_n_iou']:.3f} | "
-                     f"{m['published_n_iou']:.3f} ({m['fallback_stows']}) | "
+                     f"{m['published_n_iou']:.3f} ({m['fallback_stows']}) | {diff} | "
                      f"{m['forest_o_iou']:.3f} | {m['dlo_mae_m']:.4f} |")
     lat = s['latency_ms']
     lines += ['', f"foresight latency (topic path): p50 {lat['p50']:.0f} ms, "

@@ -5,6 +5,9 @@
 # shipped pymunk-only model, then `forest eval` (product protocol) of each model on the
 # held-out bullet test seed 7100.
 #   bash run_curve.sh WORK [N ...]     (default N: 100 300 1000)
+# N above the recording's training pool (3000): the stows of bullet training seeds 7601-7602
+# join the recording as two more recordings of that cell (a node recording holds the stow
+# topics of the bag it replayed, unchanged), a cache and a split of their own (adapt3_N).
 set -euo pipefail
 work="$1"; shift
 sizes=("${@:-100 300 1000}")
@@ -22,10 +25,19 @@ eval_of() {  # checkpoint out
 }
 [ -f "$work/eval_0/metrics.json" ] || eval_of forest_model/checkpoints/forest_cpu_j.pt "$work/eval_0"
 for n in ${sizes[@]}; do
-  [ -f "$work/adapt_$n/adapt.json" ] || $forest adapt "$work/cell/recording" \
-    --out "$work/adapt_$n" --cache "$work/cell_cache" --induct-px-per-m 300 --max-stows "$n" \
+  recordings=("$work/cell/recording") cache="$work/cell_cache" run="adapt_$n"
+  if [ "$n" -gt 1000 ]; then
+    for seed in 7601 7602; do
+      [ -d "$work/train_$seed" ] || $forest sim --events 1500 --seed $seed --engine bullet \
+        --world randomized --height 64 --out "$work/train_$seed" --no-progress
+      recordings+=("$work/train_$seed")
+    done
+    cache="$work/cell3_cache" run="adapt3_$n"
+  fi
+  [ -f "$work/$run/adapt.json" ] || $forest adapt "${recordings[@]}" \
+    --out "$work/$run" --cache "$cache" --induct-px-per-m 300 --max-stows "$n" \
     --no-progress
-  adapted="$work/adapt_$n/world_adapted.pt"       # what training made, whatever the verdict
-  [ -f "$adapted" ] || adapted="$work/adapt_$n/world.pt"
+  adapted="$work/$run/world_adapted.pt"       # what training made, whatever the verdict
+  [ -f "$adapted" ] || adapted="$work/$run/world.pt"
   [ -f "$work/eval_$n/metrics.json" ] || eval_of "$adapted" "$work/eval_$n"
 done
