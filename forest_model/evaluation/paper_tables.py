@@ -243,6 +243,10 @@ def _claim_list(protocol: str) -> list[Claim]:
               j, ab['J-noProp'], d),
         Claim('ablation', 'without both, it drops further than without RGB', '+0.071',
               ab['J-noRGB'], ab['J-noRGB-noProp'], d),
+        Claim('ablation', "(ours, not the paper's) without RGB, sweep-insert N-IoU drops", '-',
+              j, ab['J-noRGB'], w),
+        Claim('ablation', "(ours, not the paper's) without the property token, sweep-insert "
+              'N-IoU drops', '-', j, ab['J-noProp'], w),
         Claim('dlo', "FOREST's masks give a lower DLO MAE than CP+G's, direct inserts",
               '+0.0041', s, 'cp_gravity', d + ':dlo'),
         Claim('dlo', "FOREST's masks give a lower DLO MAE than CP+G's, sweep inserts",

@@ -92,6 +92,8 @@ def test_tables_and_claims_end_to_end(tmp_path, monkeypatch):
         assert verdicts['without the property token, direct-insert N-IoU drops'] == \
             'not measured'
         assert verdicts['without RGB, direct-insert N-IoU drops'] != 'not measured'
+        assert verdicts["(ours, not the paper's) without RGB, sweep-insert N-IoU drops"] != \
+            'not measured'
         for r in out['claims'][p]:
             if r['difference'] is not None:
                 assert r['difference']['lo'] <= r['difference']['mean'] + 1e-9
