@@ -22,6 +22,7 @@ from forest_model.errors import InvalidInputError
 from forest_model.evaluation.paper_tables import SHIPPED, VARIANTS, compute
 from forest_model.evaluation.paper_tables_report import write
 from forest_model.evaluation.samples import stage1_samples
+from forest_model.settings import default_of
 from forest_model.stage1.build import Stage1Config
 from forest_model.stage1.options import add_induct_arguments
 from forest_model.world.model import WorldModel
@@ -95,7 +96,13 @@ def run(args: argparse.Namespace) -> int:
     command = 'forest paper-tables ' + ' '.join(
         [f'--bags {" ".join(str(b) for b in args.bags)}', f'--out {args.out}'] +
         ([f'--variants {args.variants}'] if args.variants else []) +
-        ([f'--protocol {args.protocol}'] if args.protocol != 'both' else []))
+        ([f'--protocol {args.protocol}'] if args.protocol != 'both' else []) +
+        ([f'--induct-px-per-m {args.induct_px_per_m:g}'] if args.induct_px_per_m else []) +
+        ([f'--induct-threshold {args.induct_threshold:g}']
+         if args.induct_threshold != default_of(Stage1Config, 'induct_threshold') else []) +
+        ([f'--max-events {args.max_events}'] if args.max_events else []) +
+        (['--no-multistow'] if args.no_multistow else []) +
+        ([f'--seed {args.seed}'] if args.seed else []))
     files = write(out_dir, out, settings, command)
     for p in protocols:
         for r in out['claims'][p]:
