@@ -141,8 +141,8 @@ def test_checkpoint_round_trip(model, tmp_path, half):
     if half:
         assert np.abs(a.prob - b.prob).max() < 0.05
     else:
-        for name, value in model.dit.state_dict().items():     # the weights, bit for bit
-            assert torch.equal(loaded.dit.state_dict()[name], value), name
+        for name, value in model.dit.state_dict().items():
+            assert torch.equal(loaded.dit.state_dict()[name], value), name  # exact: stored
         np.testing.assert_allclose(a.prob, b.prob, atol=1e-5, rtol=0)
 
 
@@ -257,12 +257,13 @@ def test_keep_in_place_snaps_only_slots_near_their_pre_stow_mask(model):
     prob[3, 12:32, 18:23] = 0.6             # slot 3: exactly in place
     out = prob.clone()
     WorldModel.keep_in_place(out, prior_masks, 0.9)
-    assert torch.equal(out[1], torch.from_numpy(pre[1].astype(np.float32)))
-    assert torch.equal(out[2], prob[2]) and torch.equal(out[0], prob[0])
-    assert torch.equal(out[3], torch.from_numpy(pre[3].astype(np.float32)))
+    # exact below: a snapped slot is its 0/1 pre-stow mask copied in, the others are untouched
+    assert torch.equal(out[1], torch.from_numpy(pre[1].astype(np.float32)))  # exact: copy
+    assert torch.equal(out[2], prob[2]) and torch.equal(out[0], prob[0])  # exact: untouched
+    assert torch.equal(out[3], torch.from_numpy(pre[3].astype(np.float32)))  # exact: copy
     off = prob.clone()
     WorldModel.keep_in_place(off, prior_masks, 0.0)          # snap_iou 0: off
-    assert torch.equal(off, prob)
+    assert torch.equal(off, prob)  # exact: snap_iou 0 leaves every value untouched
     out = prob.clone()
     WorldModel.keep_in_place(out, prior_masks, 0.97)
     assert torch.equal(out[1], prob[1])             # 0.95 < 0.97: kept as predicted
