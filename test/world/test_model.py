@@ -266,7 +266,7 @@ def test_keep_in_place_snaps_only_slots_near_their_pre_stow_mask(model):
     assert torch.equal(off, prob)  # exact: snap_iou 0 leaves every value untouched
     out = prob.clone()
     WorldModel.keep_in_place(out, prior_masks, 0.97)
-    assert torch.equal(out[1], prob[1])             # 0.95 < 0.97: kept as predicted
+    assert torch.equal(out[1], prob[1])  # exact: untouched (0.95 < 0.97, kept as predicted)
 
 
 def test_the_new_item_is_kept_at_its_prior_only_from_its_own_threshold(model):
@@ -278,14 +278,14 @@ def test_the_new_item_is_kept_at_its_prior_only_from_its_own_threshold(model):
     inter, union = (near & item).sum(), (near | item).sum()
     out = prob.clone()
     WorldModel.keep_in_place(out, prior_masks, 0.6)          # new_snap_iou 0: off
-    assert torch.equal(out[0], prob[0])
+    assert torch.equal(out[0], prob[0])  # exact: untouched
     out = prob.clone()
     WorldModel.keep_in_place(out, prior_masks, 0.0, new_snap=inter / union - 0.01)
-    assert torch.equal(out[0], torch.from_numpy(item.astype(np.float32)))
-    assert torch.equal(out[1], prob[1])             # snap_iou 0: the old item as sampled
+    assert torch.equal(out[0], torch.from_numpy(item.astype(np.float32)))  # exact: copy
+    assert torch.equal(out[1], prob[1])  # exact: untouched (snap_iou 0: as sampled)
     out = prob.clone()
     WorldModel.keep_in_place(out, prior_masks, 0.0, new_snap=inter / union + 0.01)
-    assert torch.equal(out[0], prob[0])
+    assert torch.equal(out[0], prob[0])  # exact: untouched
     with pytest.raises(ConfigError, match='new_snap_iou'):
         SamplingConfig(new_snap_iou=-0.1)
 
