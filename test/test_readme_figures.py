@@ -17,6 +17,8 @@ SOURCES = {
     'test': 'docs/results/shipped_test/metrics.json',
     'unseen world': 'docs/results/shipped_test/unseen/metrics.json',
     'sample bags': 'docs/results/cpu_j_sample_bags/metrics.json',
+    'bullet test': 'docs/results/bullet_test7100/metrics.json',
+    'bullet unseen world': 'docs/results/two_world/shipped_bullet_unseen7300/metrics.json',
 }
 #: Each document and the heading of the section whose first table is the headline table.
 DOCUMENTS = {'README.md': '## Where it stands', 'docs/model.md': '## Results'}
