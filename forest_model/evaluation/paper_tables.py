@@ -2,10 +2,11 @@
 """The paper's tables computed: every model and baseline scored on the same stows, and each
 claim of the paper judged (`forest paper-tables`; paper_tables_report writes them).
 
-From the shipped FOREST-J and the variants `tools/paper_variants.sh` trains (FOREST-DI,
-FOREST-SI, FOREST-J w/o RGB, w/o Prop, w/o both, the paper's architecture, and a FOREST-J
-trained alike as their reference), on the same stows and at each protocol (paper: one sample
-of 50 steps from pure noise, plain decoding; product: each checkpoint's sampling config):
+From the shipped FOREST-J and the variants `forest pipeline --recipe ablations` trains
+(FOREST-DI, FOREST-SI, FOREST-J w/o RGB, w/o Prop, w/o both, the paper's architecture, and a
+FOREST-J trained alike as their reference), on the same stows and at each protocol (paper:
+one sample of 50 steps from pure noise, plain decoding; product: each checkpoint's sampling
+config):
 
 - Table 1, post-stow IoU by mode, size and difficulty (CP, CP+G, DI / SI, J);
 - the ablation table on conditioning (J, w/o RGB, w/o Prop, w/o both);
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
@@ -41,18 +43,30 @@ from forest_model.evaluation.multistow import build_chains, rollout_chains
 from forest_model.evaluation.predictors import Predictor, baseline_predictors, forest_predictor
 from forest_model.evaluation.runner import Scored, dlo_table, score_events
 from forest_model.stage1.sample import Sample
-from forest_model.train.recipes import ABLATIONS
+from forest_model.train.recipes import ABLATION_RECIPES, ABLATIONS
 from forest_model.world.model import WorldModel
 from forest_model.world.sampling import PAPER_SAMPLING
 
 __all__ = ['LABELS', 'PAPER_EXTRA', 'SHIPPED', 'VARIANTS', 'Rollouts', 'claims', 'compute',
-           'model_predictors']
+           'model_predictors', 'variant_file']
 
-#: the variants (train/recipes.ABLATIONS) tools/paper_variants.sh writes as
-#: DIR/forest_<name>.pt, and their labels.
+#: the variants (train/recipes.ABLATIONS) and their labels.
 _VARIANT_LABELS = {'J-noRGB': 'J w/o RGB', 'J-noProp': 'J w/o Prop',
                    'J-noRGB-noProp': 'J w/o RGB + Prop', 'paper-arch': "J, paper's architecture"}
 VARIANTS = {name: f'{_VARIANT_LABELS.get(name, name)} (2k)' for name in ABLATIONS}
+
+
+def variant_file(directory: Path, name: str) -> Path | None:
+    """The checkpoint of variant name in directory: forest_<recipe>_j.pt as `forest pipeline
+    --recipe ablations` writes it (forest_<name>.pt, the name of earlier runs, too); None
+    when there is neither."""
+    for path in (directory / f'forest_{ABLATION_RECIPES[name]}_j.pt',
+                 directory / f'forest_{name}.pt'):
+        if path.is_file():
+            return path
+    return None
+
+
 #: the shipped checkpoint's name in the tables.
 SHIPPED = 'J-shipped'
 LABELS = {'copy_paste': 'CP', 'cp_gravity': 'CP+G', 'DI+SI': 'DI / SI (2k)',

@@ -1,10 +1,11 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
 """`forest paper-tables`: the paper's tables and appendix figures, ours beside the paper's.
 
-From the shipped FOREST-J and the variants `tools/paper_variants.sh` trains (FOREST-DI,
-FOREST-SI, FOREST-J w/o RGB, w/o Prop, w/o both, the paper's architecture, and a FOREST-J
-trained alike as their reference), on the same stows and at each protocol (paper: one sample
-of 50 steps from pure noise, plain decoding; product: each checkpoint's sampling config).
+From the shipped FOREST-J and the variants `forest pipeline --recipe ablations` trains
+(FOREST-DI, FOREST-SI, FOREST-J w/o RGB, w/o Prop, w/o both, the paper's architecture, and a
+FOREST-J trained alike as their reference), on the same stows and at each protocol (paper:
+one sample of 50 steps from pure noise, plain decoding; product: each checkpoint's sampling
+config).
 The tables and claims are listed in forest_model.evaluation.paper_tables.
 """
 
@@ -19,12 +20,13 @@ import torch
 from forest_model.checkpoints import default_dlo_path, default_world_model_path
 from forest_model.dlo import DloPredictor
 from forest_model.errors import InvalidInputError
-from forest_model.evaluation.paper_tables import SHIPPED, VARIANTS, compute
+from forest_model.evaluation.paper_tables import SHIPPED, VARIANTS, compute, variant_file
 from forest_model.evaluation.paper_tables_report import write
 from forest_model.evaluation.samples import stage1_samples
 from forest_model.settings import default_of
 from forest_model.stage1.build import Stage1Config
 from forest_model.stage1.options import add_induct_arguments
+from forest_model.train.recipes import ABLATION_RECIPES
 from forest_model.world.model import WorldModel
 from forest_model.world.sampling import PAPER_SAMPLING
 
@@ -38,8 +40,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--out', required=True, metavar='DIR',
                         help='output directory: README.md (tables, claims), metrics.json, PNGs')
     parser.add_argument('--variants', metavar='DIR',
-                        help='directory of tools/paper_variants.sh (forest_<name>.pt for '
-                             f'{", ".join(VARIANTS)}); missing ones leave their columns empty')
+                        help='the --work directory of `forest pipeline --recipe ablations` '
+                             '(forest_<recipe>_j.pt, recipes '
+                             f'{", ".join(ABLATION_RECIPES[n] for n in VARIANTS)}); missing '
+                             'ones leave their columns empty')
     parser.add_argument('--checkpoint', default=str(default_world_model_path()),
                         help='the shipped FOREST-J (default: the packaged checkpoint)')
     parser.add_argument('--dlo', default=str(default_dlo_path()),
@@ -65,14 +69,15 @@ def run(args: argparse.Namespace) -> int:
     missing = []
     if args.variants:
         for name in VARIANTS:
-            path = Path(args.variants) / f'forest_{name}.pt'
-            if path.is_file():
+            path = variant_file(Path(args.variants), name)
+            if path is not None:
                 models[name] = WorldModel.load(path)
             else:
                 missing.append(name)
     if missing:
         print(f'paper-tables: no checkpoint for {", ".join(missing)} in {args.variants} '
-              '(tools/paper_variants.sh trains them); their columns stay empty')
+              '(`forest pipeline --recipe ablations --stages data,world` trains them); their '
+              'columns stay empty')
     resolutions = {m.resolution for m in models.values()}
     if len(resolutions) != 1:
         raise InvalidInputError(f'paper-tables: the checkpoints differ in resolution '

@@ -77,9 +77,9 @@ def tables_md(out: Mapping, settings: Mapping[str, str], command: str) -> str:
              f'Regenerate: `{command}`', '',
              f'{out["events"]} successful stows ({out["direct_insert"]} direct, '
              f'{out["sweep_insert"]} sweep insert). Variants: '
-             '(2k) = trained by tools/paper_variants.sh (recipe cpu-ablation: the cpu recipe '
-             "at 2000 world steps, the shipped mask VAE); 'J shipped (8k)' is forest_cpu_j.pt "
-             '(recipe cpu, 8000 steps). '
+             '(2k) = trained by `forest pipeline --recipe ablations` (recipe cpu-ablation: '
+             "the cpu recipe at 2000 world steps, the shipped mask VAE); 'J shipped (8k)' is "
+             'forest_cpu_j.pt (recipe cpu, 8000 steps). '
              "Claims: the difference a - b as the claim is worded (positive: the claim's "
              "direction; the paper's in the same convention), paired 95 % bootstrap over bins "
              '(multi-stow: chains); "not reproduced" '

@@ -9,7 +9,7 @@ import os
 import torch
 import torch.distributed as dist
 
-__all__ = ['DistInfo', 'cleanup', 'setup']
+__all__ = ['DistInfo', 'cleanup', 'min_over_ranks', 'setup']
 
 
 @dataclass(frozen=True)
@@ -44,3 +44,13 @@ def setup(device: str) -> DistInfo:
 def cleanup(info: DistInfo) -> None:
     if info.enabled and dist.is_initialized():
         dist.destroy_process_group()
+
+
+def min_over_ranks(info: DistInfo, value: int, device: str | torch.device) -> int:
+    """The smallest of every process's value (value itself alone): a decision all ranks of
+    a DDP run must share."""
+    if not info.enabled:
+        return int(value)
+    t = torch.tensor([int(value)], dtype=torch.int64, device=device)
+    dist.all_reduce(t, op=dist.ReduceOp.MIN)
+    return int(t.item())

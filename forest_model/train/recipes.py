@@ -19,8 +19,8 @@ from forest_model.world.config import WorldConfig, preset
 from forest_model.world.sampling import PAPER_SAMPLING, SamplingConfig
 
 __all__ = ['ABLATIONS', 'ABLATION_RECIPES', 'DataRecipe', 'DloRecipe', 'InitFrom',
-           'PAPER_ARCHITECTURE', 'PlacementRecipe', 'RECIPES', 'RETIRED_FIELDS', 'Recipe',
-           'VAERecipe', 'WorldRecipe', 'prior_free_sampling', 'recipe']
+           'PAPER_ARCHITECTURE', 'PlacementRecipe', 'RECIPES', 'RECIPE_GROUPS', 'RETIRED_FIELDS',
+           'Recipe', 'VAERecipe', 'WorldRecipe', 'prior_free_sampling', 'recipe']
 
 #: fields of earlier recipes that are gone (docs/experiments/2026-12-18-retired-knobs.md),
 #: per stage, with the value that means what the code does now: a stored recipe carrying it
@@ -97,6 +97,11 @@ class WorldRecipe:
     #: best held-out N-IoU are what the run returns and saves (the start's, when no step
     #: beats it). The `adapt` recipe's.
     keep_best: bool = False
+    #: 0: iters steps. > 0: a wall-clock budget for the training loop (load, encoding and
+    #: the held-out evaluations aside): at the end of the warm-up the step rate measured so
+    #: far sets the steps to what fits (at most iters) and the cosine is fit to them; for a
+    #: machine of unknown speed in a call of fixed length (the `paper-short` recipe's).
+    seconds: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -164,6 +169,10 @@ class Recipe:
     start_world: str = ''
     #: the shipped DLO checkpoint the dlo stage fine-tunes ('' : from scratch).
     start_dlo: str = ''
+    #: a shipped world checkpoint whose mask VAE the world stage trains on, the vae stage
+    #: skipped (the world weights start from scratch): the ablation variants', so that they
+    #: differ from the shipped model in their one switch only.
+    start_vae: str = ''
 
     def __post_init__(self):
         for stage in (self.vae, self.world, self.dlo, self.placement):
@@ -258,15 +267,16 @@ RECIPES: dict[str, Recipe] = {
         name='cpu-paper-arch', processes=2, sampling=PAPER_SAMPLING,
         model=preset('cpu').with_(name='cpu-paper-arch', **PAPER_ARCHITECTURE)),
     # The cpu recipe at a quarter of its world-model budget, for the paper's variant and
-    # ablation tables (tools/paper_variants.sh): every variant (DI, SI, J w/o RGB, w/o Prop,
-    # w/o both, the paper's architecture) and a FOREST-J reference are trained alike on the
-    # cpu recipe's data with the shipped mask VAE, 2000 world steps each (cpu: 8000), EMA
+    # ablation tables (`forest pipeline --recipe ablations --stages data,world`): every
+    # variant (DI, SI, J w/o RGB, w/o Prop, w/o both, the paper's architecture) and a
+    # FOREST-J reference are trained alike on the cpu recipe's data with the shipped mask VAE
+    # (start_vae), 2000 world steps each (cpu: 8000), EMA
     # decay 0.995 so that the EMA averages about the last 200 steps as cpu's does about its
     # last 1000 of 8000. About 10 minutes per variant on a 2-core CPU. The new item's slot
     # prior is copy-paste + gravity, as in the variants of docs/results/paper_tables/
     # (trained before the learned placement prior); --learned-prior with --placement
     # trains a variant with it.
-    'cpu-ablation': _CPU.with_(name='cpu-ablation',
+    'cpu-ablation': _CPU.with_(name='cpu-ablation', start_vae='forest_cpu_j.pt',
                                model=preset('cpu').with_(learned_prior=False))
                         .with_('world', iters=2000, ema_decay=0.995, eval_every=500),
     # The paper's model size for a GPU, trained like the cpu recipe for longer at a lower
@@ -275,6 +285,17 @@ RECIPES: dict[str, Recipe] = {
         name='paper', model=preset('paper'), processes=1,
         world=WorldRecipe(iters=100_000, batch_size=64, lr=1e-4, warmup=1000, eval_every=5000),
         vae=VAERecipe(iters=5000, batch_size=64, lr=2e-3)),
+    # The paper recipe in one call of about 10 minutes on one GPU machine (sized for an H100
+    # with 16 cores; not yet run by this project): 16 seeds x 600 stows at 128 px, 3000 VAE
+    # steps, the world model's training loop for 240 s (as many of its 100,000 steps as fit
+    # at the rate measured over the warm-up), the DLO predictor 2000 steps. `forest pipeline
+    # --recipe paper-short --device cuda` (docs/design.md, "Training on a GPU").
+    'paper-short': Recipe(
+        name='paper-short', model=preset('paper'), processes=1,
+        data=DataRecipe(seeds=tuple(range(201, 217)), events_per_seed=600, height_px=128),
+        world=WorldRecipe(iters=100_000, batch_size=64, lr=1e-4, warmup=200, eval_every=0,
+                          holdout=8, seconds=240.0),
+        vae=VAERecipe(iters=3000, batch_size=64, lr=2e-3)),
     # Adapting a trained model to recordings of another workcell: `forest train --recipe adapt
     # --init CKPT` (the architecture, the VAE and the sampling config come from CKPT). The cpu
     # recipe's batch on one process, 1500 world steps (cpu: 8000) at a quarter of its peak
@@ -309,8 +330,8 @@ RECIPES: dict[str, Recipe] = {
 
 
 #: The variants of the paper's tables (`forest paper-tables --variants`, trained by
-#: tools/paper_variants.sh): name -> the model switches its recipe changes on cpu-ablation
-#: (J: none, the reference trained alike).
+#: `forest pipeline --recipe ablations`): name -> the model switches its recipe changes on
+#: cpu-ablation (J: none, the reference trained alike).
 ABLATIONS: dict[str, dict[str, Any]] = {
     'J': {}, 'DI': {'variant': 'DI'}, 'SI': {'variant': 'SI'}, 'J-noRGB': {'use_rgb': False},
     'J-noProp': {'use_props': False}, 'J-noRGB-noProp': {'use_rgb': False, 'use_props': False},
@@ -326,6 +347,11 @@ for _name, _changes in ABLATIONS.items():
         RECIPES[ABLATION_RECIPES[_name]] = _base.with_(
             name=ABLATION_RECIPES[_name], model=_model,
             sampling=prior_free_sampling(_model, _base.sampling))
+
+
+#: names that stand for several recipes in `forest pipeline --recipe` (trained one after
+#: the other into one work directory, their data shared).
+RECIPE_GROUPS: dict[str, tuple[str, ...]] = {'ablations': tuple(ABLATION_RECIPES.values())}
 
 
 def recipe(name: str) -> Recipe:

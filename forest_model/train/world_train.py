@@ -20,7 +20,7 @@ from tqdm import tqdm
 from forest_model.errors import ConfigError
 from forest_model.geometry import copy_paste_gravity, n_iou, o_iou
 from forest_model.stage1.sample import Sample, with_item
-from forest_model.train.distributed import DistInfo
+from forest_model.train.distributed import DistInfo, min_over_ranks
 from forest_model.train.recipes import Recipe
 from forest_model.types import StowIntent
 from forest_model.world.batch import LatentStow, StowBatch, collate
@@ -234,6 +234,8 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
     bar = tqdm(range(start, iters), desc='world', disable=not (progress and dist.is_main),
                dynamic_ncols=True, initial=start, total=iters)
     for step in bar:
+        if step >= iters:         # the time budget ended the run early
+            break
         model.train()
         idx = torch.randint(0, len(train), (batch_size,), generator=gen).tolist()
         batch = collate([train[i] for i in idx], max_slots=config.max_slots,
@@ -247,6 +249,15 @@ def train_world(train: list[LatentStow], held: list[Sample], recipe: Recipe, vae
         nn.utils.clip_grad_norm_(model.parameters(), opt_cfg.grad_clip)
         opt.step()
         sched.step()
+        if opt_cfg.seconds > 0 and step + 1 == max(start + 1, opt_cfg.warmup):
+            # the time budget: the rate of the steps so far sets how many fit, on every rank
+            elapsed = time.perf_counter() - t0
+            fit = step + 1 + int((opt_cfg.seconds - elapsed) * (step + 1 - start) / elapsed)
+            iters = min_over_ranks(dist, min(iters, max(step + 2, fit)), device)
+            lr_at = _lr_lambda(opt_cfg.warmup, iters, opt_cfg.final_lr)
+            bar.total = iters
+            tqdm.write(f'seconds {opt_cfg.seconds:g}: {(step + 1 - start) / elapsed:.2f} '
+                       f'steps/s over the warm-up -> {iters} steps')
         decay = min(opt_cfg.ema_decay, (1 + step) / (10 + step))
         with torch.no_grad():
             for pe, pm in zip(ema.parameters(), model.parameters()):

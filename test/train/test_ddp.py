@@ -57,3 +57,19 @@ def test_ddp_two_gloo_processes_one_synchronized_step(tiny_config, tmp_path):
     _step(tiny_config, 1, distributed.DistInfo(), str(tmp_path / 'alone.pt'))
     alone = torch.load(tmp_path / 'alone.pt', weights_only=True)
     assert float((alone - r0).abs().max()) > 1e-6
+
+
+def test_a_time_budget_sets_the_steps_at_the_end_of_the_warm_up(tiny_config, tmp_path):
+    """WorldRecipe.seconds: the rate over the warm-up decides how many steps fit (at most
+    iters). A budget already spent by then leaves one step after the warm-up; a budget no
+    run reaches leaves iters as it is."""
+    torch.manual_seed(0)
+    vae = MaskVAE(tiny_config.vae)
+    stows = encode_samples(vae, make_samples(6))
+    spent = Recipe('tiny', tiny_config, world=WorldRecipe(iters=10_000, batch_size=4,
+                                                          warmup=3, eval_every=0, seconds=1e-9))
+    res = train_world(stows, [], spent, vae, progress=False, out=str(tmp_path / 'w.pt'))
+    assert res.step == 4 and res.loss_history[-1][0] == 3
+    assert torch.load(tmp_path / 'w.pt', weights_only=True)['step'] == 4
+    ample = spent.with_('world', iters=6, seconds=1e9)
+    assert train_world(stows, [], ample, vae, progress=False).step == 6

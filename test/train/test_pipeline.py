@@ -2,11 +2,13 @@
 """`forest pipeline`: a recipe's stages in order, each the command a person would type."""
 
 import json
+from pathlib import Path
 
 from forest_model.checkpoints import default_world_model_path
 from forest_model.cli import main
-from forest_model.train.pipeline import STAGES, plan, run_plan
-from forest_model.train.recipes import recipe
+from forest_model.evaluation.paper_tables import variant_file
+from forest_model.train.pipeline import STAGES, plan, recipes_named, run_plan
+from forest_model.train.recipes import ABLATION_RECIPES, recipe
 
 
 def test_the_cpu_plan_is_the_recipe_from_nothing_to_the_shipped_files(tmp_path):
@@ -21,8 +23,8 @@ def test_the_cpu_plan_is_the_recipe_from_nothing_to_the_shipped_files(tmp_path):
                            '--world', rec.data.family, '--out', str(tmp_path / f'bag_{seed}'),
                            '--no-progress')
     build = steps[1].commands[0]
-    assert build[1] == 'build-dataset' and build[-4:] == ('--out', str(tmp_path / 'cache'),
-                                                          '--workers', '2')
+    assert build[1] == 'build-dataset' and build[-6:] == ('--out', str(tmp_path / 'cache'),
+                                                          '--resolution', '64', '--workers', '2')
     world = steps[4].commands[0]
     assert world[0].endswith('torchrun') and world[3] == str(rec.processes)
     shipped = default_world_model_path()
@@ -62,19 +64,60 @@ def test_the_two_world_plan_fine_tunes_the_shipped_model_on_both_worlds(tmp_path
 
 def test_the_data_stage_runs_for_real_and_resumes(tmp_path):
     rec = recipe('cpu').with_('data', seeds=(11,), events_per_seed=6)
-    run_plan(plan(rec, tmp_path, stages=('data',)), progress=False)
+    log = tmp_path / 'pipeline.md'
+    run_plan(plan(rec, tmp_path, stages=('data',)), progress=False, log=log)
     index = json.loads((tmp_path / 'cache' / 'index.json').read_text())
     assert index['counts']['events'] == 6 and index['counts']['kept'] > 0
+    rows = [r for r in log.read_text().splitlines() if r.startswith('| data |')]
+    assert len(rows) == 2 and all('| done |' in r for r in rows)    # sim, then stage 1
     # a bag already there is not simulated again
     again = plan(rec, tmp_path, stages=('data',))
     assert again[0].commands == ()
 
 
+def test_the_ablation_group_trains_each_variant_on_the_shipped_vae(tmp_path):
+    recipes = recipes_named(['ablations', 'cpu-ablation'])       # a name given twice runs once
+    assert [r.name for r in recipes] == list(ABLATION_RECIPES.values())
+    shipped = default_world_model_path()
+    for rec in recipes:
+        steps = plan(rec, tmp_path, stages=('data', 'vae', 'world'))
+        assert 'vae' not in [s.stage for s in steps], rec.name     # the shipped VAE instead
+        world = steps[-1].commands[0]
+        assert world[world.index('--vae') + 1] == str(shipped), rec.name
+        assert '--init' not in world, rec.name                     # the world from scratch
+        # what paper-tables --variants finds
+        export = Path(world[world.index('--export') + 1])
+        export.touch()
+        name = next(n for n, r in ABLATION_RECIPES.items() if r == rec.name)
+        assert variant_file(tmp_path, name) == export
+
+
+def test_the_paper_recipe_on_a_gpu_builds_at_its_resolution_without_thread_limits(tmp_path):
+    rec = recipe('paper-short')
+    steps = plan(rec, tmp_path, device='cuda')
+    build = next(s for s in steps if s.stage == 'data' and s.commands
+                 and s.commands[0][1] == 'build-dataset').commands[0]
+    assert build[build.index('--resolution') + 1] == str(rec.model.resolution) == '128'
+    for step in steps:
+        for cmd in step.commands:
+            if 'train' in cmd:
+                assert cmd[cmd.index('--device') + 1] == 'cuda' and '--threads' not in cmd
+
+
+def test_a_cache_already_built_is_kept(tmp_path):
+    rec = recipe('cpu').with_('data', seeds=(11,), events_per_seed=6)
+    (tmp_path / 'cache').mkdir()
+    (tmp_path / 'cache' / 'index.json').write_text('{}')
+    builds = [c for s in plan(rec, tmp_path, stages=('data',)) for c in s.commands
+              if c[1] == 'build-dataset']
+    assert builds == []
+
+
 def test_forest_pipeline_dry_run_prints_the_steps(tmp_path, capsys):
     assert main(['pipeline', '--recipe', 'cpu', '--work', str(tmp_path), '--dry-run']) == 0
     out = capsys.readouterr().out
-    assert out.count('[data] ') == len(recipe('cpu').data.seeds) + 1
+    assert out.count('[cpu data] ') == len(recipe('cpu').data.seeds) + 1
     for stage in STAGES[1:]:
-        assert f'[{stage}] ' in out
+        assert f'[cpu {stage}] ' in out
     assert main(['pipeline', '--work', str(tmp_path), '--stages', 'vae,nope',
                  '--dry-run']) == 1
