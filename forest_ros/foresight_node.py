@@ -53,7 +53,7 @@ class ForesightNode(Node):
     def __init__(self, **kwargs):
         super().__init__('foresight_node', **kwargs)
         declare_parameters(self, 'foresight')
-        p = self._param
+        p = self._param = lambda name: self.get_parameter(name).value
         model_path, dlo_path = model_paths(self)
         self.engine = ForesightEngine.load(model_path, dlo_path=dlo_path, device=p('device'),
                                            threads=p('torch_threads'),
@@ -89,9 +89,6 @@ class ForesightNode(Node):
         self.get_logger().info('ready')
 
     # -- parameters ------------------------------------------------------------------------
-    def _param(self, name):
-        return self.get_parameter(name).value
-
     def parameters_callback(self, params: list[Parameter]) -> SetParametersResult:
         for param in params:
             error = validate_parameter('foresight', param.name, param.value)

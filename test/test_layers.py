@@ -296,3 +296,11 @@ def test_a_new_module_under_the_bare_package_has_no_layer():
     # forest_model itself is base, but that must not place every new forest_model.x there.
     assert layer_of('forest_model.something_new') is None
     assert layer_of('forest_model.world.something_new') == LAYER_NAMES.index('model')
+
+
+@pytest.mark.parametrize('node', sorted(p.name for p in (REPO / 'forest_ros').glob('*_node.py')))
+def test_the_nodes_stay_thin(node):
+    """A node keeps callbacks, parameters, publishing and the executor (as the nodes of
+    ros2/examples do); what it answers and within which limits is forest_model.online's."""
+    lines = len((REPO / 'forest_ros' / node).read_text().splitlines())
+    assert lines <= 300, f'forest_ros/{node} has {lines} lines: move logic to forest_model.online'
