@@ -98,10 +98,9 @@ def plan(rec: Recipe, work: Path, *, dest: Path | None = None,
                  for seed, bag in zip(d.seeds, bags) if not bag.exists()]
         induct = () if d.induct_px_per_m is None else ('--induct-px-per-m',
                                                          f'{d.induct_px_per_m:g}')
-        if not (cache / 'index.json').is_file():        # a cache already there is kept
-            builds.append((*forest, 'build-dataset', *map(str, bags), '--out', str(cache),
-                           *induct, '--resolution', str(rec.model.resolution),
-                           '--workers', '2'))
+        # build-dataset itself reuses a cache whose bags and stage-1 config are unchanged
+        builds.append((*forest, 'build-dataset', *map(str, bags), '--out', str(cache),
+                       *induct, '--resolution', str(rec.model.resolution), '--workers', '2'))
     # fine-tuning (start_world): the VAE is the start's, placement and world begin from it;
     # start_vae: the VAE is that checkpoint's, the world model trains from scratch
     start = () if not rec.start_world else ('--init', str(shipped / rec.start_world))
@@ -187,7 +186,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f'({groups}). Choices: {", ".join(sorted(RECIPES))}')
     parser.add_argument('--work', default='/tmp/forest_ckpt', metavar='DIR',
                         help='bags, cache and stage checkpoints (default /tmp/forest_ckpt); a '
-                             'bag or cache already there is kept')
+                             'bag already there is kept, a cache rebuilt only when its bags or '
+                             'stage-1 settings changed')
     parser.add_argument('--stages', default=','.join(STAGES), metavar='LIST',
                         help=f'comma-separated, of {", ".join(STAGES)} (default: all, in '
                              'that order; later stages read what earlier ones wrote in --work)')

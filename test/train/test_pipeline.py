@@ -104,15 +104,6 @@ def test_the_paper_recipe_on_a_gpu_builds_at_its_resolution_without_thread_limit
                 assert cmd[cmd.index('--device') + 1] == 'cuda' and '--threads' not in cmd
 
 
-def test_a_cache_already_built_is_kept(tmp_path):
-    rec = recipe('cpu').with_('data', seeds=(11,), events_per_seed=6)
-    (tmp_path / 'cache').mkdir()
-    (tmp_path / 'cache' / 'index.json').write_text('{}')
-    builds = [c for s in plan(rec, tmp_path, stages=('data',)) for c in s.commands
-              if c[1] == 'build-dataset']
-    assert builds == []
-
-
 def test_forest_pipeline_dry_run_prints_the_steps(tmp_path, capsys):
     assert main(['pipeline', '--recipe', 'cpu', '--work', str(tmp_path), '--dry-run']) == 0
     out = capsys.readouterr().out
