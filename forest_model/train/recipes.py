@@ -43,6 +43,10 @@ class DataRecipe:
     #: stage 1's induct camera scale for these bags (`forest build-dataset
     #: --induct-px-per-m`); None: the bags' own default (400 px/m, the pymunk world's).
     induct_px_per_m: float | None = None
+    #: how many times as often each training stow of these bags is drawn by the placement
+    #: and world stages (held-out stows count once): the mixing ratio between the worlds
+    #: of a recipe with more_data.
+    repeat: int = 1
 
 
 @dataclass(frozen=True)
@@ -180,6 +184,10 @@ class Recipe:
                 if int(getattr(stage, name)) < 1:
                     raise ConfigError(f'recipe {self.name}: {type(stage).__name__}.{name} '
                                       f'must be >= 1, got {getattr(stage, name)}')
+        for d in (self.data, *self.more_data):
+            if int(d.repeat) < 1:
+                raise ConfigError(f'recipe {self.name}: DataRecipe.repeat must be >= 1, got '
+                                  f'{d.repeat}')
         if self.item not in ('post', 'induct'):
             raise ConfigError(f"recipe {self.name}: item must be 'post' or 'induct', got "
                               f'{self.item!r}')
@@ -327,6 +335,12 @@ RECIPES: dict[str, Recipe] = {
                      .with_('dlo', iters=1000, lr=5e-4)
                      .with_('placement', iters=1000, lr=1e-3),
 }
+# The two-world recipe with the bullet stows drawn three times as often (about 54 : 46
+# instead of the natural 78 : 22), all else alike: whether the mixing ratio buys the bullet
+# world more than it costs the pymunk one (docs/experiments/2026-12-18-two-worlds.md).
+RECIPES['two-world-mix'] = RECIPES['two-world'].with_(
+    name='two-world-mix', more_data=tuple(replace(d, repeat=3)
+                                          for d in RECIPES['two-world'].more_data))
 
 
 #: The variants of the paper's tables (`forest paper-tables --variants`, trained by
