@@ -13,6 +13,9 @@ from forest_model.errors import ForestError
 
 __all__ = ['run_node']
 
+#: the longest the spin waits before it looks at the context again (seconds).
+_WAKE_S = 0.5
+
 
 def run_node(name: str, make_node: Callable, argv=None, *, threads: int = 2,
              spin: bool = True) -> int:
@@ -32,7 +35,12 @@ def run_node(name: str, make_node: Callable, argv=None, *, threads: int = 2,
         if spin:
             executor = MultiThreadedExecutor(num_threads=threads)
             executor.add_node(node)
-            executor.spin()
+            # executor.spin() waits without a timeout, and in about one shutdown in six on a
+            # loaded machine the signal's wake-up of that wait was lost: the context was shut
+            # down, the wait never returned (docs/design.md, "Shutdown"). Waking every
+            # _WAKE_S sees the shut-down context within that time.
+            while executor.context.ok():
+                executor.spin_once(timeout_sec=_WAKE_S)
         else:
             node.run()
     except (KeyboardInterrupt, ExternalShutdownException):

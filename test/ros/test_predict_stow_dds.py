@@ -4,10 +4,10 @@
 from pathlib import Path
 import subprocess
 import sys
-import warnings
 
 from forest_interfaces.msg import StowIntent
 from forest_interfaces.srv import PredictStow
+import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
@@ -49,11 +49,11 @@ def test_predict_stow_service_in_another_process(ros_context):
     finally:
         server.terminate()
         try:
-            server.wait(timeout=20)
+            # SIGTERM ends the helper through the nodes' own run_node; an executor wait that
+            # never returned kept it alive in 5 of 30 tries before run_node's wait was timed
+            # (docs/design.md, "Shutdown")
+            assert server.wait(timeout=20) == 0
         except subprocess.TimeoutExpired:
-            # The echo helper hung in its rclpy teardown after SIGTERM in two fresh-clone
-            # runs (plain rclpy.spin then; it now runs through forest_ros.lifecycle).
             server.kill()
             server.wait(timeout=10)
-            warnings.warn('echo_predict_server ignored SIGTERM for 20 s; killed it',
-                          stacklevel=1)
+            pytest.fail('echo_predict_server ignored SIGTERM for 20 s')
