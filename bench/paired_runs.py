@@ -10,7 +10,10 @@ Several sets at once (e.g. two models on each world's test and unseen seeds), on
 one PNG of the differences:
 
   .venv/bin/python bench/paired_runs.py --sets NAME=A/metrics.json:B/metrics.json ...
-      --methods forest [--json OUT.json] [--png OUT.png] [--title TEXT]
+      --methods forest [--json OUT.json] [--png OUT.png] [--title TEXT] [--pooled]
+
+--pooled adds the rows of all sets' stows together, per mode and over both modes (bins
+resampled across the sets): the figure `forest adapt`'s switch rule reads.
 """
 
 from __future__ import annotations
@@ -48,9 +51,29 @@ def compare(a: dict, b: dict, methods) -> dict:
     return out
 
 
+def pooled(runs: list[tuple[dict, dict]], method: str) -> dict:
+    """B - A of method over the stows of every (A, B) pair together: {mode or 'both':
+    {'count', 'a', 'b', 'difference'}}, bins resampled across the pairs."""
+    rows: dict[str, tuple[list, list, list]] = {}
+    for a, b in runs:
+        eb = {e['stow_id']: e for e in b['per_event']}
+        for e in a['per_event']:
+            other = eb.get(e['stow_id'])
+            if other is None or method not in e['n_iou'] or method not in other['n_iou']:
+                continue
+            for key in (e['mode'], 'both'):
+                va, vb, bins = rows.setdefault(key, ([], [], []))
+                va.append(e['n_iou'][method])
+                vb.append(other['n_iou'][method])
+                bins.append(e['bin_id'])
+    return {key: {'count': len(va), 'a': float(np.mean(va)), 'b': float(np.mean(vb)),
+                  'difference': paired_bootstrap(vb, va, bins)}
+            for key, (va, vb, bins) in sorted(rows.items())}
+
+
 def _sets(args) -> int:
     """--sets: one row per set, method and mode; the differences drawn with their intervals."""
-    results = {}
+    results, runs = {}, []
     for spec in args.sets:
         name, _, pair = spec.partition('=')
         path_a, _, path_b = pair.partition(':')
@@ -58,6 +81,7 @@ def _sets(args) -> int:
             raise SystemExit(f'--sets: expected NAME=A.json:B.json, got {spec!r}')
         a, b = (json.load(open(p)) for p in (path_a, path_b))
         results[name] = {'a': path_a, 'b': path_b, 'compare': compare(a, b, args.methods)}
+        runs.append((a, b))
     print('| set | method | mode | stows | N-IoU A | N-IoU B | B - A [95 %, paired over bins] |')
     print('|---|---|---|---|---|---|---|')
     for name, res in results.items():
@@ -67,9 +91,17 @@ def _sets(args) -> int:
                 print(f"| {name} | {method} | {mode.replace('_', ' ')} | {r['count']} | "
                       f"{r['a']:.3f} | {r['b']:.3f} | {d['mean']:+.3f} [{d['lo']:+.3f}, "
                       f"{d['hi']:+.3f}] |")
+    if args.pooled:
+        together = {method: pooled(runs, method) for method in args.methods}
+        for method, modes in together.items():
+            for mode, r in modes.items():
+                d = r['difference']
+                print(f"| all sets pooled | {method} | {mode.replace('_', ' ')} | {r['count']} "
+                      f"| {r['a']:.3f} | {r['b']:.3f} | {d['mean']:+.3f} [{d['lo']:+.3f}, "
+                      f"{d['hi']:+.3f}] |")
     if args.json:
         with open(args.json, 'w') as f:
-            json.dump(results, f, indent=1)
+            json.dump({**results, **({'pooled': together} if args.pooled else {})}, f, indent=1)
     if args.png:
         fig = Figure(figsize=(1.6 + 1.3 * len(results), 3.4))
         ax = fig.add_subplot(1, 1, 1)
@@ -106,6 +138,8 @@ def main(argv=None) -> int:
     ap.add_argument('--json', help='also write the figures here')
     ap.add_argument('--png', help='--sets: draw the differences (first method) here')
     ap.add_argument('--title', default='B - A', help="--sets: the plot's title")
+    ap.add_argument('--pooled', action='store_true',
+                    help="--sets: also every set's stows together (per mode and both)")
     args = ap.parse_args(argv)
     if args.sets:
         return _sets(args)
