@@ -52,16 +52,10 @@ from forest_model.errors import CheckpointError, ConfigError, InvalidInputError
 from forest_model.settings import add_arguments as add_arguments_of
 from forest_model.settings import override, values_from
 from forest_model.stage1.cache import open_caches
-from forest_model.stage1.sample import Sample, with_item
+from forest_model.stage1.sample import with_item
 from forest_model.train import distributed, dlo_train
 from forest_model.train.curves import save_curves
-from forest_model.train.data import (
-    encode_samples,
-    oversampled,
-    select_samples,
-    slot_masks,
-    split_holdout,
-)
+from forest_model.train.data import encode_samples, select_samples, slot_masks, split_holdout
 from forest_model.train.placement_train import train_placement
 from forest_model.train.recipes import RECIPES, InitFrom, Recipe, prior_free_sampling, recipe
 from forest_model.train.vae_train import train_vae
@@ -236,38 +230,25 @@ def resolve_recipe(args: argparse.Namespace, init: dict[str, Any] | None = None)
     return out.with_('world', eval_every=args.eval_every, holdout=args.holdout)
 
 
-def _load_samples(args, config: WorldConfig, rec: Recipe | None = None
-                  ) -> tuple[list[Sample], dict[int, int]]:
-    """The usable samples of --cache and, for a recipe that weights its worlds
-    (DataRecipe.repeat; one --cache per world, in the recipe's order), id(sample) -> how
-    many times its training draw counts."""
+def _load_samples(args, config: WorldConfig, rec: Recipe | None = None):
     caches = open_caches(args.cache)
-    worlds = () if rec is None else (rec.data, *rec.more_data)
-    weighted = any(d.repeat != 1 for d in worlds)
-    if weighted and len(caches) != len(worlds):
-        raise ConfigError(f'--cache: recipe {rec.name} weights its {len(worlds)} worlds '
-                          f'(DataRecipe.repeat); give one cache per world in its order, got '
-                          f'{len(caches)}')
-    samples, repeats = [], []
-    for i, cache in enumerate(caches):
-        got = select_samples(cache, resolution=config.resolution, max_slots=config.max_slots,
-                             modes=config.modes)
-        samples += got
-        repeats += [worlds[i].repeat if weighted else 1] * len(got)
+    samples = [s for cache in caches
+               for s in select_samples(cache, resolution=config.resolution,
+                                       max_slots=config.max_slots, modes=config.modes)]
     if getattr(args, 'max_stows', None) is not None:
-        samples, repeats = samples[:args.max_stows], repeats[:args.max_stows]
+        samples = samples[:args.max_stows]
     if rec is not None and rec.item != 'post':
         samples = with_item(samples, rec.item)        # the item the node will be served
     if len(samples) < 20:
         raise InvalidInputError(f'--cache: only {len(samples)} usable samples in '
                                 f'{" ".join(str(c.path) for c in caches)} for variant '
                                 f'{config.variant}')
-    return samples, {id(s): r for s, r in zip(samples, repeats) if r != 1}
+    return samples
 
 
 def _run_vae(args, rec: Recipe) -> int:
     config = rec.model.with_(variant='J')
-    samples, _ = _load_samples(args, config)
+    samples = _load_samples(args, config)
     train, held = split_holdout(samples, max(rec.world.holdout, len(samples) // 10), rec.seed)
     res = train_vae(slot_masks(train), slot_masks(held), config.vae, rec.vae, seed=rec.seed,
                     device=args.device, progress=not args.no_progress)
@@ -289,13 +270,12 @@ def _run_placement(args, rec: Recipe) -> int:
     if init is not None and init.config.resolution != config.resolution:
         raise ConfigError(f'--init: a placement network for R = {init.config.resolution}, '
                           f'the recipe has R = {config.resolution}')
-    samples, repeat = _load_samples(args, config, rec)
+    samples = _load_samples(args, config, rec)
     # The world stage's split: the placement prior never sees the world's held-out stows.
     train, held = split_holdout(samples, rec.world.holdout, rec.seed, min_train=MIN_TRAIN_STOWS)
-    res = train_placement(oversampled(train, train, repeat), held,
-                          PlacementConfig(resolution=config.resolution), rec.placement,
-                          seed=rec.seed, device=args.device, progress=not args.no_progress,
-                          init=init)
+    res = train_placement(train, held, PlacementConfig(resolution=config.resolution),
+                          rec.placement, seed=rec.seed, device=args.device,
+                          progress=not args.no_progress, init=init)
     last = res.eval_history[-1] if res.eval_history else (rec.placement.iters, None, None)
     save_checkpoint({'format': FORMAT_PLACEMENT, 'version': VERSION, 'config': config.to_dict(),
                      'recipe': rec.to_dict(), 'placement': placement_to_dict(res.net),
@@ -382,7 +362,7 @@ def _run_world(args, rec: Recipe, init: dict[str, Any] | None) -> int:
                       f"{args.init}; the DiT starts from weights trained on the latter's "
                       f'latents', file=sys.stderr)
         placement = _placement_for(args, config, init)
-        samples, repeat = _load_samples(args, config, rec)
+        samples = _load_samples(args, config, rec)
         train, held = split_holdout(samples, rec.world.holdout, rec.seed,
                                     min_train=MIN_TRAIN_STOWS)
         if len(held) < rec.world.holdout and info.is_main:
@@ -390,7 +370,7 @@ def _run_world(args, rec: Recipe, init: dict[str, Any] | None) -> int:
                   f'{len(samples)} usable stows at most 10 % (whole bins) are held out and '
                   f'at least {MIN_TRAIN_STOWS} are kept for training')
         t0 = time.perf_counter()
-        stows = oversampled(encode_samples(vae, train, placement=placement), train, repeat)
+        stows = encode_samples(vae, train, placement=placement)
         precision = resolve_precision(args.precision, args.device)
         if info.is_main:
             start = '' if rec.init is None else (f', from {rec.init.path} (step '

@@ -3,8 +3,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
-from typing import TypeVar
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 
@@ -15,9 +14,7 @@ from forest_model.world.encode import StowMasks, encode_stows
 from forest_model.world.placement import PlacementNet
 from forest_model.world.vae import MaskVAE
 
-T = TypeVar('T')
-
-__all__ = ['encode_samples', 'oversampled', 'select_samples', 'slot_masks', 'split_holdout']
+__all__ = ['encode_samples', 'select_samples', 'slot_masks', 'split_holdout']
 
 
 def select_samples(samples: Iterable[Sample], *, resolution: int, max_slots: int,
@@ -32,15 +29,6 @@ def select_samples(samples: Iterable[Sample], *, resolution: int, max_slots: int
                 and s.n_slots <= max_slots):
             out.append(s)
     return out
-
-
-def oversampled(items: Sequence[T], samples: Sequence[Sample], repeat: Mapping[int, int]
-                ) -> list[T]:
-    """items (one per sample, in order) with each repeated repeat[id(sample)] times (1 when
-    absent): the training draw of a recipe that weights its worlds (DataRecipe.repeat)."""
-    if len(items) != len(samples):
-        raise ValueError(f'oversampled: {len(items)} items for {len(samples)} samples')
-    return [x for s, x in zip(samples, items) for _ in range(repeat.get(id(s), 1))]
 
 
 def split_holdout(samples: list[Sample], n_holdout: int, seed: int,

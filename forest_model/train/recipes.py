@@ -25,7 +25,8 @@ __all__ = ['ABLATIONS', 'ABLATION_RECIPES', 'DataRecipe', 'DloRecipe', 'InitFrom
 #: fields of earlier recipes that are gone (docs/experiments/2026-12-18-retired-knobs.md),
 #: per stage, with the value that means what the code does now: a stored recipe carrying it
 #: loads (the field dropped), any other value is refused.
-RETIRED_FIELDS = {'world': {'cond_dropout': 0.0, 'mix_fraction': 0.0, 'weight_decay': 0.0}}
+RETIRED_FIELDS = {'world': {'cond_dropout': 0.0, 'mix_fraction': 0.0, 'weight_decay': 0.0},
+                  'data': {'repeat': 1}}
 
 
 @dataclass(frozen=True)
@@ -43,10 +44,6 @@ class DataRecipe:
     #: stage 1's induct camera scale for these bags (`forest build-dataset
     #: --induct-px-per-m`); None: the bags' own default (400 px/m, the pymunk world's).
     induct_px_per_m: float | None = None
-    #: how many times as often each training stow of these bags is drawn by the placement
-    #: and world stages (held-out stows count once): the mixing ratio between the worlds
-    #: of a recipe with more_data.
-    repeat: int = 1
 
 
 @dataclass(frozen=True)
@@ -184,10 +181,6 @@ class Recipe:
                 if int(getattr(stage, name)) < 1:
                     raise ConfigError(f'recipe {self.name}: {type(stage).__name__}.{name} '
                                       f'must be >= 1, got {getattr(stage, name)}')
-        for d in (self.data, *self.more_data):
-            if int(d.repeat) < 1:
-                raise ConfigError(f'recipe {self.name}: DataRecipe.repeat must be >= 1, got '
-                                  f'{d.repeat}')
         if self.item not in ('post', 'induct'):
             raise ConfigError(f"recipe {self.name}: item must be 'post' or 'induct', got "
                               f'{self.item!r}')
@@ -220,14 +213,19 @@ class Recipe:
         if unknown:
             raise ConfigError(f'recipe: unknown fields {unknown}')
         data = dict(data)
-        for stage, retired in RETIRED_FIELDS.items():
-            if stage not in data:
-                continue
-            data[stage] = dict(data[stage])
-            for name, same in retired.items():
-                if name in data[stage] and data[stage].pop(name) != same:
+
+        def drop_retired(stage: str, part: dict[str, Any]) -> dict[str, Any]:
+            part = dict(part)
+            for name, same in RETIRED_FIELDS[stage].items():
+                if name in part and part.pop(name) != same:
                     raise ConfigError(f'recipe: {stage}.{name} is retired (only {same!r} '
                                       'remains, docs/experiments/2026-12-18-retired-knobs.md)')
+            return part
+
+        for stage in RETIRED_FIELDS:
+            if stage in data:
+                data[stage] = drop_retired(stage, data[stage])
+        data['more_data'] = [drop_retired('data', d) for d in data.get('more_data', ())]
         data['model'] = WorldConfig.from_dict(data['model'])
         data['sampling'] = SamplingConfig.from_dict(data['sampling'])
         for name, kind in parts.items():
@@ -335,12 +333,6 @@ RECIPES: dict[str, Recipe] = {
                      .with_('dlo', iters=1000, lr=5e-4)
                      .with_('placement', iters=1000, lr=1e-3),
 }
-# The two-world recipe with the bullet stows drawn three times as often (about 54 : 46
-# instead of the natural 78 : 22), all else alike: whether the mixing ratio buys the bullet
-# world more than it costs the pymunk one (docs/experiments/2026-12-18-two-worlds.md).
-RECIPES['two-world-mix'] = RECIPES['two-world'].with_(
-    name='two-world-mix', more_data=tuple(replace(d, repeat=3)
-                                          for d in RECIPES['two-world'].more_data))
 
 
 #: The variants of the paper's tables (`forest paper-tables --variants`, trained by

@@ -65,7 +65,7 @@ def test_forest_train_learns_from_several_caches_at_once(tmp_path, capsys):
     for engine, seed, induct in (('pymunk', 5, []), ('bullet', 7601, ['--induct-px-per-m',
                                                                        '300'])):
         bag, cache = tmp_path / f'bag_{engine}', tmp_path / f'cache_{engine}'
-        assert main(['sim', '--events', '12', '--seed', str(seed), '--height', '64',
+        assert main(['sim', '--events', '8', '--seed', str(seed), '--height', '64',
                      '--engine', engine, '--world', 'randomized', '--out', str(bag),
                      '--no-progress']) == 0
         assert main(['build-dataset', str(bag), '--out', str(cache), *induct]) == 0
@@ -83,12 +83,6 @@ def test_forest_train_learns_from_several_caches_at_once(tmp_path, capsys):
     assert main(['train', '--stage', 'dlo', '--cache', str(caches[0]),
                  str(tmp_path / 'none'), '--out', str(out)]) == 1
     assert 'none' in capsys.readouterr().err
-    # a recipe that weights its worlds (DataRecipe.repeat) needs one cache per world
-    placement = ['train', '--stage', 'placement', '--recipe', 'two-world-mix', '--iters', '2',
-                 '--out', str(tmp_path / 'placement.pt'), '--no-progress', '--cache']
-    assert main([*placement, str(caches[0])]) == 1
-    assert 'weights its 2 worlds' in capsys.readouterr().err
-    assert main([*placement, *map(str, caches)]) == 0
 
 
 def test_forest_train_errors(tmp_path, capsys):

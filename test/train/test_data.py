@@ -3,9 +3,7 @@
 
 from dataclasses import replace
 
-import pytest
-
-from forest_model.train.data import oversampled, split_holdout
+from forest_model.train.data import split_holdout
 
 from .train_fixtures import make_samples
 
@@ -28,13 +26,3 @@ def test_split_holdout_holds_out_whole_bins():
     one_bin = [replace(s, bin_id='b', stamp_ns=100 - i) for i, s in enumerate(base)]
     train, held = split_holdout(one_bin, 5, seed=0)
     assert held == one_bin[:5] and train == one_bin[5:]
-
-
-def test_oversampled_repeats_the_draw_of_a_weighted_world():
-    """DataRecipe.repeat: a world's training stows count that many times in the draw."""
-    samples = make_samples(4)
-    repeat = {id(samples[1]): 3}                     # the second stow's world, 3 times
-    assert oversampled(['a', 'b', 'c', 'd'], samples, repeat) == ['a', 'b', 'b', 'b', 'c', 'd']
-    assert oversampled(samples, samples, {}) == samples
-    with pytest.raises(ValueError, match='3 items for 4 samples'):
-        oversampled(['a', 'b', 'c'], samples, repeat)

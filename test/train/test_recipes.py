@@ -120,6 +120,13 @@ def test_recipes_and_sampling_with_retired_fields_load_at_their_one_value():
     assert Recipe.from_dict(old) == recipe('cpu')
     with pytest.raises(ConfigError, match='world.cond_dropout is retired'):
         Recipe.from_dict({**cpu, 'world': {**cpu['world'], 'cond_dropout': 0.1}})
+    # a data field, in data and in every further world's entry
+    two = recipe('two-world').to_dict()
+    old = {**two, 'data': {**two['data'], 'repeat': 1},
+           'more_data': [{**d, 'repeat': 1} for d in two['more_data']]}
+    assert Recipe.from_dict(old) == recipe('two-world')
+    with pytest.raises(ConfigError, match='data.repeat is retired'):
+        Recipe.from_dict({**two, 'more_data': [{**d, 'repeat': 3} for d in two['more_data']]})
     sampling = recipe('cpu').sampling
     assert SamplingConfig.from_dict({**sampling.to_dict(), **RETIRED_SAMPLING}) == sampling
     with pytest.raises(ConfigError, match='sampler is retired'):
