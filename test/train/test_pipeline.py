@@ -9,6 +9,7 @@ from forest_model.cli import main
 from forest_model.evaluation.paper_tables import variant_file
 from forest_model.train.pipeline import STAGES, plan, recipes_named, run_plan
 from forest_model.train.recipes import ABLATION_RECIPES, recipe
+from forest_model.world.model import WorldModel
 
 
 def test_the_cpu_plan_is_the_recipe_from_nothing_to_the_shipped_files(tmp_path):
@@ -112,3 +113,23 @@ def test_forest_pipeline_dry_run_prints_the_steps(tmp_path, capsys):
         assert f'[cpu {stage}] ' in out
     assert main(['pipeline', '--work', str(tmp_path), '--stages', 'vae,nope',
                  '--dry-run']) == 1
+
+
+def test_an_ablation_variant_trains_through_the_pipeline_for_real(tmp_path):
+    """The world stage of a variant recipe, run as forest pipeline runs it (torchrun, the
+    shipped VAE), on a small cache of its own: the file paper-tables reads, and its row in
+    pipeline.md."""
+    bag = tmp_path / 'bag'
+    assert main(['sim', '--events', '40', '--seed', '11', '--height', '64', '--out', str(bag),
+                 '--no-progress']) == 0
+    assert main(['build-dataset', str(bag), '--out', str(tmp_path / 'cache')]) == 0
+    assert main(['pipeline', '--recipe', 'cpu-ablation-J-noRGB', '--stages', 'world',
+                 '--work', str(tmp_path), '--no-progress', '--world-arg=--iters',
+                 '--world-arg=2', '--world-arg=--holdout', '--world-arg=0']) == 0
+    found = variant_file(tmp_path, 'J-noRGB')
+    assert found == tmp_path / 'forest_cpu-ablation-J-noRGB_j.pt'
+    model = WorldModel.load(found)
+    assert not model.config.use_rgb                      # the variant's one switch
+    rows = [r for r in (tmp_path / 'pipeline.md').read_text().splitlines()
+            if r.startswith('| world |')]
+    assert len(rows) == 1 and '| done |' in rows[0]
