@@ -93,6 +93,14 @@ def test_the_ablation_group_trains_each_variant_on_the_shipped_vae(tmp_path):
         assert variant_file(tmp_path, name) == export
 
 
+def test_paper_tables_finds_variants_under_their_earlier_names_too(tmp_path):
+    assert variant_file(tmp_path, 'DI') is None
+    (tmp_path / 'forest_DI.pt').touch()              # a directory of earlier runs
+    assert variant_file(tmp_path, 'DI') == tmp_path / 'forest_DI.pt'
+    (tmp_path / 'forest_cpu-ablation-DI_j.pt').touch()
+    assert variant_file(tmp_path, 'DI') == tmp_path / 'forest_cpu-ablation-DI_j.pt'
+
+
 def test_the_paper_recipe_on_a_gpu_builds_at_its_resolution_without_thread_limits(tmp_path):
     rec = recipe('paper-short')
     steps = plan(rec, tmp_path, device='cuda')
