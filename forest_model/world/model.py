@@ -182,8 +182,8 @@ class WorldModel:
 
     @torch.no_grad()
     def decode_batch(self, latents: torch.Tensor, batch: StowBatch,
-                     stows: Sequence[LatentStow], prior_decode: bool, repeats: int = 1
-                     ) -> torch.Tensor:
+                     stows: Sequence[LatentStow], prior_decode: bool, repeats: int = 1,
+                     rows: torch.Tensor | None = None) -> torch.Tensor:
         """Sampled latents of a packed batch (sample_latents) -> (sum S * repeats, R, R)
         slot probabilities.
 
@@ -192,12 +192,17 @@ class WorldModel:
         p = clip(prior mask + sigmoid(D(z)) - sigmoid(D(z_prior)), 0, 1). A slot sampled at
         its prior returns its prior mask exactly; a moved slot keeps the decoder's change.
         The priors are decoded once per stow, not once per sample.
+
+        :param rows: only these rows of latents are decoded (the result has one row per
+            entry), e.g. the one sample of a stow that is kept.
         """
-        prob = self.decode_prob(latents)
+        prob = self.decode_prob(latents if rows is None else latents[rows])
         ordered = [stows[i] for i in batch.order]
         if not prior_decode or any(s.prior_masks is None for s in ordered):
             return prob
         index = batch.repeat_index(repeats).to(prob.device)
+        if rows is not None:
+            index = index[rows.to(prob.device)]
         prior = self.decode_prob(batch.slot_prior().to(self.device))[index]
         masks = torch.from_numpy(np.concatenate([s.prior_masks for s in ordered]))
         masks = masks.to(self.device)[index]
@@ -232,14 +237,44 @@ class WorldModel:
             with record_function('forest.sample'):
                 latents = self.sample_latents(batch, generator, sampling, samples)
             with record_function('forest.decode'):
+                rows, kept = self._rows_to_decode(latents, batch, samples)
                 prob = self.decode_batch(latents, batch, stows, sampling.prior_decode,
-                                         samples).cpu()
-        per_stow = torch.split(prob, [samples * s for s in batch.n_slots])  # [(n S, R, R)]
+                                         samples, rows=rows).cpu()
+        per_stow = torch.split(prob, [n * s for n, s in zip(kept, batch.n_slots)])
         restored: list[torch.Tensor] = [None] * len(stows)                # type: ignore
         for j, i in enumerate(batch.order):
-            restored[i] = per_stow[j].unflatten(0, (samples, batch.n_slots[j]))
+            restored[i] = per_stow[j].unflatten(0, (kept[j], batch.n_slots[j]))
         with record_function('forest.select'):
             return [self._select(stow, p, sampling) for stow, p in zip(stows, restored)]
+
+    @staticmethod
+    def _rows_to_decode(latents: torch.Tensor, batch: StowBatch, samples: int
+                        ) -> tuple[torch.Tensor | None, list[int]]:
+        """Which sampled latents to decode, and how many samples of each packed stow that
+        keeps: every sample of a sweep insert (its medoid is chosen among the decoded masks);
+        of a direct insert only the sample whose latents lie closest to the others'.
+
+        On validation seed 6000 (418 direct inserts, the shipped 16 x 10) choosing the direct
+        insert's sample among the latents gave every stow the N-IoU of the masks' medoid at
+        a quarter of the decoding; on sweeps it lost 0.017
+        (docs/experiments/2026-12-18-latent-medoid.md).
+        """
+        sweep = (batch.intent[:, 0] >= 0.5).tolist()
+        if samples < 2 or all(sweep):
+            return None, [samples] * len(sweep)
+        rows, kept, start = [], [], 0
+        for is_sweep, s in zip(sweep, batch.n_slots):
+            block = torch.arange(start, start + samples * s)
+            start += samples * s
+            if is_sweep:
+                rows.append(block)
+                kept.append(samples)
+                continue
+            z = latents[block].flatten(1).double().unflatten(0, (samples, s)).flatten(1)
+            best = int(torch.argmin(torch.cdist(z, z).pow(2).sum(1)))   # the first of equals
+            rows.append(block[best * s:(best + 1) * s])
+            kept.append(1)
+        return torch.cat(rows), kept
 
     def _select(self, stow: LatentStow, p: torch.Tensor, sampling: SamplingConfig
                 ) -> Prediction:

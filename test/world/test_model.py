@@ -303,3 +303,34 @@ def test_a_model_without_priors_refuses_sdedit_and_prior_decoding(tiny_config, t
     out = plain.predict(pre, rgb, item, props, INTENTS,
                         sampling=SamplingConfig(steps=2, samples=2, snap_iou=0.6))
     assert len(out) == 2 and out[0].slots.shape == pre.shape
+
+
+def test_a_direct_insert_decodes_only_its_latent_medoid(model):
+    """Of a direct insert's samples only the one whose latents lie closest to the others' is
+    decoded (with its prior-corrected decoding, keep-in-place and labels as every sample
+    had); a sweep insert's are all decoded and the masks' medoid is chosen."""
+    pre, rgb, item, props = _inputs()
+    sampling = SNAPPY.with_(samples=5)
+    stows = model.encode(pre, rgb, item, props, INTENTS)
+    batch = collate(stows, max_slots=model.max_slots)
+    latents = model.sample_latents(batch, torch.Generator().manual_seed(sampling.seed),
+                                   sampling, 5)
+    full = model.decode_batch(latents, batch, stows, True, 5)
+    preds = model.predict(pre, rgb, item, props, INTENTS, sampling=sampling)
+    start = 0
+    for j, i in enumerate(batch.order):
+        s = batch.n_slots[j]
+        z = latents[start:start + 5 * s].unflatten(0, (5, s)).flatten(1).double()
+        p = full[start:start + 5 * s].unflatten(0, (5, s)).clone()
+        start += 5 * s
+        model.keep_in_place(p, stows[i].prior_masks, sampling.snap_iou, sampling.new_snap_iou)
+        slots = resolve_labels(p)[:, None] == torch.arange(1, s + 1)[:, None, None]
+        if INTENTS[i].mode == StowMode.DIRECT_INSERT:
+            chosen = int(torch.argmin(torch.cdist(z, z).pow(2).sum(1)))
+            # the rows decoded alone are the rows of the full decode: the VAE decodes each
+            # latent on its own, but batch size changes the kernels' blocking, so equal up to
+            # float32 rounding (a pixel at 0.5 may fall either side)
+            assert np.allclose(preds[i].prob, p[chosen].numpy(), atol=1e-4)
+            assert (preds[i].slots != slots[chosen].numpy()).mean() <= 1e-3
+        else:
+            assert (preds[i].slots != slots[medoid_sample(slots)].numpy()).mean() <= 1e-3
