@@ -156,7 +156,7 @@ class PlannerConfig:
         'items on validation bins (-0.09 [-0.18, -0.02] per bin, docs/experiments/'
         '2026-12-18-speed.md)', low=1, high=1000, metavar='N')
     samples: int = setting(4, 'samples per candidate (K = 8 x 4 at 2 steps answers in about '
-                           '0.21 s on a 2-core CPU, 8 x 16 at 10 steps in 0.9 s; '
+                           '0.2 s on a 2-core CPU, 8 x 16 at 10 steps in 0.8 s; '
                            'bench/bench_ros.py)', low=1, high=16, metavar='N')
 
     def __post_init__(self) -> None:
