@@ -168,7 +168,7 @@ def test_zero_residual_predicts_the_prior(trained_vae):
         with torch.no_grad():
             recon = torch.sigmoid(vae.decode(vae.encode(torch.from_numpy(prior))))
         # prior-corrected decoding: the prior masks themselves (a copy, bit for bit)
-        np.testing.assert_array_equal(pred.prob, prior)
+        np.testing.assert_array_equal(pred.prob, prior)  # exact: residual 0, so z is z_prior
         target = copy_paste_gravity(s.pre_slots, s.item, s.intent)
         assert n_iou(pred.slots, target) == 1.0      # the new item's slot wins its overlaps
         # plain decoding: the VAE's decoding of the prior latents. The sampler's x_0 is the

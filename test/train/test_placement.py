@@ -217,5 +217,5 @@ def test_forest_train_placement_then_world_with_the_learned_prior(tmp_path):
     kept = WorldModel.load(tmp_path / 'a1.pt').placement.state_dict()
     swapped = WorldModel.load(tmp_path / 'a2.pt').placement.state_dict()
     first = WorldModel.load(world).placement.state_dict()
-    assert all(torch.equal(kept[k], first[k]) for k in first)
-    assert not all(torch.equal(swapped[k], first[k]) for k in first)
+    assert all(torch.equal(kept[k], first[k]) for k in first)  # exact: weights copied as stored
+    assert not all(torch.equal(swapped[k], first[k]) for k in first)  # exact: copied or not
