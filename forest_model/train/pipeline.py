@@ -104,11 +104,10 @@ def plan(rec: Recipe, work: Path, *, dest: Path | None = None,
     # fine-tuning (start_world): the VAE is the start's, placement and world begin from it;
     # start_vae: the VAE is that checkpoint's, the world model trains from scratch
     start = () if not rec.start_world else ('--init', str(shipped / rec.start_world))
-    vae = (() if rec.start_world else ('--vae', str(shipped / rec.start_vae)) if rec.start_vae
-           else ('--vae', str(work / 'vae.pt')))
     own_vae = not (rec.start_world or rec.start_vae)
     vae_file = (shipped / rec.start_world if rec.start_world else
                 shipped / rec.start_vae if rec.start_vae else work / 'vae.pt')
+    vae = () if rec.start_world else ('--vae', str(vae_file))     # --init carries it
     dlo_from = (('--init', str(shipped / rec.start_dlo)) if rec.start_dlo
                 else ('--vae', str(vae_file)))
     steps = {

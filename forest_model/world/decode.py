@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ['confidence', 'medoid_sample', 'resolve_labels']
+__all__ = ['confidence', 'latent_medoid', 'medoid_sample', 'resolve_labels']
 
 
 def resolve_labels(prob: torch.Tensor, threshold: float = 0.5) -> torch.Tensor:
@@ -54,3 +54,11 @@ def medoid_sample(slots: torch.Tensor) -> int:
     agree = iou[0] + (iou[1:].mean(0) if s > 1 else 0.0)                   # (n, n)
     agree.fill_diagonal_(0.0)
     return int(torch.argmax(agree.sum(1)))    # the first of equal maxima
+
+
+def latent_medoid(latents: torch.Tensor) -> int:
+    """(n, S, c, h, w) sampled latents of one stow -> index of the sample closest to the
+    others: the least summed squared distance over every slot, in float64. Ties go to the
+    first sample. What a direct insert keeps without decoding its samples (WorldModel)."""
+    z = latents.flatten(1).double()
+    return int(torch.argmin(torch.cdist(z, z).pow(2).sum(1)))

@@ -17,7 +17,7 @@ from forest_model.types import StowIntent
 from forest_model.world.batch import LatentStow, StowBatch, collate
 from forest_model.world.checkpoint import FORMAT_WORLD, float_state, load_checkpoint
 from forest_model.world.config import WorldConfig
-from forest_model.world.decode import confidence, medoid_sample, resolve_labels
+from forest_model.world.decode import confidence, latent_medoid, medoid_sample, resolve_labels
 from forest_model.world.diffusion import DiffusionSchedule, Scheduler
 from forest_model.world.dit import ForestDiT
 from forest_model.world.encode import StowMasks, encode_stows
@@ -270,8 +270,7 @@ class WorldModel:
                 rows.append(block)
                 kept.append(samples)
                 continue
-            z = latents[block].flatten(1).double().unflatten(0, (samples, s)).flatten(1)
-            best = int(torch.argmin(torch.cdist(z, z).pow(2).sum(1)))   # the first of equals
+            best = latent_medoid(latents[block].unflatten(0, (samples, s)))
             rows.append(block[best * s:(best + 1) * s])
             kept.append(1)
         return torch.cat(rows), kept

@@ -10,7 +10,7 @@ from forest_model.types import StowIntent, StowMode
 from forest_model.world.batch import collate
 from forest_model.world.checkpoint import FORMAT_WORLD, VERSION, half_state, save_checkpoint
 from forest_model.world.config import WorldConfig, preset
-from forest_model.world.decode import medoid_sample, resolve_labels
+from forest_model.world.decode import latent_medoid, medoid_sample, resolve_labels
 from forest_model.world.dit import ForestDiT
 from forest_model.world.model import WorldModel
 from forest_model.world.sampling import SamplingConfig
@@ -320,13 +320,13 @@ def test_a_direct_insert_decodes_only_its_latent_medoid(model):
     start = 0
     for j, i in enumerate(batch.order):
         s = batch.n_slots[j]
-        z = latents[start:start + 5 * s].unflatten(0, (5, s)).flatten(1).double()
+        z = latents[start:start + 5 * s].unflatten(0, (5, s))
         p = full[start:start + 5 * s].unflatten(0, (5, s)).clone()
         start += 5 * s
         model.keep_in_place(p, stows[i].prior_masks, sampling.snap_iou, sampling.new_snap_iou)
         slots = resolve_labels(p)[:, None] == torch.arange(1, s + 1)[:, None, None]
         if INTENTS[i].mode == StowMode.DIRECT_INSERT:
-            chosen = int(torch.argmin(torch.cdist(z, z).pow(2).sum(1)))
+            chosen = latent_medoid(z)
             # the rows decoded alone are the rows of the full decode: the VAE decodes each
             # latent on its own, but batch size changes the kernels' blocking, so equal up to
             # float32 rounding (a pixel at 0.5 may fall either side)
@@ -334,3 +334,12 @@ def test_a_direct_insert_decodes_only_its_latent_medoid(model):
             assert (preds[i].slots != slots[chosen].numpy()).mean() <= 1e-3
         else:
             assert (preds[i].slots != slots[medoid_sample(slots)].numpy()).mean() <= 1e-3
+
+
+def test_the_latent_medoid_is_the_sample_closest_to_the_others():
+    z = torch.zeros(4, 2, 1, 2, 2)
+    z[1] += 1.0                 # samples 0, 2, 3 agree; 1 lies apart
+    z[3] -= 0.1                 # 3 is near the crowd, on the far side from 1
+    assert latent_medoid(z) == 0                      # 0 and 2 tie: the first
+    z[0] -= 0.5
+    assert latent_medoid(z) == 2

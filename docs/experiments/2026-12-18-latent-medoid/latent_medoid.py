@@ -27,16 +27,8 @@ from forest_model.stage1.cache import SampleCache
 from forest_model.stage1.sample import item_of
 from forest_model.types import StowIntent
 from forest_model.world.batch import collate
-from forest_model.world.decode import medoid_sample, resolve_labels
+from forest_model.world.decode import latent_medoid, medoid_sample, resolve_labels
 from forest_model.world.model import WorldModel
-
-
-def latent_medoid(z: torch.Tensor) -> int:
-    """(n, S, c, h, w) latents of one stow's samples -> the sample closest to the others
-    (summed squared distance over every slot); the first of equal ones."""
-    f = z.flatten(1).double()
-    d = torch.cdist(f, f).pow(2).sum(1)
-    return int(torch.argmin(d))
 
 
 def both(model: WorldModel, sample, sampling) -> tuple[np.ndarray, np.ndarray, float, float]:
