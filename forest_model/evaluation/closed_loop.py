@@ -33,7 +33,6 @@ from dataclasses import dataclass, field, replace
 from functools import partial
 import hashlib
 import json
-import multiprocessing as mp
 import time
 
 import numpy as np
@@ -44,6 +43,7 @@ from forest_model.dlo import DloPredictor
 from forest_model.errors import ConfigError, ForestError, InvalidInputError
 from forest_model.geometry import copy_paste_gravity, lo_from_masks, lo_from_state
 from forest_model.online.engine import ForesightEngine, StowQuery
+from forest_model.parallel import OrderedPool
 from forest_model.planning import (
     PLANNER,
     PLANNER_OBJECTIVE,
@@ -461,13 +461,11 @@ def run_closed_loop(cfg: ClosedLoopConfig, make_policies: Callable[[], Mapping[s
     if workers < 1:
         raise InvalidInputError(f'workers: expected >= 1, got {workers}')
     bins = range(cfg.first_bin, cfg.first_bin + cfg.bins)
-    pool = (mp.get_context('spawn').Pool(workers, initializer=_init_worker,
-                                         initargs=(make_policies,)) if workers > 1 else None)
-    job = partial(_bin_job, cfg=cfg, policies=None if pool else make_policies())
     records: list[StowRecord] = []
     summaries: list[dict] = []
-    try:
-        results = pool.imap(job, bins) if pool else map(job, bins)
+    with OrderedPool(workers, initializer=_init_worker, initargs=(make_policies,)) as pool:
+        job = partial(_bin_job, cfg=cfg, policies=None if pool.parallel else make_policies())
+        results = pool.imap(job, bins)
         for per_policy in tqdm(results, total=len(bins), unit='bin', desc='forest plan-eval',
                                disable=not progress):
             for recs, summary in per_policy:
@@ -476,7 +474,4 @@ def run_closed_loop(cfg: ClosedLoopConfig, make_policies: Callable[[], Mapping[s
                         r.snapshot = None
                 records += recs
                 summaries.append(summary)
-    finally:
-        if pool is not None:
-            pool.terminate()
     return records, summaries

@@ -18,17 +18,16 @@ copy-paste + gravity scored against the same outcomes.
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import partial
 import itertools
-import multiprocessing as mp
 
 import numpy as np
 from tqdm import tqdm
 
 from forest_model.evaluation.metrics import MODE_NAMES
 from forest_model.geometry import copy_paste_gravity, n_iou, o_iou
+from forest_model.parallel import OrderedPool
 from forest_model.sim.generate import SimConfig, branch_outcomes, simulate_bin
 from forest_model.stage1.build import Stage1Config, build_sample
 from forest_model.stage1.sample import Sample
@@ -94,14 +93,10 @@ def outcome_spread(seed: int, bins: int, *, n: int = 4, sim: SimConfig | None = 
     if n < 2:
         raise ValueError(f'n: expected >= 2 outcomes per stow, got {n}')
     fn = partial(_bin_spreads, seed=int(seed), n=int(n), sim=sim, stage1=stage1)
-    pool = mp.get_context('spawn').Pool(workers) if workers > 1 else None
-    try:
-        chains: Iterable = pool.imap(fn, range(bins)) if pool else map(fn, range(bins))
+    with OrderedPool(workers) as pool:
+        chains = pool.imap(fn, range(bins))
         return [s for chain in tqdm(chains, total=bins, unit='bin', desc='outcome spread',
                                     disable=not progress) for s in chain]
-    finally:
-        if pool is not None:
-            pool.terminate()
 
 
 def spread_table(spreads: list[StowSpread]) -> dict:

@@ -6,11 +6,11 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import partial
-import multiprocessing as mp
 
 import numpy as np
 from tqdm import tqdm
 
+from forest_model.parallel import OrderedPool
 from forest_model.sim.engines import engine, families_of
 from forest_model.sim.family import draw_cell, family
 from forest_model.sim.planner import plan_intent
@@ -153,13 +153,13 @@ def generate_events(n_events: int, seed: int, *, config: SimConfig = SimConfig()
     t0 = EPOCH_NS + int(seed) % 4096 * 86_400 * 1_000_000_000
     count, next_bin = 0, 0
     fn = partial(simulate_bin, int(seed), config=config)
-    pool = mp.get_context('spawn').Pool(workers) if workers > 1 else None
+    pool = OrderedPool(workers)
     bar = tqdm(total=n_events, unit='event', desc='forest sim', disable=not progress)
     try:
         while count < n_events:
             batch = range(next_bin, next_bin + max(4 * workers, 8))
             next_bin = batch.stop
-            chains = pool.imap(fn, batch) if pool else map(fn, batch)
+            chains = pool.imap(fn, batch)
             for chain in chains:
                 for ev in chain:
                     if count >= n_events:
@@ -174,8 +174,7 @@ def generate_events(n_events: int, seed: int, *, config: SimConfig = SimConfig()
                     break  # the rest of the batch is not needed (nor simulated)
     finally:
         bar.close()
-        if pool is not None:
-            pool.terminate()
+        pool.close()  # waits for the bins still running, cancels the rest
 
 
 def phenomenon_rates(events: list[StowEvent]) -> dict[str, float]:

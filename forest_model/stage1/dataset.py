@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from forest_model.bag import bag_info, iter_events
 from forest_model.errors import ForestError, InvalidInputError
+from forest_model.parallel import OrderedPool
 from forest_model.stage1.build import Stage1Config, build_sample
 from forest_model.stage1.cache import (
     CACHE_VERSION,
@@ -171,16 +172,15 @@ def build_dataset(bags: Sequence[str | os.PathLike], out: str | os.PathLike,
         finally:
             cv2.setNumThreads(threads)
     else:
-        ctx = mp.get_context('spawn')
-        progress_q = ctx.Queue()
-        with ctx.Pool(workers, initializer=_init_worker, initargs=(progress_q,)) as pool:
-            pending = pool.map_async(_process_bag, tasks)
-            while not pending.ready() or not progress_q.empty():
+        progress_q = mp.get_context('spawn').Queue()
+        with OrderedPool(workers, initializer=_init_worker, initargs=(progress_q,)) as pool:
+            pending = pool.submit(_process_bag, tasks)
+            while not all(f.done() for f in pending) or not progress_q.empty():
                 try:
                     bar.update(progress_q.get(timeout=0.2))
                 except queue.Empty:
                     pass
-            results = pending.get()
+            results = [f.result() for f in pending]
     bar.close()
     results.sort(key=lambda r: r['task'])
     shards = [s for r in results for s in r['shards']]
