@@ -20,7 +20,8 @@ DESIGN = REPO / 'docs' / 'design.md'
 #: EXACT names that module alone (the package forest_model is base, its new modules are not).
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ('base', ('forest_model', 'forest_model.types', 'forest_model.errors',
-              'forest_model.settings', 'forest_model.geometry', 'forest_model.checkpoints')),
+              'forest_model.settings', 'forest_model.geometry', 'forest_model.checkpoints',
+              'forest_model.parallel')),
     ('data', ('forest_model.sim', 'forest_model.bag', 'forest_model.stage1',
               'forest_model.armbench')),
     ('model', ('forest_model.world', 'forest_model.dlo')),
