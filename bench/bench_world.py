@@ -6,12 +6,13 @@ bf16 on a CPU with AMX or AVX512-BF16).
 
   .venv/bin/python bench/bench_world.py [--checkpoint PT] [--cache CACHE] [--threads N]
       [--latency-only] [--candidates K ...] [--samples N ...] [--steps T]
-      [--precision fp32 auto bf16]
+      [--precision fp32 auto bf16] [--layouts]
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import statistics
 import time
 
@@ -27,7 +28,7 @@ from forest_model.world.config import preset
 from forest_model.world.diffusion import DiffusionSchedule
 from forest_model.world.dit import ForestDiT
 from forest_model.world.model import WorldModel
-from forest_model.world.placement import PlacementConfig, PlacementNet
+from forest_model.world.placement import FEATURES, PlacementConfig, PlacementNet
 from forest_model.world.precision import (
     FP32,
     PRECISIONS,
@@ -148,6 +149,46 @@ def bench_training(cfg, counts, batch_size: int, steps: int,
     return results
 
 
+def interleaved(fns: dict, rounds: int, repeats: int) -> dict[str, float]:
+    """Median seconds per call of each fn, the fns taking turns round by round (so that a
+    machine whose speed drifts treats them alike)."""
+    per = {name: [] for name in fns}
+    for fn in fns.values():
+        fn()
+    for _ in range(rounds):
+        for name, fn in fns.items():
+            per[name].append(median_time(fn, repeats, warmup=0))
+    return {name: statistics.median(v) for name, v in per.items()}
+
+
+def layout_rows(model: WorldModel, pre, rgb, item, props, args) -> None:
+    """The shipped channels-last convolutions against a copy converted to contiguous NCHW:
+    the VAE decoder and encoder, the placement U-Net and a whole prediction, side by side."""
+    nchw = copy.deepcopy(model)
+    for net in (nchw.vae, nchw.placement):
+        if net is not None:
+            net.to(memory_format=torch.contiguous_format)
+    r = model.config.resolution
+    latents = torch.randn(512, model.config.vae.latent_channels, r // 8, r // 8)
+    masks = torch.rand(32, r, r) > 0.5
+    planes = torch.rand(8, len(FEATURES), r, r)
+    rows = {'VAE decode, 512 latents': lambda m: m.vae.decode(latents),
+            'VAE encode, 32 masks': lambda m: m.vae.encode(masks)}
+    if model.placement is not None:
+        rows['placement U-Net, batch 8'] = lambda m: m.placement(planes)
+    for k in args.candidates:
+        intents = _intents(k)
+        rows[f'predict {k} x {args.samples[-1]} x {args.steps}'] = (
+            lambda m, i=intents: m.predict(pre, rgb, item, props, i, steps=args.steps,
+                                           samples=args.samples[-1]))
+    with torch.no_grad():
+        for name, fn in rows.items():
+            t = interleaved({'nchw': lambda f=fn: f(nchw), 'cl': lambda f=fn: f(model)},
+                            rounds=5, repeats=max(1, args.repeats // 2))
+            print(f'layout, {name}: channels-last (shipped) {t["cl"] * 1e3:.1f} ms, contiguous '
+                  f'NCHW {t["nchw"] * 1e3:.1f} ms ({t["nchw"] / t["cl"]:.2f}x)')
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--checkpoint', help='world checkpoint (default: random cpu preset; '
@@ -170,6 +211,9 @@ def main(argv=None) -> int:
     parser.add_argument('--n-pre', type=int, default=3,
                         help='pre-existing items in the latency request (default 3, the '
                              'median of the sim cache)')
+    parser.add_argument('--layouts', action='store_true',
+                        help='also the convolutions in channels-last (shipped) against '
+                             'contiguous NCHW, interleaved in this process')
     parser.add_argument('--precision', nargs='+', default=['fp32', 'auto'], choices=PRECISIONS,
                         help='latency and training rows at each precision, side by side '
                              '(default fp32 auto)')
@@ -212,6 +256,8 @@ def main(argv=None) -> int:
                       f'{flops / 1e9:.2f} GFLOP -> {rate / 1e9:.1f} GFLOP/s = '
                       f'{100 * rate / peaks["fp32"]:.0f}% of the fp32 matmul peak, '
                       f'{100 * rate / peaks["bf16"]:.0f}% of the bf16 peak')
+    if args.layouts:
+        layout_rows(model, pre, rgb, item, props, args)
     if args.latency_only:
         return 0
     counts = _slot_counts(args.cache)

@@ -27,6 +27,7 @@ import torch.nn.functional as F
 from forest_model.errors import ConfigError
 from forest_model.geometry import copy_paste, copy_paste_gravity
 from forest_model.world.checkpoint import float_state
+from forest_model.world.vae import layout_of
 
 __all__ = ['FEATURES', 'PlacementConfig', 'PlacementNet', 'placement_features',
            'placement_from_dict', 'placement_mask',
@@ -126,12 +127,14 @@ class PlacementNet(nn.Module):
             self.up.append(_block(c + skip, width, g))
             c = width
         self.head = nn.Conv2d(c, 1, 1)
+        self.to(memory_format=torch.channels_last)  # as MaskVAE: faster CPU convolutions
 
     def forward(self, planes: torch.Tensor) -> torch.Tensor:
         b, _, r, _ = planes.shape
         axis = torch.linspace(-1.0, 1.0, r, device=planes.device, dtype=planes.dtype)
         yy, xx = torch.meshgrid(axis, axis, indexing='ij')
         x = torch.cat([planes, xx.expand(b, 1, r, r), yy.expand(b, 1, r, r)], dim=1)
+        x = x.contiguous(memory_format=layout_of(self.down[0][0]))
         skips = []
         for i, block in enumerate(self.down):
             x = block(x)
@@ -144,7 +147,7 @@ class PlacementNet(nn.Module):
             if x.shape[-1] != skip.shape[-1]:
                 x = F.interpolate(x, size=skip.shape[-2:], mode='nearest')
             x = block(torch.cat([x, skip], dim=1))
-        return self.head(x)[:, 0]
+        return self.head(x)[:, 0].contiguous()
 
 
 def project_to_item(prob: np.ndarray, item: np.ndarray) -> np.ndarray | None:

@@ -21,7 +21,14 @@ from forest_model.errors import CheckpointError, ConfigError
 from forest_model.world.checkpoint import FORMAT_VAE, FORMAT_WORLD, float_state, load_checkpoint
 from forest_model.world.config import VAEConfig, WorldConfig
 
-__all__ = ['MaskVAE', 'dice_loss', 'load_vae', 'mask_iou', 'vae_from_state', 'vae_loss']
+__all__ = ['MaskVAE', 'dice_loss', 'layout_of', 'load_vae', 'mask_iou', 'vae_from_state',
+           'vae_loss']
+
+
+def layout_of(conv: nn.Conv2d) -> torch.memory_format:
+    """The memory layout of a convolution's weights (its inputs should share it)."""
+    return (torch.contiguous_format if conv.weight.is_contiguous()
+            else torch.channels_last)
 
 
 class MaskVAE(nn.Module):
@@ -52,16 +59,21 @@ class MaskVAE(nn.Module):
         # Per-channel statistics of the posterior means (set after training).
         self.register_buffer('latent_mean', torch.zeros(c))
         self.register_buffer('latent_std', torch.ones(c))
+        # Channels-last weights, and inputs in the weights' layout: oneDNN's convolutions run
+        # 1.3-1.9x faster on CPU (bench/bench_world.py); loading a state dict keeps it.
+        self.to(memory_format=torch.channels_last)
 
     def posterior(self, masks: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(N, R, R) bool/float masks -> mean, logvar, each (N, c, R/8, R/8)."""
         x = masks.float().unsqueeze(1) * 2 - 1        # (N, 1, R, R) in {-1, 1}
-        mean, logvar = self.encoder(x).chunk(2, dim=1)
+        out = self.encoder(x.contiguous(memory_format=layout_of(self.encoder[2]))).contiguous()
+        mean, logvar = out.chunk(2, dim=1)
         return mean, logvar.clamp(-30.0, 20.0)
 
     def decode_raw(self, z: torch.Tensor) -> torch.Tensor:
         """Unnormalized latents (N, c, h, w) -> mask logits (N, R, R)."""
-        return self.decoder(z).squeeze(1)
+        z = z.contiguous(memory_format=layout_of(self.decoder[0]))
+        return self.decoder(z).squeeze(1).contiguous()
 
     def forward(self, masks: torch.Tensor, generator: torch.Generator | None = None
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
