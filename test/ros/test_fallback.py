@@ -95,15 +95,23 @@ def test_fallback_switches_per_mode_and_back(ros_context, world_checkpoint, samp
     results = {r.stow_id: r for r in m['forest/foresight']}
     scores = {s.stow_id: s for s in m['forest/score']}
     assert set(results) == set(scores) == {e.stow_id for e in events}
+    # The node's own order (one publisher per topic, reliable: received as published). On a
+    # loaded machine a stow's parts can complete after a later stow's, so it need not be the
+    # bag's order, and the fallback state is decided in the node's.
+    published = {r.stow_id: i for i, r in enumerate(m['forest/foresight'])}
+    scored = {s.stow_id: i for i, s in enumerate(m['forest/score'])}
     engine = ForesightEngine.load(world_checkpoint)
     flagged_scores = []
     for mode in StowMode:
-        stows = by_mode[mode]
+        stows = sorted(by_mode[mode], key=lambda e: published[e.stow_id])
         flagged = [FLAG[mode] in results[e.stow_id].model for e in stows]
         # Never before MIN_COUNT scored stows of this mode; from then on (margin 1) always.
-        assert not any(flagged[:MIN_COUNT]), flagged
+        why = (mode.name, flagged,
+               [(r.stow_id, r.model, r.message) for r in m['forest/foresight']],
+               [s.stow_id for s in m['forest/score']], foresight.output()[-4000:])
+        assert not any(flagged[:MIN_COUNT]), why
         first = flagged.index(True)
-        assert all(flagged[first:]), flagged
+        assert all(flagged[first:]), why
         for e in stows[first:]:
             r = results[e.stow_id]
             assert r.success and r.model.startswith('copy-paste+gravity (fallback: ')
@@ -120,7 +128,8 @@ def test_fallback_switches_per_mode_and_back(ros_context, world_checkpoint, samp
             assert results[e.stow_id].model == engine.name and not results[e.stow_id].message
         # The diagnostics' window holds this mode's last WINDOW scores.
         assert diagnostics[f'{mode.name.lower()}_window_count'] == str(min(WINDOW, len(stows)))
-        last = [scores[e.stow_id] for e in stows[-WINDOW:]]
+        last = [scores[e.stow_id]
+                for e in sorted(stows, key=lambda e: scored[e.stow_id])[-WINDOW:]]
         if mode == StowMode.SWEEP_INSERT:
             assert float(diagnostics['sweep_insert_mean_n_iou']) == \
                 round(sum(s.n_iou for s in last) / len(last), 4)
