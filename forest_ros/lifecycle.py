@@ -7,7 +7,11 @@ from collections.abc import Callable
 import sys
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import (
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
 
 from forest_model.errors import ForestError
 
@@ -20,7 +24,8 @@ _WAKE_S = 0.5
 def run_node(name: str, make_node: Callable, argv=None, *, threads: int = 2,
              spin: bool = True) -> int:
     """init -> build node -> spin (or node.run()) -> shut the executor down, close, destroy,
-    shut rclpy down (as ros2/examples does, in ``finally``).
+    shut rclpy down (as ros2/examples does, in ``finally``). ``threads`` is the executor's:
+    1 runs every callback in the spinning thread.
 
     SIGINT and SIGTERM end the spin through rclpy's signal handlers, including the race in
     which the context is shut down while the executor builds its wait set; the node's
@@ -33,7 +38,11 @@ def run_node(name: str, make_node: Callable, argv=None, *, threads: int = 2,
     try:
         node = make_node()
         if spin:
-            executor = MultiThreadedExecutor(num_threads=threads)
+            # One thread: rclpy's SingleThreadedExecutor. A node whose callbacks never wait
+            # needs no more, and rclpy's MultiThreadedExecutor busy-loops while a client writes
+            # to a service server that has died (docs/design.md, "Executors").
+            executor = (SingleThreadedExecutor() if threads == 1
+                        else MultiThreadedExecutor(num_threads=threads))
             executor.add_node(node)
             # executor.spin() waits without a timeout, and in about one shutdown in six on a
             # loaded machine the signal's wake-up of that wait was lost: the context was shut

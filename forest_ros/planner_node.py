@@ -18,6 +18,7 @@ import json
 import sys
 import threading
 import time
+from typing import NamedTuple
 
 from forest_interfaces.msg import PlannerChoice, StowContext
 from forest_interfaces.srv import PredictStow
@@ -43,6 +44,16 @@ _DEADLINE_CHECK_S = 0.1
 _RESOLUTION = 64   # grid on which candidates are laid out (boxes are normalized)
 
 
+class PendingCall(NamedTuple):
+    """A PredictStow call waiting for its answer."""
+
+    context: StowContext
+    intents: list
+    start: float      # time.perf_counter() at the send: the round trip's start
+    complete: float   # time.monotonic() when the stow was complete
+    deadline: float   # time.monotonic() past which the stow is answered without the server
+
+
 class PlannerNode(Node):
     """Proposes candidates, calls PredictStow once per stow, publishes the choice."""
 
@@ -64,7 +75,7 @@ class PlannerNode(Node):
                                          callback_group=self.group)
         self.choice_pub = self.create_publisher(PlannerChoice, 'planner/choice', qos)
         self.create_timer(0.5, self.expire_callback, callback_group=self.group)
-        self._calls: dict = {}   # future -> (context, intents, start, deadline)
+        self._calls: dict = {}   # future -> PendingCall
         self._calls_lock = threading.Lock()
         self.create_timer(_DEADLINE_CHECK_S, self.deadline_callback, callback_group=self.group)
         self.px_per_m = induct_px_per_m(Stage1Config(induct_px_per_m=self._p('induct_px_per_m')))
@@ -106,6 +117,7 @@ class PlannerNode(Node):
             self.get_logger().warning(f'dropped stow at stamp {d.key}: missing {list(d.missing)}')
 
     def plan(self, parts: dict) -> None:
+        complete = time.monotonic()
         context: StowContext = parts['context']
         try:
             pre_rgb = convert.image_to_array(parts['pre_image'], field='pre_image',
@@ -138,31 +150,35 @@ class PlannerNode(Node):
             self._publish_failure(context, 'PredictStow service not available')
             return
         start = time.perf_counter()
+        # the send is outside the lock: a DDS write to a server that just died can take a
+        # while, and the deadline timer must not wait for it
+        future = self.client.call_async(request)
         with self._calls_lock:
-            future = self.client.call_async(request)
-            self._calls[future] = (context, intents, start,
-                                   time.monotonic() + self._p('deadline_s'))
-        future.add_done_callback(self.answer_callback)
+            self._calls[future] = PendingCall(context, intents, start, complete,
+                                              complete + self._p('deadline_s'))
+        future.add_done_callback(self.answer_callback)   # runs at once if already done
 
     def deadline_callback(self) -> None:
         """Answer every call past its deadline with success=false, and forget it."""
         now = time.monotonic()
         with self._calls_lock:
-            late = [(f, c) for f, c in self._calls.items() if c[3] <= now]
+            late = [(f, c) for f, c in self._calls.items() if c.deadline <= now]
             for future, _ in late:
                 del self._calls[future]
-        for future, (context, *_) in late:
+        for future, call in late:
             self.client.remove_pending_request(future)
             future.cancel()
-            self._publish_failure(context, f'PredictStow: no answer within deadline_s = '
-                                  f'{self._p("deadline_s"):g} s')
+            self._publish_failure(call.context, f'PredictStow: no answer within deadline_s = '
+                                  f'{self._p("deadline_s"):g} s (answered '
+                                  f'{time.monotonic() - call.complete:.2f} s after the stow '
+                                  f'was complete)')
 
     def answer_callback(self, future) -> None:
         with self._calls_lock:
             call = self._calls.pop(future, None)
         if call is None or future.cancelled():
             return   # answered already, as past its deadline
-        context, intents, start, _ = call
+        context, intents, start = call.context, call.intents, call.start
         response = future.result()
         if response is None or not response.success:
             why = 'no answer' if response is None else response.message
@@ -217,7 +233,8 @@ class PlannerNode(Node):
 
 
 def main(argv=None) -> int:
-    return run_node('planner_node', PlannerNode, argv, threads=2)
+    # one thread: every callback is short and never waits (calls are asynchronous)
+    return run_node('planner_node', PlannerNode, argv, threads=1)
 
 
 if __name__ == '__main__':

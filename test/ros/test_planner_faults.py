@@ -65,16 +65,24 @@ def test_every_stow_gets_a_choice_within_its_deadline_when_foresight_dies(
             send(i)
         assert collector.spin_until(lambda: set(sent) <= set(choices()),
                                     DEADLINE_S + 2), planner.output()[-3000:]
-        delays = {s: answered[s] - sent[s] for s in sent}
-        print(f'\nplanner/choice delays after the kill (s): '
-              f'{ {s: round(d, 2) for s, d in delays.items() if s != warm and s >= "plan-3"} }')
-        late = {s: d for s, d in delays.items() if d > DEADLINE_S + 1}
-        assert not late, f'answered after deadline + 1 s: {late}\n{planner.output()[-3000:]}'
         by_id = {m.stow_id: m for m in collector.messages['planner/choice']}
         assert all(by_id[f'plan-{i}'].success for i in range(3))
-        failed = [by_id[f'plan-{i}'] for i in range(4, 10)]
+        failed = [by_id[f'plan-{i}'] for i in range(3, 10)]
         assert not any(m.success for m in failed)
-        assert all(m.message for m in failed), [m.message for m in failed]
+        # By the planner's own clock, from the stow being complete: the deadline, its 0.1 s
+        # check, and one DDS write to the server that just died, which can block about 1 s.
+        waited = {m.stow_id: float(m.message.split('(answered ')[1].split(' s after')[0])
+                  for m in failed}
+        # By the sender's clock: the same, plus the way to the planner, which the sender's own
+        # writes to the dead server's topics can hold up for about 1 s as well.
+        delays = {s: answered[s] - sent[s] for s in sent if s != warm and s >= 'plan-3'}
+        print(f'\nafter the kill, planner/choice (s): stow complete -> answer {waited}, '
+              f'sent -> answer { {s: round(d, 2) for s, d in delays.items()} }')
+        log = planner.output()[-3000:]
+        late = {s: w for s, w in waited.items() if w > DEADLINE_S + 1}
+        assert not late, f"answered after deadline + 1 s by the planner's clock: {late}\n{log}"
+        late = {s: d for s, d in delays.items() if d > DEADLINE_S + 2.5}
+        assert not late, f"answered after deadline + 2.5 s by the sender's clock: {late}\n{log}"
         assert planner.running()
     finally:
         collector.close()

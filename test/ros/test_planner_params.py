@@ -15,7 +15,7 @@ from rclpy.parameter import Parameter
 from forest_model.planning import PLANNER_OBJECTIVE, Objective, propose_candidates
 from forest_model.types import StowMode
 from forest_ros import convert
-from forest_ros.planner_node import PlannerNode
+from forest_ros.planner_node import PendingCall, PlannerNode
 
 R = 64
 
@@ -45,8 +45,8 @@ def _answer(node, stow_id, learned, geometric):
                                dlo_m=dl, dlo_geometric_m=dg, confidence=0.5)
                for i, dl, dg in zip(intents, learned, geometric)]
     future = _Answered(PredictStow.Response(success=True, results=results))
-    node._calls[future] = (StowContext(stow_id=stow_id), intents, time.perf_counter(),
-                           time.monotonic() + 5)
+    node._calls[future] = PendingCall(StowContext(stow_id=stow_id), intents, time.perf_counter(),
+                                      time.monotonic(), time.monotonic() + 5)
     node.answer_callback(future)
 
 
