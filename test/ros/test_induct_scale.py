@@ -26,6 +26,7 @@ def test_induct_scale_changes_what_the_node_accepts(ros_context, world_checkpoin
             answers[scale] = node.predict_stow_callback(
                 predict_request(event, 'scale', [event.intent]), PredictStow.Response())
         finally:
+            node.close()   # as run_node does: the inference thread ends
             node.destroy_node()
     assert answers[400.0].success and answers[800.0].success, answers[800.0].message
     # At 800 px/m the same induct pixels are a smaller item than at the default 400.

@@ -14,6 +14,7 @@ def test_sampling_parameters_override_the_checkpoints(ros_context, world_checkpo
     try:
         assert node.policy.sampling(steps=3) == shipped.with_(steps=3)     # all left at default
     finally:
+        node.close()   # as run_node does: the inference thread ends
         node.destroy_node()
     node = ForesightNode(context=ros_context, parameter_overrides=[
         Parameter('direct_strength', value=1.0), Parameter('sweep_strength', value=0.5),
@@ -31,4 +32,5 @@ def test_sampling_parameters_override_the_checkpoints(ros_context, world_checkpo
         assert node.set_parameters([Parameter('snap_iou', value=0.9)])[0].successful
         assert node.policy.sampling().snap_iou == 0.9
     finally:
+        node.close()   # as run_node does: the inference thread ends
         node.destroy_node()
