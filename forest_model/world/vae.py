@@ -66,6 +66,8 @@ class MaskVAE(nn.Module):
     def posterior(self, masks: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(N, R, R) bool/float masks -> mean, logvar, each (N, c, R/8, R/8)."""
         x = masks.float().unsqueeze(1) * 2 - 1        # (N, 1, R, R) in {-1, 1}
+        # the layout read from the second convolution: the first has one input channel, and
+        # its weights are contiguous in either layout
         out = self.encoder(x.contiguous(memory_format=layout_of(self.encoder[2]))).contiguous()
         mean, logvar = out.chunk(2, dim=1)
         return mean, logvar.clamp(-30.0, 20.0)
