@@ -17,9 +17,12 @@ set(msg_files
   "msg/ForesightScore.msg"
   "msg/DloEstimate.msg"
   "msg/PlannerChoice.msg"
+  "msg/BinState.msg"
+  "msg/PodStow.msg"
 )
 set(srv_files
   "srv/PredictStow.srv"
+  "srv/PredictPod.srv"
 )
 
 rosidl_generate_interfaces(${PROJECT_NAME}

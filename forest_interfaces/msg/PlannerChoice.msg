@@ -1,4 +1,4 @@
-# The reference planner's decision for one stow.
+# The reference planner's decision for one stow (/stow/* topics) or one pod stow (/pod/stow).
 std_msgs/Header header
 string stow_id
 
@@ -15,3 +15,10 @@ float32[] candidate_dlo_m
 float32[] candidate_confidence
 # A one-line explanation of the choice.
 string reason
+
+# Pod stows: index into the PodStow's bins of the chosen bin, and its bin_id; for each
+# candidate the index into the PodStow's bins of its bin (as long as candidates). A
+# single-bin stow: chosen_bin 0, bin_id empty, candidate_bin empty.
+uint32 chosen_bin
+string bin_id
+uint32[] candidate_bin
