@@ -7,6 +7,7 @@ from forest_model.bag.reader import (
     bag_info,
     check_message,
     iter_events,
+    iter_pod_stows,
     iter_raw,
     mcap_file,
 )
@@ -26,6 +27,7 @@ __all__ = [
     'find_msg_dir',
     'forest_typestore',
     'iter_events',
+    'iter_pod_stows',
     'iter_raw',
     'mcap_file',
     'recover',

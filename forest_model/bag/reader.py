@@ -21,16 +21,25 @@ from mcap.stream_reader import StreamReader
 from rosbags.rosbag2 import Reader
 from rosbags.rosbag2.errors import ReaderError
 
-from forest_model.bag.schema import TOPICS, event_from_messages, image_from_msg, stamp_of
+from forest_model.bag.schema import (
+    EVENT_TOPICS,
+    TOPICS,
+    PodStowRecord,
+    event_from_messages,
+    image_from_msg,
+    pod_stow_from_message,
+    stamp_of,
+)
 from forest_model.bag.typestore import forest_typestore
 from forest_model.errors import BagFormatError
 from forest_model.types import StowEvent
 
 __all__ = ['BagInfo', 'RawMessage', 'SkipReport', 'Skipped', 'bag_info', 'check_message',
-           'iter_events', 'iter_raw', 'mcap_file']
+           'iter_events', 'iter_pod_stows', 'iter_raw', 'mcap_file']
 
 RawMessage = tuple[str, str, bytes, int]  # topic, msgtype, cdr bytes, log time ns
-_SCHEMA_TOPICS = frozenset(t.name for t in TOPICS.values())
+_SCHEMA_TOPICS = frozenset(EVENT_TOPICS)
+_POD = TOPICS['pod_stow']
 _IMAGE = 'sensor_msgs/msg/Image'
 #: Skipped messages logged one by one per read; beyond, only the total at the end.
 LOGGED_SKIPS = 20
@@ -210,6 +219,27 @@ def iter_events(path: str | os.PathLike, *, skipped: list[Skipped] | None = None
     report.close()
 
 
+def iter_pod_stows(path: str | os.PathLike, *, skipped: list[Skipped] | None = None
+                   ) -> Iterator[PodStowRecord]:
+    """Stream the pod stows (/pod/stow) of a bag in log-time order (none when it has none).
+    A message that does not decode, or whose images do not, is skipped as iter_events skips
+    (appended to ``skipped``, logged)."""
+    store = forest_typestore()
+    report = SkipReport(path, skipped)
+    for topic, msgtype, data, log_time in iter_raw(path):
+        if topic != _POD.name:
+            continue
+        msg, reason, stamp = check_message(store, topic, msgtype, data)
+        if msg is not None:
+            try:
+                yield pod_stow_from_message(msg)
+                continue
+            except (BagFormatError, ValueError) as exc:
+                reason = str(exc)
+        report.add(Skipped(topic, stamp, log_time, reason))
+    report.close()
+
+
 @dataclass(frozen=True)
 class BagInfo:
     """Summary of a bag."""
@@ -221,10 +251,11 @@ class BagInfo:
     start_ns: int
     end_ns: int
     recovered: bool  # read without metadata.yaml / MCAP summary
+    pod_stows: int = 0   # messages on /pod/stow
 
 
 def bag_info(path: str | os.PathLike) -> BagInfo:
-    """Count messages per topic and events (messages on /stow/context) of a bag."""
+    """Count messages per topic, events (messages on /stow/context) and pod stows of a bag."""
     path = Path(path)
     reader = _rosbags_reader(path)
     counts: dict[str, list] = {}
@@ -245,4 +276,4 @@ def bag_info(path: str | os.PathLike) -> BagInfo:
     topics = {k: (v[0], int(v[1])) for k, v in sorted(counts.items())}
     return BagInfo(str(path), sum(v[1] for v in topics.values()),
                    topics.get(TOPICS['context'].name, ('', 0))[1], topics, int(start), int(end),
-                   reader is None)
+                   reader is None, topics.get(_POD.name, ('', 0))[1])

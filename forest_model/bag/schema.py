@@ -22,16 +22,21 @@ from forest_model.types import (
 
 __all__ = [
     'BIN_FRAME',
+    'EVENT_TOPICS',
     'INDUCT_FRAME',
     'POST_PHASE_TOPICS',
     'PRE_PHASE_TOPICS',
     'STOW_DURATION_NS',
     'TOPICS',
+    'PodBin',
+    'PodStowRecord',
     'Topic',
     'event_from_messages',
     'event_to_messages',
     'image_from_msg',
     'image_to_msg',
+    'pod_stow_from_message',
+    'pod_stow_to_message',
     'stamp_of',
 ]
 
@@ -50,9 +55,12 @@ class Topic:
     name: str
     msgtype: str
     post_phase: bool
+    #: a part of a stow event (iter_events); False: a topic of its own (pod stows)
+    event: bool = True
 
 
-#: The contract (bags/README.md): key -> topic.
+#: The contract (bags/README.md): key -> topic. '/pod/stow' is optional: a bag without it
+#: reads as before; its messages are no part of any stow event.
 TOPICS: dict[str, Topic] = {
     'context': Topic('/stow/context', 'forest_interfaces/msg/StowContext', False),
     'pre_image': Topic('/stow/pre/image', _IMAGE, False),
@@ -62,10 +70,13 @@ TOPICS: dict[str, Topic] = {
     'post_masks': Topic('/stow/post/masks', _IMAGE, True),
     'outcome': Topic('/stow/outcome', 'forest_interfaces/msg/StowOutcome', True),
     'ground_truth': Topic('/stow/ground_truth', 'forest_interfaces/msg/StowGroundTruth', True),
+    'pod_stow': Topic('/pod/stow', 'forest_interfaces/msg/PodStow', False, event=False),
 }
-PRE_PHASE_TOPICS = tuple(t.name for t in TOPICS.values() if not t.post_phase)
+#: the topics of a stow event.
+EVENT_TOPICS = tuple(t.name for t in TOPICS.values() if t.event)
+PRE_PHASE_TOPICS = tuple(t.name for t in TOPICS.values() if t.event and not t.post_phase)
 POST_PHASE_TOPICS = tuple(t.name for t in TOPICS.values() if t.post_phase)
-_KEY_OF = {t.name: k for k, t in TOPICS.items()}
+_KEY_OF = {t.name: k for k, t in TOPICS.items() if t.event}
 
 
 def _header(store, stamp_ns: int, frame_id: str):
@@ -175,3 +186,58 @@ def event_from_messages(msgs: dict[str, Any]) -> StowEvent:
         lo_before_m=float(outcome.lo_before_m) if outcome is not None else float('nan'),
         lo_after_m=float(outcome.lo_after_m) if outcome is not None else float('nan'),
         ground_truth=gt)
+
+
+@dataclass
+class PodBin:
+    """One bin of a pod stow, as its camera sees it before the stow."""
+
+    bin_id: str
+    pre_rgb: np.ndarray        # (H, W, 3) uint8
+    pre_labels: np.ndarray     # (H, W) uint16
+    bin_width_m: float
+    bin_height_m: float
+
+
+@dataclass
+class PodStowRecord:
+    """One item to stow into one of a pod's bins (a /pod/stow message)."""
+
+    stow_id: str
+    pod_id: str
+    stamp_ns: int
+    induct_rgb: np.ndarray     # (h, w, 3) uint8
+    props: ItemProps
+    bins: list[PodBin]
+
+
+def pod_stow_to_message(store: Any, pod: PodStowRecord) -> tuple[str, str, Any, int]:
+    """(topic, msgtype, message, log_time_ns) of one pod stow (log time = its stamp)."""
+    t = store.types
+    stamp = int(pod.stamp_ns)
+    bins = [t['forest_interfaces/msg/BinState'](
+        bin_id=b.bin_id, pre_image=image_to_msg(store, b.pre_rgb, stamp, BIN_FRAME),
+        pre_masks=image_to_msg(store, b.pre_labels, stamp, BIN_FRAME),
+        bin_width_m=float(b.bin_width_m), bin_height_m=float(b.bin_height_m))
+        for b in pod.bins]
+    item = t['forest_interfaces/msg/ItemProperties'](
+        **{n: bool(getattr(pod.props, n)) for n in PROPERTY_NAMES})
+    topic = TOPICS['pod_stow']
+    msg = t[topic.msgtype](
+        header=_header(store, stamp, BIN_FRAME), stow_id=pod.stow_id, pod_id=pod.pod_id,
+        induct_image=image_to_msg(store, pod.induct_rgb, stamp, INDUCT_FRAME), item=item,
+        bins=bins)
+    return topic.name, topic.msgtype, msg, stamp
+
+
+def pod_stow_from_message(msg: Any) -> PodStowRecord:
+    """Inverse of pod_stow_to_message; BagFormatError naming the topic and field."""
+    name = TOPICS['pod_stow'].name
+    bins = [PodBin(b.bin_id, image_from_msg(b.pre_image, f'{name} bins[{i}].pre_image'),
+                   image_from_msg(b.pre_masks, f'{name} bins[{i}].pre_masks'),
+                   float(b.bin_width_m), float(b.bin_height_m))
+            for i, b in enumerate(msg.bins)]
+    return PodStowRecord(
+        stow_id=msg.stow_id, pod_id=msg.pod_id, stamp_ns=stamp_of(msg),
+        induct_rgb=image_from_msg(msg.induct_image, f'{name} induct_image'),
+        props=ItemProps(**{n: bool(getattr(msg.item, n)) for n in PROPERTY_NAMES}), bins=bins)

@@ -17,7 +17,12 @@ from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
 from rosbags.rosbag2.errors import WriterError
 
-from forest_model.bag.schema import STOW_DURATION_NS, event_to_messages
+from forest_model.bag.schema import (
+    STOW_DURATION_NS,
+    PodStowRecord,
+    event_to_messages,
+    pod_stow_to_message,
+)
 from forest_model.bag.typestore import forest_typestore
 from forest_model.errors import BagFormatError
 from forest_model.types import StowEvent
@@ -76,6 +81,11 @@ class BagWriter:
                 self._store, event, duration_ns=self.duration_ns):
             self.write_raw(topic, msgtype, self._store.serialize_cdr(msg, msgtype), log_time)
         self.events_written += 1
+
+    def write_pod_stow(self, pod: PodStowRecord) -> None:
+        """Write one pod stow on /pod/stow, at its stamp."""
+        topic, msgtype, msg, log_time = pod_stow_to_message(self._store, pod)
+        self.write_raw(topic, msgtype, self._store.serialize_cdr(msg, msgtype), log_time)
 
     def flush(self) -> None:
         """End the current MCAP chunk and sync it to disk, so that it survives a crash."""

@@ -21,6 +21,7 @@ import numpy as np
 from forest_model.errors import ConfigError, ForestError, InvalidInputError
 from forest_model.online.engine import Foresight, ForesightEngine, SelfScore, StowQuery
 from forest_model.online.fallback import FALLBACK_MODEL, FallbackMonitor, FallbackRule, mode_name
+from forest_model.online.pod_inputs import PodGroups, group_by_bin
 from forest_model.settings import check, override, setting
 from forest_model.types import StowIntent, StowMode
 from forest_model.world.sampling import SamplingConfig
@@ -33,6 +34,8 @@ class RequestLimits:
     """What one request may ask of a node."""
 
     max_candidates: int = setting(16, 'largest K accepted by PredictStow', low=1, high=64)
+    max_pod_candidates: int = setting(64, 'largest number of candidates over all bins '
+                                      'accepted by PredictPod', low=1, high=512)
     max_work: int = setting(3200, 'work budget of one prediction: K candidates x samples x '
                             'steps (the planner default 8 x 4 x 2 = 64, the topic default '
                             '1 x 16 x 10 = 160); larger requests are refused with '
@@ -45,6 +48,11 @@ class RequestLimits:
 
     def __post_init__(self) -> None:
         check(self)
+
+
+def _slots(pre_labels: np.ndarray) -> int:
+    """Slots of a prediction on this label image: its items and the new one."""
+    return int(np.count_nonzero(np.bincount(pre_labels.ravel())[1:])) + 1
 
 
 @dataclass
@@ -133,19 +141,53 @@ class ServingPolicy:
         if not 1 <= k <= self.limits.max_candidates:
             raise InvalidInputError(f'candidates: K = {k}, expected 1 to '
                                     f'{self.limits.max_candidates}')
-        try:
-            sampling = self.sampling(steps=int(steps) or defaults.steps,
-                                     samples=int(samples) or defaults.samples,
-                                     seed=int(seed) if seed >= 0 else defaults.seed)
-        except ConfigError as exc:
-            raise InvalidInputError(str(exc)) from exc
+        sampling = self._requested(steps, samples, seed, defaults)
         self.check_work(k, sampling.samples, sampling.steps)
         return sampling
+
+    def _requested(self, steps: int, samples: int, seed: int,
+                   defaults: SamplingConfig) -> SamplingConfig:
+        """A request's steps, samples and seed (0, 0 and < 0: defaults'), checked."""
+        try:
+            return self.sampling(steps=int(steps) or defaults.steps,
+                                 samples=int(samples) or defaults.samples,
+                                 seed=int(seed) if seed >= 0 else defaults.seed)
+        except ConfigError as exc:
+            raise InvalidInputError(str(exc)) from exc
+
+    def pod_request(self, n_bins: int, candidate_bin: Sequence[int],
+                    intents: Sequence[StowIntent], *, steps: int, samples: int, seed: int,
+                    defaults: SamplingConfig) -> tuple[PodGroups, SamplingConfig]:
+        """A PredictPod request's candidates grouped by bin, and its sampling (as
+        ``request``'s; the work budget counts every candidate of every bin)."""
+        groups = group_by_bin(intents, candidate_bin, n_bins,
+                              max_candidates=self.limits.max_pod_candidates)
+        sampling = self._requested(steps, samples, seed, defaults)
+        self.check_work(len(intents), sampling.samples, sampling.steps)
+        return groups, sampling
+
+    def answer_pod(self, queries: Sequence[StowQuery], groups: PodGroups,
+                   sampling: SamplingConfig, *,
+                   hold: AbstractContextManager | None = None) -> list[Foresight]:
+        """FOREST's prediction of every candidate of a pod request in one batched call
+        (groups' queries in order), in request order. A pod request is never answered from
+        copy-paste + gravity."""
+        if len(queries) != len(groups.bins):
+            raise InvalidInputError(f'answer_pod: {len(queries)} queries for '
+                                    f'{len(groups.bins)} bins')
+        mb = sum(len(i) * (_slots(q.pre_labels) + 6) * q.pre_labels.size
+                 for q, i in zip(queries, groups.intents)) / 1e6
+        if mb > self.limits.max_response_mb:
+            raise InvalidInputError(f'response: {mb:.0f} MB over all bins exceeds '
+                                    f'max_response_mb = {self.limits.max_response_mb}')
+        with hold or nullcontext():
+            results = self.engine.predict_pod(queries, groups.intents, sampling=sampling)
+        return groups.in_request_order(results)
 
     def check_response(self, k: int, pre_labels: np.ndarray) -> None:
         """InvalidInputError when K results at the size of pre_labels exceed max_response_mb
         (slot masks, label image (2 bytes), probability (4) per pixel)."""
-        slots = int(np.count_nonzero(np.bincount(pre_labels.ravel())[1:])) + 1
+        slots = _slots(pre_labels)
         mb = k * (slots + 6) * pre_labels.size / 1e6
         if mb > self.limits.max_response_mb:
             raise InvalidInputError(f'response: K = {k} x {slots} slots x {pre_labels.size} '

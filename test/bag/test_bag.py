@@ -44,7 +44,7 @@ def test_round_trip(events, tmp_path):
         _same(a, b)
     info = bag_info(tmp_path / 'b')
     assert info.events == len(events) and not info.recovered
-    assert set(info.topics) == {t.name for t in TOPICS.values()}
+    assert set(info.topics) == {t.name for t in TOPICS.values() if t.event}
     times = [t for *_, t in iter_raw(tmp_path / 'b')]
     assert times == sorted(times)
 
@@ -178,3 +178,23 @@ def test_an_out_of_range_placement_box_costs_only_its_event(events, tmp_path):
     assert len(skipped) == 1 and 'placement_box' in str(skipped[0])
     assert main(['eval', '--bags', str(bag), '--out', str(tmp_path / 'eval'), '--no-dlo',
                  '--qualitative', '0']) == 0
+
+
+def test_pod_stows_round_trip_beside_events(events, tmp_path):
+    from forest_model.bag import iter_pod_stows
+    from forest_model.bag.schema import PodBin, PodStowRecord
+
+    e = events[0]
+    pod = PodStowRecord('pod-s', 'pod-1', e.stamp_ns + 1, e.induct_rgb, e.props,
+                        [PodBin('b0', e.pre_rgb, e.pre_labels, e.bin_width_m, e.bin_height_m)])
+    with BagWriter(tmp_path / 'b') as w:
+        for ev in events:
+            w.write_event(ev)
+        w.write_pod_stow(pod)
+    assert len(list(iter_events(tmp_path / 'b'))) == len(events)   # events read unchanged
+    back = list(iter_pod_stows(tmp_path / 'b'))
+    assert [p.stow_id for p in back] == ['pod-s'] and back[0].stamp_ns == pod.stamp_ns
+    assert np.array_equal(back[0].bins[0].pre_labels, e.pre_labels)
+    assert np.array_equal(back[0].induct_rgb, e.induct_rgb) and back[0].props == e.props
+    info = bag_info(tmp_path / 'b')
+    assert info.events == len(events) and info.pod_stows == 1
