@@ -17,6 +17,7 @@ foresight_node:
     torch_threads: 0
     precision: auto
     max_candidates: 16
+    max_pod_candidates: 64
     sync_timeout_s: 5.0
     max_pending: 32
     max_backlog: 64
@@ -26,6 +27,7 @@ foresight_node:
     queue_depth: 100
     image_qos: reliable
     service_name: forest/predict_stow
+    pod_service_name: forest/predict_pod
     record_path: ''
     overlay_dir: ''
     status_period_s: 2.0
@@ -41,6 +43,7 @@ foresight_node:
 planner_node:
   ros__parameters:
     service_name: forest/predict_stow
+    pod_service_name: forest/predict_pod
     positions: 5
     induct_px_per_m: 400.0
     induct_threshold: 40.0
@@ -50,6 +53,8 @@ planner_node:
     objective: geometric
     confidence_weight: 0.02
     sweep_cost_m: 0.0
+    item_width_min_m: 0.015
+    item_width_max_m: 0.3
     deadline_s: 5.0
     sync_timeout_s: 5.0
     choices_path: ''

@@ -1,9 +1,11 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""bag_replay: publishes an ARMBench-as-bag file onto the /stow topics at a chosen rate.
+"""bag_replay: publishes an ARMBench-as-bag file onto the /stow topics (and the pod stows of
+a bag that has them onto /pod/stow) at a chosen rate.
 
 Messages go out in log-time order as the recorded CDR bytes (no re-serialization), with the
-log-time axis scaled so that stow events start at ``rate`` per second; the post-stow topics of
-an event follow its pre-stow topics after the proportionally scaled stow duration.
+log-time axis scaled so that stow events (and pod stows) start at ``rate`` per second; the
+post-stow topics of an event follow its pre-stow topics after the proportionally scaled stow
+duration. Only the schema topics the bag holds get a publisher.
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from forest_ros.lifecycle import run_node
 from forest_ros.params import declare_parameters
 
 _CONTEXT = TOPICS['context'].name
+#: the topics whose messages start an event (stow events, pod stows).
+_STARTS = (_CONTEXT, TOPICS['pod_stow'].name)
 
 
 def message_class(msgtype: str):
@@ -43,7 +47,9 @@ class BagReplay(Node):
         self.qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         self.pubs = {}
         for topic in TOPICS.values():
-            if not self.get_parameter('include_post').value and topic.name in POST_PHASE_TOPICS:
+            if topic.name not in self.info.topics or (
+                    not self.get_parameter('include_post').value
+                    and topic.name in POST_PHASE_TOPICS):
                 continue
             self.pubs[topic.name] = self.create_publisher(message_class(topic.msgtype),
                                                           topic.name.lstrip('/'), self.qos)
@@ -63,7 +69,7 @@ class BagReplay(Node):
 
     def run(self) -> int:
         log = self.get_logger()
-        n_events = self.info.events
+        n_events = self.info.events + self.info.pod_stows
         max_events = self.get_parameter('max_events').value or n_events
         rate = float(self.get_parameter('rate').value)
         duration_s = (self.info.end_ns - self.info.start_ns) / 1e9
@@ -81,7 +87,7 @@ class BagReplay(Node):
             pub = self.pubs.get(topic)
             if pub is None:
                 continue
-            if topic == _CONTEXT:
+            if topic in _STARTS:
                 if sent >= max_events:
                     break
                 sent += 1

@@ -1,10 +1,9 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""foresight_node: predicts post-stow bin states, serves PredictStow, scores itself online.
-
-Subscriptions and timers (reentrant group) only decode, validate and file parts
-(online.tracker); complete topic stows go to a bounded backlog served by one inference worker.
-PredictStow has its own callback group and takes the model before queued topic work
-(PriorityGate). What is answered, how and within which limits is online.policy's.
+"""foresight_node: predicts post-stow bin states, serves PredictStow and PredictPod
+(pod_service), scores itself online. Subscriptions and timers (reentrant group) only decode,
+validate and file parts (online.tracker); complete topic stows go to a bounded backlog served
+by one inference worker. Each service has its own callback group and takes the model before
+queued topic work (PriorityGate). What is answered and within which limits: online.policy.
 """
 
 from __future__ import annotations
@@ -39,6 +38,7 @@ from forest_ros.params import (
     policy_settings,
     validate_parameter,
 )
+from forest_ros.pod_service import PodService
 
 _MSG_CLASSES = {'forest_interfaces/msg/StowContext': StowContext,
                 'forest_interfaces/msg/StowOutcome': StowOutcome,
@@ -80,6 +80,7 @@ class ForesightNode(Node):
                 callback_group=io, raw=True)
         self.create_service(PredictStow, p('service_name'), self.predict_stow_callback,
                             callback_group=MutuallyExclusiveCallbackGroup())
+        PodService(self).serve(p('pod_service_name'))
         self.create_timer(0.25, self.expire_callback, callback_group=io)
         self.create_timer(p('status_period_s'), self.status_callback, callback_group=io)
         self.add_on_set_parameters_callback(self.parameters_callback)

@@ -78,6 +78,7 @@ class ForesightNodeSettings:
     image_qos: str = setting('reliable', 'QoS of image topics',
                              choices=('reliable', 'sensor_data'))
     service_name: str = setting('forest/predict_stow', 'name of the PredictStow service')
+    pod_service_name: str = setting('forest/predict_pod', 'name of the PredictPod service')
     record_path: str = setting('', 'record every observed stow and prediction to this MCAP '
                                "bag directory ('' = off)")
     overlay_dir: str = setting('', "also write each overlay as PNG into this folder ('' = "
@@ -100,6 +101,8 @@ class PlannerNodeSettings:
     """planner_node's own settings."""
 
     service_name: str = setting('forest/predict_stow', 'PredictStow service to call')
+    pod_service_name: str = setting('forest/predict_pod', 'PredictPod service to call (pod '
+                                    'stows)')
     deadline_s: float = setting(5.0, 'deadline of every PredictStow call, from the stow being '
                                 'complete; past it (or at once when the service is not '
                                 'available) the stow gets a planner/choice with success=false '
@@ -156,11 +159,11 @@ SOURCES: dict[str, tuple[Source, ...]] = {
                       for n in ('steps', 'samples', 'seed')}),
         Source(ForesightNodeSettings, ('torch_threads',), read_only=True),
         Source(PrecisionSettings, read_only=True),
-        Source(RequestLimits, ('max_candidates',)),
+        Source(RequestLimits, ('max_candidates', 'max_pod_candidates')),
         Source(ForesightNodeSettings, ('sync_timeout_s', 'max_pending', 'max_backlog')),
         Source(RequestLimits, ('max_work', 'max_image_pixels', 'max_response_mb')),
         Source(ForesightNodeSettings, ('queue_depth', 'image_qos', 'service_name',
-                                       'record_path'), read_only=True),
+                                       'pod_service_name', 'record_path'), read_only=True),
         Source(ForesightNodeSettings, ('overlay_dir',)),
         Source(ForesightNodeSettings, ('status_period_s',), read_only=True),
         Source(ForesightNodeSettings, ('default_bin_width_m', 'default_bin_height_m')),
@@ -169,7 +172,7 @@ SOURCES: dict[str, tuple[Source, ...]] = {
         Source(FallbackRule, prefix='fallback_'),
     ),
     'planner': (
-        Source(PlannerNodeSettings, ('service_name',), read_only=True),
+        Source(PlannerNodeSettings, ('service_name', 'pod_service_name'), read_only=True),
         Source(PlannerConfig, ('positions',)),
         _INDUCT,
         Source(PlannerConfig, ('sweeps', 'steps', 'samples')),

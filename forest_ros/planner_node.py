@@ -7,9 +7,14 @@ them, picks the best under its objective (``forest_model.planning.Objective`` fr
 parameters ``objective``, ``confidence_weight`` and ``sweep_cost_m``: the learned or geometric
 predicted DLO, plus confidence, less a cost per sweep) and publishes its choice with a reason.
 
-Every stow gets exactly one planner/choice: a choice, or success=false with the reason (cannot
-plan, service not available, PredictStow failed, or no answer within ``deadline_s``). Calls are
-asynchronous; a timer answers the ones past their deadline, so no callback ever waits.
+Pod mode: for each PodStow on pod/stow (one item, several bins) it proposes the candidates of
+every bin (a bin that cannot be planned is skipped, its reason logged), calls PredictPod once
+with all of them and picks the bin and the intent (``planning.choose_pod``; pod_planner).
+
+Every stow and pod stow gets exactly one planner/choice: a choice, or success=false with the
+reason (cannot plan, service not available, the call failed, or no answer within
+``deadline_s``). Calls are asynchronous; a timer answers the ones past their deadline, so no
+callback ever waits.
 """
 
 from __future__ import annotations
@@ -20,8 +25,8 @@ import threading
 import time
 from typing import NamedTuple
 
-from forest_interfaces.msg import PlannerChoice, StowContext
-from forest_interfaces.srv import PredictStow
+from forest_interfaces.msg import PlannerChoice, PodStow, StowContext
+from forest_interfaces.srv import PredictPod, PredictStow
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
@@ -31,27 +36,29 @@ from sensor_msgs.msg import Image
 
 from forest_model.bag.schema import TOPICS
 from forest_model.errors import ForestError, InvalidInputError
+from forest_model.online.pod_inputs import propose_for_bin
 from forest_model.online.sync import EventSynchronizer
-from forest_model.planning import Objective, choose, propose_candidates
-from forest_model.stage1.build import Stage1Config, induct_px_per_m, prepare_pre_state
-from forest_model.stage1.canonical import item_mask_from_induct
+from forest_model.planning import Objective, choose
+from forest_model.stage1.build import Stage1Config, induct_px_per_m
 from forest_ros import convert
 from forest_ros.lifecycle import run_node
 from forest_ros.params import declare_parameters, setting_values, validate_parameter
+from forest_ros.pod_planner import PodPlan, plan_pod, pod_choice, pod_request
 
 PARTS = ('context', 'pre_image', 'pre_masks', 'induct_image')
 _DEADLINE_CHECK_S = 0.1
-_RESOLUTION = 64   # grid on which candidates are laid out (boxes are normalized)
 
 
 class PendingCall(NamedTuple):
-    """A PredictStow call waiting for its answer."""
+    """A PredictStow (or PredictPod) call waiting for its answer."""
 
-    context: StowContext
+    context: StowContext | PodStow
     intents: list
     start: float      # time.perf_counter() at the send: the round trip's start
     complete: float   # time.monotonic() when the stow was complete
     deadline: float   # time.monotonic() past which the stow is answered without the server
+    client: object = None        # the client it was sent with (None: the PredictStow one)
+    pod: PodPlan | None = None   # a pod stow's plan
 
 
 class PlannerNode(Node):
@@ -71,8 +78,12 @@ class PlannerNode(Node):
                                      lambda data, part=part, cls=cls:
                                      self.part_callback(part, cls, data), qos,
                                      callback_group=self.group, raw=True)
+        self.create_subscription(PodStow, TOPICS['pod_stow'].name.lstrip('/'),
+                                 self.pod_callback, qos, callback_group=self.group, raw=True)
         self.client = self.create_client(PredictStow, self._p('service_name'),
                                          callback_group=self.group)
+        self.pod_client = self.create_client(PredictPod, self._p('pod_service_name'),
+                                             callback_group=self.group)
         self.choice_pub = self.create_publisher(PlannerChoice, 'planner/choice', qos)
         self.create_timer(0.5, self.expire_callback, callback_group=self.group)
         self._calls: dict = {}   # future -> PendingCall
@@ -126,14 +137,11 @@ class PlannerNode(Node):
                                             encodings=('mono16', 'mono8'))
             induct = convert.image_to_array(parts['induct_image'], field='induct_image',
                                             encodings=('rgb8', 'bgr8'))
-            pre_slots, _ = prepare_pre_state(pre_rgb, labels, _RESOLUTION)
-            item = item_mask_from_induct(induct, induct_px_per_m=self.px_per_m,
-                                         threshold=self._p('induct_threshold'),
-                                         bin_width_m=context.bin_width_m,
-                                         bin_height_m=context.bin_height_m,
-                                         resolution=_RESOLUTION)
-            intents = propose_candidates(pre_slots, item, positions=self._p('positions'),
-                                         sweeps=self._p('sweeps'))
+            intents = propose_for_bin(pre_rgb, labels, induct, induct_px_per_m=self.px_per_m,
+                                      threshold=self._p('induct_threshold'),
+                                      bin_width_m=context.bin_width_m,
+                                      bin_height_m=context.bin_height_m,
+                                      positions=self._p('positions'), sweeps=self._p('sweeps'))
         except ForestError as exc:
             self._publish_failure(context, f'cannot plan: {exc}')
             return
@@ -146,16 +154,40 @@ class PlannerNode(Node):
                                       steps=self._p('steps'), samples=self._p('samples'),
                                       seed=0)
         request.candidates = [convert.intent_to_msg(i) for i in intents]
-        if not self.client.service_is_ready():
-            self._publish_failure(context, 'PredictStow service not available')
+        self._send(self.client, request, context, intents, complete)
+
+    def pod_callback(self, data: bytes) -> None:
+        """A pod stow: plan every bin, one PredictPod call (bad bytes: a warning)."""
+        try:
+            msg = convert.decode_message(data, PodStow, topic=TOPICS['pod_stow'].name)
+        except InvalidInputError as exc:
+            self.get_logger().warning(str(exc))
+            return
+        complete = time.monotonic()
+        try:
+            plan = plan_pod(msg, induct_px_per_m=self.px_per_m,
+                            threshold=self._p('induct_threshold'),
+                            positions=self._p('positions'), sweeps=self._p('sweeps'))
+        except ForestError as exc:
+            self._publish_failure(msg, f'cannot plan: {exc}')
+            return
+        for why in plan.skipped:
+            self.get_logger().warning(f'{msg.stow_id}: skipped {why}')
+        request = pod_request(plan, steps=self._p('steps'), samples=self._p('samples'))
+        self._send(self.pod_client, request, msg, plan.intents, complete, plan)
+
+    def _send(self, client, request, context, intents, complete: float,
+              pod: PodPlan | None = None) -> None:
+        if not client.service_is_ready():
+            self._publish_failure(context, f'{client.srv_type.__name__} service not available')
             return
         start = time.perf_counter()
         # the send is outside the lock: a DDS write to a server that just died can take a
         # while, and the deadline timer must not wait for it
-        future = self.client.call_async(request)
+        future = client.call_async(request)
         with self._calls_lock:
             self._calls[future] = PendingCall(context, intents, start, complete,
-                                              complete + self._p('deadline_s'))
+                                              complete + self._p('deadline_s'), client, pod)
         future.add_done_callback(self.answer_callback)   # runs at once if already done
 
     def deadline_callback(self) -> None:
@@ -166,9 +198,11 @@ class PlannerNode(Node):
             for future, _ in late:
                 del self._calls[future]
         for future, call in late:
-            self.client.remove_pending_request(future)
+            client = call.client or self.client
+            client.remove_pending_request(future)
             future.cancel()
-            self._publish_failure(call.context, f'PredictStow: no answer within deadline_s = '
+            self._publish_failure(call.context, f'{client.srv_type.__name__}: no answer '
+                                  f'within deadline_s = '
                                   f'{self._p("deadline_s"):g} s (answered '
                                   f'{time.monotonic() - call.complete:.2f} s after the stow '
                                   f'was complete)')
@@ -182,8 +216,11 @@ class PlannerNode(Node):
         response = future.result()
         if response is None or not response.success:
             why = 'no answer' if response is None else response.message
-            self._publish_failure(context, f'PredictStow failed: {why}')
+            name = (call.client or self.client).srv_type.__name__
+            self._publish_failure(context, f'{name} failed: {why}')
             return
+        if call.pod is not None:
+            return self._answer_pod(call, response)
         dlo = [r.dlo_m for r in response.results]
         geometric = [r.dlo_geometric_m for r in response.results]
         conf = [r.confidence for r in response.results]
@@ -213,6 +250,19 @@ class PlannerNode(Node):
                           'round_trip_ms': round_trip_ms, 'reason': choice.reason})
         self.planned += 1
         self.get_logger().info(f'{context.stow_id}: {choice.reason}')
+
+    def _answer_pod(self, call: PendingCall, response) -> None:
+        try:
+            msg, record = pod_choice(call.pod, response, self.objective())
+        except ForestError as exc:
+            self._publish_failure(call.context, str(exc))
+            return
+        record['round_trip_ms'] = round_trip_ms = (time.perf_counter() - call.start) * 1e3
+        msg.message = f'round trip {round_trip_ms:.0f} ms'
+        self.choice_pub.publish(msg)
+        self._log_choice(record)
+        self.planned += 1
+        self.get_logger().info(f'{msg.stow_id}: {msg.reason}')
 
     def _log_choice(self, record: dict) -> None:
         if self._choices is not None:
