@@ -15,11 +15,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from forest_model.errors import InvalidInputError
+from forest_model.geometry import capacity_from_masks
 from forest_model.settings import check, setting
 from forest_model.types import StowIntent, StowMode
 
 __all__ = ['DLO_SOURCES', 'PLANNER', 'PLANNER_OBJECTIVE', 'Choice', 'Objective',
-           'PlannerConfig', 'choose', 'free_gaps',
+           'PlannerConfig', 'PodChoice', 'choose', 'choose_pod', 'free_gaps',
            'propose_candidates']
 
 
@@ -94,9 +95,10 @@ def propose_candidates(pre_slots: np.ndarray, item: np.ndarray, *, positions: in
     return out
 
 
-#: The DLO an objective ranks by: the learned DLO predictor's on the predicted masks, or the
-#: geometric LO change of the predicted masks.
-DLO_SOURCES = ('learned', 'geometric')
+#: The DLO an objective ranks by: the learned DLO predictor's on the predicted masks, the
+#: geometric LO change of the predicted masks, or their change of capacity LO (the free gaps
+#: weighted by the share of the catalogue's items that fit them: geometry.capacity_from_gaps).
+DLO_SOURCES = ('learned', 'geometric', 'capacity')
 
 
 @dataclass(frozen=True)
@@ -119,9 +121,29 @@ class Objective:
                                        low=0.0, metavar='M')
     sweep_cost_m: float = setting(0.0, "meters subtracted from a sweep candidate's score",
                                   low=0.0, metavar='M')
+    item_width_min_m: float = setting(0.015, "the catalogue's smallest item width (m), for "
+                                      "the 'capacity' DLO", low=0.001, high=5.0, metavar='M')
+    item_width_max_m: float = setting(0.30, "the catalogue's largest item width (m), for the "
+                                      "'capacity' DLO", low=0.001, high=5.0, metavar='M')
 
     def __post_init__(self) -> None:
         check(self, 'objective.')
+        if not self.item_width_min_m < self.item_width_max_m:
+            raise InvalidInputError(f'objective.item_width_min_m ({self.item_width_min_m:g}) '
+                                    f'must be below item_width_max_m '
+                                    f'({self.item_width_max_m:g})')
+
+    @property
+    def item_widths_m(self) -> tuple[float, float]:
+        return (float(self.item_width_min_m), float(self.item_width_max_m))
+
+    def capacity_dlo(self, pre_labels: np.ndarray, post_labels: Sequence[np.ndarray],
+                     bin_width_m: float) -> list[float]:
+        """Each candidate's change of capacity LO (m): its predicted label image's against
+        the observed pre-stow label image, both spanning the opening wall to wall."""
+        before = capacity_from_masks(pre_labels, bin_width_m, self.item_widths_m)
+        return [capacity_from_masks(p, bin_width_m, self.item_widths_m) - before
+                for p in post_labels]
 
     def describe(self) -> str:
         """The score's terms in words, e.g. 'learned DLO + 0.02 x confidence'."""
@@ -132,8 +154,11 @@ class Objective:
 
     def to_dict(self) -> dict:
         """Plain data, as the planner's choice log and plan-eval's metrics record it."""
-        return {'dlo': self.dlo, 'confidence_weight': float(self.confidence_weight),
-                'sweep_cost_m': float(self.sweep_cost_m)}
+        out = {'dlo': self.dlo, 'confidence_weight': float(self.confidence_weight),
+               'sweep_cost_m': float(self.sweep_cost_m)}
+        if self.dlo == 'capacity':
+            out['item_widths_m'] = list(self.item_widths_m)
+        return out
 
 
 #: planner_node's default objective (forest_ros/params.py, table 'planner').
@@ -178,6 +203,7 @@ class Choice:
 
 def choose(intents: Sequence[StowIntent], dlo_m: Sequence[float], confidence: Sequence[float],
            *, dlo_geometric_m: Sequence[float] | None = None,
+           dlo_capacity_m: Sequence[float] | None = None,
            objective: Objective = PLANNER_OBJECTIVE) -> Choice:
     """Pick the candidate with the best score under ``objective`` (see Objective).
 
@@ -185,15 +211,16 @@ def choose(intents: Sequence[StowIntent], dlo_m: Sequence[float], confidence: Se
     :param confidence: (K,) sample agreement in [0, 1]; NaN counts as 0.
     :param dlo_geometric_m: (K,) geometric DLO of the predicted masks (m); needed when the
         objective ranks by it. A candidate whose ranked DLO is not finite is never chosen.
+    :param dlo_capacity_m: (K,) capacity DLO of the predicted masks (Objective.capacity_dlo);
+        needed when the objective ranks by it.
     """
     conf = np.asarray(confidence, dtype=np.float64)
-    if objective.dlo == 'geometric':
-        if dlo_geometric_m is None:
-            raise InvalidInputError('choose: the objective ranks by geometric DLO, but no '
-                                    'dlo_geometric_m was given')
-        dlo = np.asarray(dlo_geometric_m, dtype=np.float64)
-    else:
-        dlo = np.asarray(dlo_m, dtype=np.float64)
+    ranked = {'learned': dlo_m, 'geometric': dlo_geometric_m,
+              'capacity': dlo_capacity_m}[objective.dlo]
+    if ranked is None:
+        raise InvalidInputError(f'choose: the objective ranks by {objective.dlo} DLO, but no '
+                                f'dlo_{objective.dlo}_m was given')
+    dlo = np.asarray(ranked, dtype=np.float64)
     if len(intents) == 0 or dlo.shape != (len(intents),) or conf.shape != dlo.shape:
         raise InvalidInputError(f'choose: {len(intents)} intents, {dlo.shape} {objective.dlo} '
                                 f'DLO, {conf.shape} confidence')
@@ -223,3 +250,53 @@ def choose(intents: Sequence[StowIntent], dlo_m: Sequence[float], confidence: Se
         runner = int(order[1])
         reason += f'; next: candidate {runner}, score {score[runner]:+.3f} m ({terms(runner)})'
     return Choice(best, float(score[best]), reason)
+
+
+@dataclass(frozen=True)
+class PodChoice:
+    """The chosen (bin, candidate) of a pod decision and why."""
+
+    bin: int          # index into the pod's bins
+    index: int        # index into that bin's candidates
+    flat_index: int   # index into all candidates, bin by bin
+    score: float
+    reason: str
+
+
+def choose_pod(intents: Sequence[Sequence[StowIntent]], dlo_m: Sequence[Sequence[float]],
+               confidence: Sequence[Sequence[float]], *,
+               dlo_geometric_m: Sequence[Sequence[float]] | None = None,
+               dlo_capacity_m: Sequence[Sequence[float]] | None = None,
+               objective: Objective = PLANNER_OBJECTIVE,
+               bin_names: Sequence[str] | None = None) -> PodChoice:
+    """Pick one candidate among every candidate of every bin of a pod, under ``objective``.
+
+    DLO is in meters in every bin, so the candidates of different bins are ranked on one
+    scale: the pod's choice is ``choose`` over all of them, bin by bin.
+
+    :param intents: per bin its candidates (a bin that cannot take the item has none).
+    :param dlo_m, confidence, dlo_geometric_m, dlo_capacity_m: per bin, per candidate (as
+        ``choose``).
+    """
+    sizes = [len(i) for i in intents]
+    if sum(sizes) == 0:
+        raise InvalidInputError('choose_pod: no bin has a candidate')
+    for name, values in (('dlo_m', dlo_m), ('confidence', confidence),
+                         ('dlo_geometric_m', dlo_geometric_m),
+                         ('dlo_capacity_m', dlo_capacity_m)):
+        if values is not None and [len(v) for v in values] != sizes:
+            raise InvalidInputError(f'choose_pod: {name} per bin {[len(v) for v in values]}, '
+                                    f'candidates per bin {sizes}')
+    flat = [c for per in intents for c in per]
+    owner = [(b, k) for b, n in enumerate(sizes) for k in range(n)]
+    def flat_of(values):
+        return None if values is None else [float(v) for per in values for v in per]
+    choice = choose(flat, flat_of(dlo_m), flat_of(confidence),
+                    dlo_geometric_m=flat_of(dlo_geometric_m),
+                    dlo_capacity_m=flat_of(dlo_capacity_m), objective=objective)
+    b, k = owner[choice.index]
+    names = list(bin_names) if bin_names is not None else [str(i) for i in range(len(sizes))]
+    reason = (f'bin {names[b]}, ' + choice.reason.replace(
+        f'candidate {choice.index} ', f'candidate {k} ', 1)
+        + f' ({len(flat)} candidates in {sum(n > 0 for n in sizes)} bins)')
+    return PodChoice(b, k, choice.index, choice.score, reason)

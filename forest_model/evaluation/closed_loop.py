@@ -61,8 +61,9 @@ from forest_model.stage1.canonical import item_mask_from_induct
 from forest_model.types import StowIntent, StowMode
 
 __all__ = ['ClosedLoopConfig', 'Decision', 'POLICIES', 'PLANNER_SAMPLES', 'PLANNER_STEPS',
-           'Policy', 'StowRecord', 'StowState', 'build_policies', 'cpg_dlo', 'execute_from',
-           'VALIDATION_SEED', 'oracle_scores', 'run_bin', 'run_closed_loop', 'stow_score']
+           'Policy', 'StowRecord', 'StowState', 'VALIDATION_SEED', 'build_policies', 'cpg_dlo',
+           'cpg_posts', 'execute_from', 'init_policy_worker', 'oracle_scores', 'run_bin',
+           'run_closed_loop', 'stow_score', 'worker_policies']
 
 #: Policy names in report order. forest: FOREST at the planner's sampling, chosen by
 #: ``planning.choose`` under the run's objective (by default planner_node's: the geometric
@@ -236,11 +237,15 @@ def oracle_scores(state: StowState) -> np.ndarray:
 
 def cpg_dlo(state: StowState) -> tuple[list[np.ndarray], np.ndarray]:
     """Copy-paste + gravity post masks of every candidate and their geometric DLO (m)."""
-    width = state.query.bin_width_m
-    lo_pre = lo_from_masks(state.pre_slots, width)
-    posts = [copy_paste_gravity(state.pre_slots, state.item, c.as_vector())
-             for c in state.candidates]
-    return posts, np.array([lo_from_masks(p, width) - lo_pre for p in posts])
+    return cpg_posts(state.pre_slots, state.item, state.candidates, state.query.bin_width_m)
+
+
+def cpg_posts(pre_slots: np.ndarray, item: np.ndarray, candidates: Sequence[StowIntent],
+              bin_width_m: float) -> tuple[list[np.ndarray], np.ndarray]:
+    """Copy-paste + gravity post masks of the candidates and their geometric DLO (m)."""
+    lo_pre = lo_from_masks(pre_slots, bin_width_m)
+    posts = [copy_paste_gravity(pre_slots, item, c.as_vector()) for c in candidates]
+    return posts, np.array([lo_from_masks(p, bin_width_m) - lo_pre for p in posts])
 
 
 def _argmax(values: Sequence[float]) -> Decision:
@@ -433,18 +438,24 @@ def run_bin(cfg: ClosedLoopConfig, bin_index: int, name: str, policy: Policy
 
 
 #: The policies of a worker process (built once by its initializer).
-_WORKER: dict[str, Mapping[str, Policy]] = {}
+_WORKER: dict[str, Mapping[str, Callable]] = {}
 
 
-def _init_worker(make_policies: Callable[[], Mapping[str, Policy]]) -> None:
+def init_policy_worker(make_policies: Callable[[], Mapping[str, Callable]]) -> None:
+    """A worker process's initializer: one torch thread, the policies built once."""
     torch.set_num_threads(1)
     _WORKER['policies'] = make_policies()
+
+
+def worker_policies() -> Mapping[str, Callable]:
+    """The policies init_policy_worker built in this worker process."""
+    return _WORKER['policies']
 
 
 def _bin_job(bin_index: int, *, cfg: ClosedLoopConfig,
              policies: Mapping[str, Policy] | None = None
              ) -> list[tuple[list[StowRecord], dict]]:
-    chosen = _WORKER['policies'] if policies is None else policies
+    chosen = worker_policies() if policies is None else policies
     return [run_bin(cfg, bin_index, name, policy) for name, policy in chosen.items()]
 
 
@@ -463,7 +474,7 @@ def run_closed_loop(cfg: ClosedLoopConfig, make_policies: Callable[[], Mapping[s
     bins = range(cfg.first_bin, cfg.first_bin + cfg.bins)
     records: list[StowRecord] = []
     summaries: list[dict] = []
-    with OrderedPool(workers, initializer=_init_worker, initargs=(make_policies,)) as pool:
+    with OrderedPool(workers, initializer=init_policy_worker, initargs=(make_policies,)) as pool:
         job = partial(_bin_job, cfg=cfg, policies=None if pool.parallel else make_policies())
         results = pool.imap(job, bins)
         for per_policy in tqdm(results, total=len(bins), unit='bin', desc='forest plan-eval',

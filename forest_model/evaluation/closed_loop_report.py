@@ -33,7 +33,7 @@ from forest_model.sim.pymunk.render import render_bin
 from forest_model.sim.pymunk.world import StowWorld
 from forest_model.types import StowIntent, StowMode
 
-__all__ = ['BIN_METRICS', 'DIFFERENCE_METRICS', 'REFERENCES', 'closed_loop_metrics',
+__all__ = ['BIN_METRICS', 'DIFFERENCE_METRICS', 'REFERENCES', 'closed_loop_metrics', 'draw_intent',
            'example_bin', 'plot_bin_sequence', 'plot_closed_loop', 'write_closed_loop_report']
 
 #: Per-bin metric -> (label, unit). Means over bins; DLO and score are per-stow means of a bin.
@@ -297,15 +297,8 @@ def plot_bin_sequence(records: Sequence[StowRecord], cfg: ClosedLoopConfig, bin_
                 continue
             img = images[j]
             ax.imshow(img)
-            h, w = img.shape[:2]
             if boxes[j] is not None:
-                for box, colour in ((boxes[j].placement_box, 'yellow'),
-                                    (boxes[j].sweep_box if boxes[j].mode
-                                     == StowMode.SWEEP_INSERT else None, 'cyan')):
-                    if box is not None:
-                        x1, y1, x2, y2 = box
-                        ax.add_patch(Rectangle((x1 * w, y1 * h), (x2 - x1) * w, (y2 - y1) * h,
-                                               fill=False, edgecolor=colour, linewidth=1.2))
+                draw_intent(ax, boxes[j], img.shape[:2])
             ax.set_title(titles[j], fontsize=7)
         axes[i][0].text(-0.08, 0.5, _LABELS.get(policy, policy), transform=axes[i][0].transAxes,
                         rotation=90, ha='right', va='center', fontsize=8)
@@ -315,6 +308,19 @@ def plot_bin_sequence(records: Sequence[StowRecord], cfg: ClosedLoopConfig, bin_
     path = Path(path)
     fig.savefig(path, dpi=110)
     return path
+
+
+def draw_intent(ax, intent: StowIntent, size: tuple[int, int]) -> None:
+    """The intent's placement box (yellow) and, for a sweep, its sweep box (cyan) on an
+    image of ``size`` (h, w) shown in ``ax``."""
+    h, w = size
+    for box, colour in ((intent.placement_box, 'yellow'),
+                        (intent.sweep_box if intent.mode == StowMode.SWEEP_INSERT else None,
+                         'cyan')):
+        if box is not None:
+            x1, y1, x2, y2 = box
+            ax.add_patch(Rectangle((x1 * w, y1 * h), (x2 - x1) * w, (y2 - y1) * h,
+                                   fill=False, edgecolor=colour, linewidth=1.2))
 
 
 def _render(world: StowWorld, cfg: ClosedLoopConfig, step: int) -> np.ndarray:

@@ -31,6 +31,8 @@ from forest_model.evaluation.closed_loop_report import (
     plot_closed_loop,
     write_closed_loop_report,
 )
+from forest_model.evaluation.pod import POD_POLICIES, POD_SEEDS, PodConfig
+from forest_model.evaluation.pod_eval import evaluate_pods
 from forest_model.evaluation.samples import finite_json
 from forest_model.online.engine import ForesightEngine
 from forest_model.planning import Objective, PlannerConfig
@@ -45,6 +47,9 @@ __all__ = ['add_arguments', 'load_policies', 'run']
 DEFAULT_POLICIES = tuple(p for p in POLICIES if p != 'forest_node')
 #: plan-eval's names of the Objective settings (planner_node: objective, sweep_cost_m).
 OBJECTIVE_FLAGS = {'dlo': '--objective', 'sweep_cost_m': '--sweep-cost'}
+#: plan-eval's names of the PodConfig settings.
+POD_FLAGS = {'bins': '--pod-bins', 'budget': '--pod-budget',
+             'oracle_seeds': '--pod-oracle-seeds'}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -54,10 +59,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         'every candidate): the same bins, items and execution-noise seeds for every policy. '
         'Writes DIR/report.md, DIR/metrics.json (with every stow) and DIR/closed_loop.png.')
     parser.add_argument('--out', required=True, metavar='DIR', help='output directory')
-    parser.add_argument('--seed', type=int, default=VALIDATION_SEED, metavar='S',
+    parser.add_argument('--seed', type=int, default=None, metavar='S',
                         help=f'simulator seed of the bins (default {VALIDATION_SEED}, the '
                              "validation seed, on which choices such as the planner's "
-                             'objective are made; report on a test seed, e.g. 2000, once)')
+                             'objective are made; report on a test seed, e.g. 2000, once; '
+                             "with --pod the engine's validation seed: "
+                             f'{POD_SEEDS["pymunk"]["validation"]} pymunk, '
+                             f'{POD_SEEDS["bullet"]["validation"]} bullet; test '
+                             f'{POD_SEEDS["pymunk"]["test"]} and {POD_SEEDS["bullet"]["test"]})')
     parser.add_argument('--bins', type=int, default=30, metavar='N',
                         help='number of bins (default 30)')
     parser.add_argument('--first-bin', type=int, default=0, metavar='N',
@@ -68,13 +77,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='pre-fill of each bin drawn in [0.05, F] of its width (default: '
                              f"the world's, {BASE.fill_max:g} in base; smaller: emptier bins, "
                              'more stows per bin)')
-    parser.add_argument('--world', default='base', choices=sorted(FAMILIES),
-                        help="the simulator's world family of the bins (default base; unseen: "
-                             'the held-out family, its induct camera at 320 px/m, described to '
-                             'the FOREST policies)')
-    parser.add_argument('--policies', default=','.join(DEFAULT_POLICIES), metavar='LIST',
+    parser.add_argument('--world', default=None, choices=sorted(FAMILIES),
+                        help="the simulator's world family of the bins (default base; with "
+                             '--pod --engine bullet randomized; unseen: the held-out family, '
+                             'its induct camera described to the FOREST policies)')
+    parser.add_argument('--policies', default=None, metavar='LIST',
                         help=f'comma-separated, of {", ".join(POLICIES)} (default: all but '
-                             "forest_node, FOREST at the foresight node's sampling)")
+                             "forest_node, FOREST at the foresight node's sampling); with --pod "
+                             f'of {", ".join(POD_POLICIES)} (default: all but oracle_lo)')
     parser.add_argument('--oracle-seeds', type=int, default=3, metavar='N',
                         help="noise seeds the oracle executes each candidate with (its own, "
                              "never the evaluation's; default 3)")
@@ -92,7 +102,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--threads', type=int, default=1, metavar='N',
                         help='torch CPU threads with --workers 1 (default 1)')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
-
+    pod = parser.add_argument_group(
+        'pod protocol (--pod): a stream of items into a pod of bins; each stow the policy '
+        'picks the bin and the intent (forest_model/evaluation/pod.py)')
+    pod.add_argument('--pod', action='store_true',
+                     help='run the pod protocol instead of filling single bins')
+    add_arguments_of(pod, PodConfig, ('engine', 'pods', 'first_pod', 'bins', 'budget',
+                                      'oracle_seeds'), flags=POD_FLAGS)
 
 def load_policies(names: tuple[str, ...], checkpoint: str, dlo_path: str, steps: int,
                   samples: int, objective: Objective, induct_px_per_m: float | None = None
@@ -112,11 +128,15 @@ def load_policies(names: tuple[str, ...], checkpoint: str, dlo_path: str, steps:
 
 
 def _check(args: argparse.Namespace) -> tuple[str, ...]:
-    names = tuple(p.strip() for p in args.policies.split(',') if p.strip())
-    unknown = [p for p in names if p not in POLICIES]
+    known = POD_POLICIES if args.pod else POLICIES
+    default = (tuple(p for p in POD_POLICIES if p != 'oracle_lo') if args.pod
+               else DEFAULT_POLICIES)
+    names = (default if args.policies is None
+             else tuple(p.strip() for p in args.policies.split(',') if p.strip()))
+    unknown = [p for p in names if p not in known]
     if not names or unknown:
         raise InvalidInputError(f'--policies: unknown {unknown or "(none given)"}; expected '
-                                f'a comma-separated list of {", ".join(POLICIES)}')
+                                f'a comma-separated list of {", ".join(known)}')
     for flag, value, low in (('--workers', args.workers, 1), ('--threads', args.threads, 1)):
         if value < low:
             raise InvalidInputError(f'{flag}: expected >= {low}, got {value}')
@@ -128,27 +148,66 @@ def _check(args: argparse.Namespace) -> tuple[str, ...]:
     return names
 
 
+def _command() -> str:
+    return (shlex.join(['forest', 'plan-eval', *sys.argv[2:]])
+            if Path(sys.argv[0]).name == 'forest' else 'forest plan-eval (called in process)')
+
+
+def run_pod_protocol(args: argparse.Namespace, names: tuple[str, ...], planner: PlannerConfig,
+                     objective: Objective) -> int:
+    pod = values_from(args, PodConfig, ('engine', 'pods', 'first_pod', 'bins', 'budget',
+                                        'oracle_seeds'), flags=POD_FLAGS)
+    engine = pod['engine']
+    cfg = PodConfig(**pod, seed=POD_SEEDS[engine]['validation'] if args.seed is None
+                    else args.seed, positions=planner.positions, sweeps=planner.sweeps,
+                    height_px=args.height, fill_max=args.fill_max,
+                    family=args.world or ('base' if engine == 'pymunk' else 'randomized'))
+    cfg.validate()
+    torch.set_num_threads(args.threads)
+    out = Path(args.out)
+    metrics = evaluate_pods(cfg, names, checkpoint=args.checkpoint or
+                            str(default_world_model_path()),
+                            dlo_path=args.dlo or str(default_dlo_path()), planner=planner,
+                            objective=objective, out=out, command=_command(),
+                            workers=args.workers, progress=not args.no_progress)
+    best = metrics.get('best_heuristic')
+    for p, e in metrics['pod'].items():
+        d = metrics.get('vs_best_heuristic', {}).get(p)
+        vs = (f', minus {best} {d["items_per_pod"]["mean"]:+.2f} '
+              f'[{d["items_per_pod"]["lo"]:+.2f}, {d["items_per_pod"]["hi"]:+.2f}]' if d else '')
+        items = e['items_per_pod']
+        print(f'{p}: items/pod {items["mean"]:.2f} [{items["lo"]:.2f}, {items["hi"]:.2f}]{vs}, '
+              f'failed/100 {e["failed_per_100"]["mean"]:.1f}, decision '
+              f'{e["decision_ms_median"]["mean"]:.0f} ms')
+    print(f'wrote {out / "report.md"}, {out / "metrics.json"} ({metrics["seconds"]:.0f} s)')
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     names = _check(args)
     planner = PlannerConfig(**values_from(args, PlannerConfig))
     objective = Objective(**values_from(args, Objective, flags=OBJECTIVE_FLAGS))
-    cfg = ClosedLoopConfig(seed=args.seed, bins=args.bins, first_bin=args.first_bin,
-                           budget=args.budget, oracle_seeds=args.oracle_seeds,
+    if args.pod:
+        return run_pod_protocol(args, names, planner, objective)
+    cfg = ClosedLoopConfig(seed=VALIDATION_SEED if args.seed is None else args.seed,
+                           bins=args.bins, first_bin=args.first_bin,
+                           budget=args.budget,
+                           oracle_seeds=args.oracle_seeds,
                            positions=args.positions, sweeps=args.sweeps,
-                           height_px=args.height, fill_max=args.fill_max, family=args.world)
+                           height_px=args.height, fill_max=args.fill_max,
+                           family=args.world or 'base')
     cfg.validate()
     torch.set_num_threads(args.threads)
     checkpoint = args.checkpoint or str(default_world_model_path())
     dlo_path = args.dlo or str(default_dlo_path())
     make = partial(load_policies, names, checkpoint, dlo_path, planner.steps, planner.samples,
-                   objective, family(args.world).induct_px_per_m)
+                   objective, family(cfg.family).induct_px_per_m)
     records, summaries = run_closed_loop(cfg, make, workers=args.workers,
                                          progress=not args.no_progress, keep_snapshots=True)
     metrics = closed_loop_metrics(records, summaries)
     metrics['protocol'] = {
-        'command': shlex.join(['forest', 'plan-eval', *sys.argv[2:]])
-        if Path(sys.argv[0]).name == 'forest' else 'forest plan-eval (called in process)',
+        'command': _command(),
         **{k: v for k, v in cfg.__dict__.items() if k != 'physics'},
         'policies': list(names), 'checkpoint': checkpoint, 'dlo': dlo_path,
         'forest': f'{planner.steps} steps x {planner.samples} samples, seed 0, K candidates '

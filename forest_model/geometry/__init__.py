@@ -4,15 +4,28 @@
 Plain numpy; imports nothing of forest_model but ``errors``, so every layer above may use it.
 """
 
-from forest_model.geometry.lo import MIN_GAP_M, lo_from_gaps, lo_from_masks, lo_from_state
+from forest_model.geometry.lo import (
+    MIN_GAP_M,
+    capacity_from_gaps,
+    capacity_from_masks,
+    capacity_from_state,
+    gaps_from_masks,
+    lo_from_gaps,
+    lo_from_masks,
+    lo_from_state,
+)
 from forest_model.geometry.overlap import iou, iou_matrix, n_iou, o_iou
 from forest_model.geometry.paste import copy_paste, copy_paste_gravity, drop_distance, paste_in_box
 
 __all__ = [
     'MIN_GAP_M',
+    'capacity_from_gaps',
+    'capacity_from_masks',
+    'capacity_from_state',
     'copy_paste',
     'copy_paste_gravity',
     'drop_distance',
+    'gaps_from_masks',
     'iou',
     'iou_matrix',
     'lo_from_gaps',

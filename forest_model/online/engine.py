@@ -247,6 +247,38 @@ class ForesightEngine:
                              [float(p.confidence) for p in predictions], start,
                              steps=int(steps), samples=int(samples))
 
+    def predict_pod(self, queries: Sequence[StowQuery],
+                    intents: Sequence[Sequence[StowIntent]], *,
+                    sampling: SamplingConfig | None = None, steps: int | None = None,
+                    samples: int | None = None, seed: int | None = None
+                    ) -> list[list[Foresight]]:
+        """Predict the candidates of several bins (one query each, the same item) in one
+        batched world-model call: a pod decision. Each Foresight's latency is the whole
+        call's.
+
+        :param intents: per query its candidate intents (at least one each).
+        """
+        start = time.perf_counter()
+        queries, intents = list(queries), [list(i) for i in intents]
+        if not queries or len(queries) != len(intents):
+            raise InvalidInputError(f'predict_pod: {len(queries)} bins, {len(intents)} '
+                                    'candidate lists; expected as many, at least one')
+        if any(not i for i in intents):
+            raise InvalidInputError('predict_pod: a bin without candidate intents')
+        sampling = self.model.resolve(sampling, steps=steps, samples=samples, seed=seed)
+        with record_function('forest.prepare'):
+            preps = [self.prepare(q) for q in queries]
+        total = sum(len(i) for i in intents) * int(sampling.samples)
+        with self._threads(total):
+            groups = self.model.predict_groups(
+                [(p.pre_slots, p.pre_rgb, p.item, q.props.as_array(), i)
+                 for p, q, i in zip(preps, queries, intents)], sampling=sampling)
+        return [self._results(q, p, i, [np.asarray(x.slots, dtype=bool) for x in g],
+                              [np.asarray(x.prob, np.float32) for x in g],
+                              [float(x.confidence) for x in g], start,
+                              steps=int(sampling.steps), samples=int(sampling.samples))
+                for q, p, i, g in zip(queries, preps, intents, groups)]
+
     def predict_baseline(self, query: StowQuery,
                          intents: Sequence[StowIntent]) -> list[Foresight]:
         """Copy-paste + gravity for every intent, on the same model-grid inputs as predict.

@@ -327,6 +327,28 @@ class WorldModel:
         return self._predict_batch(self.encode(pre_slots, pre_rgb, item, props, intents),
                                    sampling)
 
+    def predict_groups(self, groups: Sequence[tuple], *, sampling: SamplingConfig | None = None,
+                       steps: int | None = None, samples: int | None = None,
+                       seed: int | None = None) -> list[list[Prediction]]:
+        """Predict several pre-stow states, each with its own intents, in one sampling call
+        (a pod's bins: the same item, a candidate list per bin).
+
+        :param groups: (pre_slots, pre_rgb, item, props, intents) tuples, as predict takes.
+        :returns: per group one Prediction per intent, in order.
+        """
+        sampling = self.resolve(sampling, steps=steps, samples=samples, seed=seed)
+        stows, sizes = [], []
+        for pre_slots, pre_rgb, item, props, intents in groups:
+            pre_slots, pre_rgb, item, props = self._validate(pre_slots, pre_rgb, item, props,
+                                                             intents, sampling)
+            stows += self.encode(pre_slots, pre_rgb, item, props, intents)
+            sizes.append(len(intents))
+        if not stows:
+            raise InvalidInputError('groups: none given')
+        flat = self._predict_batch(stows, sampling)
+        bounds = np.cumsum([0, *sizes])
+        return [flat[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+
     def predict_many(self, requests: Sequence[tuple], *, sampling: SamplingConfig | None = None,
                      steps: int | None = None, samples: int | None = None,
                      seed: int | None = None, chunk: int = 32) -> list[Prediction]:

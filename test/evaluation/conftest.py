@@ -1,8 +1,14 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""Evaluation tests share a 2-core machine: one torch thread."""
+"""Evaluation tests share a 2-core machine: one torch thread; a tiny untrained engine."""
 
 import pytest
 import torch
+
+from forest_model.online.engine import ForesightEngine
+from forest_model.world.config import WorldConfig
+from forest_model.world.dit import ForestDiT
+from forest_model.world.model import WorldModel
+from forest_model.world.vae import MaskVAE
 
 
 @pytest.fixture(autouse=True, scope='session')
@@ -11,3 +17,12 @@ def _one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+@pytest.fixture(scope='module')
+def engine():
+    """A tiny untrained world model behind a ForesightEngine (32 px, one DiT block)."""
+    cfg = WorldConfig(resolution=32, vae_widths=(4, 8, 8), patch=2, rgb_patch=16, width=32,
+                      depth=1, heads=2, diffusion_steps=50)
+    torch.manual_seed(0)
+    return ForesightEngine(WorldModel(cfg, ForestDiT(cfg), MaskVAE(cfg.vae)))

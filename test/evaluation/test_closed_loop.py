@@ -7,7 +7,6 @@ import json
 
 import numpy as np
 import pytest
-import torch
 
 from forest_model.checkpoints import default_dlo_path
 from forest_model.cli import main
@@ -30,26 +29,13 @@ from forest_model.evaluation.closed_loop_report import (
     write_closed_loop_report,
 )
 from forest_model.evaluation.samples import finite_json
-from forest_model.online.engine import ForesightEngine
 from forest_model.planning import Objective
 from forest_model.sim.pymunk.catalogue import ItemSpec, sample_bin
 from forest_model.sim.pymunk.engine import fill_bin
 from forest_model.sim.pymunk.world import StowWorld
 from forest_model.types import StowIntent
-from forest_model.world.config import WorldConfig
-from forest_model.world.dit import ForestDiT
-from forest_model.world.model import WorldModel
-from forest_model.world.vae import MaskVAE
 
 CFG = ClosedLoopConfig(seed=2000, bins=3, first_bin=1, budget=2, oracle_seeds=2)
-
-
-@pytest.fixture(scope='module')
-def engine():
-    cfg = WorldConfig(resolution=32, vae_widths=(4, 8, 8), patch=2, rgb_patch=16, width=32,
-                      depth=1, heads=2, diffusion_steps=50)
-    torch.manual_seed(0)
-    return ForesightEngine(WorldModel(cfg, ForestDiT(cfg), MaskVAE(cfg.vae)))
 
 
 @pytest.fixture(scope='module')
