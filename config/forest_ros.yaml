@@ -58,6 +58,7 @@ planner_node:
     deadline_s: 5.0
     sync_timeout_s: 5.0
     choices_path: ''
+    value_model_path: ''
 bag_replay:
   ros__parameters:
     bag: ''

@@ -30,6 +30,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
               'recordings and say whether to switch to it'),
     'plan-eval': ('forest_model.evaluation.plan_cli', 'closed-loop planning in the simulator: '
                   'FOREST vs heuristics and an oracle'),
+    'train-value': ('forest_model.online.value_cli', 'fit the pod value head on judged pod '
+                    'decisions (forest plan-eval --pod --judge on --save-ranking)'),
     'demo': ('forest_model.demo', 'the main job: bag replay -> foresight_node -> planner_node'),
     'bench': ('forest_model.bench_cli', 'run the benchmarks under bench/'),
 }

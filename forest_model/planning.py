@@ -97,8 +97,10 @@ def propose_candidates(pre_slots: np.ndarray, item: np.ndarray, *, positions: in
 
 #: The DLO an objective ranks by: the learned DLO predictor's on the predicted masks, the
 #: geometric LO change of the predicted masks, or their change of capacity LO (the free gaps
-#: weighted by the share of the catalogue's items that fit them: geometry.capacity_from_gaps).
-DLO_SOURCES = ('learned', 'geometric', 'capacity')
+#: weighted by the share of the catalogue's items that fit them: geometry.capacity_from_gaps),
+#: or the pod value head's (online/pod_value.py: a candidate's value in meters of capacity LO,
+#: learned from executed branches).
+DLO_SOURCES = ('learned', 'geometric', 'capacity', 'value')
 
 
 @dataclass(frozen=True)
@@ -204,6 +206,7 @@ class Choice:
 def choose(intents: Sequence[StowIntent], dlo_m: Sequence[float], confidence: Sequence[float],
            *, dlo_geometric_m: Sequence[float] | None = None,
            dlo_capacity_m: Sequence[float] | None = None,
+           dlo_value_m: Sequence[float] | None = None,
            objective: Objective = PLANNER_OBJECTIVE) -> Choice:
     """Pick the candidate with the best score under ``objective`` (see Objective).
 
@@ -213,10 +216,12 @@ def choose(intents: Sequence[StowIntent], dlo_m: Sequence[float], confidence: Se
         objective ranks by it. A candidate whose ranked DLO is not finite is never chosen.
     :param dlo_capacity_m: (K,) capacity DLO of the predicted masks (Objective.capacity_dlo);
         needed when the objective ranks by it.
+    :param dlo_value_m: (K,) the value head's values (m); needed when the objective ranks by
+        them.
     """
     conf = np.asarray(confidence, dtype=np.float64)
-    ranked = {'learned': dlo_m, 'geometric': dlo_geometric_m,
-              'capacity': dlo_capacity_m}[objective.dlo]
+    ranked = {'learned': dlo_m, 'geometric': dlo_geometric_m, 'capacity': dlo_capacity_m,
+              'value': dlo_value_m}[objective.dlo]
     if ranked is None:
         raise InvalidInputError(f'choose: the objective ranks by {objective.dlo} DLO, but no '
                                 f'dlo_{objective.dlo}_m was given')
@@ -267,6 +272,7 @@ def choose_pod(intents: Sequence[Sequence[StowIntent]], dlo_m: Sequence[Sequence
                confidence: Sequence[Sequence[float]], *,
                dlo_geometric_m: Sequence[Sequence[float]] | None = None,
                dlo_capacity_m: Sequence[Sequence[float]] | None = None,
+               dlo_value_m: Sequence[Sequence[float]] | None = None,
                objective: Objective = PLANNER_OBJECTIVE,
                bin_names: Sequence[str] | None = None) -> PodChoice:
     """Pick one candidate among every candidate of every bin of a pod, under ``objective``.
@@ -275,15 +281,15 @@ def choose_pod(intents: Sequence[Sequence[StowIntent]], dlo_m: Sequence[Sequence
     scale: the pod's choice is ``choose`` over all of them, bin by bin.
 
     :param intents: per bin its candidates (a bin that cannot take the item has none).
-    :param dlo_m, confidence, dlo_geometric_m, dlo_capacity_m: per bin, per candidate (as
-        ``choose``).
+    :param dlo_m, confidence, dlo_geometric_m, dlo_capacity_m, dlo_value_m: per bin, per
+        candidate (as ``choose``).
     """
     sizes = [len(i) for i in intents]
     if sum(sizes) == 0:
         raise InvalidInputError('choose_pod: no bin has a candidate')
     for name, values in (('dlo_m', dlo_m), ('confidence', confidence),
                          ('dlo_geometric_m', dlo_geometric_m),
-                         ('dlo_capacity_m', dlo_capacity_m)):
+                         ('dlo_capacity_m', dlo_capacity_m), ('dlo_value_m', dlo_value_m)):
         if values is not None and [len(v) for v in values] != sizes:
             raise InvalidInputError(f'choose_pod: {name} per bin {[len(v) for v in values]}, '
                                     f'candidates per bin {sizes}')
@@ -293,7 +299,8 @@ def choose_pod(intents: Sequence[Sequence[StowIntent]], dlo_m: Sequence[Sequence
         return None if values is None else [float(v) for per in values for v in per]
     choice = choose(flat, flat_of(dlo_m), flat_of(confidence),
                     dlo_geometric_m=flat_of(dlo_geometric_m),
-                    dlo_capacity_m=flat_of(dlo_capacity_m), objective=objective)
+                    dlo_capacity_m=flat_of(dlo_capacity_m),
+                    dlo_value_m=flat_of(dlo_value_m), objective=objective)
     b, k = owner[choice.index]
     names = list(bin_names) if bin_names is not None else [str(i) for i in range(len(sizes))]
     reason = (f'bin {names[b]}, ' + choice.reason.replace(

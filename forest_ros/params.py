@@ -111,6 +111,8 @@ class PlannerNodeSettings:
                                     'long', low=0.0, low_open=True)
     choices_path: str = setting('', "append every choice as one JSON line to this file ('' = "
                                 'off)')
+    value_model_path: str = setting('', "pod value head the objective 'value' ranks pod "
+                                    "candidates by ('' = the shipped one)")
 
 
 @dataclass(frozen=True)
@@ -178,7 +180,7 @@ SOURCES: dict[str, tuple[Source, ...]] = {
         Source(PlannerConfig, ('sweeps', 'steps', 'samples')),
         Source(Objective, rename={'dlo': 'objective'}),
         Source(PlannerNodeSettings, ('deadline_s', 'sync_timeout_s')),
-        Source(PlannerNodeSettings, ('choices_path',), read_only=True),
+        Source(PlannerNodeSettings, ('choices_path', 'value_model_path'), read_only=True),
     ),
     'replay': (
         Source(ReplaySettings, ('bag',), read_only=True),

@@ -253,7 +253,8 @@ class PlannerNode(Node):
 
     def _answer_pod(self, call: PendingCall, response) -> None:
         try:
-            msg, record = pod_choice(call.pod, response, self.objective())
+            msg, record = pod_choice(call.pod, response, self.objective(),
+                                     value_path=self._p('value_model_path'))
         except ForestError as exc:
             self._publish_failure(call.context, str(exc))
             return

@@ -8,23 +8,27 @@ pod (``planning.choose_pod``) from its answer.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import functools
 
 from forest_interfaces.msg import PlannerChoice, PodStow
 from forest_interfaces.srv import PredictPod
 import numpy as np
 
+from forest_model.checkpoints import default_value_path
 from forest_model.errors import ForestError, InvalidInputError
 from forest_model.online.pod_inputs import (
     MAX_POD_BINS,
+    PodValueInputs,
+    bin_candidates,
     check_pod_query,
     pod_values,
-    propose_for_bin,
 )
+from forest_model.online.pod_value import PodValueHead
 from forest_model.planning import Objective, choose_pod
 from forest_model.types import StowIntent
 from forest_ros import convert
 
-__all__ = ['PodPlan', 'plan_pod', 'pod_choice', 'pod_request']
+__all__ = ['PodPlan', 'plan_pod', 'pod_choice', 'pod_request', 'value_head']
 
 
 @dataclass
@@ -36,6 +40,7 @@ class PodPlan:
     bins: list[int] = field(default_factory=list)
     intents: list[list[StowIntent]] = field(default_factory=list)
     pre_labels: list[np.ndarray] = field(default_factory=list)
+    items: list[np.ndarray] = field(default_factory=list)   # on the planner's grid
     skipped: list[str] = field(default_factory=list)
 
     @property
@@ -64,16 +69,18 @@ def plan_pod(msg: PodStow, *, induct_px_per_m: float, threshold: float, position
             labels = convert.image_to_array(state.pre_masks, field='pre_masks',
                                             encodings=convert.LABEL_ENCODINGS)
             check_pod_query(rgb, labels, state.bin_width_m, state.bin_height_m, field='')
-            intents = propose_for_bin(rgb, labels, induct, induct_px_per_m=induct_px_per_m,
-                                      threshold=threshold, bin_width_m=state.bin_width_m,
-                                      bin_height_m=state.bin_height_m, positions=positions,
-                                      sweeps=sweeps)
+            intents, item = bin_candidates(rgb, labels, induct,
+                                           induct_px_per_m=induct_px_per_m,
+                                           threshold=threshold, bin_width_m=state.bin_width_m,
+                                           bin_height_m=state.bin_height_m,
+                                           positions=positions, sweeps=sweeps)
         except ForestError as exc:
             plan.skipped.append(f'{where}: {exc}')
             continue
         plan.bins.append(b)
         plan.intents.append(intents)
         plan.pre_labels.append(labels)
+        plan.items.append(item)
     if not plan.bins:
         raise InvalidInputError('no bin can be planned: ' + '; '.join(plan.skipped))
     return plan
@@ -92,10 +99,18 @@ def pod_request(plan: PodPlan, *, steps: int, samples: int) -> PredictPod.Reques
     return request
 
 
-def pod_choice(plan: PodPlan, response, objective: Objective
+@functools.lru_cache(maxsize=4)
+def value_head(path: str = '') -> PodValueHead:
+    """The pod value head at ``path`` ('' = the shipped one), loaded once per path
+    (CheckpointError, a ForestError, naming what is wrong)."""
+    return PodValueHead.load(path or default_value_path())
+
+
+def pod_choice(plan: PodPlan, response, objective: Objective, *, value_path: str = ''
                ) -> tuple[PlannerChoice, dict]:
     """The planner/choice of a successful PredictPod answer, and its record for the choice
-    log. ForestError when the answer does not fit the request or nothing can be chosen."""
+    log (the objective 'value' ranks by the value head at ``value_path``). ForestError when
+    the answer does not fit the request or nothing can be chosen."""
     results = list(response.results)
     if len(results) != plan.candidates:
         raise InvalidInputError(f'PredictPod: {len(results)} results for {plan.candidates} '
@@ -107,13 +122,16 @@ def pod_choice(plan: PodPlan, response, objective: Objective
     posts = [[convert.image_to_array(r.label_image, field='label_image',
                                      encodings=('mono16',)) for r in per] for per in per_bin]
     widths = [float(plan.msg.bins[b].bin_width_m) for b in plan.bins]
+    conf = [[float(r.confidence) for r in per] for per in per_bin]
     values = pod_values(objective, plan.pre_labels, posts, widths,
                         [[r.dlo_m for r in per] for per in per_bin],
-                        [[r.dlo_geometric_m for r in per] for per in per_bin])
-    conf = [[float(r.confidence) for r in per] for per in per_bin]
+                        [[r.dlo_geometric_m for r in per] for per in per_bin],
+                        value=PodValueInputs(value_head(value_path), plan.items, plan.intents,
+                                             conf) if objective.dlo == 'value' else None)
     choice = choose_pod(plan.intents, values['learned'], conf,
                         dlo_geometric_m=values['geometric'], dlo_capacity_m=values['capacity'],
-                        objective=objective, bin_names=[plan.bin_name(b) for b in plan.bins])
+                        dlo_value_m=values.get('value'), objective=objective,
+                        bin_names=[plan.bin_name(b) for b in plan.bins])
     chosen_bin = plan.bins[choice.bin]
     candidate_bin = [b for b, per in zip(plan.bins, plan.intents) for _ in per]
     msg = PlannerChoice(header=plan.msg.header, stow_id=plan.msg.stow_id, success=True,

@@ -49,7 +49,7 @@ RUN_INPUTS = {
              '--threads', '--device', '--max-events', '--dlo', '--no-dlo', '--no-multistow',
              '--qualitative', '--json'},
     'plan-eval': {'--out', '--policies', '--checkpoint', '--dlo', '--workers', '--threads',
-                  '--no-progress', '--pod'},
+                  '--no-progress', '--pod', '--value-head', '--save-ranking'},
 }
 #: options written by hand that set a dataclass field: (class, field) each; the test checks
 #: that the field exists. The recipe's per-stage overrides (--iters, --batch-size, --lr) set

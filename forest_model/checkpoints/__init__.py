@@ -3,7 +3,8 @@
 
 from pathlib import Path
 
-__all__ = ['CHECKPOINT_DIR', 'default_dlo_path', 'default_world_model_path']
+__all__ = ['CHECKPOINT_DIR', 'default_dlo_path', 'default_value_path',
+           'default_world_model_path']
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent
 
@@ -16,3 +17,8 @@ def default_world_model_path() -> Path:
 def default_dlo_path() -> Path:
     """The shipped DLO predictor."""
     return CHECKPOINT_DIR / 'dlo_cpu.pt'
+
+
+def default_value_path() -> Path:
+    """The shipped pod value head (the planner's objective 'value')."""
+    return CHECKPOINT_DIR / 'pod_value.pt'

@@ -13,7 +13,11 @@ import time
 
 import torch
 
-from forest_model.checkpoints import default_dlo_path, default_world_model_path
+from forest_model.checkpoints import (
+    default_dlo_path,
+    default_value_path,
+    default_world_model_path,
+)
 from forest_model.dlo import DloPredictor
 from forest_model.errors import InvalidInputError
 from forest_model.evaluation.closed_loop import (
@@ -47,7 +51,8 @@ __all__ = ['add_arguments', 'load_policies', 'run']
 DEFAULT_POLICIES = tuple(p for p in POLICIES if p != 'forest_node')
 #: plan-eval's names of the Objective settings (planner_node: objective, sweep_cost_m).
 OBJECTIVE_FLAGS = {'dlo': '--objective', 'sweep_cost_m': '--sweep-cost'}
-#: plan-eval's names of the PodConfig settings.
+#: The PodConfig settings plan-eval sets, and their option names where not --name.
+POD_SETTINGS = ('engine', 'pods', 'first_pod', 'bins', 'budget', 'oracle_seeds', 'judge')
 POD_FLAGS = {'bins': '--pod-bins', 'budget': '--pod-budget',
              'oracle_seeds': '--pod-oracle-seeds'}
 
@@ -107,8 +112,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         'picks the bin and the intent (forest_model/evaluation/pod.py)')
     pod.add_argument('--pod', action='store_true',
                      help='run the pod protocol instead of filling single bins')
-    add_arguments_of(pod, PodConfig, ('engine', 'pods', 'first_pod', 'bins', 'budget',
-                                      'oracle_seeds'), flags=POD_FLAGS)
+    add_arguments_of(pod, PodConfig, POD_SETTINGS, flags=POD_FLAGS)
+    pod.add_argument('--value-head', metavar='PT',
+                     help="the pod value head the objective 'value' ranks by (default: the "
+                          'shipped one, forest_model/checkpoints/pod_value.pt)')
+    pod.add_argument('--save-ranking', metavar='NPZ',
+                     help="with --judge on: write the forest policy's judged decisions (every "
+                          "candidate's features and the oracle's value) as a value head's "
+                          'training data (forest train-value)')
 
 def load_policies(names: tuple[str, ...], checkpoint: str, dlo_path: str, steps: int,
                   samples: int, objective: Objective, induct_px_per_m: float | None = None
@@ -155,8 +166,7 @@ def _command() -> str:
 
 def run_pod_protocol(args: argparse.Namespace, names: tuple[str, ...], planner: PlannerConfig,
                      objective: Objective) -> int:
-    pod = values_from(args, PodConfig, ('engine', 'pods', 'first_pod', 'bins', 'budget',
-                                        'oracle_seeds'), flags=POD_FLAGS)
+    pod = values_from(args, PodConfig, POD_SETTINGS, flags=POD_FLAGS)
     engine = pod['engine']
     cfg = PodConfig(**pod, seed=POD_SEEDS[engine]['validation'] if args.seed is None
                     else args.seed, positions=planner.positions, sweeps=planner.sweeps,
@@ -169,7 +179,9 @@ def run_pod_protocol(args: argparse.Namespace, names: tuple[str, ...], planner: 
                             str(default_world_model_path()),
                             dlo_path=args.dlo or str(default_dlo_path()), planner=planner,
                             objective=objective, out=out, command=_command(),
-                            workers=args.workers, progress=not args.no_progress)
+                            workers=args.workers, progress=not args.no_progress,
+                            value_path=args.value_head or str(default_value_path()),
+                            save_ranking=Path(args.save_ranking) if args.save_ranking else None)
     best = metrics.get('best_heuristic')
     for p, e in metrics['pod'].items():
         d = metrics.get('vs_best_heuristic', {}).get(p)

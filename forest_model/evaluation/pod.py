@@ -55,6 +55,8 @@ from forest_model.geometry import (
     lo_from_state,
 )
 from forest_model.online.engine import ForesightEngine, StowQuery
+from forest_model.online.pod_inputs import PodValueInputs, pod_features, pod_values
+from forest_model.online.pod_value import PodValueHead
 from forest_model.parallel import OrderedPool
 from forest_model.planning import (
     PLANNER,
@@ -74,7 +76,7 @@ from forest_model.stage1.canonical import item_mask_from_induct
 from forest_model.types import StowIntent, StowMode
 
 __all__ = ['POD_POLICIES', 'POD_SEEDS', 'BinView', 'PodConfig', 'PodDecision', 'PodState',
-           'build_pod_policies', 'run_pod', 'run_pods']
+           'build_pod_policies', 'ranking_dataset', 'run_pod', 'run_pods']
 
 #: Policy names in report order.
 POD_POLICIES = ('random', 'heuristic_emptiest', 'heuristic_first_fit', 'heuristic_best_fit',
@@ -113,6 +115,11 @@ class PodConfig:
     fill_max: float | None = None   # pre-fill drawn in [0.05, fill_max]; None: the world's
     engine: str = setting('pymunk', 'physics engine of the pods', choices=('pymunk', 'bullet'))
     family: str = 'base'
+    #: judge every policy's decisions by the oracle's values of all candidates at that state
+    #: (recorded, never used for the choice): regret, rank correlation, top-1 agreement
+    judge: bool = setting(False, "record the oracle's value of every candidate at every "
+                          "policy's decision (the ranking diagnosis; costs an oracle call per "
+                          'stow)')
 
     def validate(self) -> None:
         """Raise InvalidInputError naming the first field out of range."""
@@ -182,6 +189,8 @@ class PodDecision:
     view: int
     index: int
     values: tuple[tuple[float, ...], ...] = ()
+    #: per view, the (K, F) candidate features it ranked from (the forest policy's)
+    features: tuple[np.ndarray, ...] | None = None
 
 
 PodPolicy = Callable[[PodState], PodDecision]
@@ -282,24 +291,35 @@ def dlo_cpg_policy(dlo: DloPredictor, state: PodState) -> PodDecision:
 
 
 def forest_policy(engine: ForesightEngine, steps: int, samples: int, objective: Objective,
-                  state: PodState) -> PodDecision:
+                  state: PodState, value_head: PodValueHead | None = None) -> PodDecision:
     """planner_node's pod rule: every candidate of every bin in one batched call
-    (``ForesightEngine.predict_pod``), then ``planning.choose_pod``."""
-    preds = engine.predict_pod([v.query for v in state.views],
-                               [v.candidates for v in state.views], steps=steps,
-                               samples=samples, seed=0)
-    values = {'learned': [[p.dlo_m for p in per] for per in preds],
-              'geometric': [[p.dlo_geometric_m for p in per] for per in preds],
-              'capacity': [objective.capacity_dlo(v.query.pre_labels,
-                                                  [p.label_image for p in per],
-                                                  v.query.bin_width_m)
-                           for v, per in zip(state.views, preds)]}
-    choice = choose_pod([v.candidates for v in state.views], values['learned'],
-                        [[p.confidence for p in per] for per in preds],
+    (``ForesightEngine.predict_pod``), the values of ``online.pod_inputs.pod_values`` (and of
+    the value head, when given), then ``planning.choose_pod``. The decision carries every
+    candidate's features (``online.pod_value.candidate_features``)."""
+    views = state.views
+    preds = engine.predict_pod([v.query for v in views], [v.candidates for v in views],
+                               steps=steps, samples=samples, seed=0)
+    pre = [v.query.pre_labels for v in views]
+    widths = [v.query.bin_width_m for v in views]
+    confidence = [[p.confidence for p in per] for per in preds]
+    if objective.dlo == 'value' and value_head is None:
+        raise InvalidInputError("policy forest: the objective ranks by 'value' but no value "
+                                'head was given')
+    posts = [[p.label_image for p in per] for per in preds]
+    values = pod_values(objective, pre, posts,
+                        widths, [[p.dlo_m for p in per] for per in preds],
+                        [[p.dlo_geometric_m for p in per] for per in preds],
+                        value=None if value_head is None else PodValueInputs(
+                            value_head, [v.item for v in views],
+                            [v.candidates for v in views], confidence))
+    features = pod_features(objective, pre, [v.item for v in views], widths,
+                            [v.candidates for v in views], values, confidence, posts)
+    choice = choose_pod([v.candidates for v in views], values['learned'], confidence,
                         dlo_geometric_m=values['geometric'], dlo_capacity_m=values['capacity'],
-                        objective=objective)
+                        dlo_value_m=values.get('value'), objective=objective)
     return PodDecision(choice.bin, choice.index,
-                       tuple(tuple(float(x) for x in per) for per in values[objective.dlo]))
+                       tuple(tuple(float(x) for x in per) for per in values[objective.dlo]),
+                       features=tuple(features))
 
 
 def capacity_score(world: Any, outcome: Any, before: float,
@@ -344,8 +364,10 @@ def oracle_policy(state: PodState, value: str = 'capacity') -> PodDecision:
 def build_pod_policies(names: Sequence[str], *, engine: ForesightEngine | None = None,
                        dlo: DloPredictor | None = None, steps: int = PLANNER.steps,
                        samples: int = PLANNER.samples,
-                       objective: Objective = PLANNER_OBJECTIVE) -> dict[str, PodPolicy]:
-    """The named policies (POD_POLICIES); forest needs ``engine``, dlo_cpg ``dlo``."""
+                       objective: Objective = PLANNER_OBJECTIVE,
+                       value_head: PodValueHead | None = None) -> dict[str, PodPolicy]:
+    """The named policies (POD_POLICIES); forest needs ``engine`` (and ``value_head`` when
+    the objective ranks by 'value'), dlo_cpg ``dlo``."""
     simple: dict[str, PodPolicy] = {
         'random': random_policy, 'heuristic_emptiest': emptiest_policy,
         'heuristic_first_fit': first_fit_policy, 'heuristic_best_fit': best_fit_policy,
@@ -362,7 +384,8 @@ def build_pod_policies(names: Sequence[str], *, engine: ForesightEngine | None =
         elif name == 'forest':
             if engine is None:
                 raise InvalidInputError('policy forest: needs a world model')
-            out[name] = partial(forest_policy, engine, steps, samples, objective)
+            out[name] = partial(forest_policy, engine, steps, samples, objective,
+                                value_head=value_head)
         else:
             raise InvalidInputError(f'policy {name!r}: expected one of '
                                     f'{", ".join(POD_POLICIES)}')
@@ -389,9 +412,16 @@ class PodStow:
     decision_ms: float
     item_width_m: float
     intent: list[float]
+    choice: int = 0             # index into all candidates of the pod, bin by bin
+    modes: list[int] = field(default_factory=list)       # every candidate's mode
+    values: list[float] = field(default_factory=list)    # what the policy ranked by
+    oracle_values: list[float] = field(default_factory=list)   # with judge
+    features: np.ndarray | None = None   # (all candidates, F), in memory only
 
     def to_dict(self) -> dict:
-        return dict(self.__dict__)
+        d = dict(self.__dict__)
+        d.pop('features')
+        return d
 
 
 def _fits(world: Any, spec: Any, max_items: int) -> bool:
@@ -499,6 +529,10 @@ def _fill(cfg, pod, name, policy, eng, cell, worlds, frames):
         t0 = time.perf_counter()
         decision = policy(state)
         decision_ms = (time.perf_counter() - t0) * 1e3
+        judged: list[float] = []
+        if cfg.judge:
+            judged = ([v for per in decision.values for v in per] if name == 'oracle'
+                      else [v for per in oracle_values(state) for v in per])
         view = views[decision.view]
         intent = view.candidates[decision.index]
         world = worlds[view.bin]
@@ -517,7 +551,12 @@ def _fill(cfg, pod, name, policy, eng, cell, worlds, frames):
             dlo_m=float(outcome.lo_after_m - outcome.lo_before_m), score_m=stow_score(outcome),
             lo_before_m=float(outcome.lo_before_m), lo_after_m=float(outcome.lo_after_m),
             decision_ms=decision_ms, item_width_m=float(spec.width_m),
-            intent=[float(x) for x in intent.as_vector()]))
+            intent=[float(x) for x in intent.as_vector()],
+            choice=sum(len(v.candidates) for v in views[:decision.view]) + decision.index,
+            modes=[int(c.mode) for v in views for c in v.candidates],
+            values=[float(x) for per in decision.values for x in per],
+            oracle_values=[float(x) for x in judged],
+            features=None if decision.features is None else np.concatenate(decision.features)))
     lo_end = sum(lo_from_state(w) for b, w in enumerate(worlds) if open_bins[b])
     summary = {'policy': name, 'pod': pod, 'bins': len(worlds),
                'bin_widths_m': [float(w.bin.width_m) for w in worlds],
@@ -564,3 +603,21 @@ def run_pods(cfg: PodConfig, make_policies: Callable[[], Mapping[str, PodPolicy]
                 summaries.append(summary)
                 frames.setdefault(summary['pod'], {})[summary['policy']] = f
     return stows, summaries, frames
+
+
+def ranking_dataset(stows: Sequence[PodStow]) -> dict[str, np.ndarray]:
+    """The judged stows that carry features, as a value head's training data: x (N, F), the
+    oracle's values y (N,) (m), group (N,) (one id per state), mode (N,)."""
+    xs, ys, gs, ms = [], [], [], []
+    for i, s in enumerate(stows):
+        if s.features is None or len(s.oracle_values) != len(s.features):
+            continue
+        xs.append(s.features)
+        ys.append(np.asarray(s.oracle_values, np.float32))
+        gs.append(np.full(len(s.features), i, np.int64))
+        ms.append(np.asarray(s.modes, np.int8))
+    if not xs:
+        raise InvalidInputError('ranking_dataset: no judged stow with features (run the '
+                                'forest policy with judge on)')
+    return {'x': np.concatenate(xs), 'y': np.concatenate(ys), 'group': np.concatenate(gs),
+            'mode': np.concatenate(ms)}

@@ -9,12 +9,14 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 import numpy as np
+from scipy.stats import spearmanr
 
 from forest_model.evaluation.closed_loop_report import draw_intent
 from forest_model.evaluation.pod import HEURISTICS, PodStow
 from forest_model.evaluation.render import cell
 
-__all__ = ['LABELS', 'plot_pod_bars', 'plot_pod_sequence', 'pod_metrics', 'write_pod_report']
+__all__ = ['LABELS', 'plot_pod_bars', 'plot_pod_sequence', 'pod_metrics', 'ranking',
+           'write_pod_report']
 
 LABELS = {'random': 'random', 'heuristic_emptiest': 'emptiest bin, leftmost',
           'heuristic_first_fit': 'first fit, leftmost', 'heuristic_best_fit': 'best fit',
@@ -104,6 +106,8 @@ def pod_metrics(stows: Sequence[PodStow], summaries: Sequence[Mapping], *,
         out['vs_best_heuristic'] = paired(best)
     if 'oracle' in per:
         out['vs_oracle'] = paired('oracle')
+    if any(s.oracle_values for s in stows):
+        out['ranking'] = ranking(stows)
     if best is not None and 'oracle' in per:
         def share(p: str, idx: np.ndarray) -> float:
             gain = np.mean(per['oracle']['items_per_pod'][idx] - per[best]['items_per_pod'][idx])
@@ -112,6 +116,32 @@ def pod_metrics(stows: Sequence[PodStow], summaries: Sequence[Mapping], *,
         out['oracle_gain_share'] = {p: _interval(lambda idx, p=p: share(p, idx), n,
                                                  resamples, rng)
                                     for p in policies if p not in ('oracle', best)}
+    return out
+
+
+def ranking(stows: Sequence[PodStow]) -> dict:
+    """Every judged decision of each policy against the oracle's values of all candidates at
+    its state: mean regret (m of capacity LO), per-stow Spearman of the policy's values with
+    the oracle's, top-1 agreement; by the mode of the oracle's best candidate and in all."""
+    out: dict = {}
+    for p in dict.fromkeys(s.policy for s in stows):
+        rows: dict[str, list] = {'direct_insert': [], 'sweep_insert': [], 'all': []}
+        for s in stows:
+            if s.policy != p or len(s.oracle_values) < 2:
+                continue
+            o = np.asarray(s.oracle_values)
+            best = int(np.argmax(o))
+            rho = np.nan
+            if len(s.values) == len(o) and np.ptp(s.values) > 0 and np.ptp(o) > 0:
+                rho = float(spearmanr(s.values, o)[0])
+            row = (float(o[best] - o[s.choice]), rho, float(s.choice == best))
+            rows['all'].append(row)
+            rows['sweep_insert' if s.modes[best] == 1 else 'direct_insert'].append(row)
+        out[p] = {mode: ({'stows': len(r), 'regret_m': float(np.mean([x[0] for x in r])),
+                          'spearman': float(np.nanmean([x[1] for x in r]))
+                          if any(np.isfinite(x[1]) for x in r) else None,
+                          'top1': float(np.mean([x[2] for x in r]))} if r else {'stows': 0})
+                  for mode, r in rows.items()}
     return out
 
 
@@ -201,6 +231,20 @@ def write_pod_report(out_dir: str | Path, metrics: Mapping, plots: Sequence[str]
                   '| policy | share |', '|---|---|']
         for p, e in metrics['oracle_gain_share'].items():
             lines.append(f'| {LABELS.get(p, p)} | {_ci(e)} |')
+    if 'ranking' in metrics:
+        lines += ['', '## Where the ranking loses', '',
+                  "Every decision judged by the oracle's values of all candidates at its state "
+                  "(regret: best minus chosen, m of capacity LO; Spearman of the policy's "
+                  "values with the oracle's, per stow; top-1: the oracle's best chosen), by "
+                  "the mode of the oracle's best candidate.", '',
+                  '| policy | mode | stows | regret (m) | Spearman | top-1 |',
+                  '|---|---|---|---|---|---|']
+        for p, by in metrics['ranking'].items():
+            for mode, e in by.items():
+                if e.get('stows'):
+                    lines.append(f'| {LABELS.get(p, p)} | {mode} | {e["stows"]} | '
+                                 f'{cell(e["regret_m"], 4)} | {cell(e["spearman"], 2)} | '
+                                 f'{cell(e["top1"], 2)} |')
     cost = metrics.get('cost', {})
     if cost:
         lines += ['', '## Cost', '', f'Whole run: {metrics["seconds"]:.0f} s with '

@@ -17,13 +17,15 @@ import math
 import numpy as np
 
 from forest_model.errors import InvalidInputError
+from forest_model.online.pod_value import PodValueHead, candidate_features
 from forest_model.planning import Objective, propose_candidates
 from forest_model.stage1.build import prepare_pre_state
 from forest_model.stage1.canonical import item_mask_from_induct
 from forest_model.types import StowIntent
 
-__all__ = ['MAX_POD_BINS', 'PLAN_GRID', 'PodGroups', 'check_bin_size', 'check_pod_query',
-           'group_by_bin', 'pod_values', 'propose_for_bin']
+__all__ = ['MAX_POD_BINS', 'PLAN_GRID', 'PodGroups', 'PodValueInputs', 'bin_candidates',
+           'check_bin_size', 'check_pod_query', 'group_by_bin', 'pod_features', 'pod_values',
+           'propose_for_bin']
 
 #: Most bins one PredictPod request (and one PodStow) may hold.
 MAX_POD_BINS = 32
@@ -48,12 +50,24 @@ def propose_for_bin(pre_rgb: np.ndarray, pre_labels: np.ndarray, induct_rgb: np.
                     resolution: int = PLAN_GRID) -> list[StowIntent]:
     """The planner's candidate intents in one bin (``planning.propose_candidates``) from what
     its camera and the induct camera see; InvalidInputError (a ForestError) when it cannot."""
+    return bin_candidates(pre_rgb, pre_labels, induct_rgb, induct_px_per_m=induct_px_per_m,
+                          threshold=threshold, bin_width_m=bin_width_m,
+                          bin_height_m=bin_height_m, positions=positions, sweeps=sweeps,
+                          resolution=resolution)[0]
+
+
+def bin_candidates(pre_rgb: np.ndarray, pre_labels: np.ndarray, induct_rgb: np.ndarray, *,
+                   induct_px_per_m: float, threshold: float, bin_width_m: float,
+                   bin_height_m: float, positions: int, sweeps: int,
+                   resolution: int = PLAN_GRID) -> tuple[list[StowIntent], np.ndarray]:
+    """As propose_for_bin, with the canonical item on the planner's grid it proposed for
+    ((R, R) bool, R columns = the bin width; the value head's input)."""
     check_bin_size(bin_width_m, bin_height_m)
     pre_slots, _ = prepare_pre_state(pre_rgb, pre_labels, resolution)
     item = item_mask_from_induct(induct_rgb, induct_px_per_m=induct_px_per_m,
                                  threshold=threshold, bin_width_m=bin_width_m,
                                  bin_height_m=bin_height_m, resolution=resolution)
-    return propose_candidates(pre_slots, item, positions=positions, sweeps=sweeps)
+    return propose_candidates(pre_slots, item, positions=positions, sweeps=sweeps), item
 
 
 def check_pod_query(pre_rgb: np.ndarray, pre_labels: np.ndarray, width_m: float,
@@ -111,13 +125,43 @@ def group_by_bin(intents: Sequence[StowIntent], candidate_bin: Sequence[int], n_
 
 def pod_values(objective: Objective, pre_labels: Sequence[np.ndarray],
                post_labels: Sequence[Sequence[np.ndarray]], bin_widths_m: Sequence[float],
-               dlo_m: Sequence[Sequence[float]], dlo_geometric_m: Sequence[Sequence[float]]
-               ) -> dict[str, list[list[float]]]:
-    """Per DLO source ('learned', 'geometric', 'capacity'), per bin, per candidate: the
-    values ``planning.choose_pod`` ranks by. The capacity DLO is ``objective.capacity_dlo``
-    of each bin's pre-stow label image and its candidates' predicted label images."""
+               dlo_m: Sequence[Sequence[float]], dlo_geometric_m: Sequence[Sequence[float]],
+               *, value: PodValueInputs | None = None) -> dict[str, list[list[float]]]:
+    """Per DLO source ('learned', 'geometric', 'capacity', and 'value' with ``value``), per
+    bin, per candidate: the values ``planning.choose_pod`` ranks by. The capacity DLO is
+    ``objective.capacity_dlo`` of each bin's pre-stow label image and its candidates'
+    predicted label images; the value is the value head's on ``pod_features``."""
     capacity = [objective.capacity_dlo(pre, posts, width)
                 for pre, posts, width in zip(pre_labels, post_labels, bin_widths_m)]
-    return {'learned': [[float(v) for v in per] for per in dlo_m],
-            'geometric': [[float(v) for v in per] for per in dlo_geometric_m],
-            'capacity': [[float(v) for v in per] for per in capacity]}
+    out = {'learned': [[float(v) for v in per] for per in dlo_m],
+           'geometric': [[float(v) for v in per] for per in dlo_geometric_m],
+           'capacity': [[float(v) for v in per] for per in capacity]}
+    if value is not None:
+        features = pod_features(objective, pre_labels, value.items, bin_widths_m,
+                                value.intents, out, value.confidence, post_labels)
+        out['value'] = [[float(v) for v in value.head.value(f)] for f in features]
+    return out
+
+
+@dataclass(frozen=True)
+class PodValueInputs:
+    """What the value head needs beside the values: the value head, per bin the item on the
+    planner's grid, the candidates and their confidences."""
+
+    head: PodValueHead
+    items: Sequence[np.ndarray]
+    intents: Sequence[Sequence[StowIntent]]
+    confidence: Sequence[Sequence[float]]
+
+
+def pod_features(objective: Objective, pre_labels: Sequence[np.ndarray],
+                 items: Sequence[np.ndarray], bin_widths_m: Sequence[float],
+                 intents: Sequence[Sequence[StowIntent]], values: dict[str, list[list[float]]],
+                 confidence: Sequence[Sequence[float]],
+                 post_labels: Sequence[Sequence[np.ndarray]]) -> list[np.ndarray]:
+    """Per bin the (K, F) features of its candidates (online.pod_value.candidate_features)."""
+    return [candidate_features(pre, item, width, per, values['capacity'][b],
+                               values['geometric'][b], values['learned'][b], confidence[b],
+                               objective.item_widths_m, post_labels[b])
+            for b, (pre, item, width, per) in enumerate(zip(pre_labels, items, bin_widths_m,
+                                                              intents))]

@@ -6,19 +6,25 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from forest_model.cli import main
-from forest_model.errors import InvalidInputError
+from forest_model.errors import CheckpointError, InvalidInputError
 from forest_model.evaluation.pod import (
     POD_POLICIES,
     PodConfig,
     build_pod,
     build_pod_policies,
     oracle_values,
+    ranking_dataset,
     run_pod,
+    run_pods,
 )
 from forest_model.evaluation.pod import _fill as fill_pod
+import forest_model.evaluation.pod_eval as pod_eval
 from forest_model.geometry import capacity_from_gaps, capacity_from_masks, lo_from_state
+from forest_model.online.pod_value import FEATURES, PodValueHead, train_value_head
+from forest_model.online.value_cli import ranking_scores
 from forest_model.planning import Objective, choose_pod
 from forest_model.types import StowIntent, StowMode
 
@@ -120,7 +126,6 @@ def test_predict_pod_answers_every_candidate_of_every_bin(engine):
 
 def test_plan_eval_pod_writes_the_keys_scripts_read(tmp_path, engine, monkeypatch):
     # every policy but FOREST with the shipped files (the forest policy: the small engine)
-    import forest_model.evaluation.pod_eval as pod_eval
     real = pod_eval.load_pod_policies
 
     def small(names, *args, **kwargs):
@@ -169,3 +174,37 @@ def test_plan_eval_pod_refuses_bad_input(tmp_path, capsys):
     assert main(['plan-eval', '--pod', '--objective', 'capacity', '--item-width-min-m', '0.3',
                  '--item-width-max-m', '0.1', '--out', str(tmp_path)]) == 1
     assert 'item_width_min_m' in capsys.readouterr().err
+
+
+def test_the_value_head_learns_an_order_and_loads_weights_only(tmp_path, engine):
+    """Judged forest decisions -> ranking data -> a value head that ranks its own training
+    states better than chance, saved and loaded (weights_only) with its feature list."""
+    cfg = PodConfig(seed=5000, pods=2, bins=3, budget=3, oracle_seeds=1, judge=True)
+    policies = build_pod_policies(['forest'], engine=engine, steps=1, samples=1,
+                                  objective=Objective(dlo='capacity'))
+    stows, _, _ = run_pods(cfg, lambda: policies, progress=False)
+    data = ranking_dataset(stows)
+    assert data['x'].shape == (len(data['y']), len(FEATURES))
+    assert np.isfinite(data['x']).all() and len(np.unique(data['group'])) == len(stows)
+    head = train_value_head(data['x'], data['y'], data['group'], progress=False)
+    fitted = ranking_scores(head.value(data['x']), data['y'], data['group'])
+    shuffled = ranking_scores(np.random.default_rng(0).permutation(data['y']), data['y'],
+                              data['group'])
+    assert fitted['regret_m'] <= shuffled['regret_m']
+    head.save(tmp_path / 'v.pt', {'rows': len(data['y'])})
+    again = PodValueHead.load(tmp_path / 'v.pt')
+    assert np.allclose(again.value(data['x']), head.value(data['x']))
+    torch.save({'format': 'other'}, tmp_path / 'bad.pt')
+    with pytest.raises(CheckpointError, match='not a'):
+        PodValueHead.load(tmp_path / 'bad.pt')
+    # the forest policy ranks by it under the objective 'value'
+    valued = build_pod_policies(['forest'], engine=engine, steps=1, samples=1,
+                                objective=Objective(dlo='value'), value_head=again)
+    stows_v, _, _ = run_pods(PodConfig(seed=5000, pods=1, bins=3, budget=2),
+                             lambda: valued, progress=False)
+    assert stows_v and all(np.isfinite(s.values).all() for s in stows_v)
+    with pytest.raises(InvalidInputError, match='no value head'):
+        run_pods(PodConfig(seed=5000, pods=1, bins=3, budget=1),
+                 lambda: build_pod_policies(['forest'], engine=engine, steps=1, samples=1,
+                                            objective=Objective(dlo='value')),
+                 progress=False)
