@@ -16,6 +16,7 @@ from forest_model.dlo import DloPredictor
 from forest_model.errors import ConfigError, InvalidInputError
 from forest_model.evaluation.multistow import MODES, build_chains, run_multistow
 from forest_model.evaluation.predictors import (
+    Predictor,
     baseline_predictors,
     forest_predictor,
     placement_predictor,
@@ -139,6 +140,10 @@ def evaluate(args: argparse.Namespace) -> dict:
     model = None
     protocols: dict[str, dict] = {}
     confidences: dict[str, dict[str, float]] = {}
+    # The multi-stow rollouts predict the same stow_ids again from predicted pre states: they
+    # get predictors of their own that record no confidence, so each event's confidence stays
+    # that of its single-stow prediction (the one its N-IoU scores).
+    rollout_predictors: dict[str, Predictor] = {}
     if args.checkpoint:
         model = WorldModel.load(args.checkpoint, device=device,
                                 precision=args.precision)
@@ -153,6 +158,8 @@ def evaluate(args: argparse.Namespace) -> dict:
             predictors[method] = forest_predictor(model, sampling, item=item,
                                                   as_node=name == 'product',
                                                   confidences=confidences[method])
+            rollout_predictors[method] = forest_predictor(model, sampling, item=item,
+                                                          as_node=name == 'product')
             protocols[method] = {'protocol': name, 'sampling': sampling.to_dict(),
                                  'describe': sampling.describe(), 'item': item,
                                  'precision': model.precision.describe(),
@@ -200,7 +207,8 @@ def evaluate(args: argparse.Namespace) -> dict:
     if not getattr(args, 'no_multistow', False):
         chains = build_chains(scored.samples, min_length=2)
         modes = {m: (MODES if m == 'forest' else ('teacher', 'rollout')) for m in swapped}
-        metrics['multistow'] = run_multistow(chains, {m: predictors[m] for m in swapped},
+        metrics['multistow'] = run_multistow(chains, {m: rollout_predictors.get(m, predictors[m])
+                                                      for m in swapped},
                                              modes=modes, teacher=scored.preds)
     metrics['per_event'] = per_event_records(scored)
     for row in metrics['per_event']:

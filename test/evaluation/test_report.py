@@ -178,3 +178,25 @@ def test_forest_eval_reports_an_unseen_world_beside_the_test_set(tmp_path, capsy
     assert main(['eval', '--bags', str(unseen), '--out', str(wrong), '--no-dlo',
                  '--no-multistow', '--qualitative', '0']) == 0
     assert json.loads((wrong / 'metrics.json').read_text())['post_iou'] != got['post_iou']
+
+
+def test_per_event_confidence_is_the_single_stow_predictions(tmp_path, world_checkpoint):
+    """The multi-stow rollouts predict the chains' stows again from predicted pre states;
+    each per-event row keeps the confidence of its own single-stow prediction, the one its
+    N-IoU scores: the same as a run without the rollouts."""
+    chains = REPO / 'bags' / 'sample_chains'
+    common = ['--bags', str(chains), '--max-events', '8', '--no-dlo', '--qualitative', '0',
+              '--checkpoint', str(world_checkpoint), '--protocol', 'product',
+              '--samples', '1', '--steps', '2', '--cache', str(tmp_path / 'cache')]
+    assert main(['eval', *common, '--out', str(tmp_path / 'with')]) == 0
+    assert main(['eval', *common, '--out', str(tmp_path / 'without'), '--no-multistow']) == 0
+    with_rollouts = json.loads((tmp_path / 'with' / 'metrics.json').read_text())
+    alone = json.loads((tmp_path / 'without' / 'metrics.json').read_text())
+    steps = with_rollouts['multistow']['steps']
+    assert len(steps) >= 2 and steps[1]['count'] >= 1, 'the bag slice holds no chain to roll out'
+    got = {r['stow_id']: r['confidence']['forest'] for r in with_rollouts['per_event']}
+    want = {r['stow_id']: r['confidence']['forest'] for r in alone['per_event']}
+    assert got.keys() == want.keys()
+    # the same single-stow computation in both runs; a tolerance only for float printing
+    wrong = {k: (got[k], want[k]) for k in want if abs(got[k] - want[k]) > 1e-9}
+    assert not wrong, f'per-event confidences overwritten by the rollouts: {wrong}'
