@@ -10,7 +10,7 @@ from forest_model.types import StowIntent, StowMode
 from forest_model.world.batch import collate
 from forest_model.world.checkpoint import FORMAT_WORLD, VERSION, half_state, save_checkpoint
 from forest_model.world.config import WorldConfig, preset
-from forest_model.world.decode import latent_medoid, medoid_sample, resolve_labels
+from forest_model.world.decode import confidence, latent_medoid, medoid_sample, resolve_labels
 from forest_model.world.dit import ForestDiT
 from forest_model.world.model import WorldModel
 from forest_model.world.sampling import SamplingConfig
@@ -100,6 +100,38 @@ def test_medoid_sample_picks_the_outcome_most_samples_agree_on():
     assert medoid_sample(slots[:2]) == 0                   # n <= 2: the first sample
     empty = torch.zeros(3, 1, 8, 8, dtype=torch.bool)      # empty pairs agree fully
     assert medoid_sample(empty) == 0
+
+
+def test_confidence_is_the_soft_iou_of_the_probabilities_to_the_mask():
+    mask = torch.zeros(8, 8, dtype=torch.bool)
+    mask[2:6, 1:4] = True
+    far = torch.zeros(8, 8, dtype=torch.bool)
+    far[0:3, 5:8] = True
+    tol = 1e-6
+    assert abs(float(confidence(mask.float(), mask)) - 1.0) < tol    # identical: full
+    assert abs(float(confidence(far.float(), mask))) < tol           # disjoint: none
+    assert float(confidence(torch.zeros(8, 8), torch.zeros(8, 8, dtype=torch.bool))) == 0.0
+    assert float(confidence(far.float(), torch.zeros(8, 8, dtype=torch.bool))) == 0.0
+    # soft: probability 0.5 on exactly the mask's pixels is half an agreement
+    assert abs(float(confidence(0.5 * mask.float(), mask)) - 0.5) < tol
+    # more probability inside the mask raises it, more outside lowers it
+    inside = [float(confidence(a * mask.float(), mask)) for a in (0.1, 0.4, 0.7, 1.0)]
+    assert all(x < y for x, y in zip(inside, inside[1:])), inside
+    outside = [float(confidence(mask.float() + b * far.float(), mask))
+               for b in (0.0, 0.3, 0.6, 1.0)]
+    assert all(x > y for x, y in zip(outside, outside[1:])), outside
+    # a probability blob sliding away from the mask agrees less and less
+    shifted = [float(confidence(torch.roll(mask, k, dims=1).float(), mask)) for k in range(4)]
+    assert all(x > y for x, y in zip(shifted, shifted[1:])), shifted
+    # batched, (..., R, R) -> (...), and always in [0, 1]
+    g = torch.Generator().manual_seed(0)
+    prob = torch.rand(5, 3, 8, 8, generator=g)
+    masks = torch.rand(5, 3, 8, 8, generator=g) > 0.5
+    got = confidence(prob, masks)
+    assert got.shape == (5, 3)
+    assert bool(((got >= 0) & (got <= 1)).all()), got
+    for i, j in ((0, 0), (4, 2)):
+        assert abs(float(got[i, j]) - float(confidence(prob[i, j], masks[i, j]))) < tol
 
 
 @pytest.mark.parametrize('bad', ['too_many', 'slot0', 'dtype', 'rgb', 'item', 'props',
