@@ -1,12 +1,18 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
 """The FOREST column end to end with a real (tiny, untrained) world model."""
 
+from dataclasses import replace
+from pathlib import Path
+
 import numpy as np
 import torch
 
+from forest_model.bag import iter_events
 from forest_model.evaluation.multistow import MODES, build_chains, run_multistow
 from forest_model.evaluation.predictors import baseline_predictors, forest_predictor
 from forest_model.evaluation.runner import score_events
+from forest_model.stage1.build import Stage1Config, build_sample
+from forest_model.stage1.sample import Sample
 from forest_model.world.config import WorldConfig
 from forest_model.world.dit import ForestDiT
 from forest_model.world.model import WorldModel
@@ -14,6 +20,8 @@ from forest_model.world.sampling import SamplingConfig
 from forest_model.world.vae import MaskVAE
 
 from .scenes import make_chain
+
+SAMPLE_TEST = Path(__file__).resolve().parents[2] / 'bags' / 'sample_test'
 
 
 def test_world_model_predictions_are_scored_and_rolled_out():
@@ -37,3 +45,40 @@ def test_world_model_predictions_are_scored_and_rolled_out():
     first = result['steps'][0]['forest']
     assert first['teacher'] == first['rollout'] == first['rollout_real_rgb']
     assert [r['count'] for r in result['steps']] == [2, 2, 1]
+
+
+def test_a_product_prediction_reads_nothing_of_the_post_stow_state(engine):
+    """The product protocol (the item read from the induct image, each stow predicted alone
+    as foresight_node predicts it) gives the same masks when the post-stow image is noise
+    and the post-stow masks and the item derived from them are garbage; the paper protocol,
+    whose item is that post-stow mask, does change."""
+    rng = np.random.default_rng(0)
+    config = Stage1Config(resolution=engine.model.resolution)
+    real, garbage = [], []
+    for event in iter_events(SAMPLE_TEST):
+        noisy = replace(event, post_rgb=rng.integers(0, 256, event.post_rgb.shape,
+                                                     dtype=np.uint8))
+        pair = build_sample(event, config), build_sample(noisy, config)
+        if not all(isinstance(s, Sample) for s in pair) or \
+                pair[0].n_slots > engine.model.max_slots:
+            continue
+        s, bad = pair
+        real.append(s)
+        garbage.append(replace(bad, post_slots=rng.random(bad.post_slots.shape) < 0.5,
+                               item=rng.random(bad.item.shape) < 0.5, lo_after_m=-1.0))
+        if len(real) == 4:
+            break
+    assert len(real) == 4, f'{SAMPLE_TEST}: too few usable stows'
+    assert all(not np.array_equal(a.post_slots, b.post_slots) for a, b in zip(real, garbage))
+    sampling = engine.model.sampling.with_(steps=4)
+    product = forest_predictor(engine.model, sampling, item='induct', as_node=True)
+    want = product([(s.pre_slots, s.pre_rgb, s) for s in real])
+    got = product([(s.pre_slots, s.pre_rgb, s) for s in garbage])
+    # the same computation on the same inputs, so exact equality
+    for s, a, b in zip(real, want, got):
+        assert np.array_equal(a, b), f'{s.stow_id}: the product prediction read the post state'
+    paper = forest_predictor(engine.model, sampling, item='post', as_node=True)
+    moved = [not np.array_equal(a, b) for a, b in zip(
+        paper([(s.pre_slots, s.pre_rgb, s) for s in real]),
+        paper([(s.pre_slots, s.pre_rgb, s) for s in garbage]))]
+    assert any(moved), 'garbage post-stow masks did not reach the paper protocol either'
