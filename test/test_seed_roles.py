@@ -8,6 +8,8 @@ from dataclasses import dataclass
 from pathlib import Path
 import re
 
+from markdown_tables import table_rows
+
 from forest_model.evaluation.closed_loop import VALIDATION_SEED, ClosedLoopConfig
 from forest_model.evaluation.pod import POD_SEEDS, PodConfig
 from forest_model.train.recipes import RECIPES
@@ -55,15 +57,7 @@ def parse_seeds(cell: str) -> Seeds:
 
 
 def _rows(heading: str) -> list[list[str]]:
-    """The cells of the data rows of the markdown table whose header starts with heading."""
-    lines = README.read_text().splitlines()
-    start = next(i for i, line in enumerate(lines) if line.startswith(heading))
-    rows = []
-    for line in lines[start + 2:]:
-        if not line.startswith('|'):
-            break
-        rows.append([c.strip() for c in line.strip().strip('|').split('|')])
-    return rows
+    return table_rows(README.read_text(), heading)
 
 
 def role_table() -> tuple[dict[str, Seeds], dict[str, Seeds]]:
