@@ -10,8 +10,10 @@ import re
 
 from markdown_tables import table_rows
 
+from forest_model.checkpoints import default_value_path
 from forest_model.evaluation.closed_loop import VALIDATION_SEED, ClosedLoopConfig
 from forest_model.evaluation.pod import POD_SEEDS, PodConfig
+from forest_model.online.pod_value import PodValueHead
 from forest_model.train.recipes import RECIPES
 
 README = Path(__file__).resolve().parents[1] / 'bags' / 'README.md'
@@ -19,7 +21,8 @@ README = Path(__file__).resolve().parents[1] / 'bags' / 'README.md'
 ROLES = {'training': 'training', 'validation': 'validation', 'test': 'test',
          'adaptation pool': 'adaptation', 'sample bags': 'sample',
          'bullet world: test': 'bullet test', 'bullet world: validation': 'bullet validation',
-         'bullet world: sample bags': 'bullet sample', 'bullet world: training': 'bullet training'}
+         'bullet world: sample bags': 'bullet sample', 'bullet world: training': 'bullet training',
+         'pod value head: training': 'pod training'}
 #: The closed-loop row names no role of its own: its seeds are the validation and test ones.
 CLOSED_LOOP = 'closed loop'
 
@@ -103,7 +106,7 @@ def test_no_seed_has_two_roles():
                for i, a in enumerate(names) for b in names[i + 1:]
                if roles[a].shared_with(roles[b])}
     assert not clashes, f'bags/README.md: seeds with two roles: {clashes}'
-    for free in (4000, 5000):      # the table's note: free for larger sets
+    for free in (4000,):           # the table's note: free for larger sets
         assert not any(free in s for s in roles.values()), f'{free} is said free but has a role'
 
 
@@ -114,6 +117,11 @@ def test_training_seeds_are_the_recipes():
     assert roles['training'].listed == set(cpu.data.seeds) and roles['training'].open_from \
         is None, f'training row {roles["training"]} != the cpu recipe\'s {cpu.data.seeds}'
     held_out = {k: v for k, v in roles.items() if 'training' not in k}
+    shipped = PodValueHead.load(default_value_path()).meta
+    pod_seeds = {int(re.search(r'(\d+)\.npz$', p).group(1)) for p in shipped['data']}
+    assert pod_seeds == roles['pod training'].listed, \
+        f'the shipped value head trained on pod seeds {pod_seeds}, the table says ' \
+        f'{roles["pod training"]}'
     for name, data in _data_recipes():
         own = roles['bullet training' if data.engine == 'bullet' else 'training']
         for seed in data.seeds:

@@ -15,7 +15,7 @@ from forest_model.evaluation.closed_loop_report import draw_intent
 from forest_model.evaluation.pod import HEURISTICS, PodStow
 from forest_model.evaluation.render import cell
 
-__all__ = ['LABELS', 'plot_pod_bars', 'plot_pod_sequence', 'pod_metrics', 'ranking',
+__all__ = ['LABELS', 'plot_pod_bars', 'plot_pod_sequence', 'pod_metrics', 'pod_rows', 'ranking',
            'write_pod_report']
 
 LABELS = {'random': 'random', 'heuristic_emptiest': 'emptiest bin, leftmost',
@@ -254,3 +254,27 @@ def write_pod_report(out_dir: str | Path, metrics: Mapping, plots: Sequence[str]
     path = Path(out_dir) / 'report.md'
     path.write_text('\n'.join(lines))
     return path
+
+
+def pod_rows(metrics: Mapping) -> list[str]:
+    """README's pod table rows of one run (its header: ``POD_HEADER``): per policy items per
+    pod, minus the best heuristic (paired interval), failed stows per 100, decision time."""
+    proto = metrics['protocol']
+    where = (f'{proto["engine"]} seed {proto["seed"]}, {metrics["pods"]} pods x '
+             f'{proto["bins"]} bins')
+    rows = []
+    for p in ('random', metrics['best_heuristic'], 'cp_gravity', 'dlo_cpg', 'forest', 'oracle'):
+        if p not in metrics['pod']:
+            continue
+        e = metrics['pod'][p]
+        d = metrics.get('vs_best_heuristic', {}).get(p)
+        rows.append(f'| {where} | {LABELS.get(p, p)} | {_ci(e["items_per_pod"])} | '
+                    f'{_ci(d["items_per_pod"]) if d else "-"} | '
+                    f'{cell(e["failed_per_100"]["mean"], 1)} | '
+                    f'{cell(e["decision_ms_median"]["mean"], 0)} |')
+    return rows
+
+
+#: The header of README's pod table (pod_rows).
+POD_HEADER = ('| pods | policy | items per pod | minus best heuristic | failed per 100 stows | '
+              'decision ms |\n|---|---|---|---|---|---|')

@@ -174,26 +174,36 @@ def train_value_head(x: np.ndarray, y: np.ndarray, group: np.ndarray,
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     xt = torch.from_numpy(x.astype(np.float32))
-    yt = torch.from_numpy(y.astype(np.float32))
     head = PodValueHead(xt.mean(0), xt.std(0).clamp_min(1e-6))
     states = [np.nonzero(group == g)[0] for g in np.unique(group)]
     states = [s for s in states if len(s) >= 2]
     if not states:
         raise InvalidInputError('train_value_head: no state with two or more candidates')
+    # states padded to (S, K max, F) with a mask: one forward pass per batch of states
+    k_max = max(len(s) for s in states)
+    xs = torch.zeros(len(states), k_max, x.shape[1])
+    ys = torch.zeros(len(states), k_max)
+    mask = torch.zeros(len(states), k_max, dtype=torch.bool)
+    for i, rows in enumerate(states):
+        xs[i, :len(rows)] = xt[rows]
+        ys[i, :len(rows)] = torch.from_numpy(y[rows].astype(np.float32))
+        mask[i, :len(rows)] = True
     opt = torch.optim.AdamW(head.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.steps)
     for _ in tqdm(range(cfg.steps), desc='value head', unit='step', disable=not progress):
-        picked = rng.choice(len(states), size=min(cfg.states_per_batch, len(states)),
-                            replace=False)
-        loss = torch.zeros(())
-        for i in picked:
-            rows = torch.from_numpy(states[i])
-            pred, target = head(xt[rows]), yt[rows]
-            listwise = -(torch.softmax(target / cfg.temperature_m, 0)
-                         * torch.log_softmax(pred / cfg.temperature_m, 0)).sum()
-            loss = loss + listwise + cfg.regression * 1e3 * ((pred - target) ** 2).mean()
+        picked = torch.from_numpy(rng.choice(len(states), size=min(cfg.states_per_batch,
+                                                                   len(states)),
+                                             replace=False))
+        xb, yb, mb = xs[picked], ys[picked], mask[picked]
+        pred = head(xb)                                                   # (B, K)
+        off = torch.finfo(pred.dtype).min
+        target = torch.softmax((yb / cfg.temperature_m).masked_fill(~mb, off), -1)
+        logp = torch.log_softmax((pred / cfg.temperature_m).masked_fill(~mb, off), -1)
+        listwise = -(target * logp.masked_fill(~mb, 0.0)).sum(-1).mean()
+        squared = (((pred - yb) ** 2) * mb).sum() / mb.sum()
+        loss = listwise + cfg.regression * 1e3 * squared
         opt.zero_grad()
-        (loss / len(picked)).backward()
+        loss.backward()
         opt.step()
         sched.step()
     return head.eval()
