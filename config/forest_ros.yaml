@@ -53,8 +53,11 @@ planner_node:
     objective: geometric
     confidence_weight: 0.02
     sweep_cost_m: 0.0
-    item_width_min_m: 0.015
-    item_width_max_m: 0.3
+    pod_objective: capacity
+    pod_confidence_weight: 0.02
+    pod_sweep_cost_m: 0.02
+    pod_item_width_min_m: 0.015
+    pod_item_width_max_m: 0.3
     deadline_s: 5.0
     sync_timeout_s: 5.0
     choices_path: ''

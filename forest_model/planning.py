@@ -19,7 +19,7 @@ from forest_model.geometry import capacity_from_masks
 from forest_model.settings import check, setting
 from forest_model.types import StowIntent, StowMode
 
-__all__ = ['DLO_SOURCES', 'PLANNER', 'PLANNER_OBJECTIVE', 'Choice', 'Objective',
+__all__ = ['DLO_SOURCES', 'PLANNER', 'PLANNER_OBJECTIVE', 'POD_OBJECTIVE', 'Choice', 'Objective',
            'PlannerConfig', 'PodChoice', 'choose', 'choose_pod', 'free_gaps',
            'propose_candidates']
 
@@ -165,6 +165,10 @@ class Objective:
 
 #: planner_node's default objective (forest_ros/params.py, table 'planner').
 PLANNER_OBJECTIVE = Objective()
+#: planner_node's default objective of pod stows (parameters pod_*) and `forest plan-eval
+#: --pod`'s: the capacity DLO of the predicted masks, 0.02 m per unit of confidence, 0.02 m
+#: per sweep (chosen on validation pods: docs/experiments/2026-12-23-pod-decision.md).
+POD_OBJECTIVE = Objective(dlo='capacity', sweep_cost_m=0.02)
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ switch (a string parameter then: 'on', 'off' or 'checkpoint'); ``setting_values`
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping
+import dataclasses
 from dataclasses import dataclass
 import os
 from typing import Any
@@ -22,7 +23,7 @@ from forest_model.checkpoints import default_dlo_path, default_world_model_path
 from forest_model.errors import ConfigError
 from forest_model.online.fallback import FallbackRule
 from forest_model.online.policy import RequestLimits
-from forest_model.planning import Objective, PlannerConfig
+from forest_model.planning import POD_OBJECTIVE, Objective, PlannerConfig
 from forest_model.settings import (
     CHECKPOINT,
     default_of,
@@ -178,7 +179,11 @@ SOURCES: dict[str, tuple[Source, ...]] = {
         Source(PlannerConfig, ('positions',)),
         _INDUCT,
         Source(PlannerConfig, ('sweeps', 'steps', 'samples')),
-        Source(Objective, rename={'dlo': 'objective'}),
+        Source(Objective, ('dlo', 'confidence_weight', 'sweep_cost_m'),
+               rename={'dlo': 'objective'}),
+        Source(Objective, prefix='pod_', rename={'dlo': 'pod_objective'},
+               defaults=dataclasses.asdict(POD_OBJECTIVE),
+               notes={'dlo': 'of pod stows (pod/stow)'}),
         Source(PlannerNodeSettings, ('deadline_s', 'sync_timeout_s')),
         Source(PlannerNodeSettings, ('choices_path', 'value_model_path'), read_only=True),
     ),
@@ -256,13 +261,18 @@ PARAMETERS: dict[str, dict[str, Spec]] = {table: _table(table) for table in SOUR
 
 
 def setting_values(table: str, cls: type, get: Callable[[str], Any],
-                   names: Iterable[str] | None = None) -> dict[str, Any]:
+                   names: Iterable[str] | None = None, *, prefix: str = '') -> dict[str, Any]:
     """field -> value of the settings of cls that table's parameters set (get: parameter
-    name -> value), CHECKPOINT for those at their checkpoint marker; for ``override``."""
+    name -> value), CHECKPOINT for those at their checkpoint marker; for ``override``.
+
+    :param prefix: the Source prefix of the parameters (a table may set cls twice, e.g.
+        planner_node's single-bin objective and its 'pod_' one)."""
     wanted = None if names is None else set(names)
+    mine = {param for src in SOURCES[table] if src.cls is cls and src.prefix == prefix
+            for param in src.parameters()}
     out = {}
     for param, spec in PARAMETERS[table].items():
-        if spec.field is None or spec.field[0] is not cls:
+        if spec.field is None or spec.field[0] is not cls or param not in mine:
             continue
         name = spec.field[1]
         if wanted is not None and name not in wanted:

@@ -106,9 +106,9 @@ class PlannerNode(Node):
                 return SetParametersResult(successful=False, reason=error)
         return SetParametersResult(successful=True)
 
-    def objective(self) -> Objective:
-        """The choice rule of the current parameters."""
-        return Objective(**setting_values('planner', Objective, self._p))
+    def objective(self, prefix: str = '') -> Objective:
+        """The choice rule of the current parameters (prefix 'pod_': of pod stows)."""
+        return Objective(**setting_values('planner', Objective, self._p, prefix=prefix))
 
     def part_callback(self, part: str, cls, data: bytes) -> None:
         try:
@@ -253,7 +253,7 @@ class PlannerNode(Node):
 
     def _answer_pod(self, call: PendingCall, response) -> None:
         try:
-            msg, record = pod_choice(call.pod, response, self.objective(),
+            msg, record = pod_choice(call.pod, response, self.objective('pod_'),
                                      value_path=self._p('value_model_path'))
         except ForestError as exc:
             self._publish_failure(call.context, str(exc))

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from functools import partial
 import json
 from pathlib import Path
@@ -39,7 +40,7 @@ from forest_model.evaluation.pod import POD_POLICIES, POD_SEEDS, PodConfig
 from forest_model.evaluation.pod_eval import evaluate_pods
 from forest_model.evaluation.samples import finite_json
 from forest_model.online.engine import ForesightEngine
-from forest_model.planning import Objective, PlannerConfig
+from forest_model.planning import POD_OBJECTIVE, Objective, PlannerConfig
 from forest_model.settings import add_arguments as add_arguments_of
 from forest_model.settings import values_from
 from forest_model.sim.family import BASE, FAMILIES, family
@@ -51,6 +52,12 @@ __all__ = ['add_arguments', 'load_policies', 'run']
 DEFAULT_POLICIES = tuple(p for p in POLICIES if p != 'forest_node')
 #: plan-eval's names of the Objective settings (planner_node: objective, sweep_cost_m).
 OBJECTIVE_FLAGS = {'dlo': '--objective', 'sweep_cost_m': '--sweep-cost'}
+#: The Objective settings of the single-bin protocol (the pod's: all, POD_OBJECTIVE_FLAGS).
+SINGLE_OBJECTIVE = ('dlo', 'confidence_weight', 'sweep_cost_m')
+POD_OBJECTIVE_FLAGS = {'dlo': '--pod-objective', 'confidence_weight': '--pod-confidence-weight',
+                       'sweep_cost_m': '--pod-sweep-cost',
+                       'item_width_min_m': '--pod-item-width-min-m',
+                       'item_width_max_m': '--pod-item-width-max-m'}
 #: The PodConfig settings plan-eval sets, and their option names where not --name.
 POD_SETTINGS = ('engine', 'pods', 'first_pod', 'bins', 'budget', 'oracle_seeds', 'judge')
 POD_FLAGS = {'bins': '--pod-bins', 'budget': '--pod-budget',
@@ -94,8 +101,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="noise seeds the oracle executes each candidate with (its own, "
                              "never the evaluation's; default 3)")
     add_arguments_of(parser, PlannerConfig, note="the planner's:")
-    add_arguments_of(parser, Objective, note="the forest policies' choice (the planner's):",
-                     flags=OBJECTIVE_FLAGS)
+    add_arguments_of(parser, Objective, SINGLE_OBJECTIVE,
+                     note="the forest policies' choice (the planner's):", flags=OBJECTIVE_FLAGS)
     parser.add_argument('--checkpoint', metavar='CKPT',
                         help='FOREST world-model checkpoint (default: the shipped one)')
     parser.add_argument('--dlo', metavar='DLO.pt',
@@ -113,6 +120,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     pod.add_argument('--pod', action='store_true',
                      help='run the pod protocol instead of filling single bins')
     add_arguments_of(pod, PodConfig, POD_SETTINGS, flags=POD_FLAGS)
+    add_arguments_of(pod, Objective, defaults=dataclasses.asdict(POD_OBJECTIVE),
+                     note="the pod forest and CP+G policies' choice (planner_node's pod_*):",
+                     flags=POD_OBJECTIVE_FLAGS)
     pod.add_argument('--value-head', metavar='PT',
                      help="the pod value head the objective 'value' ranks by (default: the "
                           'shipped one, forest_model/checkpoints/pod_value.pt)')
@@ -199,9 +209,11 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     names = _check(args)
     planner = PlannerConfig(**values_from(args, PlannerConfig))
-    objective = Objective(**values_from(args, Objective, flags=OBJECTIVE_FLAGS))
     if args.pod:
-        return run_pod_protocol(args, names, planner, objective)
+        return run_pod_protocol(args, names, planner, Objective(**values_from(
+            args, Objective, flags=POD_OBJECTIVE_FLAGS)))
+    objective = Objective(**values_from(args, Objective, SINGLE_OBJECTIVE,
+                                        flags=OBJECTIVE_FLAGS))
     cfg = ClosedLoopConfig(seed=VALIDATION_SEED if args.seed is None else args.seed,
                            bins=args.bins, first_bin=args.first_bin,
                            budget=args.budget,

@@ -171,8 +171,9 @@ def test_plan_eval_pod_refuses_bad_input(tmp_path, capsys):
     assert "--policies: unknown ['heuristic']" in capsys.readouterr().err
     assert main(['plan-eval', '--pod', '--pod-bins', '0', '--out', str(tmp_path)]) == 1
     assert '--pod-bins: must be in [1, 32], got 0' in capsys.readouterr().err
-    assert main(['plan-eval', '--pod', '--objective', 'capacity', '--item-width-min-m', '0.3',
-                 '--item-width-max-m', '0.1', '--out', str(tmp_path)]) == 1
+    assert main(['plan-eval', '--pod', '--pod-objective', 'capacity',
+                 '--pod-item-width-min-m', '0.3', '--pod-item-width-max-m', '0.1', '--out',
+                 str(tmp_path)]) == 1
     assert 'item_width_min_m' in capsys.readouterr().err
 
 

@@ -4,6 +4,7 @@ planner_node asks foresight_node (PredictPod) and answers every pod stow with ex
 planner/choice naming a bin and an intent; hostile pod stows get success=false with the
 reason, or a warning for bytes that do not decode, and the planner keeps serving."""
 
+import json
 import math
 import os
 from pathlib import Path
@@ -67,7 +68,10 @@ def test_pod_stows_get_one_choice_each_and_hostile_ones_a_reason(ros_context, wo
     pub = collector.node.create_publisher(
         PodStow, 'pod/stow', QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     foresight = start_foresight(tmp_path, world_checkpoint)
+    # the pod objective 'value': the shipped value head ranks (its features read the
+    # capacity DLO the default objective ranks by)
     planner = NodeProcess('planner_node', {'steps': 1, 'samples': 1, 'deadline_s': DEADLINE_S,
+                                           'pod_objective': 'value',
                                            'choices_path': str(tmp_path / 'choices.jsonl')},
                           env=env, log_path=tmp_path / 'planner.log')
     replay = None
@@ -126,3 +130,6 @@ def test_pod_stows_get_one_choice_each_and_hostile_ones_a_reason(ros_context, wo
     assert planner_rc == 0, planner.output()[-2000:]
     log = (tmp_path / 'choices.jsonl').read_text().splitlines()
     assert len(log) == len(records) + 2
+    ranked = [json.loads(line) for line in log if json.loads(line)['success']]
+    assert ranked and all(r['objective']['dlo'] == 'value' for r in ranked)
+    assert all(len(r['dlo_value_m']) == r['candidates'] for r in ranked)
