@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from forest_model.evaluation.pod_report import pod_rows
 from forest_model.evaluation.report import headline_rows
 
 REPO = Path(__file__).resolve().parents[1]
@@ -58,3 +59,19 @@ def test_every_headline_source_names_its_protocols_items():
         assert {p['protocol'] for p in protocols.values()} == {'product', 'paper'}, path
         for p in protocols.values():
             assert p['item'] == {'product': 'induct', 'paper': 'post'}[p['protocol']], path
+
+
+#: README's pod table: the committed test runs of `forest plan-eval --pod`, in table order.
+POD_SOURCES = ('docs/results/pod_pymunk_test2000/metrics.json',
+               'docs/results/pod_bullet_test7100/metrics.json')
+
+
+def test_pod_table_is_made_of_the_committed_pod_runs():
+    expected = [row for path in POD_SOURCES
+                for row in pod_rows(json.loads((REPO / path).read_text()))]
+    rows = _table_after((REPO / 'README.md').read_text(), '## Which bin')
+    assert rows == expected, '\n'.join(
+        ['the pod table differs from the committed runs; paste these rows:'] + expected)
+    for path in POD_SOURCES:
+        protocol = json.loads((REPO / path).read_text())['protocol']
+        assert protocol['seed'] in (2000, 7100), f'{path}: a test seed reports'

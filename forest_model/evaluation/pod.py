@@ -76,7 +76,7 @@ from forest_model.stage1.canonical import item_mask_from_induct
 from forest_model.types import StowIntent, StowMode
 
 __all__ = ['POD_POLICIES', 'POD_SEEDS', 'BinView', 'PodConfig', 'PodDecision', 'PodState',
-           'build_pod_policies', 'ranking_dataset', 'run_pod', 'run_pods']
+           'build_pod_policies', 'compact_stow', 'ranking_dataset', 'run_pod', 'run_pods']
 
 #: Policy names in report order.
 POD_POLICIES = ('random', 'heuristic_emptiest', 'heuristic_first_fit', 'heuristic_best_fit',
@@ -413,15 +413,25 @@ class PodStow:
     item_width_m: float
     intent: list[float]
     choice: int = 0             # index into all candidates of the pod, bin by bin
+    pod_fill: float = 0.0       # occupied share of the pod's total opening width before it
     modes: list[int] = field(default_factory=list)       # every candidate's mode
     values: list[float] = field(default_factory=list)    # what the policy ranked by
     oracle_values: list[float] = field(default_factory=list)   # with judge
     features: np.ndarray | None = None   # (all candidates, F), in memory only
 
     def to_dict(self) -> dict:
-        d = dict(self.__dict__)
-        d.pop('features')
-        return d
+        """JSON-ready, without the features; the per-candidate lists only where judged."""
+        return compact_stow(dict(self.__dict__))
+
+
+def compact_stow(d: dict) -> dict:
+    """A stow's record as metrics.json keeps it: no features; the per-candidate modes and
+    values only beside the oracle's values (a judged run)."""
+    d.pop('features', None)
+    if not d.get('oracle_values'):
+        for key in ('modes', 'values', 'oracle_values'):
+            d.pop(key, None)
+    return d
 
 
 def _fits(world: Any, spec: Any, max_items: int) -> bool:
@@ -524,6 +534,8 @@ def _fill(cfg, pod, name, policy, eng, cell, worlds, frames):
         if not views:
             end = 'observation failed'
             break
+        pod_fill = 1.0 - (sum(b - a for w in worlds for a, b in w.free_gaps())
+                          / sum(w.W for w in worlds))
         state = PodState(pod, step, views, spec, cfg.seed, cfg.oracle_seeds,
                          [worlds[v.bin] for v in views], widths)
         t0 = time.perf_counter()
@@ -553,6 +565,7 @@ def _fill(cfg, pod, name, policy, eng, cell, worlds, frames):
             decision_ms=decision_ms, item_width_m=float(spec.width_m),
             intent=[float(x) for x in intent.as_vector()],
             choice=sum(len(v.candidates) for v in views[:decision.view]) + decision.index,
+            pod_fill=float(pod_fill),
             modes=[int(c.mode) for v in views for c in v.candidates],
             values=[float(x) for per in decision.values for x in per],
             oracle_values=[float(x) for x in judged],

@@ -119,13 +119,19 @@ def pod_metrics(stows: Sequence[PodStow], summaries: Sequence[Mapping], *,
     return out
 
 
+#: The pod's fill before a stow (occupied share of its opening width), as ranking splits it.
+FILL_BUCKETS = (('fill < 0.5', -1.0, 0.5), ('fill 0.5-0.7', 0.5, 0.7), ('fill >= 0.7', 0.7, 2.0))
+
+
 def ranking(stows: Sequence[PodStow]) -> dict:
     """Every judged decision of each policy against the oracle's values of all candidates at
     its state: mean regret (m of capacity LO), per-stow Spearman of the policy's values with
-    the oracle's, top-1 agreement; by the mode of the oracle's best candidate and in all."""
+    the oracle's, top-1 agreement; by the mode of the oracle's best candidate, by the pod's
+    fill before the stow (FILL_BUCKETS) and in all."""
     out: dict = {}
     for p in dict.fromkeys(s.policy for s in stows):
-        rows: dict[str, list] = {'direct_insert': [], 'sweep_insert': [], 'all': []}
+        rows: dict[str, list] = {'direct_insert': [], 'sweep_insert': [],
+                                 **{name: [] for name, _, _ in FILL_BUCKETS}, 'all': []}
         for s in stows:
             if s.policy != p or len(s.oracle_values) < 2:
                 continue
@@ -137,6 +143,7 @@ def ranking(stows: Sequence[PodStow]) -> dict:
             row = (float(o[best] - o[s.choice]), rho, float(s.choice == best))
             rows['all'].append(row)
             rows['sweep_insert' if s.modes[best] == 1 else 'direct_insert'].append(row)
+            rows[next(n for n, lo, hi in FILL_BUCKETS if lo <= s.pod_fill < hi)].append(row)
         out[p] = {mode: ({'stows': len(r), 'regret_m': float(np.mean([x[0] for x in r])),
                           'spearman': float(np.nanmean([x[1] for x in r]))
                           if any(np.isfinite(x[1]) for x in r) else None,
@@ -236,8 +243,9 @@ def write_pod_report(out_dir: str | Path, metrics: Mapping, plots: Sequence[str]
                   "Every decision judged by the oracle's values of all candidates at its state "
                   "(regret: best minus chosen, m of capacity LO; Spearman of the policy's "
                   "values with the oracle's, per stow; top-1: the oracle's best chosen), by "
-                  "the mode of the oracle's best candidate.", '',
-                  '| policy | mode | stows | regret (m) | Spearman | top-1 |',
+                  "the mode of the oracle's best candidate and by the pod's fill before the "
+                  'stow.', '',
+                  '| policy | stows of | stows | regret (m) | Spearman | top-1 |',
                   '|---|---|---|---|---|---|']
         for p, by in metrics['ranking'].items():
             for mode, e in by.items():
