@@ -261,15 +261,17 @@ PARAMETERS: dict[str, dict[str, Spec]] = {table: _table(table) for table in SOUR
 
 
 def setting_values(table: str, cls: type, get: Callable[[str], Any],
-                   names: Iterable[str] | None = None, *, prefix: str = '') -> dict[str, Any]:
+                   names: Iterable[str] | None = None, *, prefix: str | None = None
+                   ) -> dict[str, Any]:
     """field -> value of the settings of cls that table's parameters set (get: parameter
     name -> value), CHECKPOINT for those at their checkpoint marker; for ``override``.
 
-    :param prefix: the Source prefix of the parameters (a table may set cls twice, e.g.
-        planner_node's single-bin objective and its 'pod_' one)."""
+    :param prefix: only the parameters of cls's Source with this prefix (a table that sets
+        cls twice: planner_node's single-bin objective, '', and its pod one, 'pod_');
+        None: of every Source of cls."""
     wanted = None if names is None else set(names)
-    mine = {param for src in SOURCES[table] if src.cls is cls and src.prefix == prefix
-            for param in src.parameters()}
+    mine = {param for src in SOURCES[table] if src.cls is cls
+            and (prefix is None or src.prefix == prefix) for param in src.parameters()}
     out = {}
     for param, spec in PARAMETERS[table].items():
         if spec.field is None or spec.field[0] is not cls or param not in mine:

@@ -12,6 +12,7 @@ from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 import numpy as np
@@ -310,7 +311,7 @@ def plot_bin_sequence(records: Sequence[StowRecord], cfg: ClosedLoopConfig, bin_
     return path
 
 
-def draw_intent(ax, intent: StowIntent, size: tuple[int, int]) -> None:
+def draw_intent(ax: Axes, intent: StowIntent, size: tuple[int, int]) -> None:
     """The intent's placement box (yellow) and, for a sweep, its sweep box (cyan) on an
     image of ``size`` (h, w) shown in ``ax``."""
     h, w = size

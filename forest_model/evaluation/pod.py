@@ -70,7 +70,7 @@ from forest_model.settings import setting
 from forest_model.sim.engines import engine as engine_named
 from forest_model.sim.engines import families_of
 from forest_model.sim.family import draw_cell, family
-from forest_model.sim.protocol import CM
+from forest_model.sim.protocol import CM, Engine
 from forest_model.stage1.build import prepare_pre_state
 from forest_model.stage1.canonical import item_mask_from_induct
 from forest_model.types import StowIntent, StowMode
@@ -473,7 +473,7 @@ def _observe(eng, cfg: PodConfig, pod: int, b: int, version: int, world, spec, i
     return BinView(b, query, pre_slots, small_rgb, item, candidates, world.snapshot())
 
 
-def build_pod(cfg: PodConfig, pod: int):
+def build_pod(cfg: PodConfig, pod: int) -> tuple[Engine, Any, list[Any]]:
     """The pod's engine, cell and pre-filled bin worlds (the caller closes them)."""
     eng = engine_named(cfg.engine)
     cell = cfg.cell(pod)
