@@ -1,7 +1,8 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
 """Mask geometry, the bottom layer: IoU (overlap), copy-paste (+ gravity) (paste), LO (lo).
 
-Plain numpy; imports nothing of forest_model but ``errors``, so every layer above may use it.
+Plain numpy; imports nothing of forest_model but ``errors`` and ``types``, so every layer above
+may use it. ``candidates``: the planner's candidate intents laid out on the masks.
 """
 
 from forest_model.geometry.lo import (
