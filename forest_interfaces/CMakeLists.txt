@@ -19,6 +19,7 @@ set(msg_files
   "msg/PlannerChoice.msg"
   "msg/BinState.msg"
   "msg/PodStow.msg"
+  "msg/StowBranch.msg"
 )
 set(srv_files
   "srv/PredictStow.srv"

@@ -19,6 +19,7 @@ __all__ = [
     'ItemProps',
     'NS_PER_S',
     'PROPERTY_NAMES',
+    'StowBranch',
     'StowEvent',
     'StowIntent',
     'StowMode',
@@ -142,6 +143,30 @@ class GroundTruth:
     new_item_post_label: int
 
 
+@dataclass(frozen=True)
+class StowBranch:
+    """Where a branched stow stands among the alternatives of its pre-stow state
+    (``forest sim --branches``: several intents executed from one saved state).
+
+    Measurement data: what the simulator did, never a model input.
+    """
+
+    #: Shared by the branches of one pre-stow state (the executed branch's stow id).
+    group_id: str
+    #: 0: the branch the bin's chain continued from; 1..count-1: counterfactual branches.
+    index: int
+    count: int
+    #: The same intent executed again from the same state with independent noise: what an
+    #: oracle that executes a candidate would have seen (the ceiling of any ranking).
+    repeat_success: bool
+    repeat_lo_after_m: float
+
+    @property
+    def executed(self) -> bool:
+        """True for the branch the chain continued from (an ordinary stow)."""
+        return self.index == 0
+
+
 @dataclass
 class StowEvent:
     """One stow as recorded: images, label maps, intent, item, outcome.
@@ -167,6 +192,8 @@ class StowEvent:
     lo_after_m: float = float('nan')
     ground_truth: GroundTruth | None = None
     extras: dict = field(default_factory=dict)
+    #: None for an ordinary stow; set on every branch of a branched bag.
+    branch: StowBranch | None = None
 
     @property
     def dlo_m(self) -> float:

@@ -14,6 +14,7 @@ from forest_model.types import (
     PROPERTY_NAMES,
     GroundTruth,
     ItemProps,
+    StowBranch,
     StowEvent,
     StowIntent,
     ns_to_sec_nanosec,
@@ -59,8 +60,8 @@ class Topic:
     event: bool = True
 
 
-#: The contract (bags/README.md): key -> topic. '/pod/stow' is optional: a bag without it
-#: reads as before; its messages are no part of any stow event.
+#: The contract (bags/README.md): key -> topic. '/pod/stow' and '/stow/branch' are optional:
+#: a bag without them reads as before; '/pod/stow' messages are no part of any stow event.
 TOPICS: dict[str, Topic] = {
     'context': Topic('/stow/context', 'forest_interfaces/msg/StowContext', False),
     'pre_image': Topic('/stow/pre/image', _IMAGE, False),
@@ -70,6 +71,7 @@ TOPICS: dict[str, Topic] = {
     'post_masks': Topic('/stow/post/masks', _IMAGE, True),
     'outcome': Topic('/stow/outcome', 'forest_interfaces/msg/StowOutcome', True),
     'ground_truth': Topic('/stow/ground_truth', 'forest_interfaces/msg/StowGroundTruth', True),
+    'branch': Topic('/stow/branch', 'forest_interfaces/msg/StowBranch', True),
     'pod_stow': Topic('/pod/stow', 'forest_interfaces/msg/PodStow', False, event=False),
 }
 #: the topics of a stow event.
@@ -150,6 +152,12 @@ def event_to_messages(store: Any, event: StowEvent, *,
                 header=hdr, stow_id=event.stow_id,
                 post_label_of_pre=np.asarray(gt.post_label_of_pre, dtype=np.uint16),
                 new_item_post_label=int(gt.new_item_post_label)), post))
+        br = event.branch
+        if br is not None:
+            out.append(('branch', t['forest_interfaces/msg/StowBranch'](
+                header=hdr, stow_id=event.stow_id, group_id=br.group_id, branch=int(br.index),
+                count=int(br.count), repeat_success=bool(br.repeat_success),
+                repeat_lo_after_m=float(br.repeat_lo_after_m)), post))
     return [(TOPICS[k].name, TOPICS[k].msgtype, m, lt) for k, m, lt in out]
 
 
@@ -185,7 +193,23 @@ def event_from_messages(msgs: dict[str, Any]) -> StowEvent:
         success=bool(outcome.success) if outcome is not None else True,
         lo_before_m=float(outcome.lo_before_m) if outcome is not None else float('nan'),
         lo_after_m=float(outcome.lo_after_m) if outcome is not None else float('nan'),
-        ground_truth=gt)
+        ground_truth=gt, branch=_branch(by_key.get('branch'), ctx.stow_id))
+
+
+def _branch(msg: Any, stow_id: str) -> StowBranch | None:
+    """The StowBranch of a /stow/branch message; BagFormatError when it contradicts itself."""
+    if msg is None:
+        return None
+    index, count = int(msg.branch), int(msg.count)
+    if not msg.group_id or not 0 <= index < count:
+        raise BagFormatError(f'{TOPICS["branch"].name} of {stow_id!r}: branch {index} of '
+                             f'{count} in group {msg.group_id!r} (need 0 <= branch < count and '
+                             'a group id)')
+    if msg.stow_id != stow_id:
+        raise BagFormatError(f'{TOPICS["branch"].name}: stow_id {msg.stow_id!r} differs from the '
+                             f"context's {stow_id!r}")
+    return StowBranch(str(msg.group_id), index, count, bool(msg.repeat_success),
+                      float(msg.repeat_lo_after_m))
 
 
 @dataclass

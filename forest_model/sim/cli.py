@@ -47,6 +47,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'base, fixed values; randomized: the training family; unseen: the '
                              'held-out family; pymunk unseen has its induct camera at 320 '
                              'px/m; see bags/README.md)')
+    parser.add_argument('--branches', type=int, default=1, metavar='K',
+                        help='outcomes per pre-stow state (default 1: the stow that happened). '
+                             'K > 1 adds up to K - 1 counterfactual branches: candidate intents '
+                             'of the planner executed from the same saved state with noise of '
+                             'their own, each a stow event of its own on /stow/branch with a '
+                             'group id; every branch is repeated once with independent noise '
+                             '(bags/README.md "Branched stows"). --events counts every branch')
     parser.add_argument('--armbench-dir', type=Path, default=None,
                         help='also write the ARMBench-style directory here')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
@@ -63,10 +70,13 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidInputError(f'--height: must be >= 16, got {args.height}')
     if args.workers < 1:
         raise InvalidInputError(f'--workers: must be >= 1, got {args.workers}')
+    if not 1 <= args.branches <= 16:
+        raise InvalidInputError(f'--branches: must be in 1..16, got {args.branches}')
     if args.out.exists():
         raise InvalidInputError(f'--out: {args.out} exists already')
     config = SimConfig(height_px=args.height, chain_min=args.chain_min,
-                       chain_max=args.chain_max, family=args.world, engine=args.engine)
+                       chain_max=args.chain_max, family=args.world, engine=args.engine,
+                       branches=args.branches)
     summary = []
     with BagWriter(args.out) as writer:
         for ev in generate_events(args.events, args.seed, config=config, workers=args.workers,
@@ -79,7 +89,9 @@ def run(args: argparse.Namespace) -> int:
             summary.append(ev)
     rates = phenomenon_rates(summary)
     modes = Counter(int(e.intent.mode) for e in summary)
+    groups = {e.branch.group_id for e in summary if e.branch is not None}
+    branched = f', {len(groups)} branched states' if groups else ''
     print(f'wrote {len(summary)} events ({modes[0]} direct, {modes[1]} sweep) in '
-          f'{len({e.bin_id for e in summary})} bins -> {args.out}')
+          f'{len({e.bin_id for e in summary})} bins{branched} -> {args.out}')
     print('phenomena: ' + ', '.join(f'{k} {v:.1%}' for k, v in rates.items()))
     return 0

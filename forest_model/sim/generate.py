@@ -10,13 +10,17 @@ from functools import partial
 import numpy as np
 from tqdm import tqdm
 
+from forest_model.errors import InvalidInputError
+from forest_model.geometry.candidates import propose_candidates
 from forest_model.parallel import OrderedPool
 from forest_model.sim.engines import engine, families_of
 from forest_model.sim.family import draw_cell, family
 from forest_model.sim.planner import plan_intent
 from forest_model.sim.protocol import Engine
 from forest_model.sim.pymunk.world import PhysicsConfig
-from forest_model.types import GroundTruth, StowEvent
+from forest_model.stage1.build import prepare_pre_state
+from forest_model.stage1.canonical import item_mask_from_induct
+from forest_model.types import GroundTruth, StowBranch, StowEvent, StowIntent
 
 __all__ = ['PHENOMENA', 'SimConfig', 'branch_outcomes', 'generate_events', 'phenomenon_rates',
            'simulate_bin']
@@ -25,6 +29,12 @@ __all__ = ['PHENOMENA', 'SimConfig', 'branch_outcomes', 'generate_events', 'phen
 PHENOMENA = ('tipping', 'sliding', 'leaning', 'multi_shift', 'failed')
 #: 2026-01-01T00:00:00Z; every generated stamp is after it.
 EPOCH_NS = 1_767_225_600 * 1_000_000_000
+#: Purposes of a branched stow's seed sequences [seed, bin, step, purpose, branch]:
+#: the choice of counterfactual candidates, a branch's execution and rendering, and its
+#: repeat (the same intent again with independent noise, physics only).
+PICK, BRANCH, REPEAT = 101, 102, 103
+#: The grid the counterfactual candidates are proposed on (planner_node's).
+BRANCH_GRID = 64
 
 
 @dataclass(frozen=True)
@@ -39,9 +49,15 @@ class SimConfig:
     world: PhysicsConfig = PhysicsConfig()
     family: str = 'base'
     engine: str = 'pymunk'
+    #: outcomes per pre-stow state (``forest sim --branches``): 1, the stow that happened
+    #: only; K > 1 adds K - 1 counterfactual branches (candidate intents of the planner
+    #: executed from the same saved state, bags/README.md "Branched stows").
+    branches: int = 1
 
     def __post_init__(self):
         family(self.family, families_of(self.engine))  # a clear error for an unknown name
+        if not 1 <= int(self.branches) <= 16:
+            raise InvalidInputError(f'branches: expected 1..16, got {self.branches}')
 
 
 def simulate_bin(seed: int, bin_index: int, config: SimConfig = SimConfig()
@@ -105,12 +121,77 @@ def _run_chain(eng: Engine, world, cell, rng: np.random.Generator, seed: int, bi
                 outcomes.append(_stow(eng, world, spec, intent, pre, b_rng, textures, config,
                                       cell, f'{stow_id}-b{b}', bin_id, stamp, step))
             return outcomes
-        events.append(_stow(eng, world, spec, intent, pre, rng, textures, config, cell,
-                            stow_id, bin_id, stamp, step))
+        if config.branches > 1:
+            events.extend(_branched(eng, world, spec, intent, pre, rng, textures, config,
+                                    cell, stow_id, bin_id, stamp, (seed, bin_index, step)))
+        else:
+            events.append(_stow(eng, world, spec, intent, pre, rng, textures, config, cell,
+                                stow_id, bin_id, stamp, step))
         stamp += int(rng.integers(12_000, 16_001)) * 1_000_000
-        if not events[-1].success:
+        if not executed(events).success:
             break
     return [] if branch is not None else events
+
+
+def executed(events: list[StowEvent]) -> StowEvent:
+    """The last stow the chain continued from (branch 0 of a branched state)."""
+    return next(e for e in reversed(events) if e.branch is None or e.branch.executed)
+
+
+def _counterfactuals(pre: tuple, world, cell, k: int, rng: np.random.Generator
+                     ) -> list[StowIntent]:
+    """Up to ``k`` distinct candidates of the planner for this state, drawn without
+    replacement: proposed from the rendered pre-stow masks and the induct image as
+    planner_node does (``geometry.candidates.propose_candidates`` on the 64 x 64 grid; in a
+    gap just wide enough its left- and right-aligned boxes coincide)."""
+    pre_rgb, pre_labels, _, induct = pre
+    try:
+        item = item_mask_from_induct(induct, induct_px_per_m=cell.induct_px_per_m,
+                                     bin_width_m=world.bin.width_m,
+                                     bin_height_m=world.bin.height_m, resolution=BRANCH_GRID)
+        slots, _ = prepare_pre_state(pre_rgb, pre_labels, BRANCH_GRID)
+        proposed = propose_candidates(slots, item)
+    except InvalidInputError:   # no item seen at the induct station: no alternatives
+        return []
+    candidates = list({tuple(c.as_vector()): c for c in proposed}.values())
+    pick = rng.choice(len(candidates), size=min(k, len(candidates)), replace=False)
+    return [candidates[int(i)] for i in sorted(pick)]
+
+
+def _branched(eng: Engine, world, spec, intent: StowIntent, pre: tuple,
+              rng: np.random.Generator, textures: dict, config: SimConfig, cell,
+              stow_id: str, bin_id: str, stamp: int, key: tuple[int, int, int]
+              ) -> list[StowEvent]:
+    """The stow that happened (branch 0, the main stream's noise: the chain goes on from it)
+    and up to ``config.branches - 1`` counterfactual branches from the same saved state,
+    each executed and rendered with noise of its own, each repeated once with independent
+    noise (the oracle's value). Branch b's stamp is the stow's + b ms (bags buffer events by
+    stamp); its stow id is ``{stow_id}-b{b}``."""
+    seed, bin_index, step = (int(v) for v in key)
+
+    def seeded(purpose: int, b: int) -> np.random.Generator:
+        return np.random.default_rng(np.random.SeedSequence([seed, bin_index, step, purpose,
+                                                             b]))
+
+    before = world.snapshot()
+    intents = [intent] + _counterfactuals(pre, world, cell, config.branches - 1,
+                                          seeded(PICK, 0))
+    events: list[StowEvent] = [None] * len(intents)   # type: ignore[list-item]
+    repeats = []
+    # The counterfactuals first: an engine's restore removes items added since a snapshot
+    # but cannot bring back a later one, so the bin's own stow (branch 0) runs last and
+    # the chain goes on from it.
+    for b in [*range(1, len(intents)), 0]:
+        world.restore(before)
+        outcome, _ = world.execute(intents[b], spec, seeded(REPEAT, b))
+        repeats.append((b, bool(outcome.success), float(np.float32(outcome.lo_after_m))))
+        world.restore(before)
+        events[b] = _stow(eng, world, spec, intents[b], pre, seeded(BRANCH, b) if b else rng,
+                          textures, config, cell, f'{stow_id}-b{b}' if b else stow_id, bin_id,
+                          stamp + b * 1_000_000, step)
+    for b, ok, lo_after in repeats:
+        events[b].branch = StowBranch(stow_id, b, len(events), ok, lo_after)
+    return events
 
 
 def _stow(eng: Engine, world, spec, intent, pre: tuple, rng: np.random.Generator,

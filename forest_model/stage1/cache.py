@@ -124,15 +124,23 @@ def unpack_sample(arrays: dict[str, np.ndarray], offsets: np.ndarray, i: int,
         success=bool(arrays['success'][i]))
 
 
-def chain_links(events: list[tuple[str, str, int, bool]]) -> dict[str, tuple[str, int]]:
-    """Chain links of kept events from (stow_id, bin_id, stamp_ns, kept) of every event.
+def chain_links(events: list[tuple]) -> dict[str, tuple[str, int]]:
+    """Chain links of kept events from (stow_id, bin_id, stamp_ns, kept[, counterfactual]) of
+    every event.
 
     Events of one bin in stamp order form a chain; a chain restarts (chain_prev '', step 0)
     after a rejected event, so consecutive cache samples are always physically consecutive.
+    A counterfactual branch (``forest sim --branches``: an alternative executed from the
+    same pre-stow state, which the bin did not continue from) is no step of its bin's chain:
+    it stands alone (chain_prev '', step 0) and neither links nor breaks the chain.
     """
     out: dict[str, tuple[str, int]] = {}
     prev: dict[str, tuple[str, int] | None] = {}
-    for stow_id, bin_id, _, kept in sorted(events, key=lambda e: (e[1], e[2], e[0])):
+    for stow_id, bin_id, _, kept, *rest in sorted(events, key=lambda e: (e[1], e[2], e[0])):
+        if rest and rest[0]:
+            if kept:
+                out[stow_id] = ('', 0)
+            continue
         last = prev.get(bin_id)
         if not kept:
             prev[bin_id] = None

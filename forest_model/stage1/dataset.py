@@ -93,7 +93,8 @@ def _process_bag(task: tuple[int, str, str, dict, int]) -> dict:
             skipped.append(f'event {event.stow_id!r} at stamp {event.stamp_ns}: {exc}')
             continue
         kept = not isinstance(result, Rejection)
-        events.append((event.stow_id, event.bin_id, int(event.stamp_ns), kept))
+        counterfactual = event.branch is not None and not event.branch.executed
+        events.append((event.stow_id, event.bin_id, int(event.stamp_ns), kept, counterfactual))
         if kept:
             buffer.append(result)
             if len(buffer) >= shard_size:

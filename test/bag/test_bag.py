@@ -44,7 +44,8 @@ def test_round_trip(events, tmp_path):
         _same(a, b)
     info = bag_info(tmp_path / 'b')
     assert info.events == len(events) and not info.recovered
-    assert set(info.topics) == {t.name for t in TOPICS.values() if t.event}
+    # /stow/branch is written only for branched stows (forest sim --branches)
+    assert set(info.topics) == {t.name for t in TOPICS.values() if t.event} - {'/stow/branch'}
     times = [t for *_, t in iter_raw(tmp_path / 'b')]
     assert times == sorted(times)
 
