@@ -77,6 +77,35 @@ class Objective:
         return [capacity_from_masks(p, bin_width_m, self.item_widths_m) - before
                 for p in post_labels]
 
+    def ranked(self, dlo_m: Sequence[float], dlo_geometric_m: Sequence[float] | None = None,
+               dlo_capacity_m: Sequence[float] | None = None,
+               dlo_value_m: Sequence[float] | None = None) -> Sequence[float]:
+        """The DLO this objective ranks by, of those given."""
+        ranked = {'learned': dlo_m, 'geometric': dlo_geometric_m, 'capacity': dlo_capacity_m,
+                  'value': dlo_value_m}[self.dlo]
+        if ranked is None:
+            raise InvalidInputError(f'choose: the objective ranks by {self.dlo} DLO, but no '
+                                    f'dlo_{self.dlo}_m was given')
+        return ranked
+
+    def score(self, intents: Sequence[StowIntent], dlo_m: Sequence[float],
+              confidence: Sequence[float], *, dlo_geometric_m: Sequence[float] | None = None,
+              dlo_capacity_m: Sequence[float] | None = None,
+              dlo_value_m: Sequence[float] | None = None) -> np.ndarray:
+        """(K,) score of every candidate (see the class; -inf where its ranked DLO is not
+        finite); ``choose`` picks the best of them."""
+        conf = np.asarray(confidence, dtype=np.float64)
+        dlo = np.asarray(self.ranked(dlo_m, dlo_geometric_m, dlo_capacity_m, dlo_value_m),
+                         dtype=np.float64)
+        if len(intents) == 0 or dlo.shape != (len(intents),) or conf.shape != dlo.shape:
+            raise InvalidInputError(f'choose: {len(intents)} intents, {dlo.shape} {self.dlo} '
+                                    f'DLO, {conf.shape} confidence')
+        sweep = np.array([i.mode == StowMode.SWEEP_INSERT for i in intents])
+        score = dlo + self.confidence_weight * np.nan_to_num(conf)
+        if self.sweep_cost_m:
+            score = score - self.sweep_cost_m * sweep
+        return np.where(np.isfinite(dlo), score, -np.inf)
+
     def describe(self) -> str:
         """The score's terms in words, e.g. 'learned DLO + 0.02 x confidence'."""
         text = f'{self.dlo} DLO + {self.confidence_weight:g} x confidence'
@@ -154,20 +183,11 @@ def choose(intents: Sequence[StowIntent], dlo_m: Sequence[float], confidence: Se
         them.
     """
     conf = np.asarray(confidence, dtype=np.float64)
-    ranked = {'learned': dlo_m, 'geometric': dlo_geometric_m, 'capacity': dlo_capacity_m,
-              'value': dlo_value_m}[objective.dlo]
-    if ranked is None:
-        raise InvalidInputError(f'choose: the objective ranks by {objective.dlo} DLO, but no '
-                                f'dlo_{objective.dlo}_m was given')
-    dlo = np.asarray(ranked, dtype=np.float64)
-    if len(intents) == 0 or dlo.shape != (len(intents),) or conf.shape != dlo.shape:
-        raise InvalidInputError(f'choose: {len(intents)} intents, {dlo.shape} {objective.dlo} '
-                                f'DLO, {conf.shape} confidence')
+    dlo = np.asarray(objective.ranked(dlo_m, dlo_geometric_m, dlo_capacity_m, dlo_value_m),
+                     dtype=np.float64)
     sweep = np.array([i.mode == StowMode.SWEEP_INSERT for i in intents])
-    score = dlo + objective.confidence_weight * np.nan_to_num(conf)
-    if objective.sweep_cost_m:
-        score = score - objective.sweep_cost_m * sweep
-    score = np.where(np.isfinite(dlo), score, -np.inf)
+    score = objective.score(intents, dlo_m, confidence, dlo_geometric_m=dlo_geometric_m,
+                            dlo_capacity_m=dlo_capacity_m, dlo_value_m=dlo_value_m)
     if not np.isfinite(score).any():
         raise InvalidInputError(f'choose: no candidate has a finite predicted {objective.dlo} '
                                 'DLO')

@@ -59,7 +59,8 @@ PAPER = {
 LABELS = {'copy_paste': 'Copy-Paste', 'cp_gravity': 'CP+G',
           'cp_gravity_node': "CP+G (node's item)", 'forest': 'FOREST',
           'forest_paper': 'FOREST (paper protocol)', 'placement': 'Placement prior (U-Net)',
-          'gt': 'GT'}
+          'gt': 'GT', 'heuristic': 'leftmost rule', 'dlo_cpg': 'DLO predictor on CP+G',
+          'forest_learned': 'FOREST (learned DLO)', 'oracle': 'oracle (executes again)'}
 #: What each protocol's new item is, in words.
 ITEM_WORDS = {'induct': 'read from the induct image, as foresight_node reads it',
               'post': "the post-stow mask canonicalized (the paper's proxy)"}
@@ -238,8 +239,58 @@ def _reliability_md(rel: Mapping) -> list[str]:
     return lines
 
 
+def _ci(entry: Mapping, key: str, scale: float = 1.0, digits: int = 3) -> str:
+    value, (lo, hi) = entry.get(key), entry.get('interval', {}).get(key, (None, None))
+    if value is None:
+        return '-'
+    low, high = (None if v is None else v * scale for v in (lo, hi))
+    return f'{cell(value * scale, digits)} [{cell(low, digits)}, {cell(high, digits)}]'
+
+
+def _ranking_md(metrics: Mapping) -> list[str]:
+    """The ranking tables of a branched bag (evaluation/ranking.py)."""
+    ranking = metrics.get('ranking')
+    if not ranking:
+        return []
+    detail = metrics.get('ranking_detail', {})
+    info = detail.get('inputs', {})
+    lines = ['## Ranking of the branches of one pre-stow state', '',
+             f'{info.get("states", "?")} branched states (groups of >= 2 intents executed from '
+             "one saved state); per state, each method's values of its candidates against "
+             'the realized values (DLO, or minus the LO before on failure): Spearman, top-1 '
+             '(picks a best branch), regret (m). Oracle: each branch executed once more with '
+             f'independent noise. FOREST: {info.get("forest", "-")}. 95 % intervals over bins; '
+             'states whose branches came out alike are left out.', '']
+    for mode in ('all', 'direct_insert', 'sweep_insert'):
+        lines += [f'**{mode.replace("_", " ")} candidates**', '',
+                  '| method | states | Spearman | top-1 | regret (mm) |', '|---|---|---|---|---|']
+        for m, per in ranking.items():
+            e = per[mode]
+            lines.append(f'| {LABELS.get(m, m)} | {e["states"]} | {_ci(e, "spearman")} | '
+                         f'{_ci(e, "top1", digits=2)} | {_ci(e, "regret_m", 1000, 1)} |')
+        lines.append('')
+    by_fill = detail.get('by_fill', {})
+    if by_fill:
+        buckets = list(next(iter(by_fill.values())))
+        lines += ['**By the pre-stow fill** (all candidates; Spearman / top-1, states)', '',
+                  '| method | ' + ' | '.join(buckets) + ' |',
+                  '|---|' + '---|' * len(buckets)]
+        for m, per in by_fill.items():
+            lines.append(f'| {LABELS.get(m, m)} | ' + ' | '.join(
+                f'{cell(per[b]["spearman"], 2)} / {cell(per[b]["top1"], 2)} ({per[b]["states"]})'
+                for b in buckets) + ' |')
+        lines.append('')
+    for name, d in detail.get('paired', {}).items():
+        lines.append(f'- {name}, paired by state: top-1 {cell(d["top1"]["mean"], 2)} '
+                     f'[{cell(d["top1"]["lo"], 2)}, {cell(d["top1"]["hi"], 2)}], regret '
+                     f'{cell(d["regret_m"]["mean"] * 1000, 1)} mm '
+                     f'[{cell(d["regret_m"]["lo"] * 1000, 1)}, '
+                     f'{cell(d["regret_m"]["hi"] * 1000, 1)}]')
+    return lines + ['']
+
+
 def write_report(out_dir: str | Path, metrics: Mapping, plots: Sequence[str] = ()) -> Path:
-    """Write out_dir/report.md from a metrics dict (see forest_model.evaluation.cli)."""
+    """Write out_dir/report.md from a metrics dict (see forest_model.evaluation.run)."""
     out = Path(out_dir)
     methods = list(metrics['methods'])
     info = metrics['inputs']
@@ -263,6 +314,7 @@ def write_report(out_dir: str | Path, metrics: Mapping, plots: Sequence[str] = (
     lines += _dlo_md(metrics.get('dlo'), [m for m in methods if m != 'copy_paste'])
     lines += _multistow_md(metrics.get('multistow'),
                            [m for m in methods if m != 'copy_paste'])
+    lines += _ranking_md(metrics)
     if plots:
         lines += ['## Plots', ''] + [f'![{Path(p).stem}]({Path(p).name})' for p in plots] + ['']
     path = out / 'report.md'

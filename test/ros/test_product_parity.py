@@ -10,8 +10,8 @@ import signal
 import numpy as np
 
 from forest_model.bag import iter_events
-from forest_model.evaluation.cli import PROTOCOL_ITEMS
 from forest_model.evaluation.predictors import forest_predictor
+from forest_model.evaluation.run import PROTOCOL_ITEMS
 from forest_model.launch import NodeProcess, local_ros_env
 from forest_model.online.engine import slots_to_image
 from forest_model.stage1.build import Stage1Config
