@@ -22,7 +22,8 @@ ROLES = {'training': 'training', 'validation': 'validation', 'test': 'test',
          'adaptation pool': 'adaptation', 'sample bags': 'sample',
          'bullet world: test': 'bullet test', 'bullet world: validation': 'bullet validation',
          'bullet world: sample bags': 'bullet sample', 'bullet world: training': 'bullet training',
-         'pod value head: training': 'pod training'}
+         'pod value head: training': 'pod training',
+         'ranking value head: training': 'ranking training'}
 #: The closed-loop row names no role of its own: its seeds are the validation and test ones.
 CLOSED_LOOP = 'closed loop'
 

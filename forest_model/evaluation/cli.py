@@ -64,6 +64,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--no-dlo', action='store_true', help='skip the DLO rows')
     parser.add_argument('--no-multistow', action='store_true',
                         help='skip the multi-stow rollouts (the slowest part)')
+    ranking = parser.add_argument_group(
+        'ranking (bags of forest sim --branches: the alternatives of each pre-stow state)')
+    ranking.add_argument('--value-head', metavar='PT',
+                         help="a value head (forest train-value) ranked beside FOREST's score "
+                              "as method 'forest_value'")
+    ranking.add_argument('--save-ranking', metavar='NPZ',
+                         help="write each branched state's candidate features, realized and "
+                              'repeated values: training data of forest train-value')
+    ranking.add_argument('--max-states', type=int, metavar='N',
+                         help='rank only the first N branched states')
     parser.add_argument('--qualitative', type=int, default=6, metavar='N',
                         help='rows per qualitative grid (default 6)')
     parser.add_argument('--json', action='store_true', help='print metrics.json to stdout')
@@ -75,6 +85,8 @@ def config_of(args: argparse.Namespace) -> EvalConfig:
         sampling = values_from(args, SamplingConfig)
     except ConfigError as exc:
         raise InvalidInputError(f'sampling: {exc}') from exc
+    if args.max_states is not None and args.max_states < 1:
+        raise InvalidInputError(f'--max-states: expected >= 1, got {args.max_states}')
     return EvalConfig(
         bags=tuple(args.bags), out=Path(args.out), checkpoint=args.checkpoint,
         cache=args.cache, protocol=args.protocol, seed=args.seed, sampling=sampling,
@@ -83,7 +95,8 @@ def config_of(args: argparse.Namespace) -> EvalConfig:
         unseen_induct_px_per_m=args.unseen_induct_px_per_m, precision=args.precision,
         threads=args.threads, device=args.device, max_events=args.max_events, dlo=args.dlo,
         use_dlo=not args.no_dlo, multistow=not args.no_multistow,
-        qualitative=args.qualitative)
+        qualitative=args.qualitative, value_head=args.value_head,
+        save_ranking=args.save_ranking, max_states=args.max_states)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -41,14 +41,16 @@ from forest_model.dlo import DloPredictor
 from forest_model.errors import InvalidInputError
 from forest_model.evaluation.closed_loop import GRID, cpg_posts, stow_score
 from forest_model.evaluation.metrics import paired_bootstrap
-from forest_model.online.engine import ForesightEngine, StowQuery
+from forest_model.online.engine import Foresight, ForesightEngine, StowQuery
+from forest_model.online.pod_inputs import pod_features, pod_values
+from forest_model.online.pod_value import PodValueHead
 from forest_model.planning import PLANNER, PLANNER_OBJECTIVE, Objective
 from forest_model.stage1.build import prepare_pre_state
 from forest_model.stage1.canonical import INDUCT_THRESHOLD, item_mask_from_induct
 from forest_model.types import StowEvent, StowIntent, StowMode
 
-__all__ = ['FILL_BUCKETS', 'RANKING_MODES', 'BranchedState', 'branched_states',
-           'has_branches', 'rank_methods', 'ranking_metrics', 'ranking_rows']
+__all__ = ['FILL_BUCKETS', 'RANKING_MODES', 'BranchedState', 'ForestView', 'branched_states',
+           'has_branches', 'rank_methods', 'ranking_data', 'ranking_metrics', 'ranking_rows']
 
 RANKING_MODES = ('direct_insert', 'sweep_insert', 'all')
 FILL_BUCKETS = (('fill < 0.4', -1.0, 0.4), ('fill 0.4-0.6', 0.4, 0.6), ('fill >= 0.6', 0.6, 2.0))
@@ -158,33 +160,91 @@ def dlo_cpg_values(dlo: DloPredictor, state: BranchedState) -> np.ndarray:
                                         state.query.bin_width_m), dtype=np.float64)
 
 
-def forest_values(engine: ForesightEngine, steps: int, samples: int, objective: Objective,
-                  state: BranchedState) -> np.ndarray:
-    """planner_node's score (``Objective.score``) on FOREST's predictions, every candidate
-    in one batched call."""
-    preds = engine.predict(state.query, state.candidates, steps=steps, samples=samples,
-                           seed=0)
-    return objective.score(state.candidates, [p.dlo_m for p in preds],
-                           [p.confidence for p in preds],
-                           dlo_geometric_m=[p.dlo_geometric_m for p in preds])
+class ForestView:
+    """FOREST's predictions of a state's candidates at planner_node's sampling (one batched
+    ``ForesightEngine.predict`` call, made once per state for every FOREST method), and what
+    the planner derives from them: the objective's scores and the value head's features."""
+
+    def __init__(self, engine: ForesightEngine, steps: int = PLANNER.steps,
+                 samples: int = PLANNER.samples, objective: Objective = PLANNER_OBJECTIVE, *,
+                 keep_features: bool = False):
+        """:param keep_features: compute and keep every predicted state's features (small:
+            K x F floats), so that ranking_data after ranking_rows predicts nothing again."""
+        self.engine, self.steps, self.samples, self.objective = engine, steps, samples, objective
+        self.keep_features = keep_features
+        self._key: str | None = None
+        self._preds: list[Foresight] = []
+        self._features: dict[str, np.ndarray] = {}
+
+    def predictions(self, state: BranchedState) -> list[Foresight]:
+        if self._key != state.group_id:
+            self._preds = self.engine.predict(state.query, state.candidates, steps=self.steps,
+                                              samples=self.samples, seed=0)
+            self._key = state.group_id
+            if self.keep_features:
+                self._features[state.group_id] = self._features_of(state, self._preds)
+        return self._preds
+
+    def scores(self, state: BranchedState, objective: Objective | None = None) -> np.ndarray:
+        """planner_node's score (``Objective.score``, what ``choose`` picks by)."""
+        preds = self.predictions(state)
+        return (objective or self.objective).score(
+            state.candidates, [p.dlo_m for p in preds], [p.confidence for p in preds],
+            dlo_geometric_m=[p.dlo_geometric_m for p in preds])
+
+    def features(self, state: BranchedState) -> np.ndarray:
+        """(K, F) value-head features of the candidates (``online.pod_inputs.pod_features``
+        of a pod of one bin, as planner_node computes them)."""
+        if state.group_id in self._features:
+            return self._features[state.group_id]
+        return self._features_of(state, self.predictions(state))
+
+    def _features_of(self, state: BranchedState, preds: list[Foresight]) -> np.ndarray:
+        pre, width = [state.query.pre_labels], [state.query.bin_width_m]
+        posts = [[p.label_image for p in preds]]
+        values = pod_values(self.objective, pre, posts, width, [[p.dlo_m for p in preds]],
+                            [[p.dlo_geometric_m for p in preds]])
+        return pod_features(self.objective, pre, [state.item], width, [state.candidates],
+                            values, [[p.confidence for p in preds]], posts)[0]
 
 
-def rank_methods(*, engine: ForesightEngine | None = None, dlo: DloPredictor | None = None,
-                 steps: int = PLANNER.steps, samples: int = PLANNER.samples,
-                 objective: Objective = PLANNER_OBJECTIVE) -> dict[str, Method]:
+def rank_methods(*, view: ForestView | None = None, dlo: DloPredictor | None = None,
+                 value_head: PodValueHead | None = None) -> dict[str, Method]:
     """The methods scored (report order): the leftmost rule, CP+G, the DLO predictor on
-    CP+G (with ``dlo``), FOREST under planner_node's objective and with the learned DLO
-    (with ``engine``), and the oracle (its values are the repeats)."""
+    CP+G (with ``dlo``); with FOREST's ``view``, its score under planner_node's objective,
+    with the learned DLO (when the engine has a DLO predictor) and through a value head (with
+    ``value_head``); and the oracle (its values are the repeats)."""
     out: dict[str, Method] = {'heuristic': leftmost_values, 'cp_gravity': cpg_values}
     if dlo is not None:
         out['dlo_cpg'] = lambda s: dlo_cpg_values(dlo, s)
-    if engine is not None:
-        out['forest'] = lambda s: forest_values(engine, steps, samples, objective, s)
-        if engine.dlo is not None:
-            learned = Objective(dlo='learned', confidence_weight=objective.confidence_weight)
-            out['forest_learned'] = lambda s: forest_values(engine, steps, samples, learned, s)
+    if view is not None:
+        out['forest'] = view.scores
+        if view.engine.dlo is not None:
+            learned = Objective(dlo='learned',
+                                confidence_weight=view.objective.confidence_weight)
+            out['forest_learned'] = lambda s: view.scores(s, learned)
+        if value_head is not None:
+            out['forest_value'] = lambda s: value_head.value(view.features(s))
     out['oracle'] = lambda s: s.repeat
     return out
+
+
+def ranking_data(states: Sequence[BranchedState], view: ForestView, *,
+                 progress: bool = True) -> dict[str, np.ndarray]:
+    """A value head's training data (``forest train-value``): per candidate its features,
+    its realized value ``y`` (m), the repeat's ``y_repeat``, its state ``group`` and
+    ``mode``."""
+    x, y, rep, group, mode = [], [], [], [], []
+    for g, state in enumerate(tqdm(states, unit='state', desc='ranking data',
+                                   disable=not progress)):
+        x.append(view.features(state))
+        y.append(state.realized)
+        rep.append(state.repeat)
+        group.append(np.full(len(state.candidates), g))
+        mode.append([int(c.mode) for c in state.candidates])
+    return {'x': np.concatenate(x).astype(np.float32), 'y': np.concatenate(y),
+            'y_repeat': np.concatenate(rep), 'group': np.concatenate(group),
+            'mode': np.concatenate(mode).astype(np.int64)}
 
 
 # --------------------------------------------------------------------------- metrics

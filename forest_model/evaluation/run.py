@@ -12,6 +12,7 @@ from pathlib import Path
 import time
 from typing import Any
 
+import numpy as np
 import torch
 
 from forest_model.checkpoints import default_dlo_path
@@ -25,9 +26,11 @@ from forest_model.evaluation.predictors import (
     placement_predictor,
 )
 from forest_model.evaluation.ranking import (
+    ForestView,
     branched_states,
     has_branches,
     rank_methods,
+    ranking_data,
     ranking_metrics,
     ranking_rows,
 )
@@ -42,6 +45,7 @@ from forest_model.evaluation.runner import (
 )
 from forest_model.evaluation.samples import finite_json, stage1_samples
 from forest_model.online.engine import ForesightEngine
+from forest_model.online.pod_value import PodValueHead
 from forest_model.settings import override
 from forest_model.stage1.build import Stage1Config, induct_px_per_m
 from forest_model.stage1.canonical import INDUCT_THRESHOLD
@@ -97,6 +101,10 @@ class EvalConfig:
     #: score ranking on the bags' branched stows (when they hold any): evaluation/ranking.py
     ranking: bool = True
     max_states: int | None = None
+    #: a value head (online.pod_value format) ranked beside FOREST's score ('forest_value')
+    value_head: str | None = None
+    #: write the value head's training data of the branched states here (NPZ)
+    save_ranking: str | None = None
 
 
 def product_sampling(model: WorldModel, values: Mapping[str, Any]) -> SamplingConfig:
@@ -199,15 +207,23 @@ def _ranking(cfg: EvalConfig, model: WorldModel | None, stage1: Stage1Config) ->
                                      max_states=cfg.max_states)
     dlo_path = _dlo_path(cfg)
     dlo = DloPredictor.load(dlo_path) if dlo_path is not None else None
-    engine = None
+    if (cfg.value_head or cfg.save_ranking) and model is None:
+        raise InvalidInputError('--value-head/--save-ranking: need --checkpoint (the features '
+                                "are FOREST's predictions)")
+    view = None
     if model is not None:
         engine = ForesightEngine(model, dlo, device=cfg.device,
                                  stage1=replace(stage1, resolution=model.resolution))
-    methods = rank_methods(engine=engine, dlo=dlo)
+        view = ForestView(engine, keep_features=bool(cfg.save_ranking))
+    head = PodValueHead.load(cfg.value_head) if cfg.value_head else None
+    methods = rank_methods(view=view, dlo=dlo, value_head=head)
     got = ranking_metrics(ranking_rows(states, methods))
+    if cfg.save_ranking and view is not None and states:
+        np.savez(cfg.save_ranking, **ranking_data(states, view))
     got['inputs'] = {**counts, 'methods': list(methods),
                      'forest': 'planner_node: 2 steps x 4 samples, geometric DLO + 0.02 x '
-                               'confidence (forest_learned: its learned DLO instead)'}
+                               'confidence (forest_learned: its learned DLO instead)',
+                     'value_head': cfg.value_head, 'saved': cfg.save_ranking}
     return got
 
 

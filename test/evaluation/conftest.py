@@ -26,3 +26,17 @@ def engine():
                       depth=1, heads=2, diffusion_steps=50)
     torch.manual_seed(0)
     return ForesightEngine(WorldModel(cfg, ForestDiT(cfg), MaskVAE(cfg.vae)))
+
+
+@pytest.fixture(scope='module')
+def tiny_checkpoint(engine, tmp_path_factory):
+    """The tiny engine's world model as a checkpoint file (what `forest eval` loads)."""
+    from forest_model.world.checkpoint import FORMAT_WORLD, VERSION, save_checkpoint
+
+    model = engine.model
+    path = tmp_path_factory.mktemp('tiny') / 'tiny.pt'
+    save_checkpoint({'format': FORMAT_WORLD, 'version': VERSION,
+                     'config': model.config.to_dict(), 'sampling': model.sampling.to_dict(),
+                     'ema': model.dit.state_dict(), 'vae': model.vae.state_dict(),
+                     'step': 1}, path)
+    return path

@@ -7,9 +7,12 @@ import numpy as np
 import pytest
 
 from forest_model.bag import BagWriter
+from forest_model.cli import main
+from forest_model.errors import InvalidInputError
 from forest_model.evaluation.closed_loop import heuristic_policy
 from forest_model.evaluation.ranking import (
     RANKING_MODES,
+    ForestView,
     _score,
     branched_states,
     leftmost_values,
@@ -18,6 +21,7 @@ from forest_model.evaluation.ranking import (
     ranking_rows,
 )
 from forest_model.evaluation.run import EvalConfig, evaluate
+from forest_model.online.pod_value import FEATURES
 from forest_model.sim import SimConfig, generate_events
 
 
@@ -51,7 +55,7 @@ def test_states_are_the_groups_and_the_leftmost_rule_picks_as_the_heuristic(bag)
 
 def test_metrics_name_every_method_and_mode(bag, engine):
     states, _ = branched_states([bag], induct_px_per_m=400.0)
-    methods = rank_methods(engine=engine, steps=2, samples=2)
+    methods = rank_methods(view=ForestView(engine, 2, 2))
     assert list(methods) == ['heuristic', 'cp_gravity', 'forest', 'oracle']
     rows = ranking_rows(states, methods, progress=False)
     got = ranking_metrics(rows)
@@ -78,3 +82,34 @@ def test_forest_eval_scores_ranking_only_on_branched_bags(bag, tmp_path):
     plain = evaluate(EvalConfig(bags=('bags/sample_test',), out=tmp_path / 'p', use_dlo=False,
                                 multistow=False, qualitative=0, max_events=10))
     assert 'ranking' not in plain
+
+
+def test_saved_ranking_data_trains_a_value_head_that_eval_ranks_with(bag, tiny_checkpoint,
+                                                                      tmp_path):
+    npz = tmp_path / 'ranking.npz'
+    evaluate(EvalConfig(bags=(str(bag),), out=tmp_path / 'a', checkpoint=str(tiny_checkpoint),
+                        protocol='product', sampling={'steps': 2, 'samples': 2},
+                        use_dlo=False, multistow=False, qualitative=0, max_events=8,
+                        save_ranking=str(npz)))
+    with np.load(npz) as d:
+        data = {k: d[k] for k in d}
+    n = len(data['y'])
+    assert data['x'].shape == (n, len(FEATURES)) and np.isfinite(data['x']).all()
+    assert data['group'].shape == data['mode'].shape == data['y_repeat'].shape == (n,)
+    assert len(np.unique(data['group'])) >= 8
+    head = tmp_path / 'value.pt'
+    assert main(['train-value', str(npz), '--out', str(head), '--steps', '20',
+                 '--no-progress']) == 0
+    got = evaluate(EvalConfig(bags=(str(bag),), out=tmp_path / 'b',
+                              checkpoint=str(tiny_checkpoint), protocol='product',
+                              sampling={'steps': 2, 'samples': 2}, use_dlo=False,
+                              multistow=False, qualitative=0, max_events=8,
+                              value_head=str(head)))
+    assert got['ranking']['forest_value']['all']['states'] == \
+        got['ranking']['forest']['all']['states'] > 0
+
+
+def test_value_head_without_a_checkpoint_is_refused(bag, tmp_path):
+    with pytest.raises(InvalidInputError, match='--checkpoint'):
+        evaluate(EvalConfig(bags=(str(bag),), out=tmp_path / 'c', use_dlo=False,
+                            multistow=False, qualitative=0, save_ranking=str(tmp_path / 'x')))

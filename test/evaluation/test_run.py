@@ -10,22 +10,17 @@ from forest_model.evaluation.run import EvalConfig, evaluate, product_sampling
 from forest_model.evaluation.runner import score_events
 from forest_model.evaluation.samples import stage1_samples
 from forest_model.stage1.build import Stage1Config
-from forest_model.world.checkpoint import FORMAT_WORLD, VERSION, save_checkpoint
 from forest_model.world.model import WorldModel
 
 SAMPLE_CHAINS = Path(__file__).resolve().parents[2] / 'bags' / 'sample_chains'
 
 
-def test_each_events_confidence_is_that_of_its_own_single_stow_prediction(engine, tmp_path):
+def test_each_events_confidence_is_that_of_its_own_single_stow_prediction(tiny_checkpoint,
+                                                                        tmp_path):
     """The multi-stow rollouts predict the same stow ids again from predicted pre states;
     metrics.json's per-event confidence must stay the one of the prediction its N-IoU
     scores (before, the rollouts overwrote most of them)."""
-    model = engine.model
-    ckpt = tmp_path / 'tiny.pt'
-    save_checkpoint({'format': FORMAT_WORLD, 'version': VERSION,
-                     'config': model.config.to_dict(), 'sampling': model.sampling.to_dict(),
-                     'ema': model.dit.state_dict(), 'vae': model.vae.state_dict(),
-                     'step': 1}, ckpt)
+    ckpt = tiny_checkpoint
     settings = {'steps': 2, 'samples': 2}
     got = evaluate(EvalConfig(bags=(str(SAMPLE_CHAINS),), out=tmp_path / 'e',
                               checkpoint=str(ckpt), protocol='product', sampling=settings,
