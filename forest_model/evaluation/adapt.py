@@ -1,7 +1,7 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
 """`forest adapt`: a cell's recordings -> a model for that cell, and whether to switch to it.
 
-What the README's "Adapting to your cell" steps do, as one command:
+What docs/cell.md's "Adapting to your cell" steps do, as one command:
 
 1. stage 1 on the recordings with the cell's induct camera (one cache);
 2. a held-out test split of whole bins (``test_fraction`` of the stows; a stow's post state

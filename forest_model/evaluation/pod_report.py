@@ -265,8 +265,9 @@ def write_pod_report(out_dir: str | Path, metrics: Mapping, plots: Sequence[str]
 
 
 def pod_rows(metrics: Mapping) -> list[str]:
-    """README's pod table rows of one run (its header: ``POD_HEADER``): per policy items per
-    pod, minus the best heuristic (paired interval), failed stows per 100, decision time."""
+    """docs/results.md's pod table rows of one run (its header: ``POD_HEADER``): per policy
+    items per pod, minus the best heuristic (paired interval), failed stows per 100, decision
+    time."""
     proto = metrics['protocol']
     where = (f'{proto["engine"]} seed {proto["seed"]}, {metrics["pods"]} pods x '
              f'{proto["bins"]} bins')
@@ -283,6 +284,6 @@ def pod_rows(metrics: Mapping) -> list[str]:
     return rows
 
 
-#: The header of README's pod table (pod_rows).
+#: The header of docs/results.md's pod table (pod_rows).
 POD_HEADER = ('| pods | policy | items per pod | minus best heuristic | failed per 100 stows | '
               'decision ms |\n|---|---|---|---|---|---|')

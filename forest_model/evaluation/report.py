@@ -192,7 +192,7 @@ def headline_cells(entry: Mapping, mode: str) -> str:
 
 def headline_rows(metrics: Mapping, name: str) -> list[str]:
     """Markdown rows ``| name, n stows | protocol | direct cell | sweep cell |`` of a metrics
-    dict's headline, one per protocol (product first): README's "Where it stands" table is
+    dict's headline, one per protocol (product first): docs/results.md's "Where it stands" table is
     made of these rows, and a test checks it against the committed metrics files."""
     head = metrics.get('headline') or {}
     rows = []
