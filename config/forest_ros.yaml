@@ -60,6 +60,9 @@ planner_node:
     pod_item_width_max_m: 0.3
     deadline_s: 5.0
     sync_timeout_s: 5.0
+    max_pending: 32
+    queue_depth: 10
+    plan_grid_px: 64
     choices_path: ''
     value_model_path: ''
 bag_replay:

@@ -5,6 +5,10 @@ Candidates follow the workcell's (and the simulator's) conventions: a placement 
 on the floor and as tall as the item plus a margin; direct inserts inside free floor gaps
 wide enough for the item; sweeps that start at a wall or in the widest gap and push towards
 the side with more free room, the placement box at the sweep's start side.
+
+``plan_inputs`` is the one way from what the cameras see to the candidates: planner_node (both
+modes, through ``online.pod_inputs.propose_for_bin``), the closed loop and the pod protocol
+(``evaluation.closed_loop``, ``evaluation.pod``) all call it.
 """
 
 from __future__ import annotations
@@ -18,11 +22,44 @@ from forest_model.errors import InvalidInputError
 from forest_model.geometry import capacity_from_masks
 from forest_model.geometry.candidates import free_gaps, propose_candidates
 from forest_model.settings import check, setting
+from forest_model.stage1.build import prepare_pre_state
+from forest_model.stage1.canonical import INDUCT_THRESHOLD, item_mask_from_induct
 from forest_model.types import StowIntent, StowMode
 
-__all__ = ['DLO_SOURCES', 'PLANNER', 'PLANNER_OBJECTIVE', 'POD_OBJECTIVE', 'Choice', 'Objective',
-           'PlannerConfig', 'PodChoice', 'choose', 'choose_pod', 'free_gaps',
-           'propose_candidates']
+__all__ = ['DLO_SOURCES', 'PLANNER', 'PLANNER_OBJECTIVE', 'PLAN_GRID', 'POD_OBJECTIVE',
+           'BinInputs', 'Choice', 'Objective', 'PlannerConfig', 'PodChoice', 'choose',
+           'choose_pod', 'free_gaps', 'plan_inputs', 'propose_candidates']
+
+#: The side (px) of the square grid the planner lays out candidates on (their boxes are
+#: normalized): planner_node's default (parameter ``plan_grid_px``), the closed loop's and the
+#: pod protocol's, and the grid the pod value head was fit on.
+PLAN_GRID = 64
+
+
+@dataclass(frozen=True)
+class BinInputs:
+    """What the planner proposes from in one bin, on its (R, R) grid, and what it proposed."""
+
+    pre_slots: np.ndarray      # (S, R, R) bool, slot 0 empty, then the items in label order
+    pre_rgb: np.ndarray        # (R, R, 3) uint8
+    item: np.ndarray           # (R, R) bool canonical item, R columns = the bin width
+    candidates: list[StowIntent]
+
+
+def plan_inputs(pre_rgb: np.ndarray, pre_labels: np.ndarray, induct_rgb: np.ndarray, *,
+                induct_px_per_m: float, bin_width_m: float, bin_height_m: float,
+                positions: int, sweeps: int, threshold: float = INDUCT_THRESHOLD,
+                resolution: int = PLAN_GRID) -> BinInputs:
+    """The pre-stow state (``stage1.build.prepare_pre_state``), the canonical item seen by the
+    induct camera (``stage1.canonical.item_mask_from_induct``) and the candidates proposed
+    from them (``propose_candidates``), in that order; InvalidInputError (a ForestError) when
+    the images cannot be used."""
+    pre_slots, small_rgb = prepare_pre_state(pre_rgb, pre_labels, resolution)
+    item = item_mask_from_induct(induct_rgb, induct_px_per_m=induct_px_per_m,
+                                 threshold=threshold, bin_width_m=bin_width_m,
+                                 bin_height_m=bin_height_m, resolution=resolution)
+    return BinInputs(pre_slots, small_rgb, item,
+                     propose_candidates(pre_slots, item, positions=positions, sweeps=sweeps))
 
 
 #: The DLO an objective ranks by: the learned DLO predictor's on the predicted masks, the

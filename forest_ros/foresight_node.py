@@ -1,9 +1,11 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
 """foresight_node: predicts post-stow bin states, serves PredictStow and PredictPod
-(pod_service), scores itself online. Subscriptions and timers (reentrant group) only decode,
-validate and file parts (online.tracker); complete topic stows go to a bounded backlog served
-by one inference worker. Each service has its own callback group and takes the model before
-queued topic work (PriorityGate). What is answered and within which limits: online.policy.
+(pod_service), scores itself online. Subscriptions and timers (reentrant group) only decode
+and validate parts and hand them to online.serving.TopicServing, which files them
+(online.tracker), queues complete topic stows for one inference worker (a bounded backlog)
+and says what to publish; foresight_outputs turns that into messages. Each service has its
+own callback group and takes the model before queued topic work (PriorityGate). What is
+answered and within which limits: online.policy.
 """
 
 from __future__ import annotations
@@ -23,11 +25,11 @@ from sensor_msgs.msg import Image
 
 from forest_model.bag.schema import TOPICS
 from forest_model.errors import ConfigError, ForestError, InvalidInputError
-from forest_model.online.engine import ForesightEngine, overlay_path
+from forest_model.online.engine import ForesightEngine
 from forest_model.online.policy import ServingPolicy
-from forest_model.online.sync import Backlog, Counts, LatencyStats, PriorityGate
-from forest_model.online.tracker import POST_PARTS, PRE_PARTS, Action, StowTracker
-from forest_model.online.tracker import stow_of as _of
+from forest_model.online.serving import Filed, TopicServing
+from forest_model.online.sync import PriorityGate
+from forest_model.online.tracker import POST_PARTS, PRE_PARTS
 from forest_ros import convert
 from forest_ros.foresight_outputs import ForesightOutputs
 from forest_ros.lifecycle import run_node
@@ -43,8 +45,6 @@ from forest_ros.pod_service import PodService
 _MSG_CLASSES = {'forest_interfaces/msg/StowContext': StowContext,
                 'forest_interfaces/msg/StowOutcome': StowOutcome,
                 'sensor_msgs/msg/Image': Image}
-_COUNTS = ('events', 'predictions', 'requests', 'scores', 'errors', 'dropped', 'decode_errors',
-           'rejected', 'notices', 'outcomes', 'backlog_dropped')
 
 
 class ForesightNode(Node):
@@ -63,13 +63,13 @@ class ForesightNode(Node):
         self.get_logger().info(f'loaded {self.engine.describe()}')
         self.policy = ServingPolicy(self.engine)
         self.policy.configure(**policy_settings(p), log=self.get_logger().info)
-        self.tracker = StowTracker(timeout_s=p('sync_timeout_s'), max_pending=p('max_pending'),
-                                   stow_id_of=lambda part: part[0].stow_id)
-        self.backlog, self.gate = Backlog(p('max_backlog')), PriorityGate()
-        self.latency, self.counts = LatencyStats(), Counts(_COUNTS)
         reliable = QoSProfile(depth=p('queue_depth'), reliability=ReliabilityPolicy.RELIABLE)
         image_qos = qos_profile_sensor_data if p('image_qos') == 'sensor_data' else reliable
         self.out = ForesightOutputs(self, reliable, p('record_path'), self.engine.name)
+        self.serving = TopicServing(self.policy, self.out, query_of=_query_of,
+                                    timeout_s=p('sync_timeout_s'), max_pending=p('max_pending'),
+                                    max_backlog=p('max_backlog'))
+        self.gate = PriorityGate()
         io = ReentrantCallbackGroup()
         for part in PRE_PARTS + POST_PARTS + ('outcome',):
             topic = TOPICS[part]
@@ -110,137 +110,36 @@ class ForesightNode(Node):
         try:
             msg = convert.decode_message(data, _MSG_CLASSES[topic.msgtype], topic=topic.name)
         except InvalidInputError as exc:
-            return self._error(str(exc), 'decode_errors', 'rejected')
+            return self.serving.warn(str(exc), 'decode_errors', 'rejected')
         key = convert.stamp_to_ns(msg.header.stamp)
         try:
             value = convert.decode_part(part, msg,
                                         max_pixels=self.policy.limits.max_image_pixels)
         except (ForestError, ValueError) as exc:
-            stow_id = getattr(msg, 'stow_id', '') or self.tracker.stow_id_at(key)
-            return self._error(f'{topic.name} at stamp {key}{_of(stow_id)}: {exc}', 'rejected')
+            return self.serving.refuse(key, topic.name, getattr(msg, 'stow_id', ''), exc)
         if part == 'outcome':
-            self.counts.add('outcomes')
             self.out.recorder.raw(topic.name, topic.msgtype, data, received)
-            return self._act(self.tracker.add_outcome(key, msg.stow_id, msg, time.monotonic()))
-        add = self.tracker.add_pre if part in PRE_PARTS else self.tracker.add_post
-        self._act(add(key, part, (value, data, received), time.monotonic()))
-
-    def _act(self, action: Action) -> None:
-        """Carry out what the tracker said about a filed part (see StowTracker)."""
-        if action.kind in ('predict', 'score'):
-            job = (action.kind, action.key, action.parts, action.prediction)
-            for kind, key, parts, _ in self.backlog.put(job):
-                self.counts.add('backlog_dropped')
-                stow_id = parts['context'][0].stow_id if 'context' in parts else (
-                    self.tracker.stow_id_at(key))
-                self._failed(kind, key, parts, f'backlog full (max_backlog = '
-                             f'{self.backlog.max_len}): dropped the oldest queued {kind} of '
-                             f'stamp {key}{_of(stow_id)}')
-        elif action.kind in ('conflict', 'reject'):
-            self._error(action.message, 'rejected')
-            for stow_id in action.stow_ids:   # no prediction for them; say why
-                self.out.failure(action.key, stow_id, action.message)
-        elif action.kind == 'unscored':
-            self._unscored(action)
-        elif action.kind in ('notice', 'held'):
-            self._error(action.message, 'notices')
-
-    def _unscored(self, action: Action) -> None:
-        self._error(action.message, 'rejected')
-        self.out.unscored(action)
+            return self.serving.add_outcome(key, msg.stow_id, msg, time.monotonic())
+        self.serving.add_part(key, part, Filed(value, data, received), time.monotonic())
 
     def expire_callback(self) -> None:
-        for action in self.tracker.release(now := time.monotonic()):   # outcome never came
-            self._act(action)
-        for d in self.tracker.expire(now):
-            self.counts.add('dropped')
-            what = ('the post phase' if d.missing == PRE_PARTS else   # its pre phase never came
-                    f'incomplete stow{_of(self.tracker.stow_id_at(d.key))}')
-            self.get_logger().warning(f'dropped {what} at stamp {d.key}: {d.reason}; have '
-                                      f'{list(d.present)}, missing {list(d.missing)}')
+        self.serving.tick(time.monotonic())
 
     # -- inference (one worker thread) ---------------------------------------------------------
     def _work_loop(self) -> None:
-        while (job := self.backlog.get()) is not None:
+        while (job := self.serving.next_job()) is not None:
             with self.gate.hold(urgent=False):
                 try:
-                    self._run_job(*job)
+                    own = node_sampling(self._param, self.engine.model.sampling)
+                    self.serving.run(job, sampling=own, overlay_dir=self._param('overlay_dir'))
                 except Exception as exc:  # noqa: BLE001 - e.g. publishing during shutdown
                     self.get_logger().error(f'inference worker: {type(exc).__name__}: {exc}')
-
-    def _run_job(self, kind: str, key: int, parts: dict, prediction) -> None:
-        try:
-            if kind == 'predict':
-                self._predict_event(key, parts)
-            else:
-                self._score_event(key, parts, prediction)
-        except ForestError as exc:
-            self._failed(kind, key, parts, str(exc))
-        except Exception as exc:  # noqa: BLE001 - the node keeps serving whatever happens
-            self._failed(kind, key, parts, f'unexpected {type(exc).__name__}: {exc}')
-
-    def _failed(self, kind: str, key: int, parts: dict, reason: str) -> None:
-        """Warn, and tell subscribers that this stow got no prediction (and why)."""
-        if kind != 'predict':
-            self._error(f'stamp {key}{_of(self.tracker.stow_id_at(key))}: not scored: {reason}')
-            return
-        held, context = self.tracker.failed(key), parts['context'][0]
-        self._error(f'stamp {key}{_of(context.stow_id)}: {reason}')
-        self.out.failure(key, context.stow_id, reason, context.header, record=True)
-        if held is not None:
-            self._unscored(held)
-
-    def _predict_event(self, key: int, parts: dict) -> None:
-        context: StowContext = parts['context'][0]
-        if not self.tracker.wanted(key):
-            return   # withdrawn (duplicate stamp): the failure was published with the warning
-        self.counts.add('events')
-        own = node_sampling(self._param, self.engine.model.sampling)
-        self.policy.check_work(1, own.samples, own.steps)
-        query, intent = convert.query_from_parts(parts), convert.intent_from_msg(context.intent)
-        answer = self.policy.answer(query, [intent], self.policy.sampling(
-            steps=own.steps, samples=own.samples, seed=own.seed), always_forest=True)[0]
-        after = self.tracker.predicted(key, (query, intent, answer.forest, context),
-                                       time.monotonic())
-        if after.kind == 'withdrawn':
-            self._error(f'stamp {key}{_of(context.stow_id)}: prediction withdrawn before it was '
-                        'published (duplicate stamp)')
-            return
-        self.latency.add(answer.result.latency_ms)
-        self.counts.add('predictions')
-        self.out.recorder.parts(parts)   # recorded once the model accepted them: they read back
-        overlay = self.engine.overlay(query, answer.result)
-        self.out.answer(context.header, context.stow_id, answer, overlay)
-        if self._param('overlay_dir'):
-            self.engine.save_overlay(overlay_path(self._param('overlay_dir'), key,
-                                                  context.stow_id), overlay)
-        if after.kind == 'score':   # its post phase came first
-            self._run_job('score', key, after.parts, after.prediction)
-        elif after.kind == 'unscored':
-            self._unscored(after)
-
-    def _score_event(self, key: int, parts: dict, prediction) -> None:
-        query, intent, result, context = prediction
-        self.out.recorder.parts(parts)
-        outcome = self.tracker.outcome(key)
-        got = self.policy.self_score(query, intent, result, parts['post_image'][0],
-                                     parts['post_masks'][0], None if outcome is None else
-                                     outcome.lo_after_m - outcome.lo_before_m)
-        if got.error is not None:
-            self.get_logger().warning(f'stamp {key}{_of(context.stow_id)}: not scored: '
-                                      f'{got.error}')
-        else:
-            self.counts.add('scores')
-        if got.change:
-            self.get_logger().info(got.change)
-        self.out.self_score(context.header, context.stow_id, got.score, got.dlo_error_m,
-                            got.error)
 
     # -- PredictStow -----------------------------------------------------------------------
     def predict_stow_callback(self, request, response):
         """PredictStow: K candidate intents of one stow, answered as one batch."""
         start = time.perf_counter()
-        self.counts.add('requests')
+        self.serving.counts.add('requests')
         try:
             sampling = self.policy.request(
                 len(request.candidates), steps=request.steps, samples=request.samples,
@@ -257,39 +156,35 @@ class ForesightNode(Node):
         except Exception as exc:  # noqa: BLE001 - the node keeps serving whatever happens
             internal = not isinstance(exc, ForestError)
             text = f'{type(exc).__name__}: {exc}' if internal else str(exc)
-            self._error(f'PredictStow {request.stow_id!r}: {text}')
+            self.serving.warn(f'PredictStow {request.stow_id!r}: {text}')
             response.success = False
             response.message = f'internal error: {text}' if internal else text
         else:
             response.results = [convert.result_msg(request.header, request.stow_id, a.result,
                                                    self.engine.name, a.fallback) for a in answers]
             response.success, response.message = True, f'{len(answers)} predictions'
-            self.latency.add((time.perf_counter() - start) * 1e3)
+            self.serving.latency.add((time.perf_counter() - start) * 1e3)
         response.latency_ms = (time.perf_counter() - start) * 1e3
         return response
 
-    # -- status, errors ------------------------------------------------------------------------
+    # -- status ------------------------------------------------------------------------------
     def status_callback(self) -> None:
-        pct, tracked = self.latency.percentiles(), self.tracker.counts()
+        counts = self.serving.counts.snapshot()
         values = {'model': self.engine.name, 'device': self.engine.device,
-                  'precision': self.engine.model.precision.describe(),
-                  **{f'latency_p{q}_ms': f'{pct[q]:.1f}' for q in (50, 90, 99)},
-                  'backlog': str(len(self.backlog)),
-                  'requests_waiting': str(self.gate.urgent_waiting),
-                  **{k: str(tracked[k]) for k in ('pending_sets', 'held_posts',
-                                                  'conflicted_stamps', 'awaiting_outcome')},
-                  **self.policy.status(),
-                  **{k: str(v) for k, v in self.counts.snapshot().items()}}
-        self.out.diagnostics(self, values, self.engine.device, self.counts['errors'] == 0)
-
-    def _error(self, text: str, *counts: str) -> None:
-        self.counts.add('errors', *counts)
-        self.get_logger().warning(text)
+                  'precision': self.engine.model.precision.describe(), **self.serving.status(),
+                  'requests_waiting': str(self.gate.urgent_waiting), **self.policy.status(),
+                  **{k: str(v) for k, v in counts.items()}}
+        self.out.diagnostics(self, values, self.engine.device, counts['errors'] == 0)
 
     def close(self) -> None:
-        self.backlog.close()
+        self.serving.close()
         self._worker.join(timeout=60)
         self.out.close()
+
+
+def _query_of(parts: dict):
+    """The query and the intent of a complete pre phase (convert.decode_part's values)."""
+    return convert.query_from_parts(parts), convert.intent_from_msg(parts['context'][0].intent)
 
 
 def main(argv=None) -> int:

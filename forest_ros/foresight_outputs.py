@@ -1,6 +1,6 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""What foresight_node publishes and records: results, failures, DLO, overlays, scores and
-its /diagnostics status."""
+"""What foresight_node publishes, records and logs: results, failures, DLO, overlays, scores
+(the plain data of ``forest_model.online.serving``, as messages) and its /diagnostics status."""
 
 from __future__ import annotations
 
@@ -11,10 +11,8 @@ from forest_interfaces.msg import DloEstimate, ForesightResult, ForesightScore
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import Image
-from std_msgs.msg import Header
 
-from forest_model.online.policy import Answer
-from forest_model.online.tracker import Action
+from forest_model.online.serving import Failure, Prediction, Score, Unscored
 from forest_ros import convert
 from forest_ros.recorder import Recorder
 
@@ -26,58 +24,70 @@ _SCORE = ('/forest/score', 'forest_interfaces/msg/ForesightScore')
 
 
 class ForesightOutputs:
-    """The node's publishers and its recording."""
+    """The node's publishers, its recording and its log: the sink of its topic stows
+    (``forest_model.online.serving.Sink``), each result turned into its messages."""
 
     def __init__(self, node: Node, qos: QoSProfile, record_path: str, model: str):
-        self.model = model
+        self.model, self.log = model, node.get_logger()
         self.recorder = Recorder(record_path)
         self.foresight = node.create_publisher(ForesightResult, 'forest/foresight', qos)
         self.dlo = node.create_publisher(DloEstimate, 'forest/dlo', qos)
-        self.score = node.create_publisher(ForesightScore, 'forest/score', qos)
+        self.score_pub = node.create_publisher(ForesightScore, 'forest/score', qos)
         self.overlay = node.create_publisher(Image, 'forest/overlay', qos)
         self.status = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
 
-    def answer(self, header: Header, stow_id: str, answer: Answer, overlay) -> None:
+    def warning(self, text: str) -> None:
+        self.log.warning(text)
+
+    def info(self, text: str) -> None:
+        self.log.info(text)
+
+    def record(self, parts: dict) -> None:
+        """The raw messages of a stow's parts."""
+        self.recorder.parts(parts)
+
+    def prediction(self, p: Prediction) -> None:
         """A topic stow's result, its DLO and overlay, published and recorded."""
-        result = answer.result
-        msg = convert.result_msg(header, stow_id, result, self.model, answer.fallback)
+        header, stow_id, result = p.context.header, p.context.stow_id, p.answer.result
+        msg = convert.result_msg(header, stow_id, result, self.model, p.answer.fallback)
         dlo = DloEstimate(header=header, stow_id=stow_id, dlo_m=result.dlo_m,
                           dlo_geometric_m=result.dlo_geometric_m)
         for pub, (topic, msgtype), m in ((self.foresight, _RESULT, msg), (self.dlo, _DLO, dlo)):
             pub.publish(m)
             self.recorder.msg(topic, msgtype, m)
-        self.overlay.publish(convert.array_to_image(overlay, 'rgb8', header))
+        self.overlay.publish(convert.array_to_image(p.overlay, 'rgb8', header))
         self.recorder.flush()
 
-    def failure(self, stamp_ns: int, stow_id: str, reason: str, header: Header | None = None,
-                record: bool = False) -> None:
+    def failure(self, f: Failure) -> None:
         """A stow that gets no prediction, and why."""
-        msg = ForesightResult(stow_id=stow_id, success=False, message=reason, model=self.model)
-        if header is not None:
-            msg.header = header
+        msg = ForesightResult(stow_id=f.stow_id, success=False, message=f.reason,
+                              model=self.model)
+        if f.context is not None:
+            msg.header = f.context.header
         else:
-            msg.header.stamp = convert.ns_to_stamp(stamp_ns)
+            msg.header.stamp = convert.ns_to_stamp(f.key)
         self.foresight.publish(msg)
-        if record:
+        if f.record:
             self.recorder.msg(*_RESULT, msg)
 
-    def unscored(self, action: Action) -> None:
+    def unscored(self, u: Unscored) -> None:
         """A complete post phase that is not scored, and why."""
-        score = ForesightScore(stow_id=action.stow_id, success=False, message=action.message)
-        score.header.stamp = convert.ns_to_stamp(action.key)
-        self.score.publish(score)
+        score = ForesightScore(stow_id=u.stow_id, success=False, message=u.reason)
+        score.header.stamp = convert.ns_to_stamp(u.key)
+        self.score_pub.publish(score)
 
-    def self_score(self, header: Header, stow_id: str, score, dlo_error_m: float,
-                   error: str | None) -> None:
-        """The online score of a prediction (score: the engine's SelfScore, None on error)."""
-        msg = ForesightScore(header=header, stow_id=stow_id, success=error is None)
-        if error is None:
-            msg.n_iou, msg.o_iou, msg.baseline_n_iou = score.n_iou, score.o_iou, \
-                score.baseline_n_iou
-            msg.dlo_error_m = dlo_error_m
+    def score(self, s: Score) -> None:
+        """The online score of a prediction (or why it could not be scored)."""
+        got = s.scored
+        msg = ForesightScore(header=s.context.header, stow_id=s.context.stow_id,
+                             success=got.error is None)
+        if got.error is None:
+            msg.n_iou, msg.o_iou, msg.baseline_n_iou = got.score.n_iou, got.score.o_iou, \
+                got.score.baseline_n_iou
+            msg.dlo_error_m = got.dlo_error_m
         else:
-            msg.message = error
-        self.score.publish(msg)
+            msg.message = got.error
+        self.score_pub.publish(msg)
         self.recorder.msg(*_SCORE, msg)
         self.recorder.flush()
 

@@ -23,7 +23,7 @@ from forest_model.checkpoints import default_dlo_path, default_world_model_path
 from forest_model.errors import ConfigError
 from forest_model.online.fallback import FallbackRule
 from forest_model.online.policy import RequestLimits
-from forest_model.planning import POD_OBJECTIVE, Objective, PlannerConfig
+from forest_model.planning import PLAN_GRID, POD_OBJECTIVE, Objective, PlannerConfig
 from forest_model.settings import (
     CHECKPOINT,
     default_of,
@@ -39,8 +39,8 @@ from forest_model.world.precision import PrecisionSettings
 from forest_model.world.sampling import SamplingConfig
 
 __all__ = ['MARKERS', 'PARAMETERS', 'SOURCES', 'ForesightNodeSettings', 'PlannerNodeSettings',
-           'ReplaySettings', 'Spec', 'declare_parameters', 'model_paths', 'node_sampling',
-           'policy_settings', 'setting_values', 'validate_parameter']
+           'ReplaySettings', 'SharedNodeSettings', 'Spec', 'declare_parameters', 'model_paths',
+           'node_sampling', 'policy_settings', 'setting_values', 'validate_parameter']
 
 #: the checkpoint marker of each setting type.
 MARKERS = {float: -1.0, bool: 'checkpoint'}
@@ -55,8 +55,26 @@ def _dlo_file(v: str) -> str | None:
 
 
 @dataclass(frozen=True)
+class SharedNodeSettings:
+    """What foresight_node and planner_node share: the services between them and how they
+    join the parts of a stow on the /stow topics (each node's defaults: SOURCES)."""
+
+    service_name: str = setting('forest/predict_stow', 'name of the PredictStow service '
+                                '(foresight_node serves it, planner_node calls it)')
+    pod_service_name: str = setting('forest/predict_pod', 'name of the PredictPod service '
+                                    '(foresight_node serves it, planner_node calls it for pod '
+                                    'stows)')
+    sync_timeout_s: float = setting(5.0, 'drop a stow whose parts are incomplete after this '
+                                    'long', low=0.0, low_open=True)
+    max_pending: int = setting(32, 'most incomplete stows buffered at once', low=1,
+                               high=10000)
+    queue_depth: int = setting(100, 'subscription and publisher queue depth (a burst of this '
+                               'many messages per topic is absorbed)', low=1, high=10000)
+
+
+@dataclass(frozen=True)
 class ForesightNodeSettings:
-    """foresight_node's own settings: its model files, threads, queues and topics."""
+    """foresight_node's own settings: its model files, threads, backlog, QoS and outputs."""
 
     model_path: str = setting('', "world-model checkpoint (.pt); '' = the shipped cpu "
                               'FOREST-J')
@@ -66,20 +84,12 @@ class ForesightNodeSettings:
     torch_threads: int = setting(0, 'torch threads per prediction; 0 = auto (one thread for a '
                                  'single candidate sample, where it is faster, else all)',
                                  low=0, high=1024)
-    sync_timeout_s: float = setting(5.0, 'drop a stow whose parts are incomplete after this '
-                                    'long', low=0.0, low_open=True)
-    max_pending: int = setting(32, 'most incomplete stows buffered at once', low=1,
-                               high=10000)
     max_backlog: int = setting(64, 'most complete topic stows (predictions and scores) queued '
                                'for the inference worker; beyond it the oldest is dropped with '
                                'a warning. PredictStow calls go before this queue', low=1,
                                high=100000)
-    queue_depth: int = setting(100, 'subscription and publisher queue depth (a burst of this '
-                               'many messages per topic is absorbed)', low=1, high=10000)
     image_qos: str = setting('reliable', 'QoS of image topics',
                              choices=('reliable', 'sensor_data'))
-    service_name: str = setting('forest/predict_stow', 'name of the PredictStow service')
-    pod_service_name: str = setting('forest/predict_pod', 'name of the PredictPod service')
     record_path: str = setting('', 'record every observed stow and prediction to this MCAP '
                                "bag directory ('' = off)")
     overlay_dir: str = setting('', "also write each overlay as PNG into this folder ('' = "
@@ -101,15 +111,14 @@ class ForesightNodeSettings:
 class PlannerNodeSettings:
     """planner_node's own settings."""
 
-    service_name: str = setting('forest/predict_stow', 'PredictStow service to call')
-    pod_service_name: str = setting('forest/predict_pod', 'PredictPod service to call (pod '
-                                    'stows)')
     deadline_s: float = setting(5.0, 'deadline of every PredictStow call, from the stow being '
                                 'complete; past it (or at once when the service is not '
                                 'available) the stow gets a planner/choice with success=false '
                                 'and the reason', low=0.0, low_open=True)
-    sync_timeout_s: float = setting(5.0, 'drop a stow whose parts are incomplete after this '
-                                    'long', low=0.0, low_open=True)
+    plan_grid_px: int = setting(PLAN_GRID, 'side (px) of the square grid the candidates are '
+                                'laid out on: the pre-stow masks and the item seen by the '
+                                'induct camera are resampled to it (the closed-loop '
+                                'evaluation and the pod value head use 64)', low=16, high=256)
     choices_path: str = setting('', "append every choice as one JSON line to this file ('' = "
                                 'off)')
     value_model_path: str = setting('', "pod value head the objective 'value' ranks pod "
@@ -163,10 +172,13 @@ SOURCES: dict[str, tuple[Source, ...]] = {
         Source(ForesightNodeSettings, ('torch_threads',), read_only=True),
         Source(PrecisionSettings, read_only=True),
         Source(RequestLimits, ('max_candidates', 'max_pod_candidates')),
-        Source(ForesightNodeSettings, ('sync_timeout_s', 'max_pending', 'max_backlog')),
+        Source(SharedNodeSettings, ('sync_timeout_s', 'max_pending')),
+        Source(ForesightNodeSettings, ('max_backlog',)),
         Source(RequestLimits, ('max_work', 'max_image_pixels', 'max_response_mb')),
-        Source(ForesightNodeSettings, ('queue_depth', 'image_qos', 'service_name',
-                                       'pod_service_name', 'record_path'), read_only=True),
+        Source(SharedNodeSettings, ('queue_depth',), read_only=True),
+        Source(ForesightNodeSettings, ('image_qos',), read_only=True),
+        Source(SharedNodeSettings, ('service_name', 'pod_service_name'), read_only=True),
+        Source(ForesightNodeSettings, ('record_path',), read_only=True),
         Source(ForesightNodeSettings, ('overlay_dir',)),
         Source(ForesightNodeSettings, ('status_period_s',), read_only=True),
         Source(ForesightNodeSettings, ('default_bin_width_m', 'default_bin_height_m')),
@@ -175,7 +187,7 @@ SOURCES: dict[str, tuple[Source, ...]] = {
         Source(FallbackRule, prefix='fallback_'),
     ),
     'planner': (
-        Source(PlannerNodeSettings, ('service_name', 'pod_service_name'), read_only=True),
+        Source(SharedNodeSettings, ('service_name', 'pod_service_name'), read_only=True),
         Source(PlannerConfig, ('positions',)),
         _INDUCT,
         Source(PlannerConfig, ('sweeps', 'steps', 'samples')),
@@ -184,7 +196,11 @@ SOURCES: dict[str, tuple[Source, ...]] = {
         Source(Objective, prefix='pod_', rename={'dlo': 'pod_objective'},
                defaults=dataclasses.asdict(POD_OBJECTIVE),
                notes={'dlo': 'of pod stows (pod/stow)'}),
-        Source(PlannerNodeSettings, ('deadline_s', 'sync_timeout_s')),
+        Source(PlannerNodeSettings, ('deadline_s',)),
+        Source(SharedNodeSettings, ('sync_timeout_s',)),
+        Source(SharedNodeSettings, ('max_pending', 'queue_depth'), defaults={'queue_depth': 10},
+               read_only=True),
+        Source(PlannerNodeSettings, ('plan_grid_px',)),
         Source(PlannerNodeSettings, ('choices_path', 'value_model_path'), read_only=True),
     ),
     'replay': (

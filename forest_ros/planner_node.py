@@ -2,10 +2,11 @@
 """planner_node: a reference stow planner that asks foresight_node before every stow.
 
 For each incoming stow (context, pre-stow image and masks, induct image) it proposes
-candidate intents (direct inserts in free gaps, sweeps), calls PredictStow once with all of
-them, picks the best under its objective (``forest_model.planning.Objective`` from the
-parameters ``objective``, ``confidence_weight`` and ``sweep_cost_m``: the learned or geometric
-predicted DLO, plus confidence, less a cost per sweep) and publishes its choice with a reason.
+candidate intents (direct inserts in free gaps, sweeps; ``planning.plan_inputs`` on the
+``plan_grid_px`` grid), calls PredictStow once with all of them, picks the best under its
+objective (``forest_model.planning.Objective`` from the parameters ``objective``,
+``confidence_weight`` and ``sweep_cost_m``: the learned or geometric predicted DLO, plus
+confidence, less a cost per sweep) and publishes its choice with a reason.
 
 Pod mode: for each PodStow on pod/stow (one item, several bins) it proposes the candidates of
 every bin (a bin that cannot be planned is skipped, its reason logged), calls PredictPod once
@@ -69,9 +70,9 @@ class PlannerNode(Node):
         declare_parameters(self, 'planner')
         self.add_on_set_parameters_callback(self.parameters_callback)
         self.group = ReentrantCallbackGroup()
-        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        qos = QoSProfile(depth=self._p('queue_depth'), reliability=ReliabilityPolicy.RELIABLE)
         self.sync = EventSynchronizer(PARTS, timeout_s=self._p('sync_timeout_s'),
-                                      max_pending=32)
+                                      max_pending=self._p('max_pending'))
         for part in PARTS:
             cls = StowContext if part == 'context' else Image
             self.create_subscription(cls, TOPICS[part].name.lstrip('/'),
@@ -141,7 +142,8 @@ class PlannerNode(Node):
                                       threshold=self._p('induct_threshold'),
                                       bin_width_m=context.bin_width_m,
                                       bin_height_m=context.bin_height_m,
-                                      positions=self._p('positions'), sweeps=self._p('sweeps'))
+                                      positions=self._p('positions'), sweeps=self._p('sweeps'),
+                                      resolution=self._p('plan_grid_px'))
         except ForestError as exc:
             self._publish_failure(context, f'cannot plan: {exc}')
             return
@@ -167,7 +169,8 @@ class PlannerNode(Node):
         try:
             plan = plan_pod(msg, induct_px_per_m=self.px_per_m,
                             threshold=self._p('induct_threshold'),
-                            positions=self._p('positions'), sweeps=self._p('sweeps'))
+                            positions=self._p('positions'), sweeps=self._p('sweeps'),
+                            resolution=self._p('plan_grid_px'))
         except ForestError as exc:
             self._publish_failure(msg, f'cannot plan: {exc}')
             return
@@ -230,7 +233,7 @@ class PlannerNode(Node):
         except ForestError as exc:
             self._publish_failure(context, str(exc))
             return
-        ranked = geometric if objective.dlo == 'geometric' else dlo
+        ranked = objective.ranked(dlo, geometric)
         msg = PlannerChoice(header=context.header, stow_id=context.stow_id, success=True,
                             chosen_index=choice.index,
                             chosen=response.results[choice.index].intent,

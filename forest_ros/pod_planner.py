@@ -24,7 +24,7 @@ from forest_model.online.pod_inputs import (
     pod_values,
 )
 from forest_model.online.pod_value import PodValueHead
-from forest_model.planning import Objective, choose_pod
+from forest_model.planning import PLAN_GRID, Objective, choose_pod
 from forest_model.types import StowIntent
 from forest_ros import convert
 
@@ -52,7 +52,7 @@ class PodPlan:
 
 
 def plan_pod(msg: PodStow, *, induct_px_per_m: float, threshold: float, positions: int,
-             sweeps: int) -> PodPlan:
+             sweeps: int, resolution: int = PLAN_GRID) -> PodPlan:
     """Propose the candidates of every bin of a pod stow. A bin whose images or size are
     unusable, or in which no candidate fits, is skipped (its reason in ``skipped``);
     InvalidInputError when no bin is left."""
@@ -73,7 +73,8 @@ def plan_pod(msg: PodStow, *, induct_px_per_m: float, threshold: float, position
                                            induct_px_per_m=induct_px_per_m,
                                            threshold=threshold, bin_width_m=state.bin_width_m,
                                            bin_height_m=state.bin_height_m,
-                                           positions=positions, sweeps=sweeps)
+                                           positions=positions, sweeps=sweeps,
+                                           resolution=resolution)
         except ForestError as exc:
             plan.skipped.append(f'{where}: {exc}')
             continue

@@ -45,8 +45,8 @@ def pod_queries(request, bins: list[int], *, max_pixels: int) -> list[StowQuery]
 
 class PodService:
     """The PredictPod service of a foresight node: ``node.policy`` checks and answers, the
-    node's priority gate (``node.gate``) is held around the prediction, and the node's
-    counters, latency statistics and log get each request."""
+    node's priority gate (``node.gate``) is held around the prediction, and the counters,
+    latency statistics and log of its serving (``node.serving``) get each request."""
 
     def __init__(self, node):
         self.node = node
@@ -63,7 +63,7 @@ class PodService:
 
     def __call__(self, request, response):
         start, node, policy = time.perf_counter(), self.node, self.node.policy
-        node.counts.add('requests')
+        node.serving.counts.add('requests')
         try:
             if len(request.bins) > MAX_POD_BINS:
                 raise InvalidInputError(f'bins: {len(request.bins)}, expected 1 to '
@@ -80,8 +80,7 @@ class PodService:
         except Exception as exc:  # noqa: BLE001 - the node keeps serving whatever happens
             internal = not isinstance(exc, ForestError)
             text = f'{type(exc).__name__}: {exc}' if internal else str(exc)
-            node.counts.add('errors')
-            node.get_logger().warning(f'PredictPod {request.stow_id!r}: {text}')
+            node.serving.warn(f'PredictPod {request.stow_id!r}: {text}')
             response.success = False
             response.message = f'internal error: {text}' if internal else text
         else:
@@ -89,6 +88,6 @@ class PodService:
                                                    node.engine.name) for r in results]
             response.success = True
             response.message = f'{len(results)} predictions in {len(groups.bins)} bins'
-            node.latency.add((time.perf_counter() - start) * 1e3)
+            node.serving.latency.add((time.perf_counter() - start) * 1e3)
         response.latency_ms = (time.perf_counter() - start) * 1e3
         return response

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ast
 from pathlib import Path
+import re
 
 import pytest
 
@@ -227,11 +228,37 @@ def test_no_module_uses_another_modules_private_names():
     assert not wrong, "another module's private names:\n" + '\n'.join(wrong)
 
 
-def test_design_doc_names_every_layer():
-    # docs/design.md is the project's account of the layers; this table is its check.
-    text = DESIGN.read_text()
-    missing = [name for name in LAYER_NAMES if f'| {name} |' not in text]
-    assert not missing, f'{DESIGN.relative_to(REPO)}: no row for the layers {missing}'
+def _design_layers() -> dict[str, list[str]]:
+    """layer -> its modules, as docs/design.md's "Layers" table lists them: a name that starts
+    with '.' is a module of the package named first in its cell (`.types`: forest_model.types),
+    a folder (`bench/`) is the package of that name."""
+    section = DESIGN.read_text().split('## Layers', 1)[1].split('\n## ', 1)[0]
+    out: dict[str, list[str]] = {}
+    for line in section.splitlines():
+        cells = [c.strip() for c in line.strip().strip('|').split('|')]
+        if len(cells) < 3 or cells[0] in ('layer', '') or set(cells[0]) <= set('-'):
+            continue
+        names, package = [], ''
+        for name in re.findall(r'`([^`]+)`', cells[1]):
+            name = name.rstrip('/')
+            if name.startswith('.'):
+                name = package + name
+            else:
+                package = name.split('.')[0]
+            names.append(name)
+        out[cells[0]] = names
+    return out
+
+
+def test_design_doc_lists_the_layer_table():
+    # docs/design.md is the project's account of the layers; this table is its check: the
+    # same layers, in the same order, each with the same modules.
+    doc = _design_layers()
+    assert list(doc) == list(LAYER_NAMES), (f'{DESIGN.relative_to(REPO)}: layers {list(doc)}, '
+                                            f'test_layers.LAYERS has {list(LAYER_NAMES)}')
+    wrong = [f'{name}: the doc lists {doc[name]}, LAYERS {list(modules)}'
+             for name, modules in LAYERS if doc[name] != list(modules)]
+    assert not wrong, f'{DESIGN.relative_to(REPO)} "Layers" differs:\n' + '\n'.join(wrong)
 
 
 def _is_ros(name: str) -> bool:
@@ -299,9 +326,99 @@ def test_a_new_module_under_the_bare_package_has_no_layer():
     assert layer_of('forest_model.world.something_new') == LAYER_NAMES.index('model')
 
 
-@pytest.mark.parametrize('node', sorted(p.name for p in (REPO / 'forest_ros').glob('*_node.py')))
-def test_the_nodes_stay_thin(node):
+NODES = sorted(p.name for p in (REPO / 'forest_ros').glob('*_node.py'))
+#: A backstop; what keeps a node thin is test_a_node_decides_nothing_itself.
+NODE_MAX_LINES = 350
+#: The choices of foresight_node's `fallback` parameter (online.policy.ServingPolicy's).
+FALLBACK_MODES = ('off', 'auto')
+#: The only names a node imports from the tracker: the parts it subscribes to.
+TRACKER_NAMES = {'PRE_PARTS', 'POST_PARTS'}
+
+
+def _constants(path: Path, assigned: str | None = None, called: str | None = None) -> set[str]:
+    """The strings of a module: the tuple assigned to `assigned`, or the first argument of
+    every call of `called`."""
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if assigned and isinstance(node, ast.Assign) and any(
+                isinstance(t, ast.Name) and t.id == assigned for t in node.targets):
+            out |= {e.value for e in ast.walk(node.value) if isinstance(e, ast.Constant)}
+        if called and isinstance(node, ast.Call) and ast.unparse(node.func) == called \
+                and node.args and isinstance(node.args[0], ast.Constant):
+            out.add(node.args[0].value)
+    return out
+
+
+#: What a node never decides itself: the kinds of the tracker's actions (online.serving
+#: carries them out), the DLO sources of the planner's objective (planning) and the fallback
+#: modes (online.policy).
+ACTION_KINDS = _constants(REPO / 'forest_model' / 'online' / 'tracker.py', called='Action')
+DECIDED_ELSEWHERE = (ACTION_KINDS | _constants(REPO / 'forest_model' / 'planning.py',
+                                               assigned='DLO_SOURCES') | set(FALLBACK_MODES))
+
+
+def _decisions(source: str, name: str) -> list[str]:
+    """Where a node module branches on what forest_model decides, or reaches into the
+    tracker: a comparison with (or a match case on) an action kind, a DLO source or a fallback
+    mode; any `.kind`; the tracker itself; another object's private name."""
+    tree = ast.parse(source)
+    wrong = []
+
+    def at(node: ast.AST, what: str) -> None:
+        wrong.append((node.lineno, f'{what}: {ast.unparse(node)[:80]}'))
+
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Compare, ast.match_case)):
+            tree_of = node.pattern if isinstance(node, ast.match_case) else node
+            names = {c.value for c in ast.walk(tree_of) if isinstance(c, ast.Constant)
+                     and isinstance(c.value, str)} & DECIDED_ELSEWHERE
+            if names:
+                at(tree_of, f'branches on {sorted(names)}')
+        elif isinstance(node, ast.Attribute) and node.attr in ('kind', 'tracker'):
+            at(node, f'uses .{node.attr}')
+        elif isinstance(node, ast.Attribute) and _private(node.attr) and not (
+                isinstance(node.value, ast.Name) and node.value.id in ('self', 'cls')):
+            at(node, "uses another object's private name")
+        elif isinstance(node, ast.ImportFrom) and node.module == 'forest_model.online.tracker':
+            extra = {a.name for a in node.names} - TRACKER_NAMES
+            if extra:
+                at(node, f'imports {sorted(extra)} from the tracker')
+        elif isinstance(node, ast.Name) and node.id in ('StowTracker', 'Action'):
+            at(node, 'names the tracker')
+    return [f'{name}:{line}: {text}' for line, text in sorted(wrong)]
+
+
+def test_the_tracker_kinds_are_read():
+    assert {'predict', 'score', 'reject', 'conflict', 'unscored', 'notice', 'held'} \
+        <= ACTION_KINDS
+    assert {'learned', 'geometric', 'capacity'} <= DECIDED_ELSEWHERE
+
+
+@pytest.mark.parametrize('node', NODES)
+def test_a_node_decides_nothing_itself(node):
     """A node keeps callbacks, parameters, publishing and the executor (as the nodes of
-    ros2/examples do); what it answers and within which limits is forest_model.online's."""
+    ros2/examples do): what is done with a stow's parts is online.serving's (it turns the
+    tracker's actions into plain results), what is answered and within which limits
+    online.policy's, the planner's choice planning's; the node turns results into messages."""
+    wrong = _decisions((REPO / 'forest_ros' / node).read_text(), f'forest_ros/{node}')
+    assert not wrong, (f'forest_ros/{node} decides what forest_model decides (move it to '
+                       'forest_model.online or forest_model.planning):\n' + '\n'.join(wrong))
+
+
+def test_the_check_finds_a_dispatch():
+    found = _decisions('def f(self, action):\n'
+                       '    if action.kind == "predict":\n'
+                       '        self.tracker.failed(1)\n'
+                       '    match objective:\n'
+                       '        case "geometric":\n'
+                       '            pass\n'
+                       '    other._internal()\n', 'x_node.py')
+    assert len(found) == 5, found
+    assert any("branches on ['geometric']" in f for f in found), found
+
+
+@pytest.mark.parametrize('node', NODES)
+def test_the_nodes_stay_short(node):
     lines = len((REPO / 'forest_ros' / node).read_text().splitlines())
-    assert lines <= 300, f'forest_ros/{node} has {lines} lines: move logic to forest_model.online'
+    assert lines <= NODE_MAX_LINES, (f'forest_ros/{node} has {lines} lines: move logic to '
+                                     'forest_model.online')

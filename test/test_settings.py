@@ -29,6 +29,7 @@ from forest_ros.params import (
     ForesightNodeSettings,
     PlannerNodeSettings,
     ReplaySettings,
+    SharedNodeSettings,
     validate_parameter,
 )
 
@@ -36,7 +37,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 #: the classes whose declared settings some front end must expose.
 DECLARED = (SamplingConfig, Objective, PlannerConfig, FallbackRule, RequestLimits,
-            ForesightNodeSettings, PlannerNodeSettings, ReplaySettings)
+            ForesightNodeSettings, PlannerNodeSettings, ReplaySettings, SharedNodeSettings)
 #: Stage1Config declares the induct camera only.
 PARTLY_DECLARED = {Stage1Config: ('induct_px_per_m', 'induct_threshold')}
 

@@ -9,7 +9,7 @@ Protocol, per bin ``b`` of seed ``S`` (every policy sees the same of each):
 - the items to stow come from their own stream ``SeedSequence([S, b, ITEMS])``; an item
   taller or wider than the bin opening (less 1 cm) is skipped, the same for every policy;
 - at stow ``t`` the pre-stow image, label map and induct image are rendered, the planner's
-  candidates are proposed from them (``forest_model.planning.propose_candidates`` on the
+  candidates are proposed from them (``forest_model.planning.plan_inputs`` on the
   64 x 64 grid, as planner_node does), the policy picks one, and the simulator executes it
   from the saved state with the execution noise of ``SeedSequence([S, b, t, NOISE])``;
 - the bin ends when the item cannot fit even after a sweep (the bin's total free floor width
@@ -45,19 +45,18 @@ from forest_model.geometry import copy_paste_gravity, lo_from_masks, lo_from_sta
 from forest_model.online.engine import ForesightEngine, StowQuery
 from forest_model.parallel import OrderedPool
 from forest_model.planning import (
+    PLAN_GRID,
     PLANNER,
     PLANNER_OBJECTIVE,
     Objective,
     choose,
-    propose_candidates,
+    plan_inputs,
 )
 from forest_model.sim.family import BASE, CellSetting, draw_cell, family
 from forest_model.sim.pymunk.catalogue import ItemSpec, sample_bin, sample_item
 from forest_model.sim.pymunk.engine import cell_physics, fill_bin, world_pieces
 from forest_model.sim.pymunk.render import render_bin, render_induct
 from forest_model.sim.pymunk.world import CM, PhysicsConfig, StowOutcome, StowWorld
-from forest_model.stage1.build import prepare_pre_state
-from forest_model.stage1.canonical import item_mask_from_induct
 from forest_model.types import StowIntent, StowMode
 
 __all__ = ['ClosedLoopConfig', 'Decision', 'POLICIES', 'PLANNER_SAMPLES', 'PLANNER_STEPS',
@@ -75,7 +74,7 @@ POLICIES = ('random', 'heuristic', 'cp_gravity', 'dlo_cpg', 'forest', 'forest_ge
 #: planner_node's defaults (forest_ros/params.py, table 'planner'): 2 steps x 4 samples.
 PLANNER_STEPS, PLANNER_SAMPLES = PLANNER.steps, PLANNER.samples
 #: The grid the candidates and the CP+G masks are laid out on (planner_node's).
-GRID = 64
+GRID = PLAN_GRID
 #: Purposes of the seed sequences [seed, bin, (stow,) purpose, ...].
 NOISE, RENDER, INDUCT, ORACLE, RANDOM, ITEMS = range(6)
 _MARGIN_CM = 1.0
@@ -359,14 +358,11 @@ def _observe(world: StowWorld, spec: ItemSpec, cfg: ClosedLoopConfig, bin_index:
     induct = render_induct(spec, seeded(cfg.seed, bin_index, step, INDUCT), cell)
     query = StowQuery(f'stow-{cfg.seed}-{bin_index:06d}-{step}', pre_rgb, labels, induct,
                       spec.props, world.bin.width_m, world.bin.height_m)
-    pre_slots, small_rgb = prepare_pre_state(pre_rgb, labels, GRID)
-    item = item_mask_from_induct(induct, induct_px_per_m=cell.induct_px_per_m,
-                                 bin_width_m=world.bin.width_m,
-                                 bin_height_m=world.bin.height_m, resolution=GRID)
-    candidates = propose_candidates(pre_slots, item, positions=cfg.positions,
-                                    sweeps=cfg.sweeps)
-    return StowState(bin_index, step, world.snapshot(), spec, query, pre_slots, small_rgb, item,
-                     candidates, cfg.seed, world.config, cfg.oracle_seeds)
+    got = plan_inputs(pre_rgb, labels, induct, induct_px_per_m=cell.induct_px_per_m,
+                      bin_width_m=world.bin.width_m, bin_height_m=world.bin.height_m,
+                      positions=cfg.positions, sweeps=cfg.sweeps, resolution=GRID)
+    return StowState(bin_index, step, world.snapshot(), spec, query, got.pre_slots, got.pre_rgb,
+                     got.item, got.candidates, cfg.seed, world.config, cfg.oracle_seeds)
 
 
 def run_bin(cfg: ClosedLoopConfig, bin_index: int, name: str, policy: Policy

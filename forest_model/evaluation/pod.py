@@ -14,7 +14,7 @@ Protocol, per pod ``p`` of seed ``S`` (every policy sees the same of each):
 - before each stow ``t`` every bin that can take the item is observed (pre-stow image and
   label map rendered with ``SeedSequence([S, POD_TAG, p, b, version, RENDER])``, where a bin's
   version counts the stows it has taken; the induct image once per stow), and the planner's
-  candidates are proposed in it from what the cameras see (``planning.propose_candidates``
+  candidates are proposed in it from what the cameras see (``planning.plan_inputs``
   on the 64 x 64 grid, as planner_node does);
 - a bin can take the item when the item fits its opening (height, width and, in 3D, depth,
   less 1 cm), its free floor width is at least the item's width + 1 cm (a sweep can make
@@ -59,20 +59,19 @@ from forest_model.online.pod_inputs import PodValueInputs, pod_features, pod_val
 from forest_model.online.pod_value import PodValueHead
 from forest_model.parallel import OrderedPool
 from forest_model.planning import (
+    PLAN_GRID,
     PLANNER,
     PLANNER_OBJECTIVE,
     Objective,
     choose_pod,
     free_gaps,
-    propose_candidates,
+    plan_inputs,
 )
 from forest_model.settings import setting
 from forest_model.sim.engines import engine as engine_named
 from forest_model.sim.engines import families_of
 from forest_model.sim.family import draw_cell, family
 from forest_model.sim.protocol import CM, Engine
-from forest_model.stage1.build import prepare_pre_state
-from forest_model.stage1.canonical import item_mask_from_induct
 from forest_model.types import StowIntent, StowMode
 
 __all__ = ['POD_POLICIES', 'POD_SEEDS', 'BinView', 'PodConfig', 'PodDecision', 'PodState',
@@ -88,7 +87,7 @@ POD_SEEDS = {'pymunk': {'validation': 6000, 'test': 2000},
              'bullet': {'validation': 7200, 'test': 7100}}
 #: The pod protocol's tag in every seed sequence (pods differ from forest sim's bins).
 POD_TAG = 31
-GRID = 64
+GRID = PLAN_GRID
 NOISE, RENDER, INDUCT, ORACLE, RANDOM, ITEMS, CATALOGUE = range(7)
 #: Items drawn from a pod's catalogue for its width distribution (capacity LO).
 CATALOGUE_DRAWS = 2000
@@ -464,13 +463,11 @@ def _observe(eng, cfg: PodConfig, pod: int, b: int, version: int, world, spec, i
                                     textures, cell)
     query = StowQuery(f'pod-{cfg.seed}-{pod}-{step}-bin{b}', rgb, labels, induct, spec.props,
                       world.bin.width_m, world.bin.height_m)
-    pre_slots, small_rgb = prepare_pre_state(rgb, labels, GRID)
-    item = item_mask_from_induct(induct, induct_px_per_m=cfg.induct_px_per_m,
-                                 bin_width_m=world.bin.width_m,
-                                 bin_height_m=world.bin.height_m, resolution=GRID)
-    candidates = propose_candidates(pre_slots, item, positions=cfg.positions,
-                                    sweeps=cfg.sweeps)
-    return BinView(b, query, pre_slots, small_rgb, item, candidates, world.snapshot())
+    got = plan_inputs(rgb, labels, induct, induct_px_per_m=cfg.induct_px_per_m,
+                      bin_width_m=world.bin.width_m, bin_height_m=world.bin.height_m,
+                      positions=cfg.positions, sweeps=cfg.sweeps, resolution=GRID)
+    return BinView(b, query, got.pre_slots, got.pre_rgb, got.item, got.candidates,
+                   world.snapshot())
 
 
 def build_pod(cfg: PodConfig, pod: int) -> tuple[Engine, Any, list[Any]]:

@@ -18,9 +18,7 @@ import numpy as np
 
 from forest_model.errors import InvalidInputError
 from forest_model.online.pod_value import PodValueHead, candidate_features
-from forest_model.planning import Objective, propose_candidates
-from forest_model.stage1.build import prepare_pre_state
-from forest_model.stage1.canonical import item_mask_from_induct
+from forest_model.planning import PLAN_GRID, Objective, plan_inputs
 from forest_model.types import StowIntent
 
 __all__ = ['MAX_POD_BINS', 'PLAN_GRID', 'PodGroups', 'PodValueInputs', 'bin_candidates',
@@ -29,8 +27,6 @@ __all__ = ['MAX_POD_BINS', 'PLAN_GRID', 'PodGroups', 'PodValueInputs', 'bin_cand
 
 #: Most bins one PredictPod request (and one PodStow) may hold.
 MAX_POD_BINS = 32
-#: The grid on which the planner lays out candidates (their boxes are normalized).
-PLAN_GRID = 64
 #: A bin's width and height in meters lie in this open range (as ForesightEngine.prepare's).
 _BIN_SIZE_M = (0.01, 10.0)
 
@@ -48,8 +44,9 @@ def propose_for_bin(pre_rgb: np.ndarray, pre_labels: np.ndarray, induct_rgb: np.
                     induct_px_per_m: float, threshold: float, bin_width_m: float,
                     bin_height_m: float, positions: int, sweeps: int,
                     resolution: int = PLAN_GRID) -> list[StowIntent]:
-    """The planner's candidate intents in one bin (``planning.propose_candidates``) from what
-    its camera and the induct camera see; InvalidInputError (a ForestError) when it cannot."""
+    """The planner's candidate intents in one bin (``planning.plan_inputs``) from what its
+    camera and the induct camera see, the bin's size checked first; InvalidInputError (a
+    ForestError) when it cannot."""
     return bin_candidates(pre_rgb, pre_labels, induct_rgb, induct_px_per_m=induct_px_per_m,
                           threshold=threshold, bin_width_m=bin_width_m,
                           bin_height_m=bin_height_m, positions=positions, sweeps=sweeps,
@@ -63,11 +60,10 @@ def bin_candidates(pre_rgb: np.ndarray, pre_labels: np.ndarray, induct_rgb: np.n
     """As propose_for_bin, with the canonical item on the planner's grid it proposed for
     ((R, R) bool, R columns = the bin width; the value head's input)."""
     check_bin_size(bin_width_m, bin_height_m)
-    pre_slots, _ = prepare_pre_state(pre_rgb, pre_labels, resolution)
-    item = item_mask_from_induct(induct_rgb, induct_px_per_m=induct_px_per_m,
-                                 threshold=threshold, bin_width_m=bin_width_m,
-                                 bin_height_m=bin_height_m, resolution=resolution)
-    return propose_candidates(pre_slots, item, positions=positions, sweeps=sweeps), item
+    got = plan_inputs(pre_rgb, pre_labels, induct_rgb, induct_px_per_m=induct_px_per_m,
+                      threshold=threshold, bin_width_m=bin_width_m, bin_height_m=bin_height_m,
+                      positions=positions, sweeps=sweeps, resolution=resolution)
+    return got.candidates, got.item
 
 
 def check_pod_query(pre_rgb: np.ndarray, pre_labels: np.ndarray, width_m: float,

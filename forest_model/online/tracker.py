@@ -17,7 +17,8 @@ do next (predict, score, or warn), and refuses the joins that would mix two stow
   topic, so it may come a little later), so that the stow_id check and the DLO error have it;
   :meth:`StowTracker.release` hands out the ones whose outcome did not come.
 
-Pure Python, thread-safe, no ROS: the node turns the returned :class:`Action` into messages.
+Pure Python, thread-safe, no ROS: ``online.serving.TopicServing`` carries out the returned
+:class:`Action` and hands the node plain results to publish.
 """
 
 from __future__ import annotations
