@@ -29,11 +29,21 @@ from forest_model.errors import ForestError
 from forest_model.evaluation.metrics import paired_bootstrap
 from forest_model.launch import NodeProcess, local_ros_env
 from forest_model.online.fallback import FALLBACK_MODEL
+from forest_model.planning import PlannerConfig
+from forest_model.settings import add_arguments as add_arguments_of
+from forest_model.settings import values_from
+from forest_model.sim.bullet.cell import INDUCT_PX_PER_M as BULLET_INDUCT_PX_PER_M
+from forest_model.stage1.build import Stage1Config
+from forest_model.world.sampling import SamplingConfig
 
 __all__ = ['add_arguments', 'run', 'summarize']
 
 _REPO = Path(__file__).resolve().parents[1]
 DEFAULT_BAG = _REPO / 'bags' / 'sample_test'
+#: the nodes' settings demo sets: class -> (settings, option names other than --name).
+NODE_SETTINGS = {SamplingConfig: (('steps', 'samples'), {}),
+                 PlannerConfig: (('steps',), {'steps': '--planner-steps'}),
+                 Stage1Config: (('induct_px_per_m',), {})}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -48,17 +58,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='replay at most this many stows (0 = all; default: %(default)s)')
     parser.add_argument('--rate', type=float, default=1.0,
                         help='stows per second replayed (default: %(default)s)')
-    parser.add_argument('--steps', type=int, default=None,
-                        help="diffusion steps of the foresight predictions (default: the node's)")
-    parser.add_argument('--samples', type=int, default=None,
-                        help="samples per foresight prediction (default: the node's)")
-    parser.add_argument('--planner-steps', type=int, default=None,
-                        help="diffusion steps of the planner's PredictStow calls "
-                             "(default: the node's)")
-    parser.add_argument('--induct-px-per-m', type=float, default=None,
-                        help="the bag's induct camera scale, pixels per meter (default: the "
-                             "nodes' induct_px_per_m, the pymunk simulator's 400; "
-                             'bags/sample_bullet*: 300)')
+    notes = {SamplingConfig: "foresight_node's predictions:",
+             PlannerConfig: "planner_node's PredictStow calls:",
+             Stage1Config: f"the bag's (bags/sample_bullet*: {BULLET_INDUCT_PX_PER_M:g}):"}
+    for cls, (names, flags) in NODE_SETTINGS.items():
+        add_arguments_of(parser, cls, names, from_checkpoint=True, flags=flags,
+                         note=notes[cls], left_to="the node's")
     parser.add_argument('--node-param', action='append', default=[], metavar='NAME:=VALUE',
                         help='one more foresight_node parameter, as `ros2 run ... -p` takes '
                              'it (repeatable; e.g. fallback:=auto; config/forest_ros.yaml '
@@ -173,6 +178,8 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     choices = out / 'planner_choices.jsonl'
     choices.unlink(missing_ok=True)
+    given = {cls: values_from(args, cls, names, flags=flags)
+             for cls, (names, flags) in NODE_SETTINGS.items()}
     env = local_ros_env(domain_id=args.domain_id, log_dir=out / 'ros_log')
     total = bag_info(bag).events
     events = min(total, args.events) if args.events else total
@@ -183,14 +190,14 @@ def run(args: argparse.Namespace) -> int:
     try:
         foresight = NodeProcess('foresight_node', _given(
             model_path=checkpoint, record_path=str(recording),
-            overlay_dir=str(out / 'overlays'), steps=args.steps, samples=args.samples,
-            induct_px_per_m=args.induct_px_per_m) | _node_params(args.node_param),
+            overlay_dir=str(out / 'overlays'), **given[SamplingConfig],
+            **given[Stage1Config]) | _node_params(args.node_param),
             env=env, log_path=out / 'foresight_node.log')
         nodes.append(foresight)
         if not args.no_planner:
             nodes.append(NodeProcess('planner_node', _given(
-                choices_path=str(choices), steps=args.planner_steps,
-                induct_px_per_m=args.induct_px_per_m), env=env,
+                choices_path=str(choices), **given[PlannerConfig],
+                **given[Stage1Config]), env=env,
                 log_path=out / 'planner_node.log'))
         if not foresight.wait_for_log('ready', timeout=120):
             raise ForestError(f'foresight_node did not start; see {foresight.log_path}:\n'

@@ -20,8 +20,8 @@ from typing import Any, TypeVar
 from forest_model.errors import ConfigError
 
 __all__ = ['CHECKPOINT', 'Setting', 'add_arguments', 'check', 'declared', 'default_of',
-           'kind_of', 'must_be', 'override', 'range_text', 'setting', 'settings_of',
-           'values_from']
+           'kind_of', 'must_be', 'option_of', 'override', 'range_text', 'setting',
+           'settings_of', 'values_from']
 
 #: "the checkpoint's value" (or the recipe's): a front end that leaves a setting to the
 #: checkpoint hands this to ``override``. argparse options with no value give it.
@@ -171,6 +171,7 @@ def add_arguments(parser: argparse.ArgumentParser, cls: Any,
                   names: Iterable[str] | None = None, *, from_checkpoint: bool | None = None,
                   defaults: Mapping[str, Any] | None = None, note: str = '',
                   flags: Mapping[str, str] | None = None,
+                  switches: Mapping[str, tuple[str | None, str | None]] | None = None,
                   left_to: str = "the checkpoint's") -> None:
     """One option per setting of cls (all, or names): --name-with-dashes, typed, its help
     text with the range and the default. An option of a setting left to the checkpoint
@@ -180,6 +181,9 @@ def add_arguments(parser: argparse.ArgumentParser, cls: Any,
     :param note: appended to every help text (e.g. 'world:').
     :param flags: option names other than --name-with-dashes (the parsed attribute follows
         the option's name; values_from takes the same flags).
+    :param switches: on/off settings given as switches instead of ``--name on|off``: name
+        -> (the option that turns it on, the option that turns it off), None for no such
+        option; the two exclude each other (values_from reads them as --name's).
     :param left_to: what a CHECKPOINT default means, in the help text.
     """
     for name, s in settings_of(cls, names).items():
@@ -190,10 +194,14 @@ def add_arguments(parser: argparse.ArgumentParser, cls: Any,
                                       (('on' if default else 'off')
                                        if kind is bool else _number(default)))
         rng = range_text(s) if s.choices is None or kind is bool else ''
-        text = ' '.join(x for x in (note, s.help) if x) + \
-            f' ({rng + "; " if rng else ""}default {said})'
+        tail = f' ({rng + "; " if rng else ""}default {said})'
+        text = ' '.join(x for x in (note, s.help) if x) + tail
         flag = (flags or {}).get(name, _flag(name))
         dest = _dest(flag)
+        if name in (switches or {}):
+            _add_switches(parser, cls, name, switches[name], default,
+                          (text, ' '.join(x for x in (note, 'off:', s.help) if x) + tail))
+            continue
         if kind is bool:
             action = parser.add_argument(flag, dest=dest, choices=('on', 'off'), default=(
                 default if default is CHECKPOINT else ('on' if default else 'off')),
@@ -203,6 +211,31 @@ def add_arguments(parser: argparse.ArgumentParser, cls: Any,
                 flag, dest=dest, type=kind, default=default, choices=s.choices, help=text,
                 metavar=s.metavar or (None if s.choices else name.upper()))
         action.setting = (cls, name)  # the declaration behind the option
+
+
+def _add_switches(parser: argparse.ArgumentParser, cls: Any, name: str,
+                  pair: tuple[str | None, str | None], default: Any,
+                  texts: tuple[str, str]) -> None:
+    """The switches of an on/off setting (add_arguments' switches): they store True / False
+    at --name's attribute; texts: the help of the on and of the off switch."""
+    if kind_of(cls, name) is not bool or pair == (None, None):
+        raise ConfigError(f'{cls.__name__}.{name}: switches are for an on/off setting')
+    group = parser.add_mutually_exclusive_group()
+    for flag, value, text in zip(pair, (True, False), texts):
+        if flag is not None:
+            action = group.add_argument(flag, dest=_dest(_flag(name)), action='store_const',
+                                        const=value, default=default, help=text)
+            action.setting = (cls, name)
+
+
+def option_of(name: str, value: Any = None, *, flags: Mapping[str, str] | None = None,
+              switches: Mapping[str, tuple[str | None, str | None]] | None = None) -> str:
+    """The option (add_arguments' name for it) that sets the setting name (to value, for a
+    switch): for messages that name what a command line asked for."""
+    pair = (switches or {}).get(name)
+    if pair is not None:
+        return pair[0 if value else 1] or pair[1 if value else 0]
+    return (flags or {}).get(name, _flag(name))
 
 
 def values_from(args: argparse.Namespace, cls: Any, names: Iterable[str] | None = None, *,

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import fields
+from functools import partial
 from pathlib import Path
 
 import pytest
@@ -21,6 +22,7 @@ from forest_model.planning import Objective, PlannerConfig
 from forest_model.settings import CHECKPOINT, add_arguments, override, settings_of, values_from
 from forest_model.stage1.build import Stage1Config
 from forest_model.train.recipes import Recipe, VAERecipe, WorldRecipe
+from forest_model.train.stages import MODEL_SETTINGS
 from forest_model.world.config import WorldConfig
 from forest_model.world.sampling import SamplingConfig
 from forest_ros import write_config
@@ -37,7 +39,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 #: the classes whose declared settings some front end must expose.
 DECLARED = (SamplingConfig, Objective, PlannerConfig, FallbackRule, RequestLimits,
-            ForesightNodeSettings, PlannerNodeSettings, ReplaySettings, SharedNodeSettings)
+            ForesightNodeSettings, PlannerNodeSettings, ReplaySettings, SharedNodeSettings,
+            WorldConfig, WorldRecipe, Recipe)
 #: Stage1Config declares the induct camera only.
 PARTLY_DECLARED = {Stage1Config: ('induct_px_per_m', 'induct_threshold')}
 
@@ -51,23 +54,15 @@ RUN_INPUTS = {
              '--qualitative', '--json'},
     'plan-eval': {'--out', '--policies', '--checkpoint', '--dlo', '--workers', '--threads',
                   '--no-progress', '--pod', '--value-head', '--save-ranking'},
+    'demo': {'--bag', '--checkpoint', '--out', '--node-param', '--no-planner', '--domain-id',
+             '--timeout'},
 }
 #: options written by hand that set a dataclass field: (class, field) each; the test checks
 #: that the field exists. The recipe's per-stage overrides (--iters, --batch-size, --lr) set
 #: the field of the stage being trained.
 FIELD_OPTIONS = {
     'train': {'--iters': (VAERecipe, 'iters'), '--batch-size': (VAERecipe, 'batch_size'),
-              '--lr': (VAERecipe, 'lr'), '--seed': (Recipe, 'seed'),
-              '--eval-every': (WorldRecipe, 'eval_every'),
-              '--holdout': (WorldRecipe, 'holdout'), '--variant': (WorldConfig, 'variant'),
-              '--no-rgb': (WorldConfig, 'use_rgb'), '--no-props': (WorldConfig, 'use_props'),
-              '--no-residual-prior': (WorldConfig, 'residual_prior'),
-              '--no-slot-prior': (WorldConfig, 'slot_prior'),
-              '--no-intent-map': (WorldConfig, 'intent_map'),
-              '--learned-prior': (WorldConfig, 'learned_prior'),
-              '--no-learned-prior': (WorldConfig, 'learned_prior'),
-              '--prediction': (WorldConfig, 'prediction'), '--depth': (WorldConfig, 'depth'),
-              '--width': (WorldConfig, 'width'), '--patch': (WorldConfig, 'patch')},
+              '--lr': (VAERecipe, 'lr')},
     'eval': {'--unseen-induct-px-per-m': (Stage1Config, 'induct_px_per_m')},
     'plan-eval': {'--seed': (ClosedLoopConfig, 'seed'), '--bins': (ClosedLoopConfig, 'bins'),
                   '--first-bin': (ClosedLoopConfig, 'first_bin'),
@@ -76,7 +71,11 @@ FIELD_OPTIONS = {
                   '--world': (ClosedLoopConfig, 'family'),
                   '--oracle-seeds': (ClosedLoopConfig, 'oracle_seeds'),
                   '--height': (ClosedLoopConfig, 'height_px')},
+    'demo': {'--events': (ReplaySettings, 'max_events'), '--rate': (ReplaySettings, 'rate')},
 }
+#: at most this many options of `forest train` written by hand set a recipe or model field
+#: (the per-stage --iters, --batch-size, --lr); every other one is generated.
+MOST_HAND_WRITTEN_TRAIN = 5
 
 
 def _options(command: str) -> list[argparse.Action]:
@@ -101,6 +100,36 @@ def test_every_option_sets_a_declared_field(command):
             wrong.append(flag)
     assert not wrong, (f'forest {command}: options with no field (declare the setting, or '
                        f'list an input in test_settings.RUN_INPUTS): {wrong}')
+
+
+def test_the_training_knobs_are_declared_once():
+    """forest train's options that set a model or recipe field are generated from its
+    declaration, but for a few per-stage ones; every model setting a front end changes is
+    declared, with its flag."""
+    assert len(FIELD_OPTIONS['train']) <= MOST_HAND_WRITTEN_TRAIN
+    generated = {a.setting for a in _options('train') if hasattr(a, 'setting')}
+    assert {(WorldConfig, n) for n in MODEL_SETTINGS} <= generated
+    assert {(Recipe, 'seed'), (WorldRecipe, 'eval_every'), (WorldRecipe, 'holdout')} <= generated
+    by_flag = {a.option_strings[0]: a for a in _options('train')}
+    assert by_flag['--no-rgb'].setting == (WorldConfig, 'use_rgb')
+    assert by_flag['--learned-prior'].setting == by_flag['--no-learned-prior'].setting
+
+
+def test_a_switch_sets_its_setting_both_ways():
+    parser = argparse.ArgumentParser()
+    add_arguments(parser, WorldConfig, ('use_rgb', 'learned_prior'), from_checkpoint=True,
+                  switches={'use_rgb': (None, '--no-rgb'),
+                            'learned_prior': ('--learned-prior', '--no-learned-prior')})
+    values = partial(values_from, cls=WorldConfig, names=('use_rgb', 'learned_prior'))
+    assert values(parser.parse_args([])) == {'use_rgb': None, 'learned_prior': None}
+    assert values(parser.parse_args(['--no-rgb', '--learned-prior'])) == {
+        'use_rgb': False, 'learned_prior': True}
+    assert values(parser.parse_args(['--no-learned-prior']))['learned_prior'] is False
+    with pytest.raises(SystemExit):                    # one or the other
+        parser.parse_args(['--learned-prior', '--no-learned-prior'])
+    with pytest.raises(ConfigError, match='on/off'):
+        add_arguments(argparse.ArgumentParser(), WorldConfig, ('depth',),
+                      switches={'depth': ('--deep', None)})
 
 
 def test_every_node_parameter_is_generated_from_a_declaration():

@@ -1,14 +1,12 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""Train the DLO predictor on ground-truth post masks (`forest train --stage dlo`), from
-scratch or from a trained predictor's weights (`--init`)."""
+"""Train the DLO predictor on ground-truth post masks (`forest train --stage dlo`, its stage in
+train/stages.py), from scratch or from a trained predictor's weights (`--init`)."""
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 import math
-from pathlib import Path
 import time
 
 import numpy as np
@@ -27,14 +25,12 @@ from forest_model.dlo import (
     load_vae_encoder,
 )
 from forest_model.errors import CheckpointError, ConfigError, InvalidInputError
-from forest_model.stage1.cache import open_caches
 from forest_model.stage1.sample import Sample
 from forest_model.train.data import split_holdout
-from forest_model.train.recipes import InitFrom, Recipe
-from forest_model.world.checkpoint import FORMAT_DLO, load_checkpoint, save_checkpoint
+from forest_model.world.checkpoint import FORMAT_DLO, load_checkpoint
 from forest_model.world.config import VAEConfig, WorldConfig
 
-__all__ = ['TrainResult', 'run', 'train_dlo']
+__all__ = ['TrainResult', 'mask_encoder', 'start_from', 'train_dlo']
 
 
 @dataclass(frozen=True)
@@ -118,10 +114,11 @@ def train_dlo(samples: Sequence[Sample], encoder: MaskEncoder, encoder_state: di
                        time.perf_counter() - start)
 
 
-def _encoder(args: argparse.Namespace, resolution: int) -> tuple[MaskEncoder, dict]:
-    vae_path = getattr(args, 'vae', None)
-    if vae_path:
-        return load_vae_encoder(vae_path, resolution)
+def mask_encoder(vae: str | None, resolution: int) -> tuple[MaskEncoder, dict]:
+    """The frozen mask encoder to train with and its stored state: the VAE encoder of vae (a
+    VAE or world checkpoint), else the parameter-free pooling encoder."""
+    if vae:
+        return load_vae_encoder(vae, resolution)
     encoder = PoolMaskEncoder(resolution)
     return encoder, {'grid': encoder.grid}
 
@@ -130,63 +127,27 @@ def _vae_config(state: dict) -> VAEConfig:
     return WorldConfig.from_dict(state['config']).vae
 
 
-def _from_init(args: argparse.Namespace, resolution: int
+def start_from(init: str, vae: str | None, resolution: int
                ) -> tuple[DloPredictor, MaskEncoder, dict]:
-    """The predictor of --init, the mask encoder to train with (--vae's, checked against
-    the predictor's, else the predictor's own) and that encoder's stored state."""
+    """The predictor of the DLO checkpoint init (`forest train --init`), the mask encoder to
+    train with (vae's, checked against the predictor's, else the predictor's own) and that
+    encoder's stored state."""
     try:
-        predictor = DloPredictor.load(args.init)
+        predictor = DloPredictor.load(init)
     except CheckpointError as exc:
         raise CheckpointError(f'--init: {exc}') from exc
-    init_state = load_checkpoint(args.init, FORMAT_DLO).get('encoder', {})
+    init_state = load_checkpoint(init, FORMAT_DLO).get('encoder', {})
     cfg = predictor.cfg
     if cfg.resolution != resolution:
-        raise ConfigError(f'--init: {args.init} is for {cfg.resolution} x {cfg.resolution} '
+        raise ConfigError(f'--init: {init} is for {cfg.resolution} x {cfg.resolution} '
                           f'masks, the cache has {resolution} x {resolution}')
-    if not getattr(args, 'vae', None):
+    if not vae:
         return predictor, predictor.encoder, init_state
     if cfg.encoder != 'vae':
-        raise ConfigError(f'--vae: {args.init} uses the {cfg.encoder!r} mask encoder, not a '
+        raise ConfigError(f'--vae: {init} uses the {cfg.encoder!r} mask encoder, not a '
                           f'VAE; leave --vae out')
-    encoder, state = load_vae_encoder(args.vae, resolution)
+    encoder, state = load_vae_encoder(vae, resolution)
     if _vae_config(state) != _vae_config(init_state):
-        raise ConfigError(f'--vae: {args.vae} holds a mask VAE for {_vae_config(state)}, '
-                          f'{args.init} was trained on one for {_vae_config(init_state)}')
+        raise ConfigError(f'--vae: {vae} holds a mask VAE for {_vae_config(state)}, '
+                          f'{init} was trained on one for {_vae_config(init_state)}')
     return predictor, encoder, state
-
-
-def run(args: argparse.Namespace, recipe: Recipe) -> int:
-    """`forest train --stage dlo`: args.cache, args.out, args.vae, args.init, args.device;
-    iterations, batch, learning rate and seed from recipe (train/recipes.py, with the command
-    line's overrides)."""
-    # One thread: the net is small and the 2 shared cores are oversubscribed otherwise.
-    torch.set_num_threads(1)
-    caches = open_caches(args.cache)
-    samples = [s for cache in caches for s in tqdm(cache, total=len(cache), desc='load cache',
-                                                   unit='ev', leave=False)]
-    if getattr(args, 'max_stows', None) is not None:
-        samples = samples[:args.max_stows]
-    if not samples:
-        raise InvalidInputError(f'--cache: no samples in {[str(c.path) for c in caches]}')
-    resolution = int(samples[0].pre_slots.shape[1])
-    cfg, weights, extra = None, None, {}
-    if getattr(args, 'init', None):
-        init, encoder, state = _from_init(args, resolution)
-        cfg, weights = init.cfg, init.net.state_dict()
-        extra['init'] = asdict(InitFrom.of_file(args.init, init.meta.get('iters', 0)))
-    else:
-        encoder, state = _encoder(args, resolution)
-    result = train_dlo(samples, encoder, state, cfg=cfg, init=weights, iters=recipe.dlo.iters,
-                       batch_size=recipe.dlo.batch_size, lr=recipe.dlo.lr, seed=recipe.seed,
-                       device=getattr(args, 'device', None) or 'cpu',
-                       progress=not getattr(args, 'no_progress', False))
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    save_checkpoint(result.predictor.checkpoint(state, train_mae_m=result.train_mae_m,
-                                                val_mae_m=result.val_mae_m, **extra), out)
-    size_kb = out.stat().st_size / 1024
-    start = f' (from {extra["init"]["path"]})' if extra else ''
-    print(f'dlo{start}: {result.n_train} train / {result.n_val} held-out events, '
-          f'MAE train {result.train_mae_m:.4f} m, held-out {result.val_mae_m:.4f} m, '
-          f'{result.seconds:.0f} s; wrote {out} ({size_kb:.0f} KiB)')
-    return 0

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from forest_model.errors import ConfigError
+from forest_model.settings import check, setting
 from forest_model.world.config import WorldConfig, preset
 from forest_model.world.sampling import PAPER_SAMPLING, SamplingConfig
 
@@ -86,10 +87,10 @@ class WorldRecipe:
     final_lr: float = 0.1
     grad_clip: float = 1.0
     ema_decay: float = 0.999
-    #: steps between held-out evaluations and checkpoints.
-    eval_every: int = 1000
-    #: held-out stows (whole bins, train/data.split_holdout) for those evaluations.
-    holdout: int = 48
+    eval_every: int = setting(1000, 'steps between held-out evaluations and checkpoints '
+                              '(0: at the end only)', low=0, metavar='N')
+    holdout: int = setting(48, 'held-out stows (whole bins, train/data.split_holdout) of the '
+                           'held-out evaluations', low=0, metavar='N')
     #: DDIM steps of each held-out evaluation (one sample).
     eval_steps: int = 25
     #: adaptation that never loses to its start: the held-out evaluations run at the served
@@ -103,6 +104,9 @@ class WorldRecipe:
     #: far sets the steps to what fits (at most iters) and the cosine is fit to them; for a
     #: machine of unknown speed in a call of fixed length (the `paper-short` recipe's).
     seconds: float = 0.0
+
+    def __post_init__(self):
+        check(self, 'world.')
 
 
 @dataclass(frozen=True)
@@ -152,7 +156,8 @@ class Recipe:
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     #: DDP processes the world stage is meant to run on (torchrun --nproc-per-node).
     processes: int = 1
-    seed: int = 0
+    seed: int = setting(0, 'random seed of the weights, the batches and the held-out split',
+                        low=0, high=2**31 - 1, metavar='S')
     #: None: from scratch; else the checkpoint the world weights started from.
     init: InitFrom | None = None
     #: the new item the placement and world stages learn from (stage1.sample.ITEM_SOURCES):
@@ -176,6 +181,7 @@ class Recipe:
     start_vae: str = ''
 
     def __post_init__(self):
+        check(self, f'recipe {self.name}: ')
         for stage in (self.vae, self.world, self.dlo, self.placement):
             for name in ('iters', 'batch_size'):
                 if int(getattr(stage, name)) < 1:

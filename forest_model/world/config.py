@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 from forest_model.errors import ConfigError
+from forest_model.settings import check, setting
 
 __all__ = ['PRESETS', 'VARIANTS', 'VAEConfig', 'WorldConfig', 'preset']
 
@@ -51,12 +52,13 @@ class WorldConfig:
     latent_channels: int = 4
     #: VAE conv widths at R/2, R/4, R/8.
     vae_widths: tuple[int, int, int] = (16, 32, 64)
-    #: patch size p on the latent grid.
-    patch: int = 4
+    patch: int = setting(4, 'patch size p on the latent grid (must divide R / 8)', low=1,
+                         metavar='P')
     #: side of one RGB patch in pixels (the conv patch encoder's total stride).
     rgb_patch: int = 16
-    width: int = 128
-    depth: int = 4
+    width: int = setting(128, 'DiT token width (a multiple of heads and of 4)', low=4,
+                         metavar='N')
+    depth: int = setting(4, 'DiT blocks', low=1, metavar='N')
     heads: int = 4
     mlp_ratio: float = 4.0
     #: most slots (new item + pre-existing items) a stow may have.
@@ -65,26 +67,28 @@ class WorldConfig:
     diffusion_steps: int = 1000
     #: sampling clips the x_0 estimate to +-clip_sample (normalized latents have std 1).
     clip_sample: float = 5.0
-    #: what the denoiser outputs: 'epsilon' (the paper) or 'v' (world/diffusion.py).
-    prediction: str = 'epsilon'
-    #: J, DI or SI (see VARIANTS): the stow modes the model is for.
-    variant: str = 'J'
-    use_rgb: bool = True
-    use_props: bool = True
-    #: give each noisy post-slot token its slot's prior latent (world/prior.py, tokens.py);
-    #: beyond the paper.
-    slot_prior: bool = True
-    #: diffuse the residual post latent - slot prior latent instead of the post latent and
-    #: add the prior back after sampling; beyond the paper. Old checkpoints load with False.
-    residual_prior: bool = True
-    #: the placement and sweep boxes rasterized on the latent grid, embedded and added to the
-    #: noisy and bin-state tokens; beyond the paper (its intents enter through AdaLN only).
+    prediction: str = setting('epsilon', 'what the denoiser predicts (world/diffusion.py; the '
+                              'paper: epsilon)', choices=('epsilon', 'v'))
+    variant: str = setting('J', 'the stow modes the model is for (VARIANTS): FOREST-J trains '
+                           'on both, DI on direct, SI on sweep inserts', choices=tuple(VARIANTS))
+    use_rgb: bool = setting(True, 'pre-stow RGB tokens among the condition tokens')
+    use_props: bool = setting(True, "the item's property token among the condition tokens")
+    slot_prior: bool = setting(True, "each noisy post-slot token gets its slot's prior latent "
+                               '(world/prior.py, tokens.py); beyond the paper')
     #: Old checkpoints load with False.
-    intent_map: bool = True
-    #: the new item's slot prior is the learned placement U-Net's mask (world/placement.py,
-    #: stored in the world checkpoint under 'placement') instead of copy-paste + gravity;
-    #: beyond the paper. Needs slot_prior or residual_prior. Old checkpoints load with False.
-    learned_prior: bool = False
+    residual_prior: bool = setting(
+        True, 'diffuse the residual post latent - slot prior latent instead of the post latent '
+        '(the paper) and add the prior back after sampling; beyond the paper')
+    #: Old checkpoints load with False.
+    intent_map: bool = setting(
+        True, 'the placement and sweep boxes rasterized on the latent grid, embedded and added '
+        'to the noisy and bin-state tokens; beyond the paper (its intents enter through AdaLN '
+        'only)')
+    #: Stored in the world checkpoint under 'placement'. Old checkpoints load with False.
+    learned_prior: bool = setting(
+        False, "the new item's slot prior is the learned placement U-Net's mask "
+        '(world/placement.py) instead of copy-paste + gravity; beyond the paper. Needs '
+        'slot_prior or residual_prior')
 
     def __post_init__(self):
         if self.resolution % 8:
@@ -107,6 +111,7 @@ class WorldConfig:
         if self.learned_prior and not (self.slot_prior or self.residual_prior):
             raise ConfigError('learned_prior: a model without slot prior and residual prior '
                               'has no prior to learn')
+        check(self)
 
     @property
     def vae(self) -> VAEConfig:
