@@ -12,8 +12,8 @@ holds many cells. Three families:
   lies inside them).
 - ``unseen``: the held-out family, never trained on and never used to choose anything. On
   the axes of :data:`UNSEEN_DISJOINT` its range lies outside ``randomized``'s by
-  construction (tested); its induct camera has another scale (320 px/m, to be described
-  with ``--induct-px-per-m 320``) and a blue tray.
+  construction (tested); its induct camera has another scale (``UNSEEN.induct_px_per_m``,
+  to be described to stage 1 with ``--induct-px-per-m``) and a blue tray.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from forest_model.errors import ConfigError
+from forest_model.stage1.canonical import INDUCT_PX_PER_M
 
 __all__ = ['BASE', 'CellSetting', 'FAMILIES', 'RANDOMIZED', 'UNSEEN', 'UNSEEN_DISJOINT',
            'WorldFamily', 'check_families', 'draw_cell', 'family']
@@ -70,7 +71,7 @@ class CellSetting:
     blur_sigma: float = 0.0  # Gaussian blur in px at 256 px image height
     colour_cast: tuple[float, float, float] = (1.0, 1.0, 1.0)
     # Induct camera.
-    induct_px_per_m: float = 400.0
+    induct_px_per_m: float = INDUCT_PX_PER_M  # stage 1's default
     tray_rgb: tuple[int, int, int] = (40, 170, 60)
     induct_noise: float = 1.0
 

@@ -16,6 +16,7 @@ from typing import Any
 
 from forest_model.errors import ConfigError
 from forest_model.settings import check, setting
+from forest_model.sim.bullet.cell import INDUCT_PX_PER_M as BULLET_INDUCT_PX_PER_M
 from forest_model.world.config import WorldConfig, preset
 from forest_model.world.sampling import PAPER_SAMPLING, SamplingConfig
 
@@ -43,7 +44,8 @@ class DataRecipe:
     #: the simulator's engine (forest_model/sim/engines.py): pymunk or bullet.
     engine: str = 'pymunk'
     #: stage 1's induct camera scale for these bags (`forest build-dataset
-    #: --induct-px-per-m`); None: the bags' own default (400 px/m, the pymunk world's).
+    #: --induct-px-per-m`); None: stage 1's default (stage1.canonical.INDUCT_PX_PER_M, at
+    #: which the pymunk world renders).
     induct_px_per_m: float | None = None
 
 
@@ -333,7 +335,7 @@ RECIPES: dict[str, Recipe] = {
                             start_dlo='dlo_cpu.pt',
                             more_data=(DataRecipe(seeds=(7601, 7602), events_per_seed=1500,
                                                   engine='bullet', family='randomized',
-                                                  induct_px_per_m=300.0),))
+                                                  induct_px_per_m=BULLET_INDUCT_PX_PER_M),))
                      .with_('world', iters=3000, lr=5e-4, warmup=100, ema_decay=0.998,
                             eval_every=500)
                      .with_('dlo', iters=1000, lr=5e-4)

@@ -10,8 +10,8 @@ image; items hide each other in depth. The masks are the renderer's segmentation
 warped with the same homography.
 
 Induct camera: an orthographic camera looking straight down at the item on a uniform tray,
-at ``cell.induct_px_per_m`` pixels per meter (300): it sees the item's top face (width x
-depth), not the face the bin camera sees (width x height).
+at ``cell.induct_px_per_m`` pixels per meter (``sim.bullet.cell.INDUCT_PX_PER_M``): it sees
+the item's top face (width x depth), not the face the bin camera sees (width x height).
 """
 
 from __future__ import annotations
