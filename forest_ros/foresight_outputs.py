@@ -21,6 +21,7 @@ __all__ = ['ForesightOutputs']
 _RESULT = ('/forest/foresight', 'forest_interfaces/msg/ForesightResult')
 _DLO = ('/forest/dlo', 'forest_interfaces/msg/DloEstimate')
 _SCORE = ('/forest/score', 'forest_interfaces/msg/ForesightScore')
+_OVERLAY = ('/forest/overlay', 'sensor_msgs/msg/Image')
 
 
 class ForesightOutputs:
@@ -52,10 +53,11 @@ class ForesightOutputs:
         msg = convert.result_msg(header, stow_id, result, self.model, p.answer.fallback)
         dlo = DloEstimate(header=header, stow_id=stow_id, dlo_m=result.dlo_m,
                           dlo_geometric_m=result.dlo_geometric_m)
-        for pub, (topic, msgtype), m in ((self.foresight, _RESULT, msg), (self.dlo, _DLO, dlo)):
+        overlay = convert.array_to_image(p.overlay, 'rgb8', header)
+        for pub, (topic, msgtype), m in ((self.foresight, _RESULT, msg), (self.dlo, _DLO, dlo),
+                                         (self.overlay, _OVERLAY, overlay)):
             pub.publish(m)
             self.recorder.msg(topic, msgtype, m)
-        self.overlay.publish(convert.array_to_image(p.overlay, 'rgb8', header))
         self.recorder.flush()
 
     def failure(self, f: Failure) -> None:

@@ -12,9 +12,6 @@ import re
 REPO = Path(__file__).resolve().parents[1]
 LAYOUT = REPO / 'config' / 'foxglove_layout.json'
 
-#: Topics the layout shows that foresight_node publishes but does not record: their panels
-#: fill only when Foxglove is connected to the running node.
-LIVE_ONLY = frozenset({'/forest/overlay'})
 
 _SCRIPT_INPUTS = re.compile(r'^export const inputs = \[([^\]]*)\];$', re.M)
 _SCRIPT_OUTPUT = re.compile(r'^export const output = "([^"]+)";$', re.M)

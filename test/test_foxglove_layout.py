@@ -3,7 +3,6 @@
 test_foxglove_recording.py checks its topics and fields against a real recording)."""
 
 from foxglove_layout import (
-    LIVE_ONLY,
     image_topics,
     load,
     message_paths,
@@ -41,7 +40,7 @@ def test_user_scripts_feed_image_panels_from_recorded_topics():
 def test_named_topics_are_the_nodes_topics():
     layout = load()
     recorded_inputs = {t.name for t in TOPICS.values()}
-    outputs = {'/forest/foresight', '/forest/score', '/forest/dlo'} | LIVE_ONLY
+    outputs = {'/forest/foresight', '/forest/score', '/forest/dlo', '/forest/overlay'}
     assert source_topics(layout) <= recorded_inputs | outputs
     assert {'/stow/pre/image', '/stow/post/masks', '/forest/foresight', '/forest/score',
             '/forest/overlay'} <= source_topics(layout)

@@ -4,49 +4,48 @@ a real recording, every plotted field is in that topic's messages and has a numb
 
 import math
 import os
-import time
+import signal
 
-from foxglove_layout import LIVE_ONLY, image_topics, load, message_paths, scripts, source_topics
+from foxglove_layout import image_topics, load, message_paths, scripts, source_topics
 
 from forest_model.bag import bag_info, forest_typestore, iter_raw
-from forest_model.errors import BagFormatError
 from forest_model.launch import NodeProcess, local_ros_env
+
+from .collector import Collector
 
 STOWS = 2
 
 
-def _scores(recording) -> int:
-    """Scores flushed so far into the recording being written (0 before its file exists)."""
-    try:
-        return sum(topic == '/forest/score' for topic, *_ in iter_raw(recording))
-    except BagFormatError:
-        return 0
-
-
-def test_layout_topics_and_fields_are_recorded(world_checkpoint, sample_test_bag, tmp_path):
+def test_layout_topics_and_fields_are_recorded(ros_context, world_checkpoint, sample_test_bag,
+                                               tmp_path):
     env = local_ros_env(domain_id=int(os.environ['ROS_DOMAIN_ID']), log_dir=tmp_path / 'log')
     recording = tmp_path / 'recording'
-    with NodeProcess('foresight_node', {'model_path': str(world_checkpoint), 'steps': 2,
-                                        'record_path': str(recording)},
-                     env=env, log_path=tmp_path / 'foresight.log') as node:
+    collector = Collector(ros_context, 'foxglove_layout_test')
+    node = NodeProcess('foresight_node', {'model_path': str(world_checkpoint), 'steps': 2,
+                                          'record_path': str(recording)},
+                       env=env, log_path=tmp_path / 'foresight.log')
+    try:
         assert node.wait_for_log('ready', timeout=120), node.output()
-        with NodeProcess('bag_replay', {'bag': str(sample_test_bag), 'rate': 2.0,
-                                        'max_events': STOWS},
-                         env=env, log_path=tmp_path / 'replay.log') as replay:
-            assert replay.wait(timeout=120) == 0, replay.output()
-        deadline = time.monotonic() + 120
-        while _scores(recording) < STOWS and time.monotonic() < deadline:
-            time.sleep(0.5)
-        assert _scores(recording) == STOWS, node.output()[-3000:]
+        # forest/score is volatile: wait for its publisher before the stows arrive
+        assert collector.wait_for_publishers(('forest/score',), timeout=60), node.output()
+        replay = NodeProcess('bag_replay', {'bag': str(sample_test_bag), 'rate': 2.0,
+                                            'max_events': STOWS}, env=env,
+                             log_path=tmp_path / 'replay.log')
+        # each score is recorded as it is published; SIGTERM then closes the recording
+        assert collector.spin_until(lambda: len(collector.messages['forest/score']) >= STOWS,
+                                    timeout=180), node.output()[-3000:]
+        assert replay.wait(timeout=30) == 0
+    finally:
+        collector.close()
+        assert node.stop(signal.SIGTERM) == 0, node.output()[-2000:]
     assert (recording / 'metadata.yaml').exists(), node.output()[-2000:]   # closed cleanly
 
     layout = load()
     recorded = bag_info(recording).topics
     named = source_topics(layout)
-    assert not named & LIVE_ONLY & set(recorded), 'now recorded: drop it from LIVE_ONLY'
-    assert named - LIVE_ONLY <= set(recorded), (named, recorded)
+    assert named <= set(recorded), (named, recorded)
     for topic in image_topics(layout).values():
-        if topic not in scripts(layout) and topic not in LIVE_ONLY:
+        if topic not in scripts(layout):
             assert recorded[topic][0] == 'sensor_msgs/msg/Image', topic
 
     store = forest_typestore()
