@@ -60,7 +60,8 @@ LABELS = {'copy_paste': 'Copy-Paste', 'cp_gravity': 'CP+G',
           'cp_gravity_node': "CP+G (node's item)", 'forest': 'FOREST',
           'forest_paper': 'FOREST (paper protocol)', 'placement': 'Placement prior (U-Net)',
           'gt': 'GT', 'heuristic': 'leftmost rule', 'dlo_cpg': 'DLO predictor on CP+G',
-          'forest_learned': 'FOREST (learned DLO)', 'oracle': 'oracle (executes again)'}
+          'forest_learned': 'FOREST (learned DLO)', 'forest_value': 'FOREST + value head',
+          'oracle': 'oracle (executes again)'}
 #: What each protocol's new item is, in words.
 ITEM_WORDS = {'induct': 'read from the induct image, as foresight_node reads it',
               'post': "the post-stow mask canonicalized (the paper's proxy)"}
@@ -377,6 +378,39 @@ def _plot_reliability(rel: Mapping, path: Path) -> bool:
     return True
 
 
+#: the ranking plot's colours: every method but the oracle (red).
+_RANK_COLORS = ('tab:blue', 'tab:orange', 'tab:olive', 'tab:green', 'tab:purple', 'tab:cyan',
+                'tab:brown', 'tab:pink', 'tab:gray')
+
+
+def _plot_ranking(ranking: Mapping, path: Path) -> None:
+    """Per-state Spearman, top-1 and regret of every method with 95 % intervals, one group of
+    bars per candidate mode; the oracle (the ceiling) in red."""
+    keys = (('spearman', 'Spearman', 1.0), ('top1', 'top-1', 1.0), ('regret_m', 'regret (mm)',
+                                                                     1000.0))
+    modes = ('all', 'direct_insert', 'sweep_insert')
+    names = list(ranking)
+    fig, axes = subplots(1, len(keys), figsize=(5.2 * len(keys), 4.2), squeeze=False)
+    width = 0.8 / len(names)
+    for ax, (key, title, scale) in zip(axes[0], keys):
+        for j, m in enumerate(names):
+            x = np.arange(len(modes)) + (j - (len(names) - 1) / 2) * width
+            mean = [(ranking[m][mode].get(key) or np.nan) * scale for mode in modes]
+            ci = [ranking[m][mode].get('interval', {}).get(key, (None, None)) for mode in modes]
+            err = np.array([[mu - (lo * scale if lo is not None else mu), (hi * scale
+                             if hi is not None else mu) - mu] for mu, (lo, hi) in zip(mean, ci)]).T
+            ax.bar(x, np.nan_to_num(mean), width, yerr=np.nan_to_num(err), capsize=2,
+                   color='tab:red' if m == 'oracle' else _RANK_COLORS[j % len(_RANK_COLORS)],
+                   label=LABELS.get(m, m))
+        ax.set_xticks(np.arange(len(modes)), [MODE_TITLES.get(m, 'All') for m in modes])
+        ax.set_title(title)
+        ax.grid(alpha=0.3, axis='y')
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle('Ranking of the branches of one pre-stow state (95 % intervals over bins)')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
 def _plot_dlo(dlo: Mapping, methods: Sequence[str], path: Path) -> None:
     modes = list(dlo)
     fig, axes = subplots(len(modes), len(methods), figsize=(4.6 * len(methods),
@@ -504,6 +538,10 @@ def write_plots(out_dir: str | Path, metrics: Mapping, samples: Sequence[Sample]
         path = out / 'reliability.png'
         if _plot_reliability(metrics['reliability'], path):
             written.append(str(path))
+    if metrics.get('ranking'):
+        path = out / 'ranking.png'
+        _plot_ranking(metrics['ranking'], path)
+        written.append(str(path))
     for mode in MODE_NAMES:
         path = out / f'qualitative_{mode}.png'
         if _plot_qualitative(samples, metrics['per_event'], preds, mode, path,

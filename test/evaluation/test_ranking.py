@@ -79,6 +79,7 @@ def test_forest_eval_scores_ranking_only_on_branched_bags(bag, tmp_path):
     assert on_disk['ranking']['oracle']['all']['states'] == got['ranking']['oracle']['all'][
         'states'] > 0
     assert 'Ranking' in (tmp_path / 'b' / 'report.md').read_text()
+    assert str(tmp_path / 'b' / 'ranking.png') in got['plots']
     plain = evaluate(EvalConfig(bags=('bags/sample_test',), out=tmp_path / 'p', use_dlo=False,
                                 multistow=False, qualitative=0, max_events=10))
     assert 'ranking' not in plain
