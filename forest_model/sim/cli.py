@@ -7,11 +7,9 @@ import argparse
 from collections import Counter
 from pathlib import Path
 
-from forest_model.armbench import write_stow_dir
-from forest_model.bag import BagWriter
 from forest_model.errors import InvalidInputError
 from forest_model.sim.engines import ENGINE_FAMILIES
-from forest_model.sim.generate import SimConfig, generate_events, phenomenon_rates
+from forest_model.sim.generate import SimConfig, phenomenon_rates, write_events
 
 __all__ = ['add_arguments', 'run']
 
@@ -59,8 +57,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
 
 
-def run(args: argparse.Namespace) -> int:
-    """Entry point of `forest sim`."""
+def _check(args: argparse.Namespace) -> None:
+    """InvalidInputError naming the first option out of range."""
     if args.events < 1:
         raise InvalidInputError(f'--events: must be >= 1, got {args.events}')
     if not 1 <= args.chain_min <= args.chain_max:
@@ -74,19 +72,16 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidInputError(f'--branches: must be in 1..16, got {args.branches}')
     if args.out.exists():
         raise InvalidInputError(f'--out: {args.out} exists already')
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of `forest sim`."""
+    _check(args)
     config = SimConfig(height_px=args.height, chain_min=args.chain_min,
                        chain_max=args.chain_max, family=args.world, engine=args.engine,
                        branches=args.branches)
-    summary = []
-    with BagWriter(args.out) as writer:
-        for ev in generate_events(args.events, args.seed, config=config, workers=args.workers,
-                                  progress=not args.no_progress):
-            writer.write_event(ev)
-            if args.armbench_dir is not None:
-                write_stow_dir(ev, args.armbench_dir)
-            ev.pre_rgb = ev.post_rgb = ev.induct_rgb = None  # keep only the flags in memory
-            ev.pre_labels = ev.post_labels = None
-            summary.append(ev)
+    summary = write_events(args.out, args.events, args.seed, config, workers=args.workers,
+                           progress=not args.no_progress, armbench_dir=args.armbench_dir)
     rates = phenomenon_rates(summary)
     modes = Counter(int(e.intent.mode) for e in summary)
     groups = {e.branch.group_id for e in summary if e.branch is not None}

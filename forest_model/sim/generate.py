@@ -6,10 +6,13 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import partial
+import os
 
 import numpy as np
 from tqdm import tqdm
 
+from forest_model.armbench import write_stow_dir
+from forest_model.bag import BagWriter
 from forest_model.errors import InvalidInputError
 from forest_model.geometry.candidates import propose_candidates
 from forest_model.parallel import OrderedPool
@@ -23,7 +26,7 @@ from forest_model.stage1.canonical import item_mask_from_induct
 from forest_model.types import GroundTruth, StowBranch, StowEvent, StowIntent
 
 __all__ = ['PHENOMENA', 'SimConfig', 'branch_outcomes', 'generate_events', 'phenomenon_rates',
-           'simulate_bin']
+           'simulate_bin', 'write_events']
 
 #: Outcome flags recorded in StowEvent.extras['phenomena'] (plus 'failed' = not success).
 PHENOMENA = ('tipping', 'sliding', 'leaning', 'multi_shift', 'failed')
@@ -256,6 +259,24 @@ def generate_events(n_events: int, seed: int, *, config: SimConfig = SimConfig()
     finally:
         bar.close()
         pool.close()  # waits for the bins still running, cancels the rest
+
+
+def write_events(out: str | os.PathLike, n_events: int, seed: int, config: SimConfig, *,
+                 workers: int = 1, progress: bool = True,
+                 armbench_dir: str | os.PathLike | None = None) -> list[StowEvent]:
+    """Generate n_events events into the bag ``out`` (and the ARMBench-style directory);
+    returns them without their images (their flags, outcomes and ids, for a summary)."""
+    summary = []
+    with BagWriter(out) as writer:
+        for ev in generate_events(n_events, seed, config=config, workers=workers,
+                                  progress=progress):
+            writer.write_event(ev)
+            if armbench_dir is not None:
+                write_stow_dir(ev, armbench_dir)
+            ev.pre_rgb = ev.post_rgb = ev.induct_rgb = None  # keep only the flags in memory
+            ev.pre_labels = ev.post_labels = None
+            summary.append(ev)
+    return summary
 
 
 def phenomenon_rates(events: list[StowEvent]) -> dict[str, float]:
