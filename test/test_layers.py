@@ -1,8 +1,8 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
 """Imports point one way: each module of forest_model, forest_ros, bench/ and tools/ imports
 only its own layer or lower ones (docs/design.md, "Layers"), never inside a function, never a
-command-line module or another module's private name; forest_model never imports ROS. Read
-from the source (ast)."""
+command-line module or another module's private name; forest_model never imports ROS; a
+command-line module's functions of parsed arguments stay short. Read from the source (ast)."""
 
 from __future__ import annotations
 
@@ -193,6 +193,35 @@ def test_no_module_imports_a_command_line_module():
             wrong += [f'{_where(path, imp.line)}: {module} imports {t}'
                       for t in imp.targets if t != module and _is_cli(t)]
     assert not wrong, 'command-line modules imported as libraries:\n' + '\n'.join(wrong)
+
+
+#: The most lines a function of parsed arguments in a command-line module spans: it builds
+#: a config from them, calls the library function that takes it and prints what that returns.
+CLI_FUNCTION_MAX_LINES = 30
+
+
+def _takes_parsed_arguments(node: ast.FunctionDef | ast.AsyncFunctionDef) -> bool:
+    a = node.args
+    return any(p.arg == 'args' or (p.annotation is not None and ast.unparse(p.annotation) in
+                                   ('argparse.Namespace', 'Namespace'))
+               for p in (*a.posonlyargs, *a.args, *a.kwonlyargs))
+
+
+def test_command_line_functions_only_parse_and_print():
+    # A command-line module's functions of parsed arguments stay short: the workflow they
+    # start is a library function of a config (docs/design.md, "Layers").
+    wrong = []
+    for module, path in MODULES.items():
+        if not (module.startswith('forest_model') and _is_cli(module)):
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) \
+                    and _takes_parsed_arguments(node):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > CLI_FUNCTION_MAX_LINES:
+                    wrong.append(f'{_where(path, node.lineno)}: {node.name} spans {lines} lines')
+    assert not wrong, (f'command-line functions over {CLI_FUNCTION_MAX_LINES} lines (move the '
+                       'workflow into a library function of a config):\n' + '\n'.join(wrong))
 
 
 def _private(name: str) -> bool:

@@ -24,7 +24,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+import json
 from pathlib import Path
+import shutil
 import sys
 
 import numpy as np
@@ -33,15 +35,18 @@ from forest_model.errors import InvalidInputError
 from forest_model.evaluation.metrics import paired_bootstrap
 from forest_model.evaluation.predictors import baseline_predictors, forest_predictor
 from forest_model.evaluation.runner import score_events
+from forest_model.evaluation.samples import finite_json
 from forest_model.stage1.build import Stage1Config
 from forest_model.stage1.cache import SampleCache, write_subset
+from forest_model.stage1.canonical import INDUCT_THRESHOLD
 from forest_model.stage1.dataset import build_dataset
-from forest_model.train.pipeline import Step
+from forest_model.train.pipeline import Step, run_plan
 from forest_model.train.recipes import recipe
+from forest_model.world.checkpoint import FORMAT_WORLD, load_checkpoint
 from forest_model.world.model import WorldModel
 
-__all__ = ['MODES', 'Split', 'compare', 'decide', 'plan_adapt', 'scaled_steps', 'split_bins',
-           'write_report']
+__all__ = ['MODES', 'AdaptConfig', 'Split', 'adapt_cell', 'compare', 'decide', 'plan_adapt',
+           'scaled_steps', 'split_bins', 'write_report']
 
 MODES = ('direct_insert', 'sweep_insert')
 
@@ -234,3 +239,111 @@ def _cell(differences: dict, key: str) -> str:
         return '-'
     v = differences[key]
     return f'{v["mean"]:+.3f} [{v["lo"]:+.3f}, {v["hi"]:+.3f}]'
+
+
+@dataclass(frozen=True)
+class AdaptConfig:
+    """One `forest adapt` run: the cell's recordings, the start files and where it writes."""
+
+    recordings: tuple[str, ...]
+    out: Path
+    #: the world model to start from
+    init: str
+    #: the DLO predictor to start from; None: no DLO stage
+    dlo_init: str | None = None
+    induct_px_per_m: float | None = None
+    induct_threshold: float = INDUCT_THRESHOLD
+    #: stage 1's cache of the recordings; None: out/cache
+    cache: str | None = None
+    #: share of the stows (whole bins) held out for the verdict, and the split's seed
+    test_fraction: float = 0.2
+    seed: int = 0
+    #: train on the first max_stows training stows only (an adaptation curve)
+    max_stows: int | None = None
+    #: comma-separated, of placement, world, dlo (world among them)
+    stages: str = 'placement,world,dlo'
+    #: more `forest train --stage world` options
+    world_args: tuple[str, ...] = ()
+    progress: bool = True
+
+
+def _splits(cfg: AdaptConfig, start: WorldModel) -> tuple[SampleCache, SampleCache,
+                                                          SampleCache]:
+    """Stage 1 on the recordings, then its training and test caches (whole bins)."""
+    config = Stage1Config(resolution=start.resolution, induct_px_per_m=cfg.induct_px_per_m,
+                          induct_threshold=cfg.induct_threshold)
+    cache = stage1(list(cfg.recordings), Path(cfg.cache) if cfg.cache else cfg.out / 'cache',
+                   config, progress=cfg.progress)
+    if len(cache) == 0:
+        raise InvalidInputError(f'recordings: stage 1 kept no stow of {list(cfg.recordings)}')
+    split = split_bins([s.bin_id for s in cache], cfg.test_fraction, cfg.seed)
+    train_idx = split.train
+    if cfg.max_stows is not None:
+        if cfg.max_stows < 1:
+            raise InvalidInputError(f'--max-stows: expected >= 1, got {cfg.max_stows}')
+        train_idx = train_idx[:cfg.max_stows]
+    train, test = write_splits(cache, cfg.out, Split(train_idx, split.test))
+    print(f'forest adapt: {len(cache)} usable stows; {len(train)} to train on, {len(test)} '
+          f"held out ({cfg.test_fraction:g} of the bins' stows, seed {cfg.seed})",
+          flush=True)
+    return cache, train, test
+
+
+def _train(cfg: AdaptConfig, n_train: int) -> list[str]:
+    """The stages' `forest train` commands, each printed and run; returns the stages."""
+    stages = [s for s in cfg.stages.split(',') if s]
+    unknown = sorted(set(stages) - {'placement', 'world', 'dlo'})
+    if unknown or 'world' not in stages:
+        raise InvalidInputError(f'--stages: some of placement, world, dlo with world, got '
+                                f'{cfg.stages!r}')
+    steps = plan_adapt(cfg.out, cfg.out / 'train_cache', Path(cfg.init),
+                       None if cfg.dlo_init is None else Path(cfg.dlo_init), n_train,
+                       stages=stages, world_args=cfg.world_args, progress=cfg.progress)
+    for step in steps:
+        for cmd in step.commands:
+            print(f'[{step.stage}] {" ".join(cmd)}', flush=True)
+    run_plan(steps, progress=cfg.progress)
+    return stages
+
+
+def _serve(cfg: AdaptConfig, switch: bool, stages: Sequence[str]) -> bool:
+    """out/world.pt (and out/dlo.pt after a DLO stage): the adapted files on switch, copies
+    of the start's otherwise; returns whether out/dlo.pt is served."""
+    serve = {'world.pt': cfg.out / 'world_adapted.pt' if switch else Path(cfg.init)}
+    if cfg.dlo_init is not None and 'dlo' in stages:
+        serve['dlo.pt'] = cfg.out / 'dlo_adapted.pt' if switch else Path(cfg.dlo_init)
+    for name, src in serve.items():
+        shutil.copyfile(src, cfg.out / name)
+    return 'dlo.pt' in serve
+
+
+def adapt_cell(cfg: AdaptConfig) -> dict:
+    """Adapt the start model to the cell's recordings, judge it on the held-out bins and
+    write what to serve, adapt.json and report.md; returns adapt.json's content."""
+    out = cfg.out
+    out.mkdir(parents=True, exist_ok=True)
+    start = WorldModel.load(cfg.init)
+    cache, train, test = _splits(cfg, start)
+    stages = _train(cfg, len(train))
+    adapted = WorldModel.load(out / 'world_adapted.pt')
+    kept_step = int(load_checkpoint(out / 'world_full.pt', FORMAT_WORLD)
+                    .get('history', {}).get('kept_step', -1))
+    comparison = compare(test, {'start': start, 'adapted': adapted}, progress=cfg.progress)
+    verdict, why = decide(comparison, kept_start=kept_step == 0)
+    switch = verdict == 'switch'
+    with_dlo = _serve(cfg, switch, stages)
+    counts = cache.index['counts']
+    result = {'recordings': list(cfg.recordings), 'out': str(out), 'start': cfg.init,
+              'adapted': str(out / 'world_adapted.pt'), 'serve': str(out / 'world.pt'),
+              'serve_is': 'the adapted model' if switch else 'the start',
+              'dlo': str(out / 'dlo.pt') if with_dlo else None,
+              'seed': cfg.seed, 'train_stows': len(train), 'test_stows': len(test),
+              'kept_step': kept_step, 'sampling': adapted.sampling.describe(),
+              'stage1': {'events': int(counts['events']), 'kept': int(counts['kept']),
+                         'induct_px_per_m': cfg.induct_px_per_m},
+              'comparison': comparison, 'verdict': verdict, 'why': why,
+              'curves': [str(p) for p in (out / 'world_full.png', out / 'placement.png')
+                         if p.is_file()]}
+    (out / 'adapt.json').write_text(json.dumps(finite_json(result), indent=1))
+    write_report(out / 'report.md', result)
+    return result

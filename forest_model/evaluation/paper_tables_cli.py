@@ -13,24 +13,16 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-import time
-
-import torch
 
 from forest_model.checkpoints import default_dlo_path, default_world_model_path
-from forest_model.dlo import DloPredictor
-from forest_model.errors import InvalidInputError
-from forest_model.evaluation.paper_tables import SHIPPED, VARIANTS, compute, variant_file
-from forest_model.evaluation.paper_tables_report import write
-from forest_model.evaluation.samples import stage1_samples
+from forest_model.evaluation.paper_tables import VARIANTS
+from forest_model.evaluation.paper_tables_eval import PaperTablesConfig, paper_tables
 from forest_model.settings import default_of
 from forest_model.stage1.build import Stage1Config
 from forest_model.stage1.options import add_induct_arguments
 from forest_model.train.recipes import ABLATION_RECIPES
-from forest_model.world.model import WorldModel
-from forest_model.world.sampling import PAPER_SAMPLING
 
-__all__ = ['add_arguments', 'run']
+__all__ = ['add_arguments', 'config_of', 'run']
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -61,44 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_induct_arguments(parser)
 
 
-def run(args: argparse.Namespace) -> int:
-    t0 = time.perf_counter()
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    models = {SHIPPED: WorldModel.load(args.checkpoint)}
-    missing = []
-    if args.variants:
-        for name in VARIANTS:
-            path = variant_file(Path(args.variants), name)
-            if path is not None:
-                models[name] = WorldModel.load(path)
-            else:
-                missing.append(name)
-    if missing:
-        print(f'paper-tables: no checkpoint for {", ".join(missing)} in {args.variants} '
-              '(`forest pipeline --recipe ablations --stages data,world` trains them); their '
-              'columns stay empty')
-    resolutions = {m.resolution for m in models.values()}
-    if len(resolutions) != 1:
-        raise InvalidInputError(f'paper-tables: the checkpoints differ in resolution '
-                                f'{sorted(resolutions)}')
-    out_dir = Path(args.out)
-    cache = Path(args.cache) if args.cache else out_dir / 'cache'
-    samples = stage1_samples(
-        args.bags, cache, Stage1Config(resolution=resolutions.pop(),
-                                       induct_px_per_m=args.induct_px_per_m,
-                                       induct_threshold=args.induct_threshold),
-        max_slots=min(m.max_slots for m in models.values()),
-        max_events=args.max_events).samples
-    protocols = ('paper', 'product') if args.protocol == 'both' else (args.protocol,)
-    dlo = DloPredictor.load(args.dlo) if args.dlo else None
-    out = compute(samples, models, protocols=protocols, seed=args.seed, dlo=dlo,
-                  multistow=not args.no_multistow, resamples=args.resamples)
-    settings = {p: (PAPER_SAMPLING if p == 'paper' else models[SHIPPED].sampling)
-                .with_(seed=args.seed).describe() + ('' if p == 'paper' else
-                                                     " (each variant: its checkpoint's)")
-                for p in protocols}
-    command = 'forest paper-tables ' + ' '.join(
+def _command(args: argparse.Namespace) -> str:
+    return 'forest paper-tables ' + ' '.join(
         [f'--bags {" ".join(str(b) for b in args.bags)}', f'--out {args.out}'] +
         ([f'--variants {args.variants}'] if args.variants else []) +
         ([f'--protocol {args.protocol}'] if args.protocol != 'both' else []) +
@@ -108,9 +64,24 @@ def run(args: argparse.Namespace) -> int:
         ([f'--max-events {args.max_events}'] if args.max_events else []) +
         (['--no-multistow'] if args.no_multistow else []) +
         ([f'--seed {args.seed}'] if args.seed else []))
-    files = write(out_dir, out, settings, command)
-    for p in protocols:
-        for r in out['claims'][p]:
+
+
+def config_of(args: argparse.Namespace) -> PaperTablesConfig:
+    """The run the command line asks for."""
+    return PaperTablesConfig(
+        bags=tuple(args.bags), out=Path(args.out), checkpoint=args.checkpoint,
+        variants=args.variants, dlo=args.dlo or None, protocol=args.protocol, seed=args.seed,
+        cache=args.cache, multistow=not args.no_multistow, max_events=args.max_events,
+        resamples=args.resamples, threads=args.threads,
+        induct_px_per_m=args.induct_px_per_m, induct_threshold=args.induct_threshold,
+        command=_command(args))
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = config_of(args)
+    tables = paper_tables(cfg)
+    for p, claims in tables.claims.items():
+        for r in claims:
             print(f'[{p}] {r["verdict"]:>15}: {r["claim"]}')
-    print(f'wrote {len(files)} files into {out_dir} ({time.perf_counter() - t0:.0f} s)')
+    print(f'wrote {len(tables.files)} files into {cfg.out} ({tables.seconds:.0f} s)')
     return 0

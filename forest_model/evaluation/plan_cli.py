@@ -5,49 +5,25 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-from functools import partial
-import json
 from pathlib import Path
 import shlex
 import sys
-import time
-
-import torch
 
 from forest_model.checkpoints import (
     default_dlo_path,
     default_value_path,
     default_world_model_path,
 )
-from forest_model.dlo import DloPredictor
 from forest_model.errors import InvalidInputError
-from forest_model.evaluation.closed_loop import (
-    POLICIES,
-    VALIDATION_SEED,
-    ClosedLoopConfig,
-    Policy,
-    build_policies,
-    run_closed_loop,
-)
-from forest_model.evaluation.closed_loop_report import (
-    closed_loop_metrics,
-    example_bin,
-    plot_bin_sequence,
-    plot_closed_loop,
-    write_closed_loop_report,
-)
+from forest_model.evaluation.closed_loop import POLICIES, VALIDATION_SEED, ClosedLoopConfig
+from forest_model.evaluation.plan_eval import PlanEvalConfig, evaluate_plan
 from forest_model.evaluation.pod import POD_POLICIES, POD_SEEDS, PodConfig
-from forest_model.evaluation.pod_eval import evaluate_pods
-from forest_model.evaluation.samples import finite_json
-from forest_model.online.engine import ForesightEngine
 from forest_model.planning import POD_OBJECTIVE, Objective, PlannerConfig
 from forest_model.settings import add_arguments as add_arguments_of
 from forest_model.settings import values_from
-from forest_model.sim.family import BASE, FAMILIES, family
-from forest_model.stage1.build import Stage1Config
-from forest_model.world.model import WorldModel
+from forest_model.sim.family import BASE, FAMILIES
 
-__all__ = ['add_arguments', 'load_policies', 'run']
+__all__ = ['add_arguments', 'config_of', 'run']
 
 DEFAULT_POLICIES = tuple(p for p in POLICIES if p != 'forest_node')
 #: plan-eval's names of the Objective settings (planner_node: objective, sweep_cost_m).
@@ -131,22 +107,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                           "candidate's features and the oracle's value) as a value head's "
                           'training data (forest train-value)')
 
-def load_policies(names: tuple[str, ...], checkpoint: str, dlo_path: str, steps: int,
-                  samples: int, objective: Objective, induct_px_per_m: float | None = None
-                  ) -> dict[str, Policy]:
-    """Load the models the named policies need and build them (picklable via partial);
-    ``induct_px_per_m`` describes the world's induct camera to FOREST, as a cell's node
-    parameter does."""
-    needs_model = any(n.startswith('forest') for n in names)
-    dlo = DloPredictor.load(dlo_path) if ('dlo_cpg' in names or needs_model) else None
-    engine = None
-    if needs_model:
-        model = WorldModel.load(checkpoint)
-        engine = ForesightEngine(model, dlo, stage1=Stage1Config(
-            resolution=model.resolution, induct_px_per_m=induct_px_per_m))
-    return build_policies(names, engine=engine, dlo=dlo, steps=steps, samples=samples,
-                          objective=objective)
-
 
 def _check(args: argparse.Namespace) -> tuple[str, ...]:
     known = POD_POLICIES if args.pod else POLICIES
@@ -174,24 +134,43 @@ def _command() -> str:
             if Path(sys.argv[0]).name == 'forest' else 'forest plan-eval (called in process)')
 
 
-def run_pod_protocol(args: argparse.Namespace, names: tuple[str, ...], planner: PlannerConfig,
-                     objective: Objective) -> int:
+def _bins(args: argparse.Namespace) -> ClosedLoopConfig:
+    return ClosedLoopConfig(seed=VALIDATION_SEED if args.seed is None else args.seed,
+                            bins=args.bins, first_bin=args.first_bin, budget=args.budget,
+                            oracle_seeds=args.oracle_seeds, positions=args.positions,
+                            sweeps=args.sweeps, height_px=args.height, fill_max=args.fill_max,
+                            family=args.world or 'base')
+
+
+def _pods(args: argparse.Namespace, planner: PlannerConfig) -> PodConfig:
     pod = values_from(args, PodConfig, POD_SETTINGS, flags=POD_FLAGS)
     engine = pod['engine']
-    cfg = PodConfig(**pod, seed=POD_SEEDS[engine]['validation'] if args.seed is None
-                    else args.seed, positions=planner.positions, sweeps=planner.sweeps,
-                    height_px=args.height, fill_max=args.fill_max,
-                    family=args.world or ('base' if engine == 'pymunk' else 'randomized'))
-    cfg.validate()
-    torch.set_num_threads(args.threads)
-    out = Path(args.out)
-    metrics = evaluate_pods(cfg, names, checkpoint=args.checkpoint or
-                            str(default_world_model_path()),
-                            dlo_path=args.dlo or str(default_dlo_path()), planner=planner,
-                            objective=objective, out=out, command=_command(),
-                            workers=args.workers, progress=not args.no_progress,
-                            value_path=args.value_head or str(default_value_path()),
-                            save_ranking=Path(args.save_ranking) if args.save_ranking else None)
+    return PodConfig(**pod, seed=POD_SEEDS[engine]['validation'] if args.seed is None
+                     else args.seed, positions=planner.positions, sweeps=planner.sweeps,
+                     height_px=args.height, fill_max=args.fill_max,
+                     family=args.world or ('base' if engine == 'pymunk' else 'randomized'))
+
+
+def config_of(args: argparse.Namespace) -> PlanEvalConfig:
+    """The run the command line asks for."""
+    names = _check(args)
+    planner = PlannerConfig(**values_from(args, PlannerConfig))
+    if args.pod:
+        objective = Objective(**values_from(args, Objective, flags=POD_OBJECTIVE_FLAGS))
+    else:
+        objective = Objective(**values_from(args, Objective, SINGLE_OBJECTIVE,
+                                            flags=OBJECTIVE_FLAGS))
+    return PlanEvalConfig(
+        protocol=_pods(args, planner) if args.pod else _bins(args), policies=names,
+        out=Path(args.out), checkpoint=args.checkpoint or str(default_world_model_path()),
+        dlo=args.dlo or str(default_dlo_path()), planner=planner, objective=objective,
+        workers=args.workers, threads=args.threads, progress=not args.no_progress,
+        value_head=(args.value_head or str(default_value_path())) if args.pod else None,
+        save_ranking=Path(args.save_ranking) if args.save_ranking else None,
+        command=_command())
+
+
+def _print_pods(metrics: dict, out: Path) -> None:
     best = metrics.get('best_heuristic')
     for p, e in metrics['pod'].items():
         d = metrics.get('vs_best_heuristic', {}).get(p)
@@ -202,64 +181,20 @@ def run_pod_protocol(args: argparse.Namespace, names: tuple[str, ...], planner: 
               f'failed/100 {e["failed_per_100"]["mean"]:.1f}, decision '
               f'{e["decision_ms_median"]["mean"]:.0f} ms')
     print(f'wrote {out / "report.md"}, {out / "metrics.json"} ({metrics["seconds"]:.0f} s)')
-    return 0
 
 
-def run(args: argparse.Namespace) -> int:
-    t0 = time.perf_counter()
-    names = _check(args)
-    planner = PlannerConfig(**values_from(args, PlannerConfig))
-    if args.pod:
-        return run_pod_protocol(args, names, planner, Objective(**values_from(
-            args, Objective, flags=POD_OBJECTIVE_FLAGS)))
-    objective = Objective(**values_from(args, Objective, SINGLE_OBJECTIVE,
-                                        flags=OBJECTIVE_FLAGS))
-    cfg = ClosedLoopConfig(seed=VALIDATION_SEED if args.seed is None else args.seed,
-                           bins=args.bins, first_bin=args.first_bin,
-                           budget=args.budget,
-                           oracle_seeds=args.oracle_seeds,
-                           positions=args.positions, sweeps=args.sweeps,
-                           height_px=args.height, fill_max=args.fill_max,
-                           family=args.world or 'base')
-    cfg.validate()
-    torch.set_num_threads(args.threads)
-    checkpoint = args.checkpoint or str(default_world_model_path())
-    dlo_path = args.dlo or str(default_dlo_path())
-    make = partial(load_policies, names, checkpoint, dlo_path, planner.steps, planner.samples,
-                   objective, family(cfg.family).induct_px_per_m)
-    records, summaries = run_closed_loop(cfg, make, workers=args.workers,
-                                         progress=not args.no_progress, keep_snapshots=True)
-    metrics = closed_loop_metrics(records, summaries)
-    metrics['protocol'] = {
-        'command': _command(),
-        **{k: v for k, v in cfg.__dict__.items() if k != 'physics'},
-        'policies': list(names), 'checkpoint': checkpoint, 'dlo': dlo_path,
-        'forest': f'{planner.steps} steps x {planner.samples} samples, seed 0, K candidates '
-                  'in one batched call, planning.choose',
-        'objective': objective.to_dict(),
-        'workers': args.workers}
-    metrics['seconds'] = time.perf_counter() - t0
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    plot = plot_closed_loop(metrics, out / 'closed_loop.png')
-    plots = [str(plot)]
-    pair = [p for p in ('heuristic', 'forest') if p in names] or list(names[:2])
-    example = example_bin(records, pair)
-    if example is not None:
-        plots.append(str(plot_bin_sequence(records, cfg, example, pair,
-                                           out / 'example_bin.png')))
-        metrics['example_bin'] = {'bin_index': example, 'policies': pair}
-    for r in records:
-        r.snapshot = None
-    metrics['bin_summaries'] = summaries
-    metrics['stows'] = [r.to_dict() for r in records]
-    (out / 'metrics.json').write_text(json.dumps(finite_json(metrics), indent=1))
-    write_closed_loop_report(out, metrics, plots)
+def _print_bins(metrics: dict, out: Path) -> None:
     for p, e in metrics['policies'].items():
         items = e['items_per_bin']
         print(f'{p}: items/bin {items["mean"]:.2f} [{items["low"]:.2f}, {items["high"]:.2f}], '
               f'failed/bin {e["failed_per_bin"]["mean"]:.3f}, realized DLO/stow '
               f'{e["dlo_per_stow_m"]["mean"]:+.4f} m')
-    print(f'wrote {out / "report.md"}, {out / "metrics.json"}, {plot} '
+    print(f'wrote {out / "report.md"}, {out / "metrics.json"}, {out / "closed_loop.png"} '
           f'({metrics["seconds"]:.0f} s)')
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = config_of(args)
+    metrics = evaluate_plan(cfg)
+    (_print_pods if args.pod else _print_bins)(metrics, cfg.out)
     return 0
