@@ -18,7 +18,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from forest_model.bag import bag_info, iter_raw
-from forest_model.bag.schema import POST_PHASE_TOPICS, TOPICS
+from forest_model.bag.schema import MEASUREMENT_TOPICS, POST_PHASE_TOPICS, TOPICS
 from forest_model.errors import ForestError
 from forest_ros.lifecycle import run_node
 from forest_ros.params import declare_parameters
@@ -26,6 +26,14 @@ from forest_ros.params import declare_parameters
 _CONTEXT = TOPICS['context'].name
 #: the topics whose messages start an event (stow events, pod stows).
 _STARTS = (_CONTEXT, TOPICS['pod_stow'].name)
+
+
+def wanted_subscribers(topics, need: int) -> dict[str, int]:
+    """Subscribers each replayed topic waits for: the pre-stow topics ``need`` (foresight
+    node, planner, ...), the post-stow topics one (the foresight node scores itself on them),
+    the measurement topics none (no node reads them)."""
+    return {name: (min(need, 1) if name in POST_PHASE_TOPICS else need)
+            for name in topics if name not in MEASUREMENT_TOPICS}
 
 
 def message_class(msgtype: str):
@@ -57,10 +65,7 @@ class BagReplay(Node):
     def wait_for_subscribers(self) -> bool:
         need = self.get_parameter('wait_for_subscribers').value
         deadline = time.monotonic() + self.get_parameter('wait_timeout_s').value
-        # Pre-stow topics need `need` subscribers (foresight node, planner, ...); the
-        # post-stow topics one (the foresight node scores itself on them).
-        wanted = {p: (min(need, 1) if name in POST_PHASE_TOPICS else need)
-                  for name, p in self.pubs.items() if name != TOPICS['ground_truth'].name}
+        wanted = {self.pubs[name]: n for name, n in wanted_subscribers(self.pubs, need).items()}
         while need and time.monotonic() < deadline:
             if all(p.get_subscription_count() >= n for p, n in wanted.items()):
                 return True

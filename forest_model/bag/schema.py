@@ -24,6 +24,7 @@ from forest_model.types import (
 __all__ = [
     'BIN_FRAME',
     'EVENT_TOPICS',
+    'MEASUREMENT_TOPICS',
     'INDUCT_FRAME',
     'POST_PHASE_TOPICS',
     'PRE_PHASE_TOPICS',
@@ -78,6 +79,9 @@ TOPICS: dict[str, Topic] = {
 EVENT_TOPICS = tuple(t.name for t in TOPICS.values() if t.event)
 PRE_PHASE_TOPICS = tuple(t.name for t in TOPICS.values() if t.event and not t.post_phase)
 POST_PHASE_TOPICS = tuple(t.name for t in TOPICS.values() if t.post_phase)
+#: Measurement data of simulator bags (the true identities, where a branch stands among its
+#: state's alternatives): no node subscribes to them, so a replay waits for nobody there.
+MEASUREMENT_TOPICS = (TOPICS['ground_truth'].name, TOPICS['branch'].name)
 _KEY_OF = {t.name: k for k, t in TOPICS.items() if t.event}
 
 
