@@ -56,8 +56,11 @@ def ranking_scores(values: np.ndarray, y: np.ndarray, group: np.ndarray) -> dict
             rho.append(spearmanr(v, t)[0])
         top1.append(float(np.argmax(v) == np.argmax(t)))
         regret.append(float(t.max() - t[np.argmax(v)]))
-    return {'spearman': float(np.nanmean(rho)), 'top1': float(np.mean(top1)),
-            'regret_m': float(np.mean(regret)), 'states': len(top1)}
+    # NaN where no held-out state has two distinct values (e.g. a tiny or tied set)
+    return {'spearman': float(np.nanmean(rho)) if rho else float('nan'),
+            'top1': float(np.mean(top1)) if top1 else float('nan'),
+            'regret_m': float(np.mean(regret)) if regret else float('nan'),
+            'states': len(top1)}
 
 
 def run(args: argparse.Namespace) -> int:
