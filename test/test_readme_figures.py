@@ -398,3 +398,32 @@ def test_outcome_spread_figures():
            f'sweep, product protocol) against CP+G\'s {direct["baseline_n_iou"]:.3f} / '
            f'{sweep["baseline_n_iou"]:.3f}')
     _claim('docs/usage.md', f'two outcomes of the same pre-stow state agree at {agree.pop()}')
+
+
+def test_ranking_figures():
+    """README and docs/results/README.md: the ranking of branched stows on the test seeds
+    (docs/results/ranking/test_*/metrics.json, all candidates)."""
+    runs = {'pymunk': _load('docs/results/ranking/test_pymunk2000/metrics.json')['ranking'],
+            'bullet': _load('docs/results/ranking/test_bullet7100/metrics.json')['ranking']}
+
+    def rho(world: str, method: str) -> str:
+        return f'{runs[world][method]["all"]["spearman"]:.2f}'
+
+    _claim('README.md', f"FOREST's values agree with what happened at Spearman "
+           f"{rho('pymunk', 'forest')} on pymunk and {rho('bullet', 'forest')} on bullet; "
+           f"the leftmost rule scores {rho('pymunk', 'heuristic')} and "
+           f"{rho('bullet', 'heuristic')}, and executing each candidate again "
+           f"{rho('pymunk', 'oracle')} and {rho('bullet', 'oracle')}")
+    table = (RESULTS / 'README.md').read_text()
+    labels = {'leftmost rule': 'heuristic', "FOREST (planner's score)": 'forest',
+              'FOREST + value head': 'forest_value', 'oracle (executes again)': 'oracle'}
+    rows = table_rows(table, '| set | method | Spearman')
+    world = None
+    for row in rows:
+        world = {'pymunk 2000': 'pymunk', 'bullet 7100': 'bullet'}.get(row[0][:11], world)
+        e = runs[world][labels[row[1]]]['all']
+        lo, hi = e['interval']['spearman']
+        assert row[2] == f'{e["spearman"]:.3f} [{lo:.3f}, {hi:.3f}]', row
+        assert row[3].startswith(f'{e["top1"]:.2f} ['), row
+        assert row[4].startswith(f'{e["regret_m"] * 1000:.1f} ['), row
+    assert len(rows) == 8
