@@ -36,7 +36,7 @@ import numpy as np
 from scipy.stats import spearmanr
 from tqdm import tqdm
 
-from forest_model.bag import iter_events
+from forest_model.bag import TOPICS, bag_info, iter_events
 from forest_model.dlo import DloPredictor
 from forest_model.errors import InvalidInputError
 from forest_model.evaluation.closed_loop import GRID, cpg_posts, stow_score
@@ -73,11 +73,8 @@ class BranchedState:
 
 
 def has_branches(bags: Sequence[str | Path]) -> bool:
-    """True when the first bag holds branched stows (one event read)."""
-    for bag in bags:
-        for ev in iter_events(bag):
-            return ev.branch is not None
-    return False
+    """True when any of the bags holds branched stows (its /stow/branch topic)."""
+    return any(TOPICS['branch'].name in bag_info(bag).topics for bag in bags)
 
 
 def _value(success: bool, lo_before: float, lo_after: float) -> float:

@@ -83,6 +83,11 @@ def test_forest_eval_scores_ranking_only_on_branched_bags(bag, tmp_path):
     plain = evaluate(EvalConfig(bags=('bags/sample_test',), out=tmp_path / 'p', use_dlo=False,
                                 multistow=False, qualitative=0, max_events=10))
     assert 'ranking' not in plain
+    # an ordinary bag before the branched one: the branched states are still ranked
+    mixed = evaluate(EvalConfig(bags=('bags/sample_test', str(bag)), out=tmp_path / 'm',
+                                use_dlo=False, multistow=False, qualitative=0, max_events=10))
+    assert mixed['ranking']['oracle']['all']['states'] == got['ranking']['oracle']['all'][
+        'states']
 
 
 def test_saved_ranking_data_trains_a_value_head_that_eval_ranks_with(bag, tiny_checkpoint,
