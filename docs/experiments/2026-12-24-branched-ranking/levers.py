@@ -3,6 +3,7 @@
 
     python levers.py heads      # the value head: training data, steps, target (3 seeds each)
     python levers.py curve      # the value head on a quarter, half, all of the 4k pymunk set
+    python levers.py rules      # rules on FOREST's predicted masks instead of a learned head
     python levers.py cnn        # a CNN on masks and intents (no FOREST), 1500 steps
     python levers.py outcomes   # how repeatable the branches' outcomes are
 
@@ -23,6 +24,7 @@ from torch import nn
 from forest_model.bag import iter_events
 from forest_model.evaluation.closed_loop import cpg_posts
 from forest_model.evaluation.ranking import branched_states
+from forest_model.online import pod_value
 from forest_model.online.pod_value import ValueTraining, train_value_head
 
 DATA = 'data/branched/'
@@ -96,6 +98,21 @@ def curve() -> None:
             print(f'{share:.0%} of the pymunk 4k set, {steps} steps: validation',
                   scores(head.value(val['x']), val), 'training',
                   scores(head.value(part['x']), part), flush=True)
+
+
+def rules() -> None:
+    names = list(pod_value.FEATURES)
+    for name, bag in VAL.items():
+        d = dict(np.load(f'{DATA}{bag}.npz'))
+        col = {f: d['x'][:, names.index(f)] for f in names}
+        conf, sweep = 0.02 * col['confidence'], 0.02 * col['sweep']
+        for label, v in (('geometric DLO + 0.02 x confidence (the planner)',
+                          col['geometric_dlo_m'] + conf),
+                         ('... - 0.02 m per sweep', col['geometric_dlo_m'] + conf - sweep),
+                         ('capacity DLO + 0.02 x confidence', col['capacity_dlo_m'] + conf),
+                         ('... - 0.02 m per sweep', col['capacity_dlo_m'] + conf - sweep),
+                         ('free width of the predicted masks', col['pred_free_m'])):
+            print(f'{name}: {label}', scores(v, d))
 
 
 def _box(box, r: int = 64) -> np.ndarray:
@@ -214,4 +231,5 @@ def outcomes() -> None:
 
 if __name__ == '__main__':
     torch.set_num_threads(2)
-    {'heads': heads, 'curve': curve, 'cnn': cnn, 'outcomes': outcomes}[sys.argv[1]]()
+    {'heads': heads, 'curve': curve, 'rules': rules, 'cnn': cnn,
+     'outcomes': outcomes}[sys.argv[1]]()
