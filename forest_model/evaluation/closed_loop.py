@@ -62,7 +62,7 @@ from forest_model.types import StowIntent, StowMode
 __all__ = ['ClosedLoopConfig', 'Decision', 'POLICIES', 'PLANNER_SAMPLES', 'PLANNER_STEPS',
            'Policy', 'StowRecord', 'StowState', 'VALIDATION_SEED', 'build_policies', 'cpg_dlo',
            'cpg_posts', 'execute_from', 'init_policy_worker', 'oracle_scores', 'run_bin',
-           'run_closed_loop', 'stow_score', 'worker_policies']
+           'run_closed_loop', 'score_of', 'stow_score', 'worker_policies']
 
 #: Policy names in report order. forest: FOREST at the planner's sampling, chosen by
 #: ``planning.choose`` under the run's objective (by default planner_node's: the geometric
@@ -212,9 +212,14 @@ def _intent_values(intent: StowIntent) -> list[float]:
 
 def stow_score(outcome: StowOutcome) -> float:
     """Realized DLO (m), or minus the LO before when the stow failed."""
-    if not outcome.success:
-        return -float(outcome.lo_before_m)
-    return float(outcome.lo_after_m - outcome.lo_before_m)
+    return score_of(outcome.success, outcome.lo_before_m, outcome.lo_after_m)
+
+
+def score_of(success: bool, lo_before_m: float, lo_after_m: float) -> float:
+    """A stow's score from its outcome's fields (stow_score)."""
+    if not success:
+        return -float(lo_before_m)
+    return float(lo_after_m - lo_before_m)
 
 
 def execute_from(world: StowWorld, snapshot: dict, intent: StowIntent, spec: ItemSpec,

@@ -10,7 +10,7 @@ Protocol, per branched state (a group of at least two branches of one pre-stow s
   (``stage1.build.prepare_pre_state``, ``stage1.canonical.item_mask_from_induct`` at the
   cell's induct scale), and the branches' intents as the candidates;
 - a branch's *realized value* is the simulator's: its DLO (LO after minus LO before, m), or
-  minus the LO before when it failed (``closed_loop.stow_score``, the closed loop's score);
+  minus the LO before when it failed (``closed_loop.score_of``, the closed loop's score);
 - each method gives every candidate a value (higher = better); per state we score the
   Spearman correlation of its values with the realized ones (states where either is
   constant are left out of the mean), top-1 (its best is a best realized branch) and regret
@@ -30,7 +30,6 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 from scipy.stats import spearmanr
@@ -39,7 +38,7 @@ from tqdm import tqdm
 from forest_model.bag import TOPICS, bag_info, iter_events
 from forest_model.dlo import DloPredictor
 from forest_model.errors import InvalidInputError
-from forest_model.evaluation.closed_loop import GRID, cpg_posts, stow_score
+from forest_model.evaluation.closed_loop import GRID, cpg_posts, score_of
 from forest_model.evaluation.metrics import paired_bootstrap
 from forest_model.online.engine import Foresight, ForesightEngine, StowQuery
 from forest_model.online.pod_inputs import pod_features, pod_values
@@ -77,11 +76,6 @@ def has_branches(bags: Sequence[str | Path]) -> bool:
     return any(TOPICS['branch'].name in bag_info(bag).topics for bag in bags)
 
 
-def _value(success: bool, lo_before: float, lo_after: float) -> float:
-    return stow_score(SimpleNamespace(success=success, lo_before_m=lo_before,
-                                      lo_after_m=lo_after))
-
-
 def _state(members: list[StowEvent], induct_px_per_m: float, threshold: float
            ) -> BranchedState:
     first = members[0]
@@ -92,8 +86,8 @@ def _state(members: list[StowEvent], induct_px_per_m: float, threshold: float
                                  threshold=threshold)
     query = StowQuery(first.stow_id, first.pre_rgb, first.pre_labels, first.induct_rgb,
                       first.props, first.bin_width_m, first.bin_height_m)
-    realized = np.array([_value(e.success, e.lo_before_m, e.lo_after_m) for e in members])
-    repeat = np.array([_value(e.branch.repeat_success, e.lo_before_m,
+    realized = np.array([score_of(e.success, e.lo_before_m, e.lo_after_m) for e in members])
+    repeat = np.array([score_of(e.branch.repeat_success, e.lo_before_m,
                               e.branch.repeat_lo_after_m) for e in members])
     return BranchedState(first.branch.group_id, first.bin_id, query, pre_slots, small_rgb,
                          item, [e.intent for e in members], realized, repeat,

@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 
+from bag_edits import write_altered
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
@@ -13,7 +14,6 @@ import pytest
 
 from forest_model.bag import TOPICS, BagWriter, bag_info, iter_events, iter_raw, mcap_file, recover
 from forest_model.bag.schema import event_to_messages
-from forest_model.bag.typestore import forest_typestore
 from forest_model.cli import main
 from forest_model.sim import SimConfig, generate_events
 
@@ -125,7 +125,6 @@ def test_sigkill_recovery(events, tmp_path):
 def test_bad_messages_are_skipped_and_reported_not_fatal(events, tmp_path):
     """An undecodable message, or an image whose step does not fit, costs only itself."""
     from forest_model.bag import forest_typestore
-    from forest_model.bag.schema import event_to_messages
 
     store = forest_typestore()
     bag = tmp_path / 'poisoned'
@@ -165,14 +164,11 @@ def test_bad_messages_are_skipped_and_reported_not_fatal(events, tmp_path):
 def test_an_out_of_range_placement_box_costs_only_its_event(events, tmp_path):
     """A stow whose StowContext has a placement box outside [0, 1] (another world's
     conventions) is skipped and reported; the rest of the bag reads, builds and evaluates."""
-    store = forest_typestore()
-    bag = tmp_path / 'odd'
-    with BagWriter(bag) as w:
-        for i, e in enumerate(events):
-            for topic, msgtype, msg, log_time in event_to_messages(store, e):
-                if i == 2 and topic == TOPICS['context'].name:
-                    msg.intent.placement_box[2] = 1.3
-                w.write_raw(topic, msgtype, store.serialize_cdr(msg, msgtype), log_time)
+    def alter(i, topic, msg):
+        if i == 2 and topic == TOPICS['context'].name:
+            msg.intent.placement_box[2] = 1.3
+
+    bag = write_altered(tmp_path / 'odd', events, alter)
     skipped = []
     back = list(iter_events(bag, skipped=skipped))
     assert [e.stow_id for e in back] == [e.stow_id for i, e in enumerate(events) if i != 2]

@@ -2,6 +2,8 @@
 """A test-process node that collects what the forest_ros nodes publish."""
 
 from collections import defaultdict
+import os
+import signal
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -12,6 +14,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
+from forest_model.launch import NodeProcess, local_ros_env
 from forest_ros import service_call
 
 OUTPUTS = {
@@ -83,3 +86,30 @@ class Collector:
     def close(self):
         self.executor.shutdown()
         self.node.destroy_node()
+
+
+def record_scored_stows(ros_context, world_checkpoint, bag, tmp_path, stows: int,
+                        sig: int) -> tuple[int, str]:
+    """foresight_node recording into tmp_path/recording while bag_replay plays ``stows``
+    stows of ``bag``; once every score has arrived over DDS the node is stopped with
+    ``sig``. Returns (its exit code, its output)."""
+    env = local_ros_env(domain_id=int(os.environ['ROS_DOMAIN_ID']), log_dir=tmp_path / 'log')
+    collector = Collector(ros_context, f'recording_test_{signal.Signals(sig).name.lower()}')
+    node = NodeProcess('foresight_node', {'model_path': str(world_checkpoint), 'steps': 2,
+                                          'record_path': str(tmp_path / 'recording')},
+                       env=env, log_path=tmp_path / 'foresight.log')
+    try:
+        assert node.wait_for_log('ready', timeout=120), node.output()
+        # forest/score is volatile: a score published before this subscription is matched is
+        # lost to the test (the node still records it).
+        assert collector.wait_for_publishers(('forest/score',), timeout=60), node.output()
+        replay = NodeProcess('bag_replay', {'bag': str(bag), 'rate': 2.0,
+                                            'max_events': stows}, env=env,
+                             log_path=tmp_path / 'replay.log')
+        assert collector.spin_until(lambda: len(collector.messages['forest/score']) >= stows,
+                                    timeout=180), node.output()[-3000:]
+        assert replay.wait(timeout=30) == 0
+    finally:
+        collector.close()
+        rc = node.stop(sig)
+    return rc, node.output()

@@ -3,42 +3,23 @@
 a real recording, every plotted field is in that topic's messages and has a number to plot."""
 
 import math
-import os
 import signal
 
 from foxglove_layout import image_topics, load, message_paths, scripts, source_topics
 
 from forest_model.bag import bag_info, forest_typestore, iter_raw
-from forest_model.launch import NodeProcess, local_ros_env
 
-from .collector import Collector
+from .collector import record_scored_stows
 
 STOWS = 2
 
 
 def test_layout_topics_and_fields_are_recorded(ros_context, world_checkpoint, sample_test_bag,
                                                tmp_path):
-    env = local_ros_env(domain_id=int(os.environ['ROS_DOMAIN_ID']), log_dir=tmp_path / 'log')
+    rc, output = record_scored_stows(ros_context, world_checkpoint, sample_test_bag, tmp_path,
+                                     STOWS, signal.SIGTERM)
     recording = tmp_path / 'recording'
-    collector = Collector(ros_context, 'foxglove_layout_test')
-    node = NodeProcess('foresight_node', {'model_path': str(world_checkpoint), 'steps': 2,
-                                          'record_path': str(recording)},
-                       env=env, log_path=tmp_path / 'foresight.log')
-    try:
-        assert node.wait_for_log('ready', timeout=120), node.output()
-        # forest/score is volatile: wait for its publisher before the stows arrive
-        assert collector.wait_for_publishers(('forest/score',), timeout=60), node.output()
-        replay = NodeProcess('bag_replay', {'bag': str(sample_test_bag), 'rate': 2.0,
-                                            'max_events': STOWS}, env=env,
-                             log_path=tmp_path / 'replay.log')
-        # each score is recorded as it is published; SIGTERM then closes the recording
-        assert collector.spin_until(lambda: len(collector.messages['forest/score']) >= STOWS,
-                                    timeout=180), node.output()[-3000:]
-        assert replay.wait(timeout=30) == 0
-    finally:
-        collector.close()
-        assert node.stop(signal.SIGTERM) == 0, node.output()[-2000:]
-    assert (recording / 'metadata.yaml').exists(), node.output()[-2000:]   # closed cleanly
+    assert rc == 0 and (recording / 'metadata.yaml').exists(), output[-2000:]  # closed cleanly
 
     layout = load()
     recorded = bag_info(recording).topics

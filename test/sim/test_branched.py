@@ -2,12 +2,11 @@
 """Branched stows (forest sim --branches): the alternatives of one pre-stow state, in the
 simulator, in bags, in stage 1 and in the by-bin splits."""
 
+from bag_edits import write_altered
 import numpy as np
 import pytest
 
 from forest_model.bag import TOPICS, BagWriter, iter_events
-from forest_model.bag.schema import event_to_messages
-from forest_model.bag.typestore import forest_typestore
 from forest_model.errors import InvalidInputError
 from forest_model.geometry.candidates import propose_candidates
 from forest_model.sim import SimConfig, generate_events, simulate_bin
@@ -43,6 +42,7 @@ def test_branches_of_a_state_share_it_and_differ_in_the_intent(branched):
         assert first.stow_id == gid and first.branch.executed
         for e in members[1:]:
             assert e.stow_id == f'{gid}-b{e.branch.index}' and e.bin_id == first.bin_id
+            # exact: the branches of a state carry the very images rendered once before it
             assert np.array_equal(e.pre_rgb, first.pre_rgb) and e.props == first.props
             assert np.array_equal(e.induct_rgb, first.induct_rgb)
             assert e.stamp_ns == first.stamp_ns + e.branch.index * 1_000_000
@@ -64,6 +64,7 @@ def test_the_chain_goes_on_from_branch_zero():
     assert len(executed) >= 3
     for prev, nxt in zip(executed, executed[1:]):
         # the next pre-stow state is branch 0's post-stow state (label numbers aside)
+        # exact: two renders of one world state, no physics step between them
         assert np.array_equal(prev.post_labels > 0, nxt.pre_labels > 0)
     assert [e.extras['chain_step'] for e in executed] == list(range(len(executed)))
 
@@ -74,6 +75,7 @@ def test_branched_generation_is_deterministic_and_counts_every_branch():
     assert len(a) == 12
     for x, y in zip(a, b):
         assert x.stow_id == y.stow_id and x.branch == y.branch
+        # exact: one bin's simulation, the same seeds, whichever process runs it
         assert np.array_equal(x.post_labels, y.post_labels)
 
 
@@ -101,16 +103,13 @@ def test_branches_survive_the_bag_and_old_readers_ignore_nothing(branched, tmp_p
 
 
 def test_a_contradictory_branch_message_costs_only_its_event(branched, tmp_path):
-    store = forest_typestore()
-    bag = tmp_path / 'odd'
-    with BagWriter(bag) as w:
-        for i, e in enumerate(branched[:8]):
-            for topic, msgtype, msg, log_time in event_to_messages(store, e):
-                if topic == TOPICS['branch'].name and i == 1:
-                    msg.branch = 9          # beyond its count
-                if topic == TOPICS['branch'].name and i == 2:
-                    msg.group_id = ''
-                w.write_raw(topic, msgtype, store.serialize_cdr(msg, msgtype), log_time)
+    def alter(i, topic, msg):
+        if topic == TOPICS['branch'].name and i == 1:
+            msg.branch = 9          # beyond its count
+        if topic == TOPICS['branch'].name and i == 2:
+            msg.group_id = ''
+
+    bag = write_altered(tmp_path / 'odd', branched[:8], alter)
     skipped = []
     back = list(iter_events(bag, skipped=skipped))
     assert [e.stow_id for e in back] == [e.stow_id for i, e in enumerate(branched[:8])

@@ -36,10 +36,12 @@ def test_setup_and_steps_are_what_train_world_runs(tiny_run, tmp_path):
     run = setup_training(rec, seed=rec.seed)
     losses = [float(train_step(run, stows, step, rec).detach())
               for step in range(rec.world.iters)]
+    # exact: the same train_step on the same batches, seed and process as train_world's loop
     assert [loss for step, loss in res.loss_history] == [losses[0], losses[-1]]
     saved = torch.load(tmp_path / 'w.pt', weights_only=True)
     for name in ('model', 'ema'):
         state = getattr(run, name).state_dict()
+        # exact: the weights of one identical computation (the same steps, seed and process)
         assert all(torch.equal(saved[name][k], state[k]) for k in state), name
     # the batch stream continues from a resumed run's step
     resumed = setup_training(rec.with_('world', iters=6), seed=rec.seed, resume=saved)
