@@ -51,7 +51,7 @@ RUN_INPUTS = {
               '--max-stows', '--resume', '--export', '--device', '--threads', '--no-progress'},
     'eval': {'--bags', '--out', '--checkpoint', '--cache', '--protocol', '--unseen-bags',
              '--threads', '--device', '--max-events', '--dlo', '--no-dlo', '--no-multistow',
-             '--qualitative', '--json', '--value-head', '--save-ranking', '--max-states'},
+             '--qualitative', '--json', '--value-head', '--save-ranking'},
     'plan-eval': {'--out', '--policies', '--checkpoint', '--dlo', '--workers', '--threads',
                   '--no-progress', '--pod', '--value-head', '--save-ranking'},
     'demo': {'--bag', '--checkpoint', '--out', '--node-param', '--no-planner', '--domain-id',

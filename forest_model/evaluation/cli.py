@@ -72,8 +72,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     ranking.add_argument('--save-ranking', metavar='NPZ',
                          help="write each branched state's candidate features, realized and "
                               'repeated values: training data of forest train-value')
-    ranking.add_argument('--max-states', type=int, metavar='N',
-                         help='rank only the first N branched states')
     parser.add_argument('--qualitative', type=int, default=6, metavar='N',
                         help='rows per qualitative grid (default 6)')
     parser.add_argument('--json', action='store_true', help='print metrics.json to stdout')
@@ -85,8 +83,6 @@ def config_of(args: argparse.Namespace) -> EvalConfig:
         sampling = values_from(args, SamplingConfig)
     except ConfigError as exc:
         raise InvalidInputError(f'sampling: {exc}') from exc
-    if args.max_states is not None and args.max_states < 1:
-        raise InvalidInputError(f'--max-states: expected >= 1, got {args.max_states}')
     return EvalConfig(
         bags=tuple(args.bags), out=Path(args.out), checkpoint=args.checkpoint,
         cache=args.cache, protocol=args.protocol, seed=args.seed, sampling=sampling,
@@ -96,7 +92,7 @@ def config_of(args: argparse.Namespace) -> EvalConfig:
         threads=args.threads, device=args.device, max_events=args.max_events, dlo=args.dlo,
         use_dlo=not args.no_dlo, multistow=not args.no_multistow,
         qualitative=args.qualitative, value_head=args.value_head,
-        save_ranking=args.save_ranking, max_states=args.max_states)
+        save_ranking=args.save_ranking)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -95,8 +95,8 @@ def _state(members: list[StowEvent], induct_px_per_m: float, threshold: float
 
 
 def branched_states(bags: Sequence[str | Path], *, induct_px_per_m: float,
-                    induct_threshold: float = INDUCT_THRESHOLD,
-                    max_states: int | None = None) -> tuple[list[BranchedState], dict]:
+                    induct_threshold: float = INDUCT_THRESHOLD
+                    ) -> tuple[list[BranchedState], dict]:
     """The branched states of the bags (groups of >= 2 branches whose item the induct image
     shows), and counts of what was left out."""
     groups: dict[str, list[StowEvent]] = {}
@@ -116,8 +116,6 @@ def branched_states(bags: Sequence[str | Path], *, induct_px_per_m: float,
             states.append(_state(members, induct_px_per_m, induct_threshold))
         except InvalidInputError:
             unread += 1
-        if max_states is not None and len(states) >= max_states:
-            break
     return states, {'groups': len(groups), 'states': len(states),
                     'fewer_than_two_branches': single, 'item_not_read': unread}
 

@@ -98,9 +98,6 @@ class EvalConfig:
     use_dlo: bool = True
     multistow: bool = True
     qualitative: int = 6
-    #: score ranking on the bags' branched stows (when they hold any): evaluation/ranking.py
-    ranking: bool = True
-    max_states: int | None = None
     #: a value head (online.pod_value format) ranked beside FOREST's score ('forest_value')
     value_head: str | None = None
     #: write the value head's training data of the branched states here (NPZ)
@@ -200,11 +197,10 @@ def _multistow(cfg: EvalConfig, scored: Scored, methods: _Methods,
 
 def _ranking(cfg: EvalConfig, model: WorldModel | None, stage1: Stage1Config) -> dict | None:
     """Ranking of the alternatives of each branched state (None when the bags hold none)."""
-    if not cfg.ranking or not has_branches(cfg.bags):
+    if not has_branches(cfg.bags):
         return None
     states, counts = branched_states(cfg.bags, induct_px_per_m=induct_px_per_m(stage1),
-                                     induct_threshold=cfg.induct_threshold,
-                                     max_states=cfg.max_states)
+                                     induct_threshold=cfg.induct_threshold)
     dlo_path = _dlo_path(cfg)
     dlo = DloPredictor.load(dlo_path) if dlo_path is not None else None
     if (cfg.value_head or cfg.save_ranking) and model is None:
