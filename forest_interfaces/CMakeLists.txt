@@ -20,6 +20,7 @@ set(msg_files
   "msg/BinState.msg"
   "msg/PodStow.msg"
   "msg/StowBranch.msg"
+  "msg/ItemDimensions.msg"
 )
 set(srv_files
   "srv/PredictStow.srv"

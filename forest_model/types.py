@@ -16,6 +16,7 @@ from forest_model.errors import InvalidInputError
 __all__ = [
     'Box',
     'GroundTruth',
+    'ItemDimensions',
     'ItemProps',
     'NS_PER_S',
     'PROPERTY_NAMES',
@@ -23,6 +24,7 @@ __all__ = [
     'StowEvent',
     'StowIntent',
     'StowMode',
+    'check_dimensions',
     'ns_to_sec_nanosec',
     'stamp_to_ns',
     'validate_box',
@@ -96,6 +98,61 @@ class ItemProps:
         if len(bits) != 6:
             raise InvalidInputError(f'item properties: expected 6 values, got {len(bits)}')
         return cls(**{n: bool(b) for n, b in zip(PROPERTY_NAMES, bits)})
+
+
+#: Catalogue dimensions beyond these are refused as absurd (a bag or message error, not an
+#: item): an edge longer than MAX_EDGE_M, a weight above MAX_WEIGHT_KG.
+MAX_EDGE_M = 3.0
+MAX_WEIGHT_KG = 500.0
+
+
+@dataclass(frozen=True)
+class ItemDimensions:
+    """Catalogue dimensions of an item (optional, noisy): the three edges of its bounding box
+    in no particular order (m) and its weight (kg). NaN: not known (a catalogue gap)."""
+
+    edges_m: tuple[float, float, float] = (math.nan, math.nan, math.nan)
+    weight_kg: float = math.nan
+
+    @property
+    def has_edges(self) -> bool:
+        return all(math.isfinite(e) for e in self.edges_m)
+
+    def as_message_fields(self) -> dict[str, float]:
+        """length_m, width_m, height_m, weight_kg of ItemDimensions.msg (0: not known)."""
+        def zero(v: float) -> float:
+            return float(v) if math.isfinite(v) else 0.0
+        return {'length_m': zero(self.edges_m[0]), 'width_m': zero(self.edges_m[1]),
+                'height_m': zero(self.edges_m[2]), 'weight_kg': zero(self.weight_kg)}
+
+
+def check_dimensions(length_m: float, width_m: float, height_m: float, weight_kg: float,
+                     field: str = 'dimensions') -> ItemDimensions | None:
+    """The ItemDimensions of ItemDimensions.msg's four numbers, where 0 means not known.
+
+    :returns: None when nothing is known; edges only when all three are given.
+    :raises InvalidInputError: naming the field: a non-finite, negative or absurd value
+        (MAX_EDGE_M, MAX_WEIGHT_KG), or one or two edges of three.
+    """
+    values = {'length_m': length_m, 'width_m': width_m, 'height_m': height_m,
+              'weight_kg': weight_kg}
+    for name, value in values.items():
+        v = float(value)
+        if not math.isfinite(v) or v < 0:
+            raise InvalidInputError(f'{field}.{name}: expected a size >= 0 (0: not known), got '
+                                    f'{value}')
+        limit = MAX_WEIGHT_KG if name == 'weight_kg' else MAX_EDGE_M
+        if v > limit:
+            raise InvalidInputError(f'{field}.{name}: {v:g} is not a plausible item size (at '
+                                    f'most {limit:g})')
+    edges = tuple(float(values[n]) for n in ('length_m', 'width_m', 'height_m'))
+    known = sum(e > 0 for e in edges)
+    if known not in (0, 3):
+        raise InvalidInputError(f'{field}: {known} of 3 edges given (give all three or none)')
+    weight = float(weight_kg) if float(weight_kg) > 0 else math.nan
+    if not known and math.isnan(weight):
+        return None
+    return ItemDimensions(edges if known else (math.nan,) * 3, weight)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)
@@ -194,6 +251,11 @@ class StowEvent:
     extras: dict = field(default_factory=dict)
     #: None for an ordinary stow; set on every branch of a branched bag.
     branch: StowBranch | None = None
+    #: The induct station's side camera (optional): the face that will face the bin camera,
+    #: at the induct camera's scale; None where the cell has none.
+    induct_side_rgb: np.ndarray | None = None
+    #: The item's catalogue dimensions (optional); None where the catalogue has none.
+    dimensions: ItemDimensions | None = None
 
     @property
     def dlo_m(self) -> float:

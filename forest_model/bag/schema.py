@@ -13,10 +13,12 @@ from forest_model.errors import BagFormatError, InvalidInputError
 from forest_model.types import (
     PROPERTY_NAMES,
     GroundTruth,
+    ItemDimensions,
     ItemProps,
     StowBranch,
     StowEvent,
     StowIntent,
+    check_dimensions,
     ns_to_sec_nanosec,
     stamp_to_ns,
 )
@@ -26,6 +28,8 @@ __all__ = [
     'EVENT_TOPICS',
     'MEASUREMENT_TOPICS',
     'INDUCT_FRAME',
+    'INDUCT_SIDE_FRAME',
+    'OPTIONAL_TOPICS',
     'POST_PHASE_TOPICS',
     'PRE_PHASE_TOPICS',
     'STOW_DURATION_NS',
@@ -35,6 +39,7 @@ __all__ = [
     'Topic',
     'event_from_messages',
     'event_to_messages',
+    'dimensions_from_msg',
     'image_from_msg',
     'image_to_msg',
     'pod_stow_from_message',
@@ -46,6 +51,7 @@ __all__ = [
 STOW_DURATION_NS = 10_000_000_000
 BIN_FRAME = 'bin_camera'
 INDUCT_FRAME = 'induct_camera'
+INDUCT_SIDE_FRAME = 'induct_side_camera'
 
 _IMAGE = 'sensor_msgs/msg/Image'
 
@@ -59,15 +65,22 @@ class Topic:
     post_phase: bool
     #: a part of a stow event (iter_events); False: a topic of its own (pod stows)
     event: bool = True
+    #: a part that a cell may not have (the induct station's side camera, catalogue
+    #: dimensions): an event reads without it, and a replay waits for nobody on it.
+    optional: bool = False
 
 
-#: The contract (bags/README.md): key -> topic. '/pod/stow' and '/stow/branch' are optional:
-#: a bag without them reads as before; '/pod/stow' messages are no part of any stow event.
+#: The contract (bags/README.md): key -> topic. '/pod/stow', '/stow/branch' and the induct
+#: station's optional parts may be absent: a bag without them reads as before; '/pod/stow'
+#: messages are no part of any stow event.
 TOPICS: dict[str, Topic] = {
     'context': Topic('/stow/context', 'forest_interfaces/msg/StowContext', False),
     'pre_image': Topic('/stow/pre/image', _IMAGE, False),
     'pre_masks': Topic('/stow/pre/masks', _IMAGE, False),
     'induct_image': Topic('/stow/induct/image', _IMAGE, False),
+    'induct_side_image': Topic('/stow/induct/side_image', _IMAGE, False, optional=True),
+    'dimensions': Topic('/stow/induct/dimensions', 'forest_interfaces/msg/ItemDimensions',
+                        False, optional=True),
     'post_image': Topic('/stow/post/image', _IMAGE, True),
     'post_masks': Topic('/stow/post/masks', _IMAGE, True),
     'outcome': Topic('/stow/outcome', 'forest_interfaces/msg/StowOutcome', True),
@@ -78,6 +91,8 @@ TOPICS: dict[str, Topic] = {
 #: the topics of a stow event.
 EVENT_TOPICS = tuple(t.name for t in TOPICS.values() if t.event)
 PRE_PHASE_TOPICS = tuple(t.name for t in TOPICS.values() if t.event and not t.post_phase)
+#: the parts of an event a cell may not have.
+OPTIONAL_TOPICS = tuple(t.name for t in TOPICS.values() if t.optional)
 POST_PHASE_TOPICS = tuple(t.name for t in TOPICS.values() if t.post_phase)
 #: Measurement data of simulator bags (the true identities, where a branch stands among its
 #: state's alternatives): no node subscribes to them, so a replay waits for nobody there.
@@ -141,6 +156,13 @@ def event_to_messages(store: Any, event: StowEvent, *,
         out.append(('pre_masks', image_to_msg(store, event.pre_labels, stamp, BIN_FRAME), stamp))
     out.append(('induct_image', image_to_msg(store, event.induct_rgb, stamp, INDUCT_FRAME),
                 stamp))
+    if event.induct_side_rgb is not None:
+        out.append(('induct_side_image', image_to_msg(store, event.induct_side_rgb, stamp,
+                                                      INDUCT_SIDE_FRAME), stamp))
+    if event.dimensions is not None:
+        out.append(('dimensions', t['forest_interfaces/msg/ItemDimensions'](
+            header=_header(store, stamp, INDUCT_FRAME), stow_id=event.stow_id,
+            **event.dimensions.as_message_fields()), stamp))
     post = stamp + duration_ns
     if event.post_rgb is not None:
         out.append(('post_image', image_to_msg(store, event.post_rgb, stamp, BIN_FRAME), post))
@@ -169,6 +191,8 @@ def event_from_messages(msgs: dict[str, Any]) -> StowEvent:
     """Build a StowEvent from topic -> deserialized message of one stamp.
 
     Requires context, pre image and induct image; post-phase fields are None when missing.
+    An unusable optional part (a side image that does not decode, implausible dimensions)
+    costs only that part: it is left out and ``extras['dropped']`` names why.
     """
     by_key = {_KEY_OF[k]: v for k, v in msgs.items() if k in _KEY_OF}
     for key in ('context', 'pre_image', 'induct_image'):
@@ -189,6 +213,10 @@ def event_from_messages(msgs: dict[str, Any]) -> StowEvent:
     gt = None if gt_msg is None else GroundTruth(
         post_label_of_pre=np.asarray(gt_msg.post_label_of_pre, dtype=np.uint16).copy(),
         new_item_post_label=int(gt_msg.new_item_post_label))
+    dropped: list[str] = []
+    side = _optional(dropped, lambda: img('induct_side_image'))
+    dims = _optional(dropped, lambda: dimensions_from_msg(by_key['dimensions'])
+                     if 'dimensions' in by_key else None)
     return StowEvent(
         stow_id=ctx.stow_id, bin_id=ctx.bin_id, stamp_ns=stamp_of(ctx), intent=intent,
         props=props, bin_width_m=float(ctx.bin_width_m), bin_height_m=float(ctx.bin_height_m),
@@ -197,7 +225,23 @@ def event_from_messages(msgs: dict[str, Any]) -> StowEvent:
         success=bool(outcome.success) if outcome is not None else True,
         lo_before_m=float(outcome.lo_before_m) if outcome is not None else float('nan'),
         lo_after_m=float(outcome.lo_after_m) if outcome is not None else float('nan'),
-        ground_truth=gt, branch=_branch(by_key.get('branch'), ctx.stow_id))
+        ground_truth=gt, branch=_branch(by_key.get('branch'), ctx.stow_id),
+        induct_side_rgb=side, dimensions=dims, extras={'dropped': dropped} if dropped else {})
+
+
+def _optional(dropped: list[str], read):
+    try:
+        return read()
+    except (BagFormatError, InvalidInputError) as exc:
+        dropped.append(str(exc))
+        return None
+
+
+def dimensions_from_msg(msg: Any) -> ItemDimensions | None:
+    """The ItemDimensions of an ItemDimensions message (None: nothing known);
+    InvalidInputError naming the field of an implausible one."""
+    return check_dimensions(msg.length_m, msg.width_m, msg.height_m, msg.weight_kg,
+                            TOPICS['dimensions'].name)
 
 
 def _branch(msg: Any, stow_id: str) -> StowBranch | None:

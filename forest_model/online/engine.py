@@ -32,15 +32,15 @@ from forest_model.stage1.build import (
     induct_px_per_m,
     match_post_to_pre,
     prepare_pre_state,
+    read_station,
 )
 from forest_model.stage1.canonical import (
     INDUCT_THRESHOLD,
     check_item_fits,
     item_from_mask,
-    item_mask_from_induct,
 )
 from forest_model.stage1.filtering import Rejection
-from forest_model.types import ItemProps, StowIntent
+from forest_model.types import ItemDimensions, ItemProps, StowIntent
 from forest_model.world.model import WorldModel
 from forest_model.world.sampling import SamplingConfig
 
@@ -72,7 +72,10 @@ class StowQuery:
     :param pre_labels: (H, W) label map of the pre-stow items (0 = background); slot k >= 1
         of every prediction is the item with the k-th smallest label id.
     :param item_mask: optional (h, w) bool silhouette of the item at the induct image scale;
-        when None the item is segmented from ``induct_rgb``.
+        when None the item is read from the induct station (stage1.build.read_station):
+        ``side_rgb``, the side camera's view of the face the bin will see, where the cell has
+        one; else ``induct_rgb`` (the top view), with ``dimensions`` where the catalogue has
+        them.
     """
 
     stow_id: str
@@ -83,6 +86,8 @@ class StowQuery:
     bin_width_m: float
     bin_height_m: float
     item_mask: np.ndarray | None = None
+    side_rgb: np.ndarray | None = None
+    dimensions: ItemDimensions | None = None
 
 
 @dataclass
@@ -102,6 +107,10 @@ class Foresight:
     latency_ms: float
     steps: int
     samples: int
+    #: where the new item was read from (stage1.canonical.ITEM_SOURCES, or 'item_mask'), and
+    #: why a better view of the station was not used.
+    item_source: str = 'top'
+    item_warnings: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -118,6 +127,8 @@ class _Prepared:
     pre_slots: np.ndarray   # (S, R, R) bool
     pre_rgb: np.ndarray     # (R, R, 3) uint8
     item: np.ndarray        # (R, R) bool canonical item
+    source: str = 'top'
+    warnings: tuple[str, ...] = ()
 
 
 class ForesightEngine:
@@ -145,18 +156,21 @@ class ForesightEngine:
     def load(cls, model_path: str | os.PathLike, *,
              dlo_path: str | os.PathLike | None = None, device: str = 'cpu',
              threads: int = 0, induct_px_per_m: float | None = None,
-             induct_threshold: float = INDUCT_THRESHOLD,
+             induct_threshold: float = INDUCT_THRESHOLD, item_views: str | None = None,
              precision: str = 'fp32') -> ForesightEngine:
         """Load the world model (and the DLO predictor when dlo_path names a file).
 
         :param induct_px_per_m: the induct camera's scale; None: the simulator's.
         :param induct_threshold: item/tray colour distance of the induct segmentation.
+        :param item_views: what of the station is read (Stage1Config.item_views); None: the
+            default.
         :param precision: the world model's arithmetic (world/precision.py).
         """
         model = WorldModel.load(model_path, device=device, precision=precision)
         dlo = DloPredictor.load(dlo_path, device=device) if dlo_path else None
         stage1 = Stage1Config(resolution=model.resolution, induct_px_per_m=induct_px_per_m,
-                              induct_threshold=induct_threshold)
+                              induct_threshold=induct_threshold,
+                              **({} if item_views is None else {'item_views': item_views}))
         return cls(model, dlo, stage1=stage1, device=device, threads=threads)
 
     def threads_for(self, candidate_samples: int) -> int:
@@ -212,13 +226,14 @@ class ForesightEngine:
         if query.item_mask is not None:
             mask = np.asarray(query.item_mask, dtype=bool)
             check_item_fits(mask, px_per_m, query.bin_width_m, query.bin_height_m, 'item_mask')
-            item = item_from_mask(mask, **size)
-        elif query.induct_rgb is not None:     # the one reading of an induct image (stage 1)
-            item = item_mask_from_induct(np.asarray(query.induct_rgb), **size,
-                                         threshold=self.stage1.induct_threshold)
-        else:
+            return _Prepared(pre_slots, pre_rgb, item_from_mask(mask, **size), 'item_mask')
+        if query.induct_rgb is None:
             raise InvalidInputError('induct_image: neither an induct image nor an item mask')
-        return _Prepared(pre_slots, pre_rgb, item)
+        station = read_station(    # the one reading of the induct station (stage 1)
+            np.asarray(query.induct_rgb),
+            None if query.side_rgb is None else np.asarray(query.side_rgb), query.dimensions,
+            self.stage1, bin_width_m=query.bin_width_m, bin_height_m=query.bin_height_m)
+        return _Prepared(pre_slots, pre_rgb, station.mask, station.source, station.warnings)
 
     # -- prediction --------------------------------------------------------------------------
     def predict(self, query: StowQuery, intents: Sequence[StowIntent], *,
@@ -324,7 +339,8 @@ class ForesightEngine:
                 new_item_probability=new_prob, slots_model=post,
                 pre_slots_model=prep.pre_slots, item_model=prep.item, dlo_m=float(dlo),
                 dlo_geometric_m=float(geo), confidence=confidence,
-                latency_ms=latency_ms, steps=steps, samples=samples))
+                latency_ms=latency_ms, steps=steps, samples=samples, item_source=prep.source,
+                item_warnings=prep.warnings))
         return results
 
     # -- self-scoring ------------------------------------------------------------------------

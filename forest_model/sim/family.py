@@ -74,6 +74,9 @@ class CellSetting:
     induct_px_per_m: float = INDUCT_PX_PER_M  # stage 1's default
     tray_rgb: tuple[int, int, int] = (40, 170, 60)
     induct_noise: float = 1.0
+    # The induct station's side camera: in this frontal-plane world it sees what the induct
+    # camera sees (sim.pymunk.engine).
+    side_camera: bool = True
 
     def to_dict(self) -> dict:
         """Plain data (lists for tuples)."""

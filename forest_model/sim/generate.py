@@ -21,6 +21,7 @@ from forest_model.sim.family import draw_cell, family
 from forest_model.sim.planner import plan_intent
 from forest_model.sim.protocol import Engine
 from forest_model.sim.pymunk.world import PhysicsConfig
+from forest_model.sim.station import station_rng
 from forest_model.stage1.build import prepare_pre_state
 from forest_model.stage1.canonical import item_mask_from_induct
 from forest_model.types import GroundTruth, StowBranch, StowEvent, StowIntent
@@ -111,8 +112,9 @@ def _run_chain(eng: Engine, world, cell, rng: np.random.Generator, seed: int, bi
         pre_rgb, pre_labels, pre_of = eng.render_bin(world, config.height_px, rng, textures,
                                                      cell)
         induct = eng.render_induct(world, spec, rng, cell)
-
-        pre = (pre_rgb, pre_labels, pre_of, induct)
+        side, dims = eng.render_station(world, spec, induct, station_rng(seed, bin_index, step),
+                                        cell)
+        pre = (pre_rgb, pre_labels, pre_of, induct, side, dims)
         stow_id = f'stow-{seed}-{bin_index:06d}-{step}'
         if branch is not None and step == branch[0]:
             snap = world.snapshot()
@@ -147,7 +149,7 @@ def _counterfactuals(pre: tuple, world, cell, k: int, rng: np.random.Generator
     replacement: proposed from the rendered pre-stow masks and the induct image as
     planner_node does (``geometry.candidates.propose_candidates`` on the 64 x 64 grid; in a
     gap just wide enough its left- and right-aligned boxes coincide)."""
-    pre_rgb, pre_labels, _, induct = pre
+    pre_rgb, pre_labels, _, induct, _, _ = pre
     try:
         item = item_mask_from_induct(induct, induct_px_per_m=cell.induct_px_per_m,
                                      bin_width_m=world.bin.width_m,
@@ -201,7 +203,7 @@ def _stow(eng: Engine, world, spec, intent, pre: tuple, rng: np.random.Generator
           textures: dict, config: SimConfig, cell, stow_id: str, bin_id: str,
           stamp: int, step: int) -> StowEvent:
     """Execute one stow in ``world`` and render its post-stow state into a StowEvent."""
-    pre_rgb, pre_labels, pre_of, induct = pre
+    pre_rgb, pre_labels, pre_of, induct, side, dims = pre
     bin_spec = world.bin
     outcome, item = world.execute(intent, spec, rng)
     post_rgb, post_labels, post_of = eng.render_bin(world, config.height_px, rng, textures,
@@ -221,7 +223,8 @@ def _stow(eng: Engine, world, spec, intent, pre: tuple, rng: np.random.Generator
         lo_after_m=float(np.float32(outcome.lo_after_m)), ground_truth=gt,
         extras={'phenomena': phen, 'moved': outcome.moved, 'reason': outcome.reason,
                 'kind': spec.kind, 'chain_step': step, 'family': config.family,
-                'engine': config.engine})
+                'engine': config.engine},
+        induct_side_rgb=side, dimensions=dims)
 
 
 def generate_events(n_events: int, seed: int, *, config: SimConfig = SimConfig(),
@@ -273,7 +276,7 @@ def write_events(out: str | os.PathLike, n_events: int, seed: int, config: SimCo
             writer.write_event(ev)
             if armbench_dir is not None:
                 write_stow_dir(ev, armbench_dir)
-            ev.pre_rgb = ev.post_rgb = ev.induct_rgb = None  # keep only the flags in memory
+            ev.pre_rgb = ev.post_rgb = ev.induct_rgb = ev.induct_side_rgb = None  # the flags
             ev.pre_labels = ev.post_labels = None
             summary.append(ev)
     return summary

@@ -67,6 +67,9 @@ class Engine:
         labels (H, W) uint16, item uid -> label of the visible items).
     :param render_induct: (world, spec, rng, cell) -> induct rgb (h, w, 3) uint8.
     :param close: (world): releases what the world holds (a physics client).
+    :param render_station: (world, spec, induct_rgb, rng, cell) -> (side rgb (h, w, 3) uint8
+        or None, ItemDimensions or None): the induct station's optional parts, drawn from
+        ``rng`` alone (sim.station.station_rng).
     """
 
     name: str
@@ -77,3 +80,5 @@ class Engine:
     render_bin: Callable[..., tuple[np.ndarray, np.ndarray, dict[int, int]]]
     render_induct: Callable[..., np.ndarray]
     close: Callable[[World], None] = lambda world: None
+    render_station: Callable[..., tuple[Any, Any]] = lambda world, spec, induct, rng, cell: (
+        None, None)

@@ -14,8 +14,10 @@ from forest_model.settings import check, setting
 from forest_model.stage1.canonical import (
     INDUCT_PX_PER_M,
     INDUCT_THRESHOLD,
+    ITEM_VIEWS,
+    StationItem,
     canonicalize_item,
-    item_from_induct,
+    item_from_station,
     slot_states,
 )
 from forest_model.stage1.embed import Embedder, make_embedder
@@ -40,7 +42,7 @@ from forest_model.stage1.masks import (
 )
 from forest_model.stage1.matching import MatchConfig, MatchResult, box_centres, match_items
 from forest_model.stage1.sample import Sample
-from forest_model.types import StowEvent, StowIntent
+from forest_model.types import ItemDimensions, StowEvent, StowIntent
 
 __all__ = [
     'SlotMatch',
@@ -49,6 +51,7 @@ __all__ = [
     'induct_px_per_m',
     'match_post_to_pre',
     'prepare_pre_state',
+    'read_station',
     'resize_rgb',
 ]
 
@@ -75,6 +78,11 @@ class Stage1Config:
         INDUCT_THRESHOLD, 'item/tray colour distance (CIE Lab) above which an induct pixel is '
         "the item's; the tray colour is measured on the image border", low=0.0, high=200.0,
         low_open=True, high_open=True, metavar='LAB')
+    item_views: str = setting(
+        'side+dimensions', "what of the induct station the new item is read from, beside the "
+        "top view: 'side' the side camera's view of the face the bin will see, when a stow "
+        "has one; 'dimensions' the catalogue's edges (the top view's face estimate, where "
+        "there is no side view); 'top' neither", choices=ITEM_VIEWS, metavar='VIEWS')
 
     def __post_init__(self):
         if not 8 <= int(self.resolution) <= 1024:
@@ -102,6 +110,20 @@ class SlotMatch:
     match: MatchResult
     pre_ids: np.ndarray  # (N_pre,) pre-stow label ids, slot k = pre_ids[k - 1]
     post_ids: np.ndarray  # (N_post,) post-stow label ids indexed by match
+
+
+def read_station(induct_rgb: np.ndarray, side_rgb: np.ndarray | None,
+                 dimensions: ItemDimensions | None, config: Stage1Config, *,
+                 bin_width_m: float, bin_height_m: float) -> StationItem:
+    """The new item of one stow as the config reads the induct station (item_from_station
+    with the config's scale, threshold and item_views): stage 1, foresight_node, planner_node,
+    plan-eval and the ranking all read it here."""
+    return item_from_station(
+        induct_rgb, side_rgb=side_rgb if 'side' in config.item_views else None,
+        dimensions=dimensions, use_dimensions='dimensions' in config.item_views,
+        induct_px_per_m=induct_px_per_m(config), bin_width_m=bin_width_m,
+        bin_height_m=bin_height_m, resolution=config.resolution,
+        threshold=config.induct_threshold)
 
 
 def induct_px_per_m(config: Stage1Config) -> float:
@@ -204,12 +226,11 @@ def build_sample(event: StowEvent, config: Stage1Config = Stage1Config(), *,
                               event.intent, config, embedder=embedder)
     if isinstance(slots, Rejection):
         return tag(slots)
-    r = config.resolution
     try:
-        induct_item, induct = item_from_induct(
-            event.induct_rgb, induct_px_per_m=induct_px_per_m(config),
-            bin_width_m=event.bin_width_m, bin_height_m=event.bin_height_m, resolution=r,
-            threshold=config.induct_threshold)
+        station = read_station(event.induct_rgb, event.induct_side_rgb, event.dimensions,
+                               config, bin_width_m=event.bin_width_m,
+                               bin_height_m=event.bin_height_m)
+        induct_item, induct = station.mask, station.rgb
     except InvalidInputError as exc:
         return tag(Rejection(RejectReason.BAD_INDUCT, str(exc)))
     intent = coerce_intent(event.intent)

@@ -3,14 +3,21 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
 from forest_model.errors import InvalidInputError
+from forest_model.types import ItemDimensions
 
 __all__ = [
     'INDUCT_PX_PER_M',
     'INDUCT_THRESHOLD',
+    'ITEM_SOURCES',
+    'ITEM_VIEWS',
+    'StationItem',
     'canonical_affine',
     'canonicalize_item',
     'canonicalize_rgb',
@@ -18,9 +25,12 @@ __all__ = [
     'check_item_fits',
     'item_from_induct',
     'item_from_mask',
+    'item_from_station',
+    'face_from_top',
     'item_mask_from_induct',
     'segment_induct',
     'slot_states',
+    'station_item_mask',
 ]
 
 #: Below this eigenvalue ratio the principal axis is ill-defined (disc, square); the
@@ -257,11 +267,9 @@ def item_from_induct(induct_rgb: np.ndarray, *, induct_px_per_m: float, bin_widt
     _check_scales(induct_px_per_m, bin_width_m, bin_height_m)
     mask = check_induct(induct_rgb, threshold)
     check_item_fits(mask, induct_px_per_m, bin_width_m, bin_height_m, 'induct_image')
-    small, size = _scaled_item(mask, induct_px_per_m=induct_px_per_m,
-                               bin_width_m=bin_width_m, bin_height_m=bin_height_m,
-                               resolution=resolution)
-    rgb = cv2.resize(np.asarray(induct_rgb), size, interpolation=cv2.INTER_AREA)
-    return _canonical_pair(rgb, small, int(resolution))
+    return _item_pair(mask, induct_rgb, induct_px_per_m=induct_px_per_m,
+                      bin_width_m=bin_width_m, bin_height_m=bin_height_m,
+                      resolution=resolution)
 
 
 def item_mask_from_induct(induct_rgb: np.ndarray, *, induct_px_per_m: float,
@@ -272,3 +280,109 @@ def item_mask_from_induct(induct_rgb: np.ndarray, *, induct_px_per_m: float,
                                bin_width_m=bin_width_m, bin_height_m=bin_height_m,
                                resolution=resolution, threshold=threshold)
     return mask
+
+
+#: Where the new item's canonical mask came from: the side camera's view of the face the bin
+#: will see; the top view with its catalogue height (face_from_top); the top view alone.
+ITEM_SOURCES = ('side', 'top+dimensions', 'top')
+#: Stage1Config.item_views: what of the station is read beside the top view.
+ITEM_VIEWS = ('side+dimensions', 'side', 'dimensions', 'top')
+
+
+@dataclass(frozen=True)
+class StationItem:
+    """The new item as the induct station shows it: canonical (R, R) mask and (R, R, 3) RGB,
+    the view it came from (ITEM_SOURCES) and why a better view was not used."""
+
+    mask: np.ndarray
+    rgb: np.ndarray
+    source: str
+    warnings: tuple[str, ...] = ()
+
+
+def face_from_top(top_mask: np.ndarray, top_rgb: np.ndarray, edges_m: Sequence[float],
+                  px_per_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """An estimate of the face the bin camera will see, from the top view and the catalogue
+    edges: the top view's width (image x, the bin's width axis) by the catalogue edge that
+    the top view does not show (of the three, the one left after the two closest to the top
+    view's width and depth are matched to them).
+
+    :returns: the (h, w) bool face (its bounding rectangle) and the top view's pixels
+        resized to it, at the induct scale.
+    """
+    ys, xs = np.nonzero(top_mask)
+    if xs.size == 0:
+        raise InvalidInputError('induct_image: no item')
+    x0, x1, y0, y1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
+    seen = ((x1 - x0) / px_per_m, (y1 - y0) / px_per_m)                 # width, depth (m)
+    edges = [float(e) for e in edges_m]
+    # The assignment of two of the three edges to (width, depth) with the least relative
+    # error leaves the height.
+    best, height = np.inf, edges[0]
+    for k in range(3):
+        rest = [e for i, e in enumerate(edges) if i != k]
+        for a, b in ((rest[0], rest[1]), (rest[1], rest[0])):
+            err = abs(np.log(a / seen[0])) + abs(np.log(b / seen[1]))
+            if err < best:
+                best, height = err, edges[k]
+    h_px = max(1, int(round(height * px_per_m)))
+    face = np.ones((h_px, x1 - x0), dtype=bool)
+    rgb = cv2.resize(np.ascontiguousarray(top_rgb[y0:y1, x0:x1]), (int(x1 - x0), h_px),
+                     interpolation=cv2.INTER_AREA)
+    return face, rgb
+
+
+def item_from_station(induct_rgb: np.ndarray, *, side_rgb: np.ndarray | None = None,
+                      dimensions: ItemDimensions | None = None, use_dimensions: bool = True,
+                      induct_px_per_m: float, bin_width_m: float, bin_height_m: float,
+                      resolution: int, threshold: float = INDUCT_THRESHOLD) -> StationItem:
+    """The new item exactly as foresight_node, planner_node, plan-eval and stage 1 read it
+    from the induct station: the side view when there is one and it shows an item; else,
+    with catalogue edges (and ``use_dimensions``), the top view's face estimate
+    (face_from_top); else the top view (item_from_induct). Both cameras share the induct
+    scale ``induct_px_per_m``.
+
+    A side view that shows no plausible item, or an item that fits the bin in no orientation,
+    is passed over with a warning; the top view must be readable.
+
+    :raises InvalidInputError: naming what is wrong with the top view or the sizes.
+    """
+    size = dict(induct_px_per_m=induct_px_per_m, bin_width_m=bin_width_m,
+                bin_height_m=bin_height_m, resolution=resolution)
+    warnings: list[str] = []
+    if side_rgb is not None:
+        try:
+            mask = check_induct(side_rgb, threshold)
+            check_item_fits(mask, induct_px_per_m, bin_width_m, bin_height_m,
+                            'induct_side_image')
+            return StationItem(*_item_pair(mask, side_rgb, **size), source='side')
+        except InvalidInputError as exc:
+            warnings.append(f'{exc}; the top view is used')
+    _check_scales(induct_px_per_m, bin_width_m, bin_height_m)
+    top = check_induct(induct_rgb, threshold)
+    check_item_fits(top, induct_px_per_m, bin_width_m, bin_height_m, 'induct_image')
+    if use_dimensions and dimensions is not None and dimensions.has_edges:
+        face, rgb = face_from_top(top, np.asarray(induct_rgb), dimensions.edges_m,
+                                  induct_px_per_m)
+        try:
+            check_item_fits(face, induct_px_per_m, bin_width_m, bin_height_m, 'dimensions')
+            return StationItem(*_item_pair(face, rgb, **size), source='top+dimensions',
+                               warnings=tuple(warnings))
+        except InvalidInputError as exc:
+            warnings.append(f'{exc}; the top view is used')
+    return StationItem(*_item_pair(top, induct_rgb, **size), source='top',
+                       warnings=tuple(warnings))
+
+
+def _item_pair(mask: np.ndarray, rgb: np.ndarray, *, induct_px_per_m: float,
+               bin_width_m: float, bin_height_m: float, resolution: int
+               ) -> tuple[np.ndarray, np.ndarray]:
+    small, size = _scaled_item(mask, induct_px_per_m=induct_px_per_m, bin_width_m=bin_width_m,
+                               bin_height_m=bin_height_m, resolution=resolution)
+    small_rgb = cv2.resize(np.asarray(rgb), size, interpolation=cv2.INTER_AREA)
+    return _canonical_pair(small_rgb, small, int(resolution))
+
+
+def station_item_mask(induct_rgb: np.ndarray, **kwargs) -> np.ndarray:
+    """The canonical (R, R) bool mask of item_from_station (online, no post mask)."""
+    return item_from_station(induct_rgb, **kwargs).mask

@@ -12,9 +12,9 @@ from forest_model.stage1.build import Stage1Config
 __all__ = ['INDUCT_SETTINGS', 'add_induct_arguments']
 
 #: the Stage1Config settings of a cell's induct camera.
-INDUCT_SETTINGS = ('induct_px_per_m', 'induct_threshold')
+INDUCT_SETTINGS = ('induct_px_per_m', 'induct_threshold', 'item_views')
 
 
 def add_induct_arguments(parser: argparse.ArgumentParser) -> None:
-    """--induct-px-per-m and --induct-threshold (Stage1Config)."""
+    """--induct-px-per-m, --induct-threshold and --item-views (Stage1Config)."""
     add_arguments(parser, Stage1Config, INDUCT_SETTINGS)

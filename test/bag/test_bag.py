@@ -27,9 +27,12 @@ def _same(a, b):
     for f in ('stow_id', 'bin_id', 'stamp_ns', 'intent', 'props', 'bin_width_m',
               'bin_height_m', 'success', 'lo_before_m', 'lo_after_m'):
         assert getattr(a, f) == getattr(b, f), f
-    for f in ('pre_rgb', 'post_rgb', 'induct_rgb', 'pre_labels', 'post_labels'):
+    for f in ('pre_rgb', 'post_rgb', 'induct_rgb', 'pre_labels', 'post_labels',
+              'induct_side_rgb'):
         x, y = getattr(a, f), getattr(b, f)
-        assert x.dtype == y.dtype and np.array_equal(x, y), f
+        assert (x is None) == (y is None), f
+        assert x is None or (x.dtype == y.dtype and np.array_equal(x, y)), f
+    assert a.dimensions == b.dimensions  # exact: float32 values written and read back
     assert np.array_equal(a.ground_truth.post_label_of_pre, b.ground_truth.post_label_of_pre)
     assert a.ground_truth.new_item_post_label == b.ground_truth.new_item_post_label
 
@@ -44,8 +47,10 @@ def test_round_trip(events, tmp_path):
         _same(a, b)
     info = bag_info(tmp_path / 'b')
     assert info.events == len(events) and not info.recovered
-    # /stow/branch is written only for branched stows (forest sim --branches)
-    assert set(info.topics) == {t.name for t in TOPICS.values() if t.event} - {'/stow/branch'}
+    # /stow/branch is written only for branched stows (forest sim --branches); the pymunk
+    # world's items have no catalogue record (no depth)
+    assert set(info.topics) == {t.name for t in TOPICS.values() if t.event} - {
+        '/stow/branch', '/stow/induct/dimensions'}
     times = [t for *_, t in iter_raw(tmp_path / 'b')]
     assert times == sorted(times)
 

@@ -82,6 +82,12 @@ class BulletCell:
     induct_px_per_m: float = INDUCT_PX_PER_M
     tray_rgb: tuple[int, int, int] = (40, 110, 150)
     induct_noise: float = 1.0
+    # The induct station's optional parts: a side camera (the face the bin camera will see,
+    # at the induct scale) and the catalogue's dimensions (relative error sigma of each
+    # edge, twice that of the weight; the share of items without a record).
+    side_camera: bool = True
+    dims_noise: float = 0.05
+    dims_missing: float = 0.2
 
     @property
     def kinds(self) -> dict[str, float]:
@@ -164,7 +170,14 @@ UNSEEN_DISJOINT = ('size_scale', 'friction_scale', 'density_scale', 'soft_stiffn
                    'plank_friction', 'p_sweep_anyway', 'camera_distance_m', 'camera_elevation',
                    'light_jitter', 'ambient', 'noise_sigma', 'induct_noise')
 
+#: The training family's cells without the induct station's side camera: the top view (and
+#: the catalogue) only, so that the fallback is exercised; the same bins as ``randomized``.
+TOP_ONLY = WorldFamily('top-only', ranges=RANDOMIZED.ranges + (('side_camera', False),),
+                       kind_concentration=RANDOMIZED.kind_concentration,
+                       kind_weights=RANDOMIZED.kind_weights, tray_jitter=RANDOMIZED.tray_jitter,
+                       base=BASE)
+
 FAMILIES = {'base': WorldFamily('base', kind_weights=_BASE_KIND_WEIGHTS, base=BASE),
-            'randomized': RANDOMIZED, 'unseen': UNSEEN}
+            'randomized': RANDOMIZED, 'unseen': UNSEEN, 'top-only': TOP_ONLY}
 
 check_families(FAMILIES)

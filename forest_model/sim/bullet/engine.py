@@ -10,10 +10,11 @@ import pybullet as pb
 
 from forest_model.sim.bullet.catalogue import sample_bin, sample_item
 from forest_model.sim.bullet.cell import BASE, FAMILIES, BulletCell
-from forest_model.sim.bullet.render import render_bin, render_induct
+from forest_model.sim.bullet.render import render_bin, render_induct, render_induct_side
 from forest_model.sim.bullet.world import BulletPhysics, BulletWorld
 from forest_model.sim.opening import fill_x
 from forest_model.sim.protocol import CM, Engine
+from forest_model.sim.station import catalogue_dimensions
 
 __all__ = ['ENGINE', 'fill_bin', 'new_world']
 
@@ -56,5 +57,14 @@ def _close(world: BulletWorld) -> None:
     world.close()
 
 
+def render_station(world: BulletWorld, spec, induct: np.ndarray, rng: np.random.Generator,
+                   cell: BulletCell):
+    """The side camera's view (cells with ``side_camera``) and the catalogue's record."""
+    side = render_induct_side(world, spec, rng, cell) if cell.side_camera else None
+    dims = catalogue_dimensions((spec.width_m, spec.height_m, spec.depth_m), spec.mass_kg, rng,
+                                missing=cell.dims_missing, noise=cell.dims_noise)
+    return side, dims
+
+
 ENGINE = Engine('bullet', FAMILIES, new_world, fill_bin, sample_item, render_bin,
-                render_induct, _close)
+                render_induct, _close, render_station)

@@ -9,9 +9,12 @@ than that plane appear larger and things behind it smaller, as in a real cell's 
 image; items hide each other in depth. The masks are the renderer's segmentation buffer,
 warped with the same homography.
 
-Induct camera: an orthographic camera looking straight down at the item on a uniform tray,
+Induct cameras: an orthographic camera looking straight down at the item on a uniform tray,
 at ``cell.induct_px_per_m`` pixels per meter (``sim.bullet.cell.INDUCT_PX_PER_M``): it sees
-the item's top face (width x depth), not the face the bin camera sees (width x height).
+the item's top face (width x depth), not the face the bin camera sees (width x height). The
+side camera (cells with ``side_camera``) looks at the item from the bin camera's side, at the
+same scale, against a backdrop of the tray's colour: it sees the face that will face the bin
+camera.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from forest_model.sim.bullet.cell import BulletCell
 from forest_model.sim.bullet.world import INDUCT_ORIGIN, BulletWorld
 from forest_model.sim.opening import number_labels
 
-__all__ = ['RECTIFY_DEPTH_M', 'bin_camera', 'render_bin', 'render_induct']
+__all__ = ['RECTIFY_DEPTH_M', 'bin_camera', 'render_bin', 'render_induct', 'render_induct_side']
 
 #: The rectified plane's distance in front of the back wall (m): where the front faces of
 #: the items mostly are.
@@ -120,23 +123,40 @@ def _ortho(left: float, right: float, bottom: float, top: float, near: float, fa
 def render_induct(world: BulletWorld, spec: BulletItemSpec, rng: np.random.Generator,
                   cell: BulletCell | None = None) -> np.ndarray:
     """The item, upright as it will be stowed, seen from straight above on the tray."""
-    cell = cell or world.cell
+    return _render_station(world, spec, rng, cell or world.cell, side=False)
+
+
+def render_induct_side(world: BulletWorld, spec: BulletItemSpec, rng: np.random.Generator,
+                       cell: BulletCell | None = None) -> np.ndarray:
+    """The item, upright as it will be stowed, seen from the bin camera's side (image right
+    = +x, up = +z): the face that will face the bin camera, width x height."""
+    return _render_station(world, spec, rng, cell or world.cell, side=True)
+
+
+def _render_station(world: BulletWorld, spec: BulletItemSpec, rng: np.random.Generator,
+                    cell: BulletCell, side: bool) -> np.ndarray:
     px_m = cell.induct_px_per_m
     margin = 12
     w_px = max(int(round(spec.width_m * px_m)), 1) + 2 * margin
-    h_px = max(int(round(spec.depth_m * px_m)), 1) + 2 * margin
+    across = spec.height_m if side else spec.depth_m
+    h_px = max(int(round(across * px_m)), 1) + 2 * margin
     ox, oy, oz = INDUCT_ORIGIN
     station = world.station
     body, _ = world.make_body(spec, (ox, oy, oz + spec.height_m / 2 + 0.001), (0, 0, 0, 1),
                               client=station)
     try:
         half_w, half_h = w_px / px_m / 2, h_px / px_m / 2
-        # Image right = +x, image up = +y (the item's depth axis: its back edge at the top).
-        view = pb.computeViewMatrix((ox, oy, oz + 1.0), (ox, oy, oz), (0, 1, 0))
+        if side:   # from -y towards +y, centred on the item's front face
+            zc = oz + spec.height_m / 2
+            view = pb.computeViewMatrix((ox, oy - 1.0, zc), (ox, oy, zc), (0, 0, 1))
+            light = (0.2, -1.0, 0.3)
+        else:      # image right = +x, up = +y (the item's depth axis: its back edge at the top)
+            view = pb.computeViewMatrix((ox, oy, oz + 1.0), (ox, oy, oz), (0, 1, 0))
+            light = (0.2, 0.3, 1.0)
         proj = _ortho(-half_w, half_w, -half_h, half_h, 0.1, 2.0)
         _, _, rgba, _, _ = pb.getCameraImage(
             w_px, h_px, view, proj, renderer=pb.ER_TINY_RENDERER,
-            lightDirection=(0.2, 0.3, 1.0), lightAmbientCoeff=0.6, lightDiffuseCoeff=0.5,
+            lightDirection=light, lightAmbientCoeff=0.6, lightDiffuseCoeff=0.5,
             lightSpecularCoeff=0.1, shadow=0, physicsClientId=station)
     finally:
         pb.removeBody(body, physicsClientId=station)

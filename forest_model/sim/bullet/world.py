@@ -34,6 +34,8 @@ __all__ = ['BulletItem', 'BulletPhysics', 'BulletWorld']
 
 #: Where the induct station's tray lies (in the station's own physics client).
 INDUCT_ORIGIN = (0.0, 0.0, 0.0)
+#: How far behind the tray's centre the side camera's backdrop stands (m).
+INDUCT_BACKDROP_M = 0.45
 #: Collision groups: items collide with everything; the plank and the band with items only.
 _ITEM_GROUP, _PLANK_GROUP, _BAND_GROUP = 0b0001, 0b0100, 0b1000
 
@@ -163,6 +165,10 @@ class BulletWorld:
         ox, oy, oz = INDUCT_ORIGIN
         self.tray = self._static_box((0.5, 0.5, 0.005), (ox, oy, oz - 0.005),
                                      self.cell.tray_rgb, 0.5, client=self.station)
+        # The side camera's backdrop: a wall of the tray's colour behind the item, out of
+        # the top camera's view.
+        self._static_box((0.5, 0.005, 0.5), (ox, oy + INDUCT_BACKDROP_M, oz), self.cell.tray_rgb,
+                         0.5, client=self.station)
 
     def make_body(self, spec: BulletItemSpec, pos: tuple[float, float, float],
                   orn: tuple[float, float, float, float], client: int | None = None

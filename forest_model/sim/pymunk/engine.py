@@ -87,5 +87,13 @@ def _render_induct(world: StowWorld, spec, rng: np.random.Generator, cell: CellS
     return render_induct(spec, rng, cell)
 
 
+def _render_station(world: StowWorld, spec, induct: np.ndarray, rng: np.random.Generator,
+                    cell: CellSetting):
+    """In the frontal-plane world the induct camera already sees the face the bin camera
+    will: the side camera's view is the same image. Its items have no depth, so no catalogue
+    record."""
+    return (induct.copy() if cell.side_camera else None), None
+
+
 ENGINE = Engine('pymunk', FAMILIES, new_world, fill_bin, sample_item, _render_bin,
-                _render_induct)
+                _render_induct, render_station=_render_station)
