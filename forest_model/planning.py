@@ -23,8 +23,8 @@ from forest_model.geometry import capacity_from_masks
 from forest_model.geometry.candidates import free_gaps, propose_candidates
 from forest_model.settings import check, setting
 from forest_model.stage1.build import prepare_pre_state
-from forest_model.stage1.canonical import INDUCT_THRESHOLD, item_mask_from_induct
-from forest_model.types import StowIntent, StowMode
+from forest_model.stage1.canonical import INDUCT_THRESHOLD, station_item_mask
+from forest_model.types import ItemDimensions, StowIntent, StowMode
 
 __all__ = ['DLO_SOURCES', 'PLANNER', 'PLANNER_OBJECTIVE', 'PLAN_GRID', 'POD_OBJECTIVE',
            'BinInputs', 'Choice', 'Objective', 'PlannerConfig', 'PodChoice', 'choose',
@@ -49,15 +49,18 @@ class BinInputs:
 def plan_inputs(pre_rgb: np.ndarray, pre_labels: np.ndarray, induct_rgb: np.ndarray, *,
                 induct_px_per_m: float, bin_width_m: float, bin_height_m: float,
                 positions: int, sweeps: int, threshold: float = INDUCT_THRESHOLD,
-                resolution: int = PLAN_GRID) -> BinInputs:
+                resolution: int = PLAN_GRID, side_rgb: np.ndarray | None = None,
+                dimensions: ItemDimensions | None = None) -> BinInputs:
     """The pre-stow state (``stage1.build.prepare_pre_state``), the canonical item seen by the
-    induct camera (``stage1.canonical.item_mask_from_induct``) and the candidates proposed
-    from them (``propose_candidates``), in that order; InvalidInputError (a ForestError) when
-    the images cannot be used."""
+    induct station (``stage1.canonical.item_from_station``: the side view where there is one,
+    else the top view with the catalogue's edges) and the candidates proposed from them
+    (``propose_candidates``), in that order; InvalidInputError (a ForestError) when the
+    images cannot be used."""
     pre_slots, small_rgb = prepare_pre_state(pre_rgb, pre_labels, resolution)
-    item = item_mask_from_induct(induct_rgb, induct_px_per_m=induct_px_per_m,
-                                 threshold=threshold, bin_width_m=bin_width_m,
-                                 bin_height_m=bin_height_m, resolution=resolution)
+    item = station_item_mask(induct_rgb, side_rgb=side_rgb, dimensions=dimensions,
+                             induct_px_per_m=induct_px_per_m, threshold=threshold,
+                             bin_width_m=bin_width_m, bin_height_m=bin_height_m,
+                             resolution=resolution)
     return BinInputs(pre_slots, small_rgb, item,
                      propose_candidates(pre_slots, item, positions=positions, sweeps=sweeps))
 

@@ -23,6 +23,7 @@ from rosbags.rosbag2.errors import ReaderError
 
 from forest_model.bag.schema import (
     EVENT_TOPICS,
+    OPTIONAL_TOPICS,
     TOPICS,
     PodStowRecord,
     event_from_messages,
@@ -39,6 +40,7 @@ __all__ = ['BagInfo', 'RawMessage', 'SkipReport', 'Skipped', 'bag_info', 'check_
 
 RawMessage = tuple[str, str, bytes, int]  # topic, msgtype, cdr bytes, log time ns
 _SCHEMA_TOPICS = frozenset(EVENT_TOPICS)
+_REQUIRED_TOPICS = _SCHEMA_TOPICS - frozenset(OPTIONAL_TOPICS)
 _POD = TOPICS['pod_stow']
 _IMAGE = 'sensor_msgs/msg/Image'
 #: Skipped messages logged one by one per read; beyond, only the total at the end.
@@ -175,7 +177,8 @@ def iter_events(path: str | os.PathLike, *, skipped: list[Skipped] | None = None
                 ) -> Iterator[StowEvent]:
     """Stream the stow events of a bag, buffering by header.stamp.
 
-    An event is yielded as soon as it has a message on every schema topic present in the bag;
+    An event is yielded as soon as it has a message on every schema topic present in the bag
+    (but the optional ones, which a cell publishes with the pre phase for some stows only);
     events still incomplete at the end (e.g. no post phase) are yielded last, in stamp
     order, with their missing fields None. Undecodable or invalid messages, and events that
     cannot be built from what is left (no pre-stow image, ...), are skipped: appended to
@@ -187,8 +190,8 @@ def iter_events(path: str | os.PathLike, *, skipped: list[Skipped] | None = None
     pending: dict[int, dict] = {}
     report = SkipReport(path, skipped)
 
-    def complete(msgs: dict) -> bool:
-        return (_SCHEMA_TOPICS & topics) <= msgs.keys()
+    def complete(msgs: dict) -> bool:   # optional parts come with the pre phase, or never
+        return (_REQUIRED_TOPICS & topics) <= msgs.keys()
 
     def event(stamp: int, msgs: dict):
         try:

@@ -87,7 +87,7 @@ def config_of(args: argparse.Namespace) -> EvalConfig:
         bags=tuple(args.bags), out=Path(args.out), checkpoint=args.checkpoint,
         cache=args.cache, protocol=args.protocol, seed=args.seed, sampling=sampling,
         induct_px_per_m=args.induct_px_per_m, induct_threshold=args.induct_threshold,
-        unseen_bags=tuple(args.unseen_bags or ()),
+        item_views=args.item_views, unseen_bags=tuple(args.unseen_bags or ()),
         unseen_induct_px_per_m=args.unseen_induct_px_per_m, precision=args.precision,
         threads=args.threads, device=args.device, max_events=args.max_events, dlo=args.dlo,
         use_dlo=not args.no_dlo, multistow=not args.no_multistow,

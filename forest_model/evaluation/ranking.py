@@ -7,7 +7,7 @@ Protocol, per branched state (a group of at least two branches of one pre-stow s
 
 - the inputs are what planner_node has before the stow: the pre-stow image and label map
   and the induct image of the group's branch 0, prepared on the 64 x 64 grid
-  (``stage1.build.prepare_pre_state``, ``stage1.canonical.item_mask_from_induct`` at the
+  (``stage1.build.prepare_pre_state``, ``stage1.canonical.item_from_station`` at the
   cell's induct scale), and the branches' intents as the candidates;
 - a branch's *realized value* is the simulator's: its DLO (LO after minus LO before, m), or
   minus the LO before when it failed (``closed_loop.score_of``, the closed loop's score);
@@ -45,7 +45,7 @@ from forest_model.online.pod_inputs import pod_features, pod_values
 from forest_model.online.pod_value import PodValueHead
 from forest_model.planning import PLANNER, PLANNER_OBJECTIVE, Objective
 from forest_model.stage1.build import prepare_pre_state
-from forest_model.stage1.canonical import INDUCT_THRESHOLD, item_mask_from_induct
+from forest_model.stage1.canonical import INDUCT_THRESHOLD, station_item_mask
 from forest_model.types import StowEvent, StowIntent, StowMode
 
 __all__ = ['FILL_BUCKETS', 'RANKING_MODES', 'BranchedState', 'ForestView', 'branched_states',
@@ -80,12 +80,13 @@ def _state(members: list[StowEvent], induct_px_per_m: float, threshold: float
            ) -> BranchedState:
     first = members[0]
     pre_slots, small_rgb = prepare_pre_state(first.pre_rgb, first.pre_labels, GRID)
-    item = item_mask_from_induct(first.induct_rgb, induct_px_per_m=induct_px_per_m,
-                                 bin_width_m=first.bin_width_m,
-                                 bin_height_m=first.bin_height_m, resolution=GRID,
-                                 threshold=threshold)
+    item = station_item_mask(first.induct_rgb, side_rgb=first.induct_side_rgb,
+                             dimensions=first.dimensions, induct_px_per_m=induct_px_per_m,
+                             bin_width_m=first.bin_width_m, bin_height_m=first.bin_height_m,
+                             resolution=GRID, threshold=threshold)
     query = StowQuery(first.stow_id, first.pre_rgb, first.pre_labels, first.induct_rgb,
-                      first.props, first.bin_width_m, first.bin_height_m)
+                      first.props, first.bin_width_m, first.bin_height_m,
+                      side_rgb=first.induct_side_rgb, dimensions=first.dimensions)
     realized = np.array([score_of(e.success, e.lo_before_m, e.lo_after_m) for e in members])
     repeat = np.array([score_of(e.branch.repeat_success, e.lo_before_m,
                               e.branch.repeat_lo_after_m) for e in members])

@@ -46,7 +46,7 @@ from forest_model.evaluation.runner import (
 from forest_model.evaluation.samples import finite_json, stage1_samples
 from forest_model.online.engine import ForesightEngine
 from forest_model.online.pod_value import PodValueHead
-from forest_model.settings import override
+from forest_model.settings import default_of, override
 from forest_model.stage1.build import Stage1Config, induct_px_per_m
 from forest_model.stage1.canonical import INDUCT_THRESHOLD
 from forest_model.world.model import WorldModel
@@ -85,6 +85,8 @@ class EvalConfig:
     #: the induct camera (Stage1Config's; None: the default cell's).
     induct_px_per_m: float | None = None
     induct_threshold: float = INDUCT_THRESHOLD
+    #: what of the induct station the new item is read from (Stage1Config.item_views).
+    item_views: str = default_of(Stage1Config, 'item_views')
     #: a second test set from another world, scored into out/unseen with its induct scale
     #: (None: induct_px_per_m).
     unseen_bags: tuple[str, ...] = ()
@@ -234,7 +236,7 @@ def evaluate(cfg: EvalConfig) -> dict:
     resolution = model.resolution if model is not None else 64
     cache_dir = Path(cfg.cache) if cfg.cache else out / 'cache'
     stage1 = Stage1Config(resolution=resolution, induct_px_per_m=cfg.induct_px_per_m,
-                          induct_threshold=cfg.induct_threshold)
+                          induct_threshold=cfg.induct_threshold, item_views=cfg.item_views)
     chosen = stage1_samples(list(cfg.bags), cache_dir, stage1,
                             max_slots=None if model is None else model.max_slots,
                             max_events=cfg.max_events)

@@ -35,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     config = Stage1Config(resolution=args.resolution, embedder=args.embedder,
                           induct_px_per_m=args.induct_px_per_m,
-                          induct_threshold=args.induct_threshold)
+                          induct_threshold=args.induct_threshold, item_views=args.item_views)
     summary = build_dataset(args.bags, args.out, config, workers=args.workers,
                             shard_size=args.shard_size, force=args.force)
     if summary.reused:

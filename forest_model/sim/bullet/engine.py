@@ -60,9 +60,9 @@ def _close(world: BulletWorld) -> None:
 def render_station(world: BulletWorld, spec, induct: np.ndarray, rng: np.random.Generator,
                    cell: BulletCell):
     """The side camera's view (cells with ``side_camera``) and the catalogue's record."""
-    side = render_induct_side(world, spec, rng, cell) if cell.side_camera else None
     dims = catalogue_dimensions((spec.width_m, spec.height_m, spec.depth_m), spec.mass_kg, rng,
                                 missing=cell.dims_missing, noise=cell.dims_noise)
+    side = render_induct_side(world, spec, rng, cell) if cell.side_camera else None
     return side, dims
 
 
