@@ -82,3 +82,39 @@ def test_a_product_prediction_reads_nothing_of_the_post_stow_state(engine):
         paper([(s.pre_slots, s.pre_rgb, s) for s in real]),
         paper([(s.pre_slots, s.pre_rgb, s) for s in garbage]))]
     assert any(moved), 'garbage post-stow masks did not reach the paper protocol either'
+
+
+def test_the_node_the_evaluation_and_the_planner_read_one_item(engine):
+    """A bullet stow with a side view and a catalogue record: foresight_node's engine
+    (StowQuery -> prepare), stage 1's product item (what `forest eval --protocol product` and
+    training with Recipe.item = 'induct' use) and the planner's proposal grid (plan_inputs,
+    planner_node and plan-eval) read the same canonical item, from the side view."""
+    from forest_model.online.engine import ForesightEngine, StowQuery
+    from forest_model.planning import plan_inputs
+    from forest_model.sim import SimConfig, generate_events
+    from forest_model.sim.bullet.cell import INDUCT_PX_PER_M
+    r = engine.model.resolution
+    config = Stage1Config(resolution=r, induct_px_per_m=INDUCT_PX_PER_M)
+    node = ForesightEngine(engine.model, stage1=config)
+    events = generate_events(8, 7400, config=SimConfig(height_px=64, engine='bullet',
+                                                       family='randomized'), progress=False)
+    checked = 0
+    for e in events:
+        sample = build_sample(e, config)
+        if not isinstance(sample, Sample) or sample.n_slots > engine.model.max_slots:
+            continue
+        query = StowQuery(e.stow_id, e.pre_rgb, e.pre_labels, e.induct_rgb, e.props,
+                          e.bin_width_m, e.bin_height_m, side_rgb=e.induct_side_rgb,
+                          dimensions=e.dimensions)
+        prepared = node.prepare(query)
+        planned = plan_inputs(e.pre_rgb, e.pre_labels, e.induct_rgb,
+                              induct_px_per_m=INDUCT_PX_PER_M, bin_width_m=e.bin_width_m,
+                              bin_height_m=e.bin_height_m, positions=3, sweeps=1,
+                              resolution=r, side_rgb=e.induct_side_rgb,
+                              dimensions=e.dimensions)
+        assert prepared.source == 'side'
+        # exact: one function (stage1.build.read_station) on the same inputs
+        assert np.array_equal(prepared.item, sample.induct_item), e.stow_id
+        assert np.array_equal(planned.item, sample.induct_item), e.stow_id
+        checked += 1
+    assert checked >= 4
