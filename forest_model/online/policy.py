@@ -26,7 +26,7 @@ from forest_model.settings import check, override, setting
 from forest_model.types import StowIntent, StowMode
 from forest_model.world.sampling import SamplingConfig
 
-__all__ = ['Answer', 'RequestLimits', 'SelfScored', 'ServingPolicy']
+__all__ = ['Answer', 'RequestLimits', 'SelfScored', 'ServingPolicy', 'item_fallback']
 
 
 @dataclass(frozen=True)
@@ -48,6 +48,22 @@ class RequestLimits:
 
     def __post_init__(self) -> None:
         check(self)
+
+
+#: how a warning names the view of the induct station an item was read from
+#: (Foresight.item_source).
+_VIEWS = {'side': 'the side view', 'top+dimensions': 'the top view and the catalogue edges',
+          'top': 'the top view', 'item_mask': 'the item mask'}
+
+
+def item_fallback(result: Foresight) -> str | None:
+    """Why a result's item was read from a lesser view of the induct station than it was
+    given (a side image that shows no item, catalogue edges that fit no bin), naming the view
+    it was read from; None when nothing was passed over."""
+    if not result.item_warnings:
+        return None
+    view = _VIEWS.get(result.item_source, repr(result.item_source))
+    return f'item read from {view}: ' + '; '.join(result.item_warnings)
 
 
 def _slots(pre_labels: np.ndarray) -> int:

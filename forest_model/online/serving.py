@@ -11,6 +11,13 @@ the parts to record. The node's sink turns them into messages; it never looks at
 
 Every warning of a refused or failed stow is counted (``errors`` and the counter of its kind,
 :data:`COUNTS`), as the node's ``/diagnostics`` report them.
+
+The induct station's optional parts (``tracker.OPTIONAL_PARTS``) are waited for where the cell
+has them (``optional``) and otherwise ignored (counted in ``ignored``, no error). One that does
+not decode or fails its checks costs only itself: it is filed as absent, with a warning
+(``unusable_parts``), and its stow is predicted from what else the station saw; a prediction
+whose item was read from a lesser view than it was given (a side image that shows no item) is
+told in a warning (``item_fallbacks``).
 """
 
 from __future__ import annotations
@@ -24,9 +31,9 @@ import numpy as np
 
 from forest_model.errors import ForestError
 from forest_model.online.engine import StowQuery, overlay_path
-from forest_model.online.policy import Answer, SelfScored, ServingPolicy
+from forest_model.online.policy import Answer, SelfScored, ServingPolicy, item_fallback
 from forest_model.online.sync import Backlog, Counts, LatencyStats
-from forest_model.online.tracker import PRE_PARTS, Action, StowTracker, stow_of
+from forest_model.online.tracker import OPTIONAL_PARTS, Action, StowTracker, stow_of
 from forest_model.types import StowIntent
 from forest_model.world.sampling import SamplingConfig
 
@@ -35,7 +42,8 @@ __all__ = ['COUNTS', 'Failure', 'Filed', 'Job', 'Prediction', 'Score', 'Sink', '
 
 #: The counters of a serving node, in its /diagnostics order.
 COUNTS = ('events', 'predictions', 'requests', 'scores', 'errors', 'dropped', 'decode_errors',
-          'rejected', 'notices', 'outcomes', 'backlog_dropped')
+          'rejected', 'notices', 'outcomes', 'backlog_dropped', 'ignored', 'unusable_parts',
+          'item_fallbacks')
 
 
 class Filed(NamedTuple):
@@ -123,16 +131,20 @@ class TopicServing:
     :param timeout_s, max_pending: the tracker's (StowTracker).
     :param max_backlog: most jobs queued for the worker; beyond it the oldest is dropped and
         its stow told why.
+    :param optional: the induct station's optional parts the cell has (tracker.OPTIONAL_PARTS):
+        every stow waits for them.
     """
 
     def __init__(self, policy: ServingPolicy, sink: Sink, *,
                  query_of: Callable[[dict], tuple[StowQuery, StowIntent]], timeout_s: float,
-                 max_pending: int, max_backlog: int):
+                 max_pending: int, max_backlog: int, optional: tuple[str, ...] = ()):
         self.policy, self.sink, self.query_of = policy, sink, query_of
         self.tracker = StowTracker(timeout_s=timeout_s, max_pending=max_pending,
-                                   stow_id_of=lambda part: part.value.stow_id)
+                                   stow_id_of=lambda part: part.value.stow_id,
+                                   optional=optional)
         self.backlog = Backlog(max_backlog)
         self.counts, self.latency = Counts(COUNTS), LatencyStats()
+        self._told_ignored: set[str] = set()
 
     def warn(self, text: str, *counts: str) -> None:
         """A warning counted as an error (and under counts)."""
@@ -140,9 +152,22 @@ class TopicServing:
         self.sink.warning(text)
 
     # -- filing (the subscriptions' callbacks) ----------------------------------------------
+    def takes(self, part: str) -> bool:
+        """Whether a message of this part is read at all: an optional part of the induct
+        station that the cell does not have is not (it is counted as ``ignored``; the first
+        one of each part is logged)."""
+        if part not in OPTIONAL_PARTS or part in self.tracker.pre_parts:
+            return True
+        self.counts.add('ignored')
+        if part not in self._told_ignored:
+            self._told_ignored.add(part)
+            self.sink.info(f'{part}: ignored, the cell is not configured to have it (every '
+                           'message of it is counted as ignored)')
+        return False
+
     def add_part(self, key: int, part: str, filed: Filed, now: float) -> None:
         """File a decoded pre- or post-stow part and do what the tracker says."""
-        add = self.tracker.add_pre if part in PRE_PARTS else self.tracker.add_post
+        add = self.tracker.add_pre if part in self.tracker.pre_parts else self.tracker.add_post
         self._act(add(key, part, filed, now))
 
     def add_outcome(self, key: int, stow_id: str, outcome: Any, now: float) -> None:
@@ -150,10 +175,30 @@ class TopicServing:
         self.counts.add('outcomes')
         self._act(self.tracker.add_outcome(key, stow_id, outcome, now))
 
-    def refuse(self, key: int, what: str, stow_id: str, reason: object) -> None:
-        """A part at stamp key that failed its checks (stow_id: its own, if it names one)."""
+    def undecodable(self, part: str, key: int | None, text: str) -> None:
+        """A message that did not decode (text names its topic; key: its stamp as read from
+        its raw header, None when unreadable): refused, or an optional part filed as absent
+        under its stamp."""
+        if part in OPTIONAL_PARTS and key is not None:
+            self._absent(key, part, text, 'decode_errors')
+        else:
+            self.warn(text, 'decode_errors', 'rejected')
+
+    def refuse(self, key: int, what: str, stow_id: str, reason: object,
+               part: str = '') -> None:
+        """A part at stamp key that failed its checks (stow_id: its own, if it names one);
+        an optional part is filed as absent instead, and its stow goes on without it."""
+        if part in OPTIONAL_PARTS:
+            return self._absent(key, part, f'{what}: {reason}')
         stow_id = stow_id or self.tracker.stow_id_at(key)
         self.warn(f'{what} at stamp {key}{stow_of(stow_id)}: {reason}', 'rejected')
+
+    def _absent(self, key: int, part: str, text: str, *counts: str) -> None:
+        """Warn, and file an optional part as absent: its stow is read without it."""
+        stow = stow_of(self.tracker.stow_id_at(key))
+        self.warn(f'{text}; {part} at stamp {key}{stow} filed as absent: the stow goes on '
+                  'without it', 'unusable_parts', *counts)
+        self.add_part(key, part, Filed(None), time.monotonic())
 
     def tick(self, now: float) -> None:
         """Score the post phases whose outcome never came; drop what timed out, warning."""
@@ -161,7 +206,7 @@ class TopicServing:
             self._act(action)
         for d in self.tracker.expire(now):
             self.counts.add('dropped')
-            what = ('the post phase' if d.missing == PRE_PARTS else   # its pre phase never came
+            what = ('the post phase' if d.missing == self.tracker.pre_parts else   # no pre phase
                     f'incomplete stow{stow_of(self.tracker.stow_id_at(d.key))}')
             self.sink.warning(f'dropped {what} at stamp {d.key}: {d.reason}; have '
                               f'{list(d.present)}, missing {list(d.missing)}')
@@ -243,6 +288,10 @@ class TopicServing:
             return
         self.latency.add(answer.result.latency_ms)
         self.counts.add('predictions')
+        fell_back = item_fallback(answer.result)   # e.g. a side image that shows no item
+        if fell_back is not None:
+            self.counts.add('item_fallbacks')
+            self.sink.warning(f'stamp {key}{stow_of(context.stow_id)}: {fell_back}')
         self.sink.record(parts)   # recorded once the model accepted them: they read back
         engine = self.policy.engine
         overlay = engine.overlay(query, answer.result)

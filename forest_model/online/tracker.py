@@ -3,7 +3,9 @@
 
 The foresight node receives every part of a stow (context, images, masks, outcome) as its own
 message; they share ``header.stamp``. :class:`StowTracker` files them by stamp and says what to
-do next (predict, score, or warn), and refuses the joins that would mix two stows:
+do next (predict, score, or warn), and refuses the joins that would mix two stows. A pre
+phase is complete with PRE_PARTS and the induct station's optional parts the cell has
+(``optional``: its side camera, its catalogue's dimensions). The refused joins:
 
 - a second message for a part already present at a pending stamp (two stows with one stamp:
   their images cannot be told apart) rejects the stamp for ``timeout_s``; a context for a stamp
@@ -31,9 +33,13 @@ from typing import Any
 
 from forest_model.online.sync import Dropped, EventSynchronizer
 
-__all__ = ['POST_PARTS', 'PRE_PARTS', 'Action', 'StowTracker', 'stow_of']
+__all__ = ['OPTIONAL_PARTS', 'POST_PARTS', 'PRE_PARTS', 'Action', 'StowTracker', 'stow_of']
 
 PRE_PARTS = ('context', 'pre_image', 'pre_masks', 'induct_image')
+#: pre-stow parts that a cell's induct station may not have (its side camera, catalogue
+#: dimensions): a stow waits for those the tracker is given; filed with the value None, one
+#: is absent (it did not decode, or failed its checks) and the stow goes on without it.
+OPTIONAL_PARTS = ('induct_side_image', 'dimensions')
 POST_PARTS = ('post_image', 'post_masks')
 
 
@@ -62,17 +68,25 @@ class StowTracker:
     """Files pre/post parts and outcomes by stamp; see the module docstring.
 
     :param stow_id_of: returns the stow_id of a context part's value.
+    :param optional: the OPTIONAL_PARTS a stow waits for as well (the cell has them).
     """
 
     def __init__(self, *, timeout_s: float, max_pending: int, max_kept: int | None = None,
                  outcome_grace_s: float = 1.0,
-                 stow_id_of: Callable[[Any], str] = lambda context: context.stow_id):
+                 stow_id_of: Callable[[Any], str] = lambda context: context.stow_id,
+                 optional: tuple[str, ...] = ()):
+        unknown = sorted(set(optional) - set(OPTIONAL_PARTS))
+        if unknown:
+            raise ValueError(f'optional parts: unknown {unknown}; expected some of '
+                             f'{OPTIONAL_PARTS}')
+        #: the parts of a complete pre phase.
+        self.pre_parts = PRE_PARTS + tuple(p for p in OPTIONAL_PARTS if p in optional)
         self.timeout_s = float(timeout_s)
         self.outcome_grace_s = float(outcome_grace_s)
         self.max_pending = int(max_pending)
         self.max_kept = int(max_kept or 4 * max_pending)
         self._stow_id_of = stow_id_of
-        self._pre = EventSynchronizer(PRE_PARTS, timeout_s=timeout_s, max_pending=max_pending)
+        self._pre = EventSynchronizer(self.pre_parts, timeout_s=timeout_s, max_pending=max_pending)
         self._post = EventSynchronizer(POST_PARTS, timeout_s=timeout_s, max_pending=max_pending)
         self._lock = threading.Lock()
         self._queued: dict[int, str] = {}                       # complete, not yet predicted
@@ -247,8 +261,8 @@ class StowTracker:
         with self._lock:
             for key in [k for k, (t, _) in self._held.items() if now - t > self.timeout_s]:
                 _, parts = self._held.pop(key)
-                dropped.append(Dropped(key, tuple(parts), PRE_PARTS, 'post phase without a '
-                                       f'pre phase for {self.timeout_s:g} s'))
+                dropped.append(Dropped(key, tuple(parts), self.pre_parts, 'post phase '
+                                       f'without a pre phase for {self.timeout_s:g} s'))
             for key in [k for k, t in self._conflicted.items() if now - t > self.timeout_s]:
                 del self._conflicted[key]
             for key in [k for k, (t, _, _) in self._outcomes.items()

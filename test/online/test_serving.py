@@ -31,6 +31,8 @@ class Engine:
 class Policy:
     def __init__(self, fail: bool = False):
         self.engine, self.fail = Engine(), fail
+        self.item_source, self.item_warnings = 'top', ()
+        self.queries = []
 
     def check_work(self, k, samples, steps):
         pass
@@ -41,7 +43,8 @@ class Policy:
     def answer(self, query, intents, sampling, *, always_forest=False):
         if self.fail:
             raise InvalidInputError('induct_image: no item')
-        result = SimpleNamespace(latency_ms=3.0, dlo_m=0.05)
+        result = SimpleNamespace(latency_ms=3.0, dlo_m=0.05, item_source=self.item_source,
+                                 item_warnings=self.item_warnings)
         return [Answer(result, result)]
 
     def self_score(self, query, intent, forest, post_rgb, post_labels, dlo_m=None):
@@ -56,10 +59,11 @@ class Sink:
         return lambda item: self.got.append((name, item))
 
 
-def serving(policy=None, max_backlog=8):
+def serving(policy=None, max_backlog=8, optional=()):
     sink = Sink()
-    return TopicServing(policy or Policy(), sink, query_of=lambda parts: ('query', 'intent'),
-                        timeout_s=5.0, max_pending=4, max_backlog=max_backlog), sink
+    return TopicServing(policy or Policy(), sink, query_of=lambda parts: (parts, 'intent'),
+                        timeout_s=5.0, max_pending=4, max_backlog=max_backlog,
+                        optional=optional), sink
 
 
 def file_pre(s, key, stow_id):
@@ -141,3 +145,58 @@ def test_refused_parts_and_timeouts_are_warned():
     assert 'dropped incomplete stow' in sink.got[-1][1] and s.counts['dropped'] == 1
     s.close()
     assert s.next_job() is None
+
+
+def test_the_induct_stations_parts_are_waited_for_only_where_the_cell_has_them():
+    s, sink = serving()
+    assert not s.takes('induct_side_image') and not s.takes('dimensions')
+    assert not s.takes('induct_side_image')
+    assert s.counts['ignored'] == 3 and s.counts['errors'] == 0
+    assert [name for name, _ in sink.got] == ['info', 'info']   # once per part
+    assert s.takes('pre_image') and s.takes('post_image')
+    file_pre(s, 1, 'a')   # complete without them
+    assert len(s.backlog) == 1
+
+    s, sink = serving(optional=('induct_side_image',))
+    assert s.takes('induct_side_image') and not s.takes('dimensions')
+    file_pre(s, 2, 'b')
+    assert len(s.backlog) == 0   # waits for its side image
+    s.add_part(2, 'induct_side_image', Filed('side-2', b'raw', 1), 0.0)
+    job = s.next_job()
+    assert job.parts['induct_side_image'].value == 'side-2'
+
+
+def test_an_unusable_optional_part_costs_only_itself():
+    s, sink = serving(optional=('induct_side_image', 'dimensions'))
+    file_pre(s, 3, 'c')
+    s.undecodable('induct_side_image', 3, '/stow/induct/side_image: cannot decode 9 bytes')
+    s.refuse(3, '/stow/induct/dimensions', '', 'dimensions.length_m: got nan', 'dimensions')
+    warnings = [item for name, item in sink.got if name == 'warning']
+    assert len(warnings) == 2
+    assert warnings[0].startswith('/stow/induct/side_image: cannot decode 9 bytes; '
+                                  "induct_side_image at stamp 3 (stow 'c') filed as absent")
+    assert 'dimensions.length_m: got nan' in warnings[1] and 'goes on without it' in warnings[1]
+    counts = s.counts.snapshot()
+    assert (counts['unusable_parts'], counts['decode_errors'], counts['errors'],
+            counts['rejected']) == (2, 1, 2, 0)
+    job = s.next_job()   # complete: the absent parts are filed as None, and no raw bytes
+    assert job.parts['induct_side_image'] == Filed(None) == job.parts['dimensions']
+    # an undecodable one whose stamp cannot be read cannot be filed: refused as any other
+    s.undecodable('induct_side_image', None, 'x: cannot decode 3 bytes')
+    assert s.counts['rejected'] == 1 and s.counts['unusable_parts'] == 2
+    # a required part is refused as before
+    s.undecodable('pre_image', 4, 'y: cannot decode')
+    assert s.counts['rejected'] == 2 and s.status()['pending_sets'] == '0'
+
+
+def test_a_prediction_from_a_lesser_view_is_warned_and_counted():
+    policy = Policy()
+    policy.item_warnings = ('induct_side_image: no item found; the top view is used',)
+    s, sink = serving(policy)
+    file_pre(s, 5, 'd')
+    s.run(s.next_job(), sampling=SAMPLING)
+    warning = next(item for name, item in sink.got if name == 'warning')
+    assert warning == ("stamp 5 (stow 'd'): item read from the top view: induct_side_image: "
+                       'no item found; the top view is used')
+    assert s.counts['item_fallbacks'] == 1 and s.counts['errors'] == 0
+    assert any(name == 'prediction' for name, _ in sink.got)

@@ -3,7 +3,9 @@
 
 from types import SimpleNamespace
 
-from forest_model.online.tracker import StowTracker
+import pytest
+
+from forest_model.online.tracker import OPTIONAL_PARTS, PRE_PARTS, StowTracker
 
 
 def ctx(stow_id):
@@ -150,3 +152,22 @@ def test_a_context_refused_at_a_conflicted_stamp_names_its_stow_as_unpredicted()
     pre(again, 8, 'a')
     same = again.add_pre(8, 'context', ctx('a'), 0.1)          # the same stow's context twice
     assert same.kind == 'reject' and same.stow_ids == ()
+
+
+def test_the_optional_parts_a_cell_has_complete_its_pre_phase():
+    t = StowTracker(timeout_s=5.0, max_pending=4, optional=('dimensions',))
+    assert t.pre_parts == PRE_PARTS + ('dimensions',)
+    assert [a.kind for a in pre(t, 1, 'a')] == ['pending'] * 4   # waits for its dimensions
+    done = t.add_pre(1, 'dimensions', None, 0.1)   # absent (it failed its checks): filed
+    assert done.kind == 'predict' and done.parts['dimensions'] is None
+    # a second message of an optional part at a pending stamp is a duplicate stamp
+    assert t.add_pre(2, 'dimensions', None, 0.0).kind == 'pending'
+    assert t.add_pre(2, 'dimensions', 'again', 0.0).kind == 'conflict'
+    # one whose stamp matches no stow is dropped with the incomplete sets
+    t.add_pre(3, 'dimensions', 'stray', 0.0)
+    dropped = t.expire(10.0)
+    assert [(d.key, d.present) for d in dropped] == [(3, ('dimensions',))]
+    assert StowTracker(timeout_s=1, max_pending=1, optional=OPTIONAL_PARTS).pre_parts == \
+        PRE_PARTS + OPTIONAL_PARTS
+    with pytest.raises(ValueError, match='unknown'):
+        StowTracker(timeout_s=1, max_pending=1, optional=('outcome',))
