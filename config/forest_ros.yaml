@@ -35,6 +35,8 @@ foresight_node:
     default_bin_height_m: 0.32
     induct_px_per_m: 400.0
     induct_threshold: 40.0
+    induct_side_camera: false
+    item_dimensions: false
     fallback: 'off'
     fallback_window: 50
     fallback_min_count: 20
@@ -47,6 +49,8 @@ planner_node:
     positions: 5
     induct_px_per_m: 400.0
     induct_threshold: 40.0
+    induct_side_camera: false
+    item_dimensions: false
     sweeps: 3
     steps: 2
     samples: 4

@@ -30,8 +30,9 @@ _STARTS = (_CONTEXT, TOPICS['pod_stow'].name)
 
 def wanted_subscribers(topics, need: int) -> dict[str, int]:
     """Subscribers each replayed topic waits for: the pre-stow topics ``need`` (foresight
-    node, planner, ...), the post-stow topics one (the foresight node scores itself on them),
-    the measurement topics none (no node reads them)."""
+    node, planner, ...; the induct station's optional ones too: both nodes subscribe to them
+    whether or not the cell has them), the post-stow topics one (the foresight node scores
+    itself on them), the measurement topics none (no node reads them)."""
     return {name: (min(need, 1) if name in POST_PHASE_TOPICS else need)
             for name in topics if name not in MEASUREMENT_TOPICS}
 

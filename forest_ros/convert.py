@@ -7,7 +7,7 @@ import math
 import struct
 
 from builtin_interfaces.msg import Time
-from forest_interfaces.msg import ForesightResult, ItemProperties
+from forest_interfaces.msg import ForesightResult, ItemDimensions, ItemProperties
 from forest_interfaces.msg import StowIntent as StowIntentMsg
 from forest_interfaces.srv import PredictStow
 import numpy as np
@@ -18,11 +18,13 @@ from std_msgs.msg import Header
 from forest_model.bag.image import MAX_IMAGE_PIXELS, decode_image, encode_image
 from forest_model.errors import InvalidInputError
 from forest_model.online.engine import StowQuery
+from forest_model.online.policy import item_fallback
 from forest_model.types import (
     PROPERTY_NAMES,
     ItemProps,
     StowIntent,
     StowMode,
+    check_dimensions,
     ns_to_sec_nanosec,
     stamp_to_ns,
 )
@@ -32,6 +34,9 @@ __all__ = [
     'RGB_ENCODINGS',
     'decode_message',
     'decode_part',
+    'dimensions_of',
+    'dimensions_to_msg',
+    'is_empty_image',
     'query_from_parts',
     'query_from_request',
     'result_msg',
@@ -83,8 +88,10 @@ LABEL_ENCODINGS = ('mono16', 'mono8')
 
 def decode_part(part: str, msg, *, max_pixels: int):
     """The value of one validated stow part (forest_model.online.tracker's parts): the
-    context and outcome messages checked, images as arrays. InvalidInputError names the
-    field."""
+    context and outcome messages checked, images as arrays, the catalogue dimensions as
+    ItemDimensions (None: not known). InvalidInputError names the field."""
+    if part == 'dimensions':
+        return dimensions_of(msg, field=part)
     if part == 'outcome':
         for name in ('lo_before_m', 'lo_after_m'):
             if not math.isfinite(getattr(msg, name)):
@@ -99,16 +106,21 @@ def decode_part(part: str, msg, *, max_pixels: int):
     return image_to_array(msg, field=part, encodings=encodings, max_pixels=max_pixels)
 
 
+def is_empty_image(msg: Image) -> bool:
+    """Whether an optional image field of a request is left empty (no size, no data)."""
+    return not (msg.height or msg.width or len(msg.data))
+
+
 def query_from_request(request, *, max_pixels: int, bin_width_m: float,
                        bin_height_m: float) -> StowQuery:
     """The stow of a PredictStow request: its images decoded (at most max_pixels each; the
-    item from item_mask when given, else from the induct image), the bin size of the request
-    or the given one where it says 0."""
+    item from item_mask when given, else from the induct station: the side image when given,
+    the induct image, the catalogue dimensions when not all zero), the bin size of the request
+    or the given one where it says 0. InvalidInputError names the field."""
     def image(msg, field, encodings):
         return image_to_array(msg, field=field, encodings=encodings, max_pixels=max_pixels)
-    mask = request.item_mask
-    item_mask = image(mask, 'item_mask', ('mono8',)) > 0 if (
-        mask.height or mask.width or mask.data) else None
+    mask, side = request.item_mask, request.induct_side_image
+    item_mask = None if is_empty_image(mask) else image(mask, 'item_mask', ('mono8',)) > 0
     return StowQuery(
         stow_id=request.stow_id,
         pre_rgb=image(request.pre_image, 'pre_image', RGB_ENCODINGS),
@@ -117,23 +129,29 @@ def query_from_request(request, *, max_pixels: int, bin_width_m: float,
         if item_mask is None else None,
         item_mask=item_mask, props=props_from_msg(request.item),
         bin_width_m=float(request.bin_width_m) or bin_width_m,
-        bin_height_m=float(request.bin_height_m) or bin_height_m)
+        bin_height_m=float(request.bin_height_m) or bin_height_m,
+        side_rgb=None if is_empty_image(side) else image(side, 'induct_side_image',
+                                                         RGB_ENCODINGS),
+        dimensions=dimensions_of(request.dimensions, field='dimensions'))
 
 
 def query_from_parts(parts: dict) -> StowQuery:
-    """The stow of a complete set of topic parts (decode_part's values first)."""
+    """The stow of a complete set of topic parts (decode_part's values first; an optional
+    part of the induct station that is missing or filed as absent, None, is left out)."""
     context = parts['context'][0]
+    side, dimensions = (parts.get(p, (None,))[0] for p in ('induct_side_image', 'dimensions'))
     return StowQuery(
         stow_id=context.stow_id, pre_rgb=parts['pre_image'][0],
         pre_labels=parts['pre_masks'][0], induct_rgb=parts['induct_image'][0],
         props=props_from_msg(context.item), bin_width_m=float(context.bin_width_m),
-        bin_height_m=float(context.bin_height_m))
+        bin_height_m=float(context.bin_height_m), side_rgb=side, dimensions=dimensions)
 
 
 def result_msg(header: Header, stow_id: str, result, model: str,
                fallback: tuple[str, str] | None = None) -> ForesightResult:
     """A successful ForesightResult of an engine's Foresight; fallback: the (model,
-    message) of a CP+G answer."""
+    message) of a CP+G answer. The message also says when the item was read from a lesser
+    view of the induct station than the stow gave (online.policy.item_fallback)."""
     msg = ForesightResult(header=header, stow_id=stow_id, success=True)
     msg.intent = intent_to_msg(result.intent)
     msg.slot_masks = [array_to_image(m.astype('uint8') * 255, 'mono8', header)
@@ -145,6 +163,9 @@ def result_msg(header: Header, stow_id: str, result, model: str,
     msg.steps, msg.samples, msg.model = result.steps, result.samples, model
     if fallback is not None:
         msg.model, msg.message = fallback
+    note = item_fallback(result)
+    if note is not None:
+        msg.message = f'{msg.message}; {note}' if msg.message else note
     return msg
 
 
@@ -200,13 +221,36 @@ def props_to_msg(props: ItemProps) -> ItemProperties:
     return ItemProperties(**{name: bool(getattr(props, name)) for name in PROPERTY_NAMES})
 
 
+def dimensions_of(msg: ItemDimensions, *, field: str):
+    """The catalogue dimensions of an ItemDimensions message (None: nothing known), checked
+    as forest_model.bag.schema.dimensions_from_msg checks a bag's; InvalidInputError naming
+    the field (e.g. 'dimensions.length_m')."""
+    return check_dimensions(msg.length_m, msg.width_m, msg.height_m, msg.weight_kg, field)
+
+
+def dimensions_to_msg(dimensions, header: Header | None = None,
+                      stow_id: str = '') -> ItemDimensions:
+    """forest_model.types.ItemDimensions (or None: not known) -> ItemDimensions."""
+    msg = ItemDimensions(stow_id=stow_id)
+    if header is not None:
+        msg.header = header
+    if dimensions is not None:
+        for name, value in dimensions.as_message_fields().items():
+            setattr(msg, name, value)
+    return msg
+
+
 def predict_request(event, intents, *, steps: int = 0, samples: int = 0,
                     seed: int = -1) -> PredictStow.Request:
-    """A PredictStow request for the pre-stow state of a StowEvent and candidate intents."""
+    """A PredictStow request for the pre-stow state of a StowEvent and candidate intents
+    (with the event's side image and catalogue dimensions where it has them)."""
     req = PredictStow.Request(stow_id=event.stow_id)
     req.pre_image = array_to_image(event.pre_rgb, 'rgb8')
     req.pre_masks = array_to_image(event.pre_labels, 'mono16')
     req.induct_image = array_to_image(event.induct_rgb, 'rgb8')
+    if event.induct_side_rgb is not None:
+        req.induct_side_image = array_to_image(event.induct_side_rgb, 'rgb8')
+    req.dimensions = dimensions_to_msg(event.dimensions)
     req.item = props_to_msg(event.props)
     req.bin_width_m, req.bin_height_m = event.bin_width_m, event.bin_height_m
     req.candidates = [intent_to_msg(i) for i in intents]

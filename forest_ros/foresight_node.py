@@ -14,7 +14,7 @@ import sys
 import threading
 import time
 
-from forest_interfaces.msg import StowContext, StowOutcome
+from forest_interfaces.msg import ItemDimensions, StowContext, StowOutcome
 from forest_interfaces.srv import PredictStow
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
@@ -26,10 +26,10 @@ from sensor_msgs.msg import Image
 from forest_model.bag.schema import TOPICS
 from forest_model.errors import ConfigError, ForestError, InvalidInputError
 from forest_model.online.engine import ForesightEngine
-from forest_model.online.policy import ServingPolicy
+from forest_model.online.policy import ServingPolicy, item_fallback
 from forest_model.online.serving import Filed, TopicServing
 from forest_model.online.sync import PriorityGate
-from forest_model.online.tracker import POST_PARTS, PRE_PARTS
+from forest_model.online.tracker import OPTIONAL_PARTS, POST_PARTS, PRE_PARTS
 from forest_ros import convert
 from forest_ros.foresight_outputs import ForesightOutputs
 from forest_ros.lifecycle import run_node
@@ -38,12 +38,14 @@ from forest_ros.params import (
     model_paths,
     node_sampling,
     policy_settings,
+    station_parts,
     validate_parameter,
 )
 from forest_ros.pod_service import PodService
 
 _MSG_CLASSES = {'forest_interfaces/msg/StowContext': StowContext,
                 'forest_interfaces/msg/StowOutcome': StowOutcome,
+                'forest_interfaces/msg/ItemDimensions': ItemDimensions,
                 'sensor_msgs/msg/Image': Image}
 
 
@@ -68,10 +70,10 @@ class ForesightNode(Node):
         self.out = ForesightOutputs(self, reliable, p('record_path'), self.engine.name)
         self.serving = TopicServing(self.policy, self.out, query_of=_query_of,
                                     timeout_s=p('sync_timeout_s'), max_pending=p('max_pending'),
-                                    max_backlog=p('max_backlog'))
+                                    max_backlog=p('max_backlog'), optional=station_parts(p))
         self.gate = PriorityGate()
         io = ReentrantCallbackGroup()
-        for part in PRE_PARTS + POST_PARTS + ('outcome',):
+        for part in PRE_PARTS + OPTIONAL_PARTS + POST_PARTS + ('outcome',):
             topic = TOPICS[part]
             self.create_subscription(
                 _MSG_CLASSES[topic.msgtype], topic.name.lstrip('/'),
@@ -105,18 +107,21 @@ class ForesightNode(Node):
 
     # -- topic input -----------------------------------------------------------------------
     def part_callback(self, part: str, data: bytes) -> None:
-        """Decode and validate one message and file it under its stamp; never raises."""
+        """Decode and validate one message and file it under its stamp; never raises (an
+        optional part of the induct station that fails is filed as absent: online.serving)."""
         topic, received = TOPICS[part], time.time_ns()
+        if not self.serving.takes(part):
+            return
         try:
             msg = convert.decode_message(data, _MSG_CLASSES[topic.msgtype], topic=topic.name)
         except InvalidInputError as exc:
-            return self.serving.warn(str(exc), 'decode_errors', 'rejected')
+            return self.serving.undecodable(part, convert.raw_stamp_ns(data), str(exc))
         key = convert.stamp_to_ns(msg.header.stamp)
         try:
             value = convert.decode_part(part, msg,
                                         max_pixels=self.policy.limits.max_image_pixels)
         except (ForestError, ValueError) as exc:
-            return self.serving.refuse(key, topic.name, getattr(msg, 'stow_id', ''), exc)
+            return self.serving.refuse(key, topic.name, getattr(msg, 'stow_id', ''), exc, part)
         if part == 'outcome':
             self.out.recorder.raw(topic.name, topic.msgtype, data, received)
             return self.serving.add_outcome(key, msg.stow_id, msg, time.monotonic())
@@ -162,7 +167,9 @@ class ForesightNode(Node):
         else:
             response.results = [convert.result_msg(request.header, request.stow_id, a.result,
                                                    self.engine.name, a.fallback) for a in answers]
-            response.success, response.message = True, f'{len(answers)} predictions'
+            note = item_fallback(answers[0].result)   # one item for every candidate
+            response.success = True
+            response.message = f'{len(answers)} predictions' + (f'; {note}' if note else '')
             self.serving.latency.add((time.perf_counter() - start) * 1e3)
         response.latency_ms = (time.perf_counter() - start) * 1e3
         return response

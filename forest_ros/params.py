@@ -40,7 +40,8 @@ from forest_model.world.sampling import SamplingConfig
 
 __all__ = ['MARKERS', 'PARAMETERS', 'SOURCES', 'ForesightNodeSettings', 'PlannerNodeSettings',
            'ReplaySettings', 'SharedNodeSettings', 'Spec', 'declare_parameters', 'model_paths',
-           'node_sampling', 'policy_settings', 'setting_values', 'validate_parameter']
+           'node_sampling', 'policy_settings', 'setting_values', 'station_parts',
+           'validate_parameter']
 
 #: the checkpoint marker of each setting type.
 MARKERS = {float: -1.0, bool: 'checkpoint'}
@@ -70,6 +71,12 @@ class SharedNodeSettings:
                                high=10000)
     queue_depth: int = setting(100, 'subscription and publisher queue depth (a burst of this '
                                'many messages per topic is absorbed)', low=1, high=10000)
+    induct_side_camera: bool = setting(False, "the cell's induct station has a side camera; "
+                                       'each stow waits for its /stow/induct/side_image (off: '
+                                       'messages on that topic are ignored, and counted)')
+    item_dimensions: bool = setting(False, "the cell's catalogue publishes "
+                                    '/stow/induct/dimensions; each stow waits for it (off: '
+                                    'messages on that topic are ignored, and counted)')
 
 
 @dataclass(frozen=True)
@@ -160,6 +167,8 @@ class Source:
 
 
 _INDUCT = Source(Stage1Config, ('induct_px_per_m', 'induct_threshold'), read_only=True)
+#: which of the induct station's optional parts a stow waits for (the cell's equipment).
+_STATION = Source(SharedNodeSettings, ('induct_side_camera', 'item_dimensions'), read_only=True)
 #: table -> the settings its parameters set, in declaration order.
 SOURCES: dict[str, tuple[Source, ...]] = {
     'foresight': (
@@ -183,6 +192,7 @@ SOURCES: dict[str, tuple[Source, ...]] = {
         Source(ForesightNodeSettings, ('status_period_s',), read_only=True),
         Source(ForesightNodeSettings, ('default_bin_width_m', 'default_bin_height_m')),
         _INDUCT,
+        _STATION,
         Source(ForesightNodeSettings, ('fallback',)),
         Source(FallbackRule, prefix='fallback_'),
     ),
@@ -190,6 +200,7 @@ SOURCES: dict[str, tuple[Source, ...]] = {
         Source(SharedNodeSettings, ('service_name', 'pod_service_name'), read_only=True),
         Source(PlannerConfig, ('positions',)),
         _INDUCT,
+        _STATION,
         Source(PlannerConfig, ('sweeps', 'steps', 'samples')),
         Source(Objective, ('dlo', 'confidence_weight', 'sweep_cost_m'),
                rename={'dlo': 'objective'}),
@@ -359,3 +370,14 @@ def node_sampling(get: Callable[[str], Any], base: SamplingConfig) -> SamplingCo
     give 0) on base (the checkpoint's sampling config)."""
     return override(base, setting_values('foresight', SamplingConfig, get,
                                          ('steps', 'samples', 'seed')))
+
+
+#: the parameter that says a cell has each of the induct station's optional parts
+#: (online.tracker.OPTIONAL_PARTS).
+_STATION_PARTS = {'induct_side_image': 'induct_side_camera', 'dimensions': 'item_dimensions'}
+
+
+def station_parts(get: Callable[[str], Any]) -> tuple[str, ...]:
+    """The induct station's optional parts each stow waits for, by the parameters
+    induct_side_camera and item_dimensions (get: name -> value)."""
+    return tuple(part for part, name in _STATION_PARTS.items() if get(name))

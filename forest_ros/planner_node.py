@@ -26,7 +26,7 @@ import threading
 import time
 from typing import NamedTuple
 
-from forest_interfaces.msg import PlannerChoice, PodStow, StowContext
+from forest_interfaces.msg import ItemDimensions, PlannerChoice, PodStow, StowContext
 from forest_interfaces.srv import PredictPod, PredictStow
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -38,15 +38,22 @@ from sensor_msgs.msg import Image
 from forest_model.bag.schema import TOPICS
 from forest_model.errors import ForestError, InvalidInputError
 from forest_model.online.pod_inputs import propose_for_bin
-from forest_model.online.sync import EventSynchronizer
+from forest_model.online.sync import Counts, EventSynchronizer
+from forest_model.online.tracker import OPTIONAL_PARTS, PRE_PARTS
 from forest_model.planning import Objective, choose
 from forest_model.stage1.build import Stage1Config, induct_px_per_m
 from forest_ros import convert
 from forest_ros.lifecycle import run_node
-from forest_ros.params import declare_parameters, setting_values, validate_parameter
+from forest_ros.params import (
+    declare_parameters,
+    setting_values,
+    station_parts,
+    validate_parameter,
+)
 from forest_ros.pod_planner import PodPlan, plan_pod, pod_choice, pod_request
 
-PARTS = ('context', 'pre_image', 'pre_masks', 'induct_image')
+#: the message class of each part it subscribes to.
+_CLASSES = {'context': StowContext, 'dimensions': ItemDimensions}
 _DEADLINE_CHECK_S = 0.1
 
 
@@ -71,10 +78,13 @@ class PlannerNode(Node):
         self.add_on_set_parameters_callback(self.parameters_callback)
         self.group = ReentrantCallbackGroup()
         qos = QoSProfile(depth=self._p('queue_depth'), reliability=ReliabilityPolicy.RELIABLE)
-        self.sync = EventSynchronizer(PARTS, timeout_s=self._p('sync_timeout_s'),
+        self.sync = EventSynchronizer(PRE_PARTS + station_parts(self._p),
+                                      timeout_s=self._p('sync_timeout_s'),
                                       max_pending=self._p('max_pending'))
-        for part in PARTS:
-            cls = StowContext if part == 'context' else Image
+        #: optional parts ignored (the cell has none) and filed as absent (they failed).
+        self.counts = Counts(('ignored', 'unusable_parts'))
+        for part in PRE_PARTS + OPTIONAL_PARTS:
+            cls = _CLASSES.get(part, Image)
             self.create_subscription(cls, TOPICS[part].name.lstrip('/'),
                                      lambda data, part=part, cls=cls:
                                      self.part_callback(part, cls, data), qos,
@@ -112,13 +122,33 @@ class PlannerNode(Node):
         return Objective(**setting_values('planner', Objective, self._p, prefix=prefix))
 
     def part_callback(self, part: str, cls, data: bytes) -> None:
+        """File one part of a stow; an optional part of the induct station is ignored where
+        the cell has none, and filed as absent where it fails (the stow goes on without it)."""
+        if part not in self.sync.required:
+            return self.counts.add('ignored')
+        optional, stamp = part in OPTIONAL_PARTS, convert.raw_stamp_ns(data)
         try:
             msg = convert.decode_message(data, cls, topic=TOPICS[part].name)
         except InvalidInputError as exc:
-            self.get_logger().warning(str(exc))
-            return
-        complete, dropped = self.sync.add(convert.stamp_to_ns(msg.header.stamp), part, msg,
-                                          time.monotonic())
+            if optional and stamp is not None:
+                return self._absent(stamp, part, str(exc))
+            return self.get_logger().warning(str(exc))
+        key = convert.stamp_to_ns(msg.header.stamp)
+        if optional:
+            try:   # checked now: a request must not fail for it
+                convert.decode_part(part, msg, max_pixels=convert.MAX_IMAGE_PIXELS)
+            except (ForestError, ValueError) as exc:
+                return self._absent(key, part, f'{TOPICS[part].name}: {exc}')
+        self._file(key, part, msg)
+
+    def _absent(self, key: int, part: str, why: str) -> None:
+        self.counts.add('unusable_parts')
+        self.get_logger().warning(f'{why}; {part} at stamp {key} filed as absent: the stow '
+                                  'goes on without it')
+        self._file(key, part, None)
+
+    def _file(self, key: int, part: str, msg) -> None:
+        complete, dropped = self.sync.add(key, part, msg, time.monotonic())
         for d in dropped:
             self.get_logger().warning(f'dropped stow at stamp {d.key}: {d.reason}')
         if complete is not None:
@@ -155,6 +185,9 @@ class PlannerNode(Node):
                                       bin_height_m=context.bin_height_m,
                                       steps=self._p('steps'), samples=self._p('samples'),
                                       seed=0)
+        for part in OPTIONAL_PARTS:   # the request's fields are named as the parts
+            if parts.get(part) is not None:
+                setattr(request, part, parts[part])
         request.candidates = [convert.intent_to_msg(i) for i in intents]
         self._send(self.client, request, context, intents, complete)
 

@@ -33,9 +33,11 @@ class Recorder:
             self.raw(topic, msgtype, serialize_message(msg), time.time_ns())
 
     def parts(self, parts: dict) -> None:
-        """The raw messages of a complete, validated set of stow parts."""
+        """The raw messages of a complete, validated set of stow parts (an optional part
+        filed as absent has no bytes: it is left out)."""
         for part, (_, data, received) in parts.items():
-            self.raw(TOPICS[part].name, TOPICS[part].msgtype, data, received)
+            if data:
+                self.raw(TOPICS[part].name, TOPICS[part].msgtype, data, received)
 
     def flush(self) -> None:
         with self._lock:

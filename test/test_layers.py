@@ -361,7 +361,7 @@ NODE_MAX_LINES = 350
 #: The choices of foresight_node's `fallback` parameter (online.policy.ServingPolicy's).
 FALLBACK_MODES = ('off', 'auto')
 #: The only names a node imports from the tracker: the parts it subscribes to.
-TRACKER_NAMES = {'PRE_PARTS', 'POST_PARTS'}
+TRACKER_NAMES = {'PRE_PARTS', 'OPTIONAL_PARTS', 'POST_PARTS'}
 
 
 def _constants(path: Path, assigned: str | None = None, called: str | None = None) -> set[str]:

@@ -4,7 +4,7 @@
 import os
 import re
 
-from forest_interfaces.msg import StowContext, StowOutcome
+from forest_interfaces.msg import ItemDimensions, StowContext, StowOutcome
 from forest_interfaces.srv import PredictStow
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
@@ -25,6 +25,13 @@ TOPIC_TYPES = {
 }
 PRE = ('context', 'pre_image', 'pre_masks', 'induct_image')
 POST = ('outcome', 'post_image', 'post_masks')
+#: the induct station's optional parts (a node waits for them where induct_side_camera /
+#: item_dimensions say the cell has them).
+STATION_TYPES = {
+    'induct_side_image': ('stow/induct/side_image', Image),
+    'dimensions': ('stow/induct/dimensions', ItemDimensions),
+}
+STATION = tuple(STATION_TYPES)
 
 
 def header(stamp_ns: int, frame: str = 'bin_camera') -> Header:
@@ -32,9 +39,17 @@ def header(stamp_ns: int, frame: str = 'bin_camera') -> Header:
 
 
 def stow_messages(event, stamp_ns: int, stow_id: str) -> dict:
-    """part -> message of one stow built from a StowEvent, at stamp_ns under stow_id."""
+    """part -> message of one stow built from a StowEvent, at stamp_ns under stow_id; the
+    side image is the event's, else its induct image (the pymunk world's side view is its
+    induct view), the dimensions the event's (zeros: not known)."""
     hdr = header(stamp_ns)
+    side = event.induct_rgb if event.induct_side_rgb is None else event.induct_side_rgb
     return {
+        'induct_side_image': convert.array_to_image(side, 'rgb8', header(stamp_ns,
+                                                                         'induct_side_camera')),
+        'dimensions': convert.dimensions_to_msg(event.dimensions, header(stamp_ns,
+                                                                         'induct_camera'),
+                                                stow_id),
         'context': StowContext(header=hdr, stow_id=stow_id, bin_id=event.bin_id,
                                intent=convert.intent_to_msg(event.intent),
                                item=convert.props_to_msg(event.props),
@@ -53,13 +68,17 @@ def stow_messages(event, stamp_ns: int, stow_id: str) -> dict:
 
 def predict_request(event, stow_id: str, intents, *, steps: int = 1,
                     samples: int = 1) -> PredictStow.Request:
-    """A PredictStow request for the pre-stow state of a StowEvent and candidate intents."""
+    """A PredictStow request for the pre-stow state of a StowEvent and candidate intents (with
+    the event's side image and catalogue dimensions where it has them)."""
     request = PredictStow.Request(stow_id=stow_id, steps=steps, samples=samples, seed=0)
     request.pre_image = convert.array_to_image(event.pre_rgb, 'rgb8')
     request.pre_masks = convert.array_to_image(event.pre_labels, 'mono16')
     request.induct_image = convert.array_to_image(event.induct_rgb, 'rgb8')
     request.item = convert.props_to_msg(event.props)
     request.bin_width_m, request.bin_height_m = event.bin_width_m, event.bin_height_m
+    if event.induct_side_rgb is not None:
+        request.induct_side_image = convert.array_to_image(event.induct_side_rgb, 'rgb8')
+    request.dimensions = convert.dimensions_to_msg(event.dimensions)
     request.candidates = [convert.intent_to_msg(intent) for intent in intents]
     return request
 
@@ -71,7 +90,7 @@ class StowSender:
         self.collector = collector
         qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         self.pubs = {part: collector.node.create_publisher(cls, topic, qos)
-                     for part, (topic, cls) in TOPIC_TYPES.items()}
+                     for part, (topic, cls) in {**TOPIC_TYPES, **STATION_TYPES}.items()}
 
     def wait_matched(self, subscribers: int = 1, timeout: float = 30.0, parts=PRE + POST) -> bool:
         return self.collector.spin_until(

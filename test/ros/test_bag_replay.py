@@ -14,3 +14,11 @@ def test_measurement_topics_wait_for_nobody():
     # a branched simulator bag must not keep the replay waiting out its timeout
     assert TOPICS['ground_truth'].name not in got and TOPICS['branch'].name not in got
     assert wanted_subscribers(names, 0)[TOPICS['context'].name] == 0
+
+
+def test_the_induct_stations_optional_topics_are_waited_for_as_pre_stow_topics():
+    # both nodes subscribe to them whether or not the cell has them (induct_side_camera,
+    # item_dimensions), so a replay of a bag that holds them waits for their subscribers too
+    optional = [TOPICS['induct_side_image'].name, TOPICS['dimensions'].name]
+    got = wanted_subscribers([TOPICS['context'].name, *optional], 2)
+    assert got == {TOPICS['context'].name: 2, optional[0]: 2, optional[1]: 2}

@@ -109,3 +109,107 @@ def test_image_pixel_limit_names_the_parameter():
         == (20, 30)
     with pytest.raises(InvalidInputError, match='600 pixels, max_image_pixels = 599'):
         convert.image_to_array(msg, field='f', encodings=('mono16',), max_pixels=599)
+
+
+def _station_request():
+    from forest_interfaces.srv import PredictStow
+
+    request = PredictStow.Request(stow_id='s')
+    request.pre_image = convert.array_to_image(np.zeros((6, 8, 3), np.uint8), 'rgb8')
+    request.pre_masks = convert.array_to_image(np.zeros((6, 8), np.uint16), 'mono16')
+    request.induct_image = convert.array_to_image(np.zeros((5, 5, 3), np.uint8), 'rgb8')
+    return request
+
+
+def test_a_request_without_side_image_or_dimensions_reads_as_before():
+    query = convert.query_from_request(_station_request(), max_pixels=1000, bin_width_m=0.4,
+                                       bin_height_m=0.3)
+    assert query.side_rgb is None and query.dimensions is None and query.induct_rgb.shape == (
+        5, 5, 3)
+
+
+def test_a_requests_side_image_and_dimensions_are_decoded_and_checked():
+    from forest_interfaces.msg import ItemDimensions
+
+    request = _station_request()
+    side = np.full((4, 7, 3), 30, np.uint8)
+    side[1:3, 2:5] = 200
+    request.induct_side_image = convert.array_to_image(side, 'bgr8')
+    request.dimensions = ItemDimensions(length_m=0.2, width_m=0.1, height_m=0.05)
+    query = convert.query_from_request(request, max_pixels=1000, bin_width_m=0.4,
+                                       bin_height_m=0.3)
+    assert np.array_equal(query.side_rgb, side)
+    assert query.dimensions.edges_m == pytest.approx((0.2, 0.1, 0.05))
+    for length, expect in ((math.nan, 'dimensions.length_m: expected a size >= 0'),
+                           (-0.1, 'dimensions.length_m: expected a size >= 0'),
+                           (10.0, 'dimensions.length_m: 10 is not a plausible item size')):
+        request.dimensions.length_m = length
+        with pytest.raises(InvalidInputError, match=expect):
+            convert.query_from_request(request, max_pixels=1000, bin_width_m=0.4,
+                                       bin_height_m=0.3)
+    request.dimensions = ItemDimensions(length_m=0.2)
+    with pytest.raises(InvalidInputError, match='dimensions: 1 of 3 edges'):
+        convert.query_from_request(request, max_pixels=1000, bin_width_m=0.4,
+                                   bin_height_m=0.3)
+    request.dimensions = ItemDimensions()
+    request.induct_side_image.encoding = 'mono8'
+    with pytest.raises(InvalidInputError, match="induct_side_image: encoding 'mono8'"):
+        convert.query_from_request(request, max_pixels=1000, bin_width_m=0.4,
+                                   bin_height_m=0.3)
+    request.induct_side_image = convert.array_to_image(np.zeros((40, 40, 3), np.uint8), 'rgb8')
+    with pytest.raises(InvalidInputError, match='induct_side_image.*max_image_pixels = 1000'):
+        convert.query_from_request(request, max_pixels=1000, bin_width_m=0.4,
+                                   bin_height_m=0.3)
+
+
+def test_topic_parts_fill_the_side_image_and_dimensions_when_present():
+    from forest_interfaces.msg import ItemDimensions, StowContext
+
+    from forest_model.online.serving import Filed
+
+    parts = {'context': Filed(StowContext(stow_id='t')), 'pre_image': Filed('pre'),
+             'pre_masks': Filed('masks'), 'induct_image': Filed('induct')}
+    query = convert.query_from_parts(parts)
+    assert query.side_rgb is None and query.dimensions is None
+    dims = convert.decode_part('dimensions', ItemDimensions(length_m=0.3, width_m=0.2,
+                                                            height_m=0.1, weight_kg=2.0),
+                               max_pixels=10)
+    query = convert.query_from_parts({**parts, 'induct_side_image': Filed('side'),
+                                      'dimensions': Filed(dims)})
+    assert query.side_rgb == 'side' and query.dimensions.weight_kg == pytest.approx(2.0)
+    query = convert.query_from_parts({**parts, 'induct_side_image': Filed(None),
+                                      'dimensions': Filed(None)})   # filed as absent
+    assert query.side_rgb is None and query.dimensions is None
+    assert convert.decode_part('dimensions', ItemDimensions(), max_pixels=10) is None
+    with pytest.raises(InvalidInputError, match='dimensions.weight_kg'):
+        convert.decode_part('dimensions', ItemDimensions(weight_kg=900.0), max_pixels=10)
+    # and back: an event's dimensions as the message
+    back = convert.dimensions_to_msg(dims, stow_id='t')
+    assert (back.stow_id, back.length_m, back.weight_kg) == ('t', pytest.approx(0.3),
+                                                            pytest.approx(2.0))
+    assert convert.dimensions_to_msg(None).length_m == 0.0
+
+
+def test_a_result_read_from_a_lesser_view_says_so():
+    from forest_model.online.engine import Foresight
+
+    def result(source, warnings):
+        return Foresight(intent=StowIntent(StowMode.DIRECT_INSERT, (0.1, 0.2, 0.3, 1.0)),
+                         slot_masks=np.zeros((1, 2, 2), bool),
+                         label_image=np.zeros((2, 2), np.uint16),
+                         new_item_probability=np.zeros((2, 2), np.float32), slots_model=None,
+                         pre_slots_model=None, item_model=None, dlo_m=0.0, dlo_geometric_m=0.0,
+                         confidence=0.5, latency_ms=1.0, steps=1, samples=1,
+                         item_source=source, item_warnings=warnings)
+
+    from std_msgs.msg import Header
+
+    plain = convert.result_msg(Header(), 's', result('side', ()), 'm')
+    assert plain.message == ''
+    fell = convert.result_msg(Header(), 's', result('top', ('induct_side_image: no item',)),
+                              'm')
+    assert fell.message == 'item read from the top view: induct_side_image: no item'
+    both = convert.result_msg(Header(), 's', result('top+dimensions', ('x',)), 'm',
+                              fallback=('cp+g', 'answered from cp+g'))
+    assert both.message == ('answered from cp+g; item read from the top view and the '
+                            'catalogue edges: x')

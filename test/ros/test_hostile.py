@@ -1,6 +1,7 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""foresight_node under hostile input: undecodable bytes, poisoned recordings, backlogs,
-oversized work, path-like stow ids, duplicated stamps, implausible items."""
+"""foresight_node under hostile input: undecodable bytes (on the induct station's optional
+topics too, with and without the cell having them), poisoned recordings, backlogs, oversized
+work, path-like stow ids, duplicated stamps, implausible items."""
 
 import random
 import subprocess
@@ -15,7 +16,16 @@ from forest_model.bag import iter_events
 from forest_ros import convert
 
 from .collector import Collector
-from .stows import StowSender, serialized, start_foresight, stow_messages, warnings
+from .stows import (
+    POST,
+    PRE,
+    STATION,
+    StowSender,
+    serialized,
+    start_foresight,
+    stow_messages,
+    warnings,
+)
 
 BASE = 1_900_000_000_000_000_000   # stamps of this file's stows: far from the sample bags'
 
@@ -38,7 +48,7 @@ def harness(ros_context, world_checkpoint, tmp_path, request):
                                **params)
         nodes.append(node)
         assert node.wait_for_log('ready', timeout=120), node.output()
-        assert sender.wait_matched(), node.output()
+        assert sender.wait_matched(parts=PRE + POST + STATION), node.output()
         assert collector.wait_for_publishers(('forest/foresight', 'forest/score',
                                               '/diagnostics'), timeout=60), node.output()
         return node
@@ -78,31 +88,48 @@ def _garbage(events):
     out = [('context', b'\x00\x01\x00\x00garb'), ('context', ctx[:10]),
            ('context', outcome), ('pre_image', image[:len(image) // 2]),
            ('outcome', bytes(rng.randrange(256) for _ in range(8)))]
+    # the induct station's parts cut short (their stamp still readable)
+    side, dims = serialized(msgs['induct_side_image']), serialized(msgs['dimensions'])
+    out += [('induct_side_image', side[:len(side) // 2]), ('dimensions', dims[:20])]
     for part in ('pre_masks', 'induct_image', 'post_image', 'post_masks', 'outcome', 'context',
-                 'pre_image'):
+                 'pre_image', 'induct_side_image', 'dimensions'):
         out.append((part, bytes(rng.randrange(256) for _ in range(rng.randrange(1, 64)))))
         out.append((part, b'\x00\x01\x00\x00'))   # an encapsulation header and nothing else
     return out
 
 
-def test_undecodable_messages_keep_the_node_serving(harness, events):
+@pytest.mark.parametrize('station', [False, True], ids=['top-only', 'side-and-dimensions'])
+def test_undecodable_messages_keep_the_node_serving(harness, events, station):
+    """With or without the induct station's optional parts (a cell without them ignores their
+    topics; with them, a part that does not decode is filed as absent where its stamp can be
+    read, and refused like any other where not)."""
     start, collector, sender = harness
-    node = start()
+    node = start(induct_side_camera=station, item_dimensions=station)
     garbage = _garbage(events)
+    read = [(part, data) for part, data in garbage if station or part not in STATION]
     for part, data in garbage:
         sender.publish(part, data)
-    assert collector.spin_until(lambda: len(warnings(node, 'cannot decode')) >= len(garbage)
+    assert collector.spin_until(lambda: len(warnings(node, 'cannot decode')) >= len(read)
                                 or not node.running(), 60), node.output()[-3000:]
     assert node.running(), node.output()[-3000:]
     line = warnings(node, 'cannot decode')[0]
     assert '/stow/' in line and 'bytes' in line, line
     # still serving: a valid stow is predicted and scored
-    sender.send(events[1], BASE + 1, 'after-garbage')
+    sender.send(events[1], BASE + 1, 'after-garbage', parts=PRE + POST + (
+        STATION if station else ()))
     assert collector.spin_until(lambda: _results(collector, 'after-garbage', 'forest/score'),
                                 60), node.output()[-3000:]
     assert _results(collector, 'after-garbage')[0].success
     assert collector.spin_until(
-        lambda: int(collector.status_value('decode_errors') or 0) >= len(garbage), 10)
+        lambda: int(collector.status_value('decode_errors') or 0) >= len(read), 10)
+    assert len(warnings(node, 'cannot decode')) == len(read)
+    if station:   # the two cut short name their stamp: filed as absent under it
+        assert len(warnings(node, f'stamp {BASE + 999}.* filed as absent')) == 2, \
+            node.output()[-3000:]
+        assert int(collector.status_value('unusable_parts')) == 2
+    else:         # never decoded, not an error
+        assert collector.spin_until(lambda: int(collector.status_value('ignored') or 0) == len(
+            garbage) - len(read), 10), collector.status_value('ignored')
 
 
 def test_rejected_input_never_poisons_the_recording(harness, events, tmp_path):
