@@ -168,12 +168,17 @@ class PlannerNode(Node):
                                             encodings=('mono16', 'mono8'))
             induct = convert.image_to_array(parts['induct_image'], field='induct_image',
                                             encodings=('rgb8', 'bgr8'))
-            intents = propose_for_bin(pre_rgb, labels, induct, induct_px_per_m=self.px_per_m,
-                                      threshold=self._p('induct_threshold'),
-                                      bin_width_m=context.bin_width_m,
-                                      bin_height_m=context.bin_height_m,
-                                      positions=self._p('positions'), sweeps=self._p('sweeps'),
-                                      resolution=self._p('plan_grid_px'))
+            side = parts.get('induct_side_image')
+            dims = parts.get('dimensions')
+            intents = propose_for_bin(
+                pre_rgb, labels, induct, induct_px_per_m=self.px_per_m,
+                threshold=self._p('induct_threshold'), bin_width_m=context.bin_width_m,
+                bin_height_m=context.bin_height_m, positions=self._p('positions'),
+                sweeps=self._p('sweeps'), resolution=self._p('plan_grid_px'),
+                side_rgb=None if side is None else convert.image_to_array(
+                    side, field='induct_side_image', encodings=('rgb8', 'bgr8')),
+                dimensions=None if dims is None else convert.dimensions_of(
+                    dims, field='dimensions'))
         except ForestError as exc:
             self._publish_failure(context, f'cannot plan: {exc}')
             return

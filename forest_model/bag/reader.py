@@ -41,6 +41,7 @@ __all__ = ['BagInfo', 'RawMessage', 'SkipReport', 'Skipped', 'bag_info', 'check_
 RawMessage = tuple[str, str, bytes, int]  # topic, msgtype, cdr bytes, log time ns
 _SCHEMA_TOPICS = frozenset(EVENT_TOPICS)
 _REQUIRED_TOPICS = _SCHEMA_TOPICS - frozenset(OPTIONAL_TOPICS)
+_CONTEXT = TOPICS['context'].name
 _POD = TOPICS['pod_stow']
 _IMAGE = 'sensor_msgs/msg/Image'
 #: Skipped messages logged one by one per read; beyond, only the total at the end.
@@ -177,8 +178,9 @@ def iter_events(path: str | os.PathLike, *, skipped: list[Skipped] | None = None
                 ) -> Iterator[StowEvent]:
     """Stream the stow events of a bag, buffering by header.stamp.
 
-    An event is yielded as soon as it has a message on every schema topic present in the bag
-    (but the optional ones, which a cell publishes with the pre phase for some stows only);
+    An event is yielded as soon as it has a message on every schema topic present in the bag,
+    or on all but the optional ones (a cell publishes them with the pre phase, for some stows
+    only) once a later stow's context has come;
     events still incomplete at the end (e.g. no post phase) are yielded last, in stamp
     order, with their missing fields None. Undecodable or invalid messages, and events that
     cannot be built from what is left (no pre-stow image, ...), are skipped: appended to
@@ -190,8 +192,14 @@ def iter_events(path: str | os.PathLike, *, skipped: list[Skipped] | None = None
     pending: dict[int, dict] = {}
     report = SkipReport(path, skipped)
 
-    def complete(msgs: dict) -> bool:   # optional parts come with the pre phase, or never
-        return (_REQUIRED_TOPICS & topics) <= msgs.keys()
+    newest_context = -1
+
+    def complete(stamp: int, msgs: dict) -> bool:
+        # every topic of the bag; or every one but the optional parts, which come with the
+        # pre phase or never: waited for until a later stow's context has come
+        present = _SCHEMA_TOPICS & topics
+        return present <= msgs.keys() or (
+            stamp < newest_context and (present & _REQUIRED_TOPICS) <= msgs.keys())
 
     def event(stamp: int, msgs: dict):
         try:
@@ -208,8 +216,10 @@ def iter_events(path: str | os.PathLike, *, skipped: list[Skipped] | None = None
             report.add(Skipped(topic, stamp, log_time, reason))
             continue
         pending.setdefault(stamp, {})[topic] = msg
+        if topic == _CONTEXT:
+            newest_context = max(newest_context, stamp)
         # With the topic set still growing (recovered bag), wait for a newer stamp first.
-        ready = [s for s, m in pending.items() if (final or s != stamp) and complete(m)]
+        ready = [s for s, m in pending.items() if (final or s != stamp) and complete(s, m)]
         for s in sorted(ready):
             built = event(s, pending.pop(s))
             if built is not None:

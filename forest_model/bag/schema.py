@@ -66,7 +66,8 @@ class Topic:
     #: a part of a stow event (iter_events); False: a topic of its own (pod stows)
     event: bool = True
     #: a part that a cell may not have (the induct station's side camera, catalogue
-    #: dimensions): an event reads without it, and a replay waits for nobody on it.
+    #: dimensions): an event reads without it (iter_events does not wait for it); the nodes
+    #: wait for it where their parameters say the cell has it.
     optional: bool = False
 
 

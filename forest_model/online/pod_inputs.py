@@ -19,7 +19,7 @@ import numpy as np
 from forest_model.errors import InvalidInputError
 from forest_model.online.pod_value import PodValueHead, candidate_features
 from forest_model.planning import PLAN_GRID, Objective, plan_inputs
-from forest_model.types import StowIntent
+from forest_model.types import ItemDimensions, StowIntent
 
 __all__ = ['MAX_POD_BINS', 'PLAN_GRID', 'PodGroups', 'PodValueInputs', 'bin_candidates',
            'check_bin_size', 'check_pod_query', 'group_by_bin', 'pod_features', 'pod_values',
@@ -43,26 +43,30 @@ def check_bin_size(width_m: float, height_m: float, *, field: str = '') -> None:
 def propose_for_bin(pre_rgb: np.ndarray, pre_labels: np.ndarray, induct_rgb: np.ndarray, *,
                     induct_px_per_m: float, threshold: float, bin_width_m: float,
                     bin_height_m: float, positions: int, sweeps: int,
-                    resolution: int = PLAN_GRID) -> list[StowIntent]:
+                    resolution: int = PLAN_GRID, side_rgb: np.ndarray | None = None,
+                    dimensions: ItemDimensions | None = None) -> list[StowIntent]:
     """The planner's candidate intents in one bin (``planning.plan_inputs``) from what its
-    camera and the induct camera see, the bin's size checked first; InvalidInputError (a
+    camera and the induct station see, the bin's size checked first; InvalidInputError (a
     ForestError) when it cannot."""
     return bin_candidates(pre_rgb, pre_labels, induct_rgb, induct_px_per_m=induct_px_per_m,
                           threshold=threshold, bin_width_m=bin_width_m,
                           bin_height_m=bin_height_m, positions=positions, sweeps=sweeps,
-                          resolution=resolution)[0]
+                          resolution=resolution, side_rgb=side_rgb, dimensions=dimensions)[0]
 
 
 def bin_candidates(pre_rgb: np.ndarray, pre_labels: np.ndarray, induct_rgb: np.ndarray, *,
                    induct_px_per_m: float, threshold: float, bin_width_m: float,
                    bin_height_m: float, positions: int, sweeps: int,
-                   resolution: int = PLAN_GRID) -> tuple[list[StowIntent], np.ndarray]:
+                   resolution: int = PLAN_GRID, side_rgb: np.ndarray | None = None,
+                   dimensions: ItemDimensions | None = None
+                   ) -> tuple[list[StowIntent], np.ndarray]:
     """As propose_for_bin, with the canonical item on the planner's grid it proposed for
     ((R, R) bool, R columns = the bin width; the value head's input)."""
     check_bin_size(bin_width_m, bin_height_m)
     got = plan_inputs(pre_rgb, pre_labels, induct_rgb, induct_px_per_m=induct_px_per_m,
                       threshold=threshold, bin_width_m=bin_width_m, bin_height_m=bin_height_m,
-                      positions=positions, sweeps=sweeps, resolution=resolution)
+                      positions=positions, sweeps=sweeps, resolution=resolution,
+                      side_rgb=side_rgb, dimensions=dimensions)
     return got.candidates, got.item
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -385,6 +386,6 @@ def _item_pair(mask: np.ndarray, rgb: np.ndarray, *, induct_px_per_m: float,
     return _canonical_pair(small_rgb, small, int(resolution))
 
 
-def station_item_mask(induct_rgb: np.ndarray, **kwargs) -> np.ndarray:
+def station_item_mask(induct_rgb: np.ndarray, **kwargs: Any) -> np.ndarray:
     """The canonical (R, R) bool mask of item_from_station (online, no post mask)."""
     return item_from_station(induct_rgb, **kwargs).mask

@@ -11,6 +11,10 @@ from forest_model.bag import iter_events
 from forest_model.evaluation.multistow import MODES, build_chains, run_multistow
 from forest_model.evaluation.predictors import baseline_predictors, forest_predictor
 from forest_model.evaluation.runner import score_events
+from forest_model.online.engine import ForesightEngine, StowQuery
+from forest_model.planning import plan_inputs
+from forest_model.sim import SimConfig, generate_events
+from forest_model.sim.bullet.cell import INDUCT_PX_PER_M
 from forest_model.stage1.build import Stage1Config, build_sample
 from forest_model.stage1.sample import Sample
 from forest_model.world.config import WorldConfig
@@ -89,10 +93,6 @@ def test_the_node_the_evaluation_and_the_planner_read_one_item(engine):
     (StowQuery -> prepare), stage 1's product item (what `forest eval --protocol product` and
     training with Recipe.item = 'induct' use) and the planner's proposal grid (plan_inputs,
     planner_node and plan-eval) read the same canonical item, from the side view."""
-    from forest_model.online.engine import ForesightEngine, StowQuery
-    from forest_model.planning import plan_inputs
-    from forest_model.sim import SimConfig, generate_events
-    from forest_model.sim.bullet.cell import INDUCT_PX_PER_M
     r = engine.model.resolution
     config = Stage1Config(resolution=r, induct_px_per_m=INDUCT_PX_PER_M)
     node = ForesightEngine(engine.model, stage1=config)

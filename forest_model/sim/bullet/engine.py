@@ -8,13 +8,14 @@ import math
 import numpy as np
 import pybullet as pb
 
-from forest_model.sim.bullet.catalogue import sample_bin, sample_item
+from forest_model.sim.bullet.catalogue import BulletItemSpec, sample_bin, sample_item
 from forest_model.sim.bullet.cell import BASE, FAMILIES, BulletCell
 from forest_model.sim.bullet.render import render_bin, render_induct, render_induct_side
 from forest_model.sim.bullet.world import BulletPhysics, BulletWorld
 from forest_model.sim.opening import fill_x
 from forest_model.sim.protocol import CM, Engine
 from forest_model.sim.station import catalogue_dimensions
+from forest_model.types import ItemDimensions
 
 __all__ = ['ENGINE', 'fill_bin', 'new_world']
 
@@ -57,8 +58,9 @@ def _close(world: BulletWorld) -> None:
     world.close()
 
 
-def render_station(world: BulletWorld, spec, induct: np.ndarray, rng: np.random.Generator,
-                   cell: BulletCell):
+def render_station(world: BulletWorld, spec: BulletItemSpec, induct: np.ndarray,
+                   rng: np.random.Generator, cell: BulletCell
+                   ) -> tuple[np.ndarray | None, ItemDimensions | None]:
     """The side camera's view (cells with ``side_camera``) and the catalogue's record."""
     dims = catalogue_dimensions((spec.width_m, spec.height_m, spec.depth_m), spec.mass_kg, rng,
                                 missing=cell.dims_missing, noise=cell.dims_noise)

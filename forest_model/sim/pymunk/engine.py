@@ -88,7 +88,7 @@ def _render_induct(world: StowWorld, spec, rng: np.random.Generator, cell: CellS
 
 
 def _render_station(world: StowWorld, spec, induct: np.ndarray, rng: np.random.Generator,
-                    cell: CellSetting):
+                    cell: CellSetting) -> tuple[np.ndarray | None, None]:
     """In the frontal-plane world the induct camera already sees the face the bin camera
     will: the side camera's view is the same image. Its items have no depth, so no catalogue
     record."""
