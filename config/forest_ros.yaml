@@ -35,6 +35,7 @@ foresight_node:
     default_bin_height_m: 0.32
     induct_px_per_m: 400.0
     induct_threshold: 40.0
+    item_views: side+dimensions
     induct_side_camera: false
     item_dimensions: false
     fallback: 'off'
@@ -49,6 +50,7 @@ planner_node:
     positions: 5
     induct_px_per_m: 400.0
     induct_threshold: 40.0
+    item_views: side+dimensions
     induct_side_camera: false
     item_dimensions: false
     sweeps: 3

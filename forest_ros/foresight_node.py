@@ -61,6 +61,7 @@ class ForesightNode(Node):
                                            threads=p('torch_threads'),
                                            induct_px_per_m=p('induct_px_per_m'),
                                            induct_threshold=p('induct_threshold'),
+                                           item_views=p('item_views'),
                                            precision=p('precision'))
         self.get_logger().info(f'loaded {self.engine.describe()}')
         self.policy = ServingPolicy(self.engine)

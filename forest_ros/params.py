@@ -166,7 +166,8 @@ class Source:
                 for n in settings_of(self.cls, self.names)}
 
 
-_INDUCT = Source(Stage1Config, ('induct_px_per_m', 'induct_threshold'), read_only=True)
+_INDUCT = Source(Stage1Config, ('induct_px_per_m', 'induct_threshold', 'item_views'),
+                 read_only=True)
 #: which of the induct station's optional parts a stow waits for (the cell's equipment).
 _STATION = Source(SharedNodeSettings, ('induct_side_camera', 'item_dimensions'), read_only=True)
 #: table -> the settings its parameters set, in declaration order.

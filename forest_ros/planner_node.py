@@ -168,8 +168,9 @@ class PlannerNode(Node):
                                             encodings=('mono16', 'mono8'))
             induct = convert.image_to_array(parts['induct_image'], field='induct_image',
                                             encodings=('rgb8', 'bgr8'))
-            side = parts.get('induct_side_image')
-            dims = parts.get('dimensions')
+            views = self._p('item_views')   # what of the station is read (Stage1Config)
+            side = parts.get('induct_side_image') if 'side' in views else None
+            dims = parts.get('dimensions') if 'dimensions' in views else None
             intents = propose_for_bin(
                 pre_rgb, labels, induct, induct_px_per_m=self.px_per_m,
                 threshold=self._p('induct_threshold'), bin_width_m=context.bin_width_m,
