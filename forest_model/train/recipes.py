@@ -340,6 +340,18 @@ RECIPES: dict[str, Recipe] = {
                             eval_every=500)
                      .with_('dlo', iters=1000, lr=5e-4)
                      .with_('placement', iters=1000, lr=1e-3),
+    # two-world with three times the bullet stows (45 % of the mix) and twice the placement
+    # prior's steps: the induct station's model (docs/experiments/2026-12-24-induct-station.md)
+    'both-worlds': _CPU.with_(name='both-worlds', item='induct', start_world='forest_cpu_j.pt',
+                              start_dlo='dlo_cpu.pt',
+                              more_data=(DataRecipe(seeds=tuple(range(7601, 7607)),
+                                                    events_per_seed=1500, engine='bullet',
+                                                    family='randomized',
+                                                    induct_px_per_m=BULLET_INDUCT_PX_PER_M),))
+                       .with_('world', iters=3000, lr=5e-4, warmup=100, ema_decay=0.998,
+                              eval_every=500)
+                       .with_('dlo', iters=1000, lr=5e-4)
+                       .with_('placement', iters=2000, lr=1e-3),
 }
 
 
