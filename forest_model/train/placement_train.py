@@ -5,7 +5,7 @@ post-stow mask, horizontal flips, AdamW with a one-cycle schedule."""
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import time
 
 import numpy as np
@@ -82,13 +82,15 @@ def train_placement(train: Sequence[Sample], held: Sequence[Sample], config: Pla
     """Train a PlacementNet on the training stows; evaluate on held every recipe.eval_every
     steps and at the end.
 
-    :param init: start from this network's weights (fine-tuning; its config is used).
+    :param init: start from this network's weights (fine-tuning; its config is used, but
+        for ``config.project``).
     """
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
     planes, masks, _ = stack_placement_data(train)
     held_data = stack_placement_data(held) if held else None
-    net = PlacementNet(config if init is None else init.config)
+    # fine-tuning keeps the start's sizes; how its mask is read is the config's
+    net = PlacementNet(config if init is None else replace(init.config, project=config.project))
     if init is not None:
         net.load_state_dict(init.state_dict())
     net = net.to(device)

@@ -73,6 +73,10 @@ class PlacementRecipe:
     warmup_fraction: float = 0.05
     #: steps between held-out evaluations (the world stage's held-out stows).
     eval_every: int = 500
+    #: PlacementConfig.project of the network trained: its mask is the item's own shape
+    #: where the U-Net puts it (True), or the U-Net's mask at 0.5 (False: better on both
+    #: worlds' validation with the induct station's item, 2026-12-24-induct-station.md).
+    project: bool = True
 
 
 @dataclass(frozen=True)
@@ -351,7 +355,7 @@ RECIPES: dict[str, Recipe] = {
                        .with_('world', iters=3000, lr=5e-4, warmup=100, ema_decay=0.998,
                               eval_every=500)
                        .with_('dlo', iters=1000, lr=5e-4)
-                       .with_('placement', iters=2000, lr=1e-3),
+                       .with_('placement', iters=2000, lr=1e-3, project=False),
 }
 
 

@@ -225,7 +225,8 @@ def run_placement(run: TrainRun, rec: Recipe) -> dict[str, Any]:
     samples = load_samples(run, config, rec)
     # The world stage's split: the placement prior never sees the world's held-out stows.
     train, held = split_holdout(samples, rec.world.holdout, rec.seed, min_train=MIN_TRAIN_STOWS)
-    res = train_placement(train, held, PlacementConfig(resolution=config.resolution),
+    res = train_placement(train, held, PlacementConfig(resolution=config.resolution,
+                                                       project=rec.placement.project),
                           rec.placement, seed=rec.seed, device=run.device,
                           progress=run.progress, init=init)
     last = res.eval_history[-1] if res.eval_history else (rec.placement.iters, None, None)
