@@ -6,7 +6,9 @@ side by side), stage 1 builds the sample cache (`forest build-dataset`), then `f
 runs the mask VAE, the learned placement prior (for a model with ``learned_prior``), the
 world model on the recipe's DDP processes (torchrun, one thread each) and the DLO predictor.
 Each step is the command a person would type, so a run can be repeated step by step; the
-recipe ``cpu`` writes the shipped files, any other recipe writes into the work directory.
+recipes of SHIPPED_RECIPES write the shipped files (``cpu`` the pymunk model, which
+``both-worlds`` starts from: the default model), any other recipe writes into the work
+directory.
 Several recipes (or a group of them, RECIPE_GROUPS: ``ablations``) run one after the other
 in one work directory, sharing the bags and caches of the data they have in common. The
 work directory's pipeline.md records every step's commands and seconds as the run goes.
@@ -62,13 +64,19 @@ def recipes_named(names: Sequence[str]) -> list[Recipe]:
     return [recipe(name) for name in out]
 
 
+#: The recipes whose files are shipped, in the order that makes them: ``cpu`` (pymunk
+#: alone, forest_cpu_j.pt), then ``both-worlds`` (fine-tuned from it on both engines' stows,
+#: the default model).
+SHIPPED_RECIPES = ('cpu', 'both-worlds')
+
+
 def plan(rec: Recipe, work: Path, *, dest: Path | None = None,
          stages: Sequence[str] = STAGES, world_args: Sequence[str] = (),
          device: str = 'cpu') -> list[Step]:
     """The steps of the recipe's stages (in STAGES order) into work.
 
     :param dest: where the world and DLO files go; default: the shipped checkpoints'
-        directory for the recipe ``cpu``, work otherwise.
+        directory for the recipes of SHIPPED_RECIPES, work otherwise.
     :param world_args: extra `forest train --stage world` options (e.g. a smoke run's).
     :param device: the training stages' device (cpu: one torch thread per DDP process;
         cuda: torch's own threads).
@@ -78,7 +86,7 @@ def plan(rec: Recipe, work: Path, *, dest: Path | None = None,
         raise ConfigError(f'stages: expected some of {STAGES}, got {unknown}')
     work = Path(work)
     if dest is None:
-        dest = default_world_model_path().parent if rec.name == 'cpu' else work
+        dest = default_world_model_path().parent if rec.name in SHIPPED_RECIPES else work
     world_file = 'forest_cpu_j' if rec.name == 'cpu' else f'forest_{rec.name}_j'
     dlo_file = 'dlo_cpu' if rec.name == 'cpu' else f'dlo_{rec.name}'
     forest = _bin('forest', 'forest_model.cli')
@@ -173,14 +181,16 @@ def run_plan(steps: Sequence[Step], *, progress: bool = True, log: Path | None =
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.description = (
         "Run training recipes' stages in order, from simulated stows to the checkpoints "
-        '(the recipe cpu rewrites the shipped files in forest_model/checkpoints/; any other '
-        'recipe writes forest_<recipe>_j.pt and dlo_<recipe>.pt into --work). Each step is '
-        'printed as the command it runs, and WORK/pipeline.md records its seconds. About 50 '
-        'minutes for cpu on a 2-core CPU.')
+        '(the recipes cpu and both-worlds rewrite the shipped files in '
+        'forest_model/checkpoints/, the default model being both-worlds, fine-tuned from '
+        "cpu's; any other recipe writes forest_<recipe>_j.pt and dlo_<recipe>.pt into --work). "
+        'Each step is printed as the command it runs, and WORK/pipeline.md records its '
+        'seconds. About 50 minutes for cpu and 30 for both-worlds on a 2-core CPU.')
     groups = ', '.join(f'{k} = {" ".join(v)}' for k, v in RECIPE_GROUPS.items())
-    parser.add_argument('--recipe', nargs='+', default=['cpu'], metavar='NAME',
+    parser.add_argument('--recipe', nargs='+', default=list(SHIPPED_RECIPES), metavar='NAME',
                         choices=sorted(RECIPES) + sorted(RECIPE_GROUPS),
-                        help='the recipes (forest_model/train/recipes.py; default cpu), run '
+                        help='the recipes (forest_model/train/recipes.py; default cpu '
+                             'both-worlds: the shipped files), run '
                              f'one after the other in --work; a group stands for several '
                              f'({groups}). Choices: {", ".join(sorted(RECIPES))}')
     parser.add_argument('--work', default='/tmp/forest_ckpt', metavar='DIR',

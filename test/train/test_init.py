@@ -12,7 +12,7 @@ import pytest
 import torch
 from torch.testing import assert_close
 
-from forest_model.checkpoints import default_dlo_path
+from forest_model.checkpoints import default_dlo_path, default_world_model_path
 from forest_model.cli import main
 from forest_model.dlo import DloPredictor
 from forest_model.errors import ConfigError
@@ -80,7 +80,8 @@ def test_world_init_from_the_shipped_file_starts_from_its_weights(adapted, world
     assert SamplingConfig.from_dict(full['sampling']) == SamplingConfig.from_dict(init['sampling'])
     rec = Recipe.from_dict(full['recipe'])
     assert rec.name == 'adapt' and rec.model == WorldConfig.from_dict(init['config'])
-    assert (rec.init.path, rec.init.step, len(rec.init.sha256)) == ('forest_cpu_j.pt', 8000, 16)
+    assert (rec.init.path, rec.init.step, len(rec.init.sha256)) == (
+        world_checkpoint.name, init['step'], 16)
     # the exported file holds EMA weights only: the model and its EMA both start from them
     start = float_state(init['ema'])
     assert_close(full['model'], start, atol=ATOL, rtol=0)
@@ -99,20 +100,21 @@ def test_world_init_from_the_shipped_file_starts_from_its_weights(adapted, world
     # 30 stows: the recipe's 48 held-out stows are clamped to 10 %, and the run says so
     assert re.search(r'--holdout: [12] held-out stows, not 48', adapted['stdout']), \
         adapted['stdout']
-    assert 'from forest_cpu_j.pt (step 8000)' in adapted['stdout']
+    assert f'from {world_checkpoint.name} (step {init["step"]})' in adapted['stdout']
 
 
 def test_adapt_says_how_it_compares_with_its_start_and_keeps_the_start_it_cannot_beat(
         cache, world_checkpoint, tmp_path):
     """The adapt recipe evaluates its start on the held-out stows at the served sampling
-    and keeps the best EMA weights: steps at a learning rate that wrecks the weights do not
+    and keeps the best EMA weights: steps at a learning rate that wrecks the weights (50: 2 at
+    the second warm-up step) do not
     beat the start, so the run returns the start's weights exactly and says so."""
     out = tmp_path / 'wrecked.pt'
     text = io.StringIO()
     with contextlib.redirect_stdout(text):
         assert main(['train', '--stage', 'world', '--recipe', 'adapt', '--init',
                      str(world_checkpoint), '--out', str(out), '--iters', '4',
-                     '--eval-every', '2', '--lr', '0.5', '--batch-size', '4',
+                     '--eval-every', '2', '--lr', '50', '--batch-size', '4',
                      *_common(cache)]) == 0
     printed = text.getvalue()
     report = [json.loads(line) for line in printed.splitlines() if line.startswith('{')][-1]
@@ -161,7 +163,7 @@ def test_an_architecture_flag_that_disagrees_with_init_is_an_error(flag, cache, 
                                                                    world_checkpoint):
     args = _args(['--stage', 'world', '--init', str(world_checkpoint), '--out',
                   str(tmp_path / 'w.pt'), *flag, *_common(cache)])
-    with pytest.raises(ConfigError, match=f'^{flag[0]}: .*forest_cpu_j.pt'):
+    with pytest.raises(ConfigError, match=f'^{flag[0]}: .*{default_world_model_path().name}'):
         train_cli.run(args)
     assert not (tmp_path / 'w.pt').exists()
     # a flag that agrees with the checkpoint is no conflict
@@ -194,7 +196,8 @@ def test_dlo_init_starts_from_the_shipped_predictor(vae, cache, tmp_path, world_
     got, init = DloPredictor.load(out), DloPredictor.load(default_dlo_path())
     assert got.cfg == init.cfg and got.encoder.kind == 'vae'
     assert_close(got.net.state_dict(), init.net.state_dict(), atol=ATOL, rtol=0)
-    assert (got.meta['init']['path'], got.meta['init']['step']) == ('dlo_cpu.pt', 2000)
+    assert (got.meta['init']['path'], got.meta['init']['step']) == (
+        default_dlo_path().name, init.meta['iters'])
     assert got.meta['iters'] == 1
     # the mask encoder is the VAE shipped in the world checkpoint either way
     world_vae = torch.load(world_checkpoint, weights_only=True)['vae']

@@ -4,10 +4,10 @@
 import json
 from pathlib import Path
 
-from forest_model.checkpoints import default_world_model_path
+from forest_model.checkpoints import CHECKPOINT_DIR, default_world_model_path
 from forest_model.cli import main
 from forest_model.evaluation.paper_tables import variant_file
-from forest_model.train.pipeline import STAGES, plan, recipes_named, run_plan
+from forest_model.train.pipeline import SHIPPED_RECIPES, STAGES, plan, recipes_named, run_plan
 from forest_model.train.recipes import ABLATION_RECIPES, recipe
 from forest_model.world.model import WorldModel
 
@@ -28,7 +28,7 @@ def test_the_cpu_plan_is_the_recipe_from_nothing_to_the_shipped_files(tmp_path):
                                                           '--resolution', '64', '--workers', '2')
     world = steps[4].commands[0]
     assert world[0].endswith('torchrun') and world[3] == str(rec.processes)
-    shipped = default_world_model_path()
+    shipped = CHECKPOINT_DIR / 'forest_cpu_j.pt'     # the pymunk model, both-worlds' start
     assert world[world.index('--export') + 1] == str(shipped)
     assert world[world.index('--placement') + 1] == str(tmp_path / 'placement.pt')
     dlo = steps[5].commands[0]
@@ -51,7 +51,7 @@ def test_the_two_world_plan_fine_tunes_the_shipped_model_on_both_worlds(tmp_path
     assert '--induct-px-per-m' not in pymunk
     assert bullet[bullet.index('--induct-px-per-m') + 1] == '300'
     caches = [str(tmp_path / 'cache'), str(tmp_path / 'cache_1')]
-    shipped = default_world_model_path()
+    shipped = CHECKPOINT_DIR / 'forest_cpu_j.pt'
     for step in steps[3:]:
         cmd = step.commands[0]
         at = cmd.index('--cache')
@@ -61,6 +61,19 @@ def test_the_two_world_plan_fine_tunes_the_shipped_model_on_both_worlds(tmp_path
         assert '--vae' not in cmd, step.stage                      # the start's VAE is kept
     world = steps[4].commands[0]
     assert world[world.index('--export') + 1] == str(tmp_path / 'forest_two-world_j.pt')
+
+
+def test_the_default_plan_makes_both_shipped_files_in_order(tmp_path):
+    """`forest pipeline` with no recipe: cpu (the pymunk model), then both-worlds from it,
+    each into the shipped directory; both-worlds' world file is the default model."""
+    exports = []
+    for name in SHIPPED_RECIPES:
+        world = next(s for s in plan(recipe(name), tmp_path) if s.stage == 'world').commands[0]
+        exports.append(world[world.index('--export') + 1])
+    assert exports == [str(CHECKPOINT_DIR / 'forest_cpu_j.pt'), str(default_world_model_path())]
+    world = next(s for s in plan(recipe('both-worlds'), tmp_path) if s.stage == 'world')
+    cmd = world.commands[0]
+    assert cmd[cmd.index('--init') + 1] == exports[0]
 
 
 def test_the_data_stage_runs_for_real_and_resumes(tmp_path):
@@ -79,7 +92,7 @@ def test_the_data_stage_runs_for_real_and_resumes(tmp_path):
 def test_the_ablation_group_trains_each_variant_on_the_shipped_vae(tmp_path):
     recipes = recipes_named(['ablations', 'cpu-ablation'])       # a name given twice runs once
     assert [r.name for r in recipes] == list(ABLATION_RECIPES.values())
-    shipped = default_world_model_path()
+    shipped = CHECKPOINT_DIR / 'forest_cpu_j.pt'
     for rec in recipes:
         steps = plan(rec, tmp_path, stages=('data', 'vae', 'world'))
         assert 'vae' not in [s.stage for s in steps], rec.name     # the shipped VAE instead

@@ -1,18 +1,20 @@
 # Copyright 2026 forest_ros maintainers. Licensed under the Apache License, Version 2.0.
-"""Training recipes as data: round trips, overrides, and the shipped checkpoint's recipe."""
+"""Training recipes as data: round trips, overrides, and the shipped checkpoints' recipes."""
 
 import argparse
-from dataclasses import MISSING, fields, is_dataclass
+from dataclasses import MISSING, fields, is_dataclass, replace
 
 import pytest
 import torch
 
+from forest_model.checkpoints import CHECKPOINT_DIR, default_world_model_path
 from forest_model.errors import ConfigError
 from forest_model.train import cli as train_cli
 from forest_model.train.recipes import (
     ABLATION_RECIPES,
     ABLATIONS,
     RECIPES,
+    InitFrom,
     RETIRED_FIELDS,
     Recipe,
     recipe,
@@ -33,13 +35,21 @@ def test_recipe_round_trips_through_plain_builtins(name):
     assert rec.world.batch_size % rec.processes == 0
 
 
-def test_shipped_checkpoint_carries_the_cpu_recipe(world_checkpoint):
-    """forest train --recipe cpu (make_checkpoint.sh) makes what is shipped: the same model
-    config, optimisation settings and sampling config."""
-    raw = torch.load(world_checkpoint, weights_only=True)
+def test_shipped_checkpoints_carry_their_recipes():
+    """forest pipeline makes what is shipped: the pymunk model is the recipe cpu, the default
+    model the recipe both-worlds fine-tuned from it (its init names that file and step) with
+    the same model config and sampling config."""
+    pymunk = CHECKPOINT_DIR / 'forest_cpu_j.pt'
+    raw = torch.load(pymunk, weights_only=True)
     assert Recipe.from_dict(raw['recipe']) == recipe('cpu')
-    model = WorldModel.load(world_checkpoint)
+    model = WorldModel.load(pymunk)
     assert model.config == recipe('cpu').model and model.sampling == recipe('cpu').sampling
+    default = default_world_model_path()
+    got = Recipe.from_dict(torch.load(default, weights_only=True)['recipe'])
+    assert replace(got, init=None) == recipe('both-worlds')
+    assert (got.init.path, got.init.step) == (pymunk.name, 8000)
+    assert got.init.sha256 == InitFrom.of_file(pymunk, 8000).sha256
+    assert WorldModel.load(default).sampling == recipe('both-worlds').sampling
 
 
 def _args(**kw):
