@@ -24,11 +24,11 @@ REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / 'docs' / 'results'
 #: Row label -> the committed metrics file it is made of, in table order.
 SOURCES = {
-    'test': 'docs/results/shipped_test/metrics.json',
-    'unseen world': 'docs/results/shipped_test/unseen/metrics.json',
-    'sample bags': 'docs/results/cpu_j_sample_bags/metrics.json',
-    'bullet test': 'docs/results/bullet_test7100/metrics.json',
-    'bullet unseen world': 'docs/results/two_world/shipped_bullet_unseen7300/metrics.json',
+    'test': 'docs/results/station/test/metrics.json',
+    'unseen world': 'docs/results/station/test/unseen/metrics.json',
+    'sample bags': 'docs/results/station/sample_bags/metrics.json',
+    'bullet test': 'docs/results/station/bullet_test7100/metrics.json',
+    'bullet unseen world': 'docs/results/station/bullet_test7100/unseen/metrics.json',
 }
 #: Each document and the heading of the section whose first table is the full headline table.
 DOCUMENTS = {'docs/results.md': '## Where it stands', 'docs/model.md': '## Results'}
@@ -36,8 +36,8 @@ DOCUMENTS = {'docs/results.md': '## Where it stands', 'docs/model.md': '## Resul
 POD_SOURCES = ('docs/results/pod_pymunk_test2000/metrics.json',
                'docs/results/pod_bullet_test7100/metrics.json')
 #: README's headline table: the product protocol on each world's test seed, then the pods.
-README_SETS = {'pymunk test seed 2000': 'docs/results/shipped_test/metrics.json',
-               'bullet test seed 7100': 'docs/results/bullet_test7100/metrics.json'}
+README_SETS = {'pymunk test seed 2000': 'docs/results/station/test/metrics.json',
+               'bullet test seed 7100': 'docs/results/station/bullet_test7100/metrics.json'}
 README_MODES = {'direct_insert': 'direct inserts', 'sweep_insert': 'sweep inserts'}
 README_MAX_LINES = 160
 
@@ -203,8 +203,8 @@ def _compare(path: str, key: str, method: str = 'forest') -> dict:
 
 
 def test_two_world_figures():
-    """docs/results.md, the model of both worlds against the shipped one
-    (docs/results/two_world/comparison.json; CP+G from the shipped bullet test run)."""
+    """docs/results.md, the two-world model against the pymunk one
+    (docs/results/two_world/comparison.json; CP+G from the pymunk model's bullet test run)."""
     test, unseen = (_compare('docs/results/two_world/comparison.json', key)
                     for key in ('pymunk test 2000', 'pymunk unseen 9100'))
     for entry in (*test.values(), *unseen.values()):
@@ -227,7 +227,7 @@ def test_two_world_figures():
     mix = _load('docs/results/two_world/mix/validation_vs_two_world.json')['pooled']['forest']
     _claim('docs/results.md', f'({_ci(mix["both"]["difference"])} against the natural ratio')
     paper = _load('docs/results/bullet_test7100/metrics.json')['headline']['paper']
-    _claim('docs/results.md', f'gives the shipped model {paper["direct_insert"]["n_iou"]:.3f} / '
+    _claim('docs/results.md', f'gives the pymunk model {paper["direct_insert"]["n_iou"]:.3f} / '
            f'{paper["sweep_insert"]["n_iou"]:.3f} there')
 
 

@@ -344,7 +344,7 @@ RECIPES: dict[str, Recipe] = {
                             eval_every=500)
                      .with_('dlo', iters=1000, lr=5e-4)
                      .with_('placement', iters=1000, lr=1e-3),
-    # two-world with three times the bullet stows (45 % of the mix) and twice the placement
+    # two-world with three times the bullet stows (46 % of the mix) and twice the placement
     # prior's steps: the induct station's model (docs/experiments/2026-12-24-induct-station.md)
     'both-worlds': _CPU.with_(name='both-worlds', item='induct', start_world='forest_cpu_j.pt',
                               start_dlo='dlo_cpu.pt',

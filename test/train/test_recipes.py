@@ -14,8 +14,8 @@ from forest_model.train.recipes import (
     ABLATION_RECIPES,
     ABLATIONS,
     RECIPES,
-    InitFrom,
     RETIRED_FIELDS,
+    InitFrom,
     Recipe,
     recipe,
 )
