@@ -41,7 +41,8 @@ __all__ = ['BagInfo', 'RawMessage', 'SkipReport', 'Skipped', 'bag_info', 'check_
 RawMessage = tuple[str, str, bytes, int]  # topic, msgtype, cdr bytes, log time ns
 _SCHEMA_TOPICS = frozenset(EVENT_TOPICS)
 _REQUIRED_TOPICS = _SCHEMA_TOPICS - frozenset(OPTIONAL_TOPICS)
-_CONTEXT = TOPICS['context'].name
+#: How long (log time) an event complete but for its optional parts waits for them.
+OPTIONAL_WAIT_NS = 2_000_000_000
 _POD = TOPICS['pod_stow']
 _IMAGE = 'sensor_msgs/msg/Image'
 #: Skipped messages logged one by one per read; beyond, only the total at the end.
@@ -180,7 +181,7 @@ def iter_events(path: str | os.PathLike, *, skipped: list[Skipped] | None = None
 
     An event is yielded as soon as it has a message on every schema topic present in the bag,
     or on all but the optional ones (a cell publishes them with the pre phase, for some stows
-    only) once a later stow's context has come;
+    only) OPTIONAL_WAIT_NS of log time after the rest (a recording logs parts as they arrive);
     events still incomplete at the end (e.g. no post phase) are yielded last, in stamp
     order, with their missing fields None. Undecodable or invalid messages, and events that
     cannot be built from what is left (no pre-stow image, ...), are skipped: appended to
@@ -192,14 +193,18 @@ def iter_events(path: str | os.PathLike, *, skipped: list[Skipped] | None = None
     pending: dict[int, dict] = {}
     report = SkipReport(path, skipped)
 
-    newest_context = -1
+    required_since: dict[int, int] = {}   # stamp -> log time its required parts were in
 
-    def complete(stamp: int, msgs: dict) -> bool:
+    def complete(stamp: int, msgs: dict, now: int) -> bool:
         # every topic of the bag; or every one but the optional parts, which come with the
-        # pre phase or never: waited for until a later stow's context has come
+        # pre phase or never: waited for OPTIONAL_WAIT_NS of log time after the rest
         present = _SCHEMA_TOPICS & topics
-        return present <= msgs.keys() or (
-            stamp < newest_context and (present & _REQUIRED_TOPICS) <= msgs.keys())
+        if present <= msgs.keys():
+            return True
+        if not (present & _REQUIRED_TOPICS) <= msgs.keys():
+            return False
+        since = required_since.setdefault(stamp, now)
+        return now - since >= OPTIONAL_WAIT_NS
 
     def event(stamp: int, msgs: dict):
         try:
@@ -216,11 +221,11 @@ def iter_events(path: str | os.PathLike, *, skipped: list[Skipped] | None = None
             report.add(Skipped(topic, stamp, log_time, reason))
             continue
         pending.setdefault(stamp, {})[topic] = msg
-        if topic == _CONTEXT:
-            newest_context = max(newest_context, stamp)
         # With the topic set still growing (recovered bag), wait for a newer stamp first.
-        ready = [s for s, m in pending.items() if (final or s != stamp) and complete(s, m)]
+        ready = [s for s, m in pending.items()
+                 if (final or s != stamp) and complete(s, m, log_time)]
         for s in sorted(ready):
+            required_since.pop(s, None)
             built = event(s, pending.pop(s))
             if built is not None:
                 yield built

@@ -59,7 +59,9 @@ def test_node_and_eval_product_predict_the_same_masks(ros_context, world_checkpo
     published = {r.stow_id: r for r in m['forest/foresight'] if r.success}
 
     # forest eval's product predictor on the same stows, from stage 1 of the same bag.
-    model = WorldModel.load(world_checkpoint)
+    # at the precision forest eval and the node resolve (precision: auto; bf16 autocast where
+    # the CPU has AVX512-BF16 or AMX): an fp32 model differs from a bf16 node by a few pixels
+    model = WorldModel.load(world_checkpoint, precision='auto')
     build_dataset([sample_test_bag], tmp_path / 'cache', Stage1Config(resolution=model.resolution))
     samples = {s.stow_id: s for s in SampleCache(tmp_path / 'cache')}
     shared = [e for e in events if e.stow_id in samples and e.stow_id in published]
