@@ -63,7 +63,8 @@ LABELS = {'copy_paste': 'Copy-Paste', 'cp_gravity': 'CP+G',
           'forest_learned': 'FOREST (learned DLO)', 'forest_value': 'FOREST + value head',
           'oracle': 'oracle (executes again)'}
 #: What each protocol's new item is, in words.
-ITEM_WORDS = {'induct': 'read from the induct image, as foresight_node reads it',
+ITEM_WORDS = {'induct': 'read from the induct station (the side view, else the top view with the '
+                        'catalogue, else the top view), as foresight_node reads it',
               'post': "the post-stow mask canonicalized (the paper's proxy)"}
 MODE_TITLES = {'direct_insert': 'Direct insert', 'sweep_insert': 'Sweep insert'}
 
