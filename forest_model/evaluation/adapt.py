@@ -36,6 +36,7 @@ from forest_model.evaluation.metrics import paired_bootstrap
 from forest_model.evaluation.predictors import baseline_predictors, forest_predictor
 from forest_model.evaluation.runner import score_events
 from forest_model.evaluation.samples import finite_json
+from forest_model.settings import default_of
 from forest_model.stage1.build import Stage1Config
 from forest_model.stage1.cache import SampleCache, write_subset
 from forest_model.stage1.canonical import INDUCT_THRESHOLD
@@ -253,6 +254,8 @@ class AdaptConfig:
     dlo_init: str | None = None
     induct_px_per_m: float | None = None
     induct_threshold: float = INDUCT_THRESHOLD
+    #: what of the induct station the new item is read from (Stage1Config.item_views)
+    item_views: str = default_of(Stage1Config, 'item_views')
     #: stage 1's cache of the recordings; None: out/cache
     cache: str | None = None
     #: share of the stows (whole bins) held out for the verdict, and the split's seed
@@ -271,7 +274,7 @@ def _splits(cfg: AdaptConfig, start: WorldModel) -> tuple[SampleCache, SampleCac
                                                           SampleCache]:
     """Stage 1 on the recordings, then its training and test caches (whole bins)."""
     config = Stage1Config(resolution=start.resolution, induct_px_per_m=cfg.induct_px_per_m,
-                          induct_threshold=cfg.induct_threshold)
+                          induct_threshold=cfg.induct_threshold, item_views=cfg.item_views)
     cache = stage1(list(cfg.recordings), Path(cfg.cache) if cfg.cache else cfg.out / 'cache',
                    config, progress=cfg.progress)
     if len(cache) == 0:

@@ -56,7 +56,8 @@ def config_of(args: argparse.Namespace) -> AdaptConfig:
         recordings=tuple(args.recordings), out=Path(args.out), init=args.init,
         dlo_init=None if args.dlo_init == 'off' else args.dlo_init,
         induct_px_per_m=args.induct_px_per_m, induct_threshold=args.induct_threshold,
-        cache=args.cache, test_fraction=args.test_fraction, seed=args.seed,
+        item_views=args.item_views, cache=args.cache, test_fraction=args.test_fraction,
+        seed=args.seed,
         max_stows=args.max_stows, stages=args.stages, world_args=tuple(args.world_arg),
         progress=not args.no_progress)
 

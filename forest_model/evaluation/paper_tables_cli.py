@@ -61,6 +61,8 @@ def _command(args: argparse.Namespace) -> str:
         ([f'--induct-px-per-m {args.induct_px_per_m:g}'] if args.induct_px_per_m else []) +
         ([f'--induct-threshold {args.induct_threshold:g}']
          if args.induct_threshold != default_of(Stage1Config, 'induct_threshold') else []) +
+        ([f'--item-views {args.item_views}']
+         if args.item_views != default_of(Stage1Config, 'item_views') else []) +
         ([f'--max-events {args.max_events}'] if args.max_events else []) +
         (['--no-multistow'] if args.no_multistow else []) +
         ([f'--seed {args.seed}'] if args.seed else []))
@@ -74,7 +76,7 @@ def config_of(args: argparse.Namespace) -> PaperTablesConfig:
         cache=args.cache, multistow=not args.no_multistow, max_events=args.max_events,
         resamples=args.resamples, threads=args.threads,
         induct_px_per_m=args.induct_px_per_m, induct_threshold=args.induct_threshold,
-        command=_command(args))
+        item_views=args.item_views, command=_command(args))
 
 
 def run(args: argparse.Namespace) -> int:

@@ -17,6 +17,7 @@ from forest_model.errors import InvalidInputError
 from forest_model.evaluation.paper_tables import SHIPPED, VARIANTS, compute, variant_file
 from forest_model.evaluation.paper_tables_report import write
 from forest_model.evaluation.samples import stage1_samples
+from forest_model.settings import default_of
 from forest_model.stage1.build import Stage1Config
 from forest_model.stage1.canonical import INDUCT_THRESHOLD
 from forest_model.world.model import WorldModel
@@ -50,6 +51,8 @@ class PaperTablesConfig:
     threads: int = 0
     induct_px_per_m: float | None = None
     induct_threshold: float = INDUCT_THRESHOLD
+    #: what of the induct station the new item is read from (Stage1Config.item_views)
+    item_views: str = default_of(Stage1Config, 'item_views')
     #: the command line recorded in metrics.json
     command: str = 'forest paper-tables'
 
@@ -95,7 +98,7 @@ def paper_tables(cfg: PaperTablesConfig) -> PaperTables:
     models = _load_models(cfg)
     stage1 = Stage1Config(resolution=models[SHIPPED].resolution,
                           induct_px_per_m=cfg.induct_px_per_m,
-                          induct_threshold=cfg.induct_threshold)
+                          induct_threshold=cfg.induct_threshold, item_views=cfg.item_views)
     samples = stage1_samples(
         list(cfg.bags), Path(cfg.cache) if cfg.cache else cfg.out / 'cache', stage1,
         max_slots=min(m.max_slots for m in models.values()),
