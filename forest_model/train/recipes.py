@@ -75,8 +75,9 @@ class PlacementRecipe:
     eval_every: int = 500
     #: PlacementConfig.project of the network trained: its mask is the item's own shape
     #: where the U-Net puts it (True), or the U-Net's mask at 0.5 (False: better on both
-    #: worlds' validation with the induct station's item, 2026-12-24-induct-station.md).
-    project: bool = True
+    #: worlds' validation with the induct station's item, 2026-12-24-induct-station.md);
+    #: None: a fine-tune's start's, True from scratch.
+    project: bool | None = None
 
 
 @dataclass(frozen=True)

@@ -51,6 +51,7 @@ from forest_model.world.vae import MaskVAE, load_vae, vae_from_state
 
 __all__ = ['MIN_TRAIN_STOWS', 'MODEL_SETTINGS', 'Overrides', 'STAGES', 'TRAIN_SAMPLING',
            'TrainRun', 'auto_threads', 'load_placement', 'load_samples', 'placement_for',
+           'placement_project',
            'resolve_recipe', 'run_dlo', 'run_placement', 'run_vae', 'run_world', 'train_stage',
            'world_init']
 
@@ -215,6 +216,14 @@ def run_vae(run: TrainRun, rec: Recipe) -> dict[str, Any]:
             'iou_small': round(res.iou_small, 4), 'seconds': round(res.seconds, 1)}
 
 
+def placement_project(rec: Recipe, init: PlacementNet | None) -> bool:
+    """How the trained prior's mask is read: the recipe's PlacementRecipe.project, else a
+    fine-tune's start's (a start trained unprojected stays so), else PlacementConfig's."""
+    if rec.placement.project is not None:
+        return bool(rec.placement.project)
+    return init.config.project if init is not None else PlacementConfig().project
+
+
 def run_placement(run: TrainRun, rec: Recipe) -> dict[str, Any]:
     """The learned placement prior's stage, on the world stage's training split; its summary."""
     config = rec.model
@@ -226,7 +235,7 @@ def run_placement(run: TrainRun, rec: Recipe) -> dict[str, Any]:
     # The world stage's split: the placement prior never sees the world's held-out stows.
     train, held = split_holdout(samples, rec.world.holdout, rec.seed, min_train=MIN_TRAIN_STOWS)
     res = train_placement(train, held, PlacementConfig(resolution=config.resolution,
-                                                       project=rec.placement.project),
+                                                       project=placement_project(rec, init)),
                           rec.placement, seed=rec.seed, device=run.device,
                           progress=run.progress, init=init)
     last = res.eval_history[-1] if res.eval_history else (rec.placement.iters, None, None)

@@ -19,7 +19,9 @@ from forest_model.train.recipes import (
     Recipe,
     recipe,
 )
+from forest_model.train.stages import load_placement, placement_project
 from forest_model.world.model import WorldModel
+from forest_model.world.placement import PlacementConfig, PlacementNet
 from forest_model.world.sampling import RETIRED_FIELDS as RETIRED_SAMPLING
 from forest_model.world.sampling import SamplingConfig
 
@@ -167,3 +169,17 @@ def test_the_adapt_recipe_learns_from_the_item_the_node_serves():
     assert recipe('adapt').world.keep_best and not recipe('cpu').world.keep_best
     with pytest.raises(ConfigError, match="item must be 'post' or 'induct'"):
         recipe('cpu').with_(item='front')
+
+
+def test_a_fine_tuned_placement_prior_is_read_as_its_start_unless_the_recipe_says():
+    """PlacementRecipe.project None (the adapt recipe's): a fine-tune keeps its start's
+    reading (the default model's prior is unprojected), from scratch the network's default;
+    both-worlds says False outright."""
+    unprojected = PlacementNet(PlacementConfig(project=False))
+    projected = PlacementNet(PlacementConfig(project=True))
+    assert placement_project(recipe('adapt'), unprojected) is False
+    assert placement_project(recipe('adapt'), projected) is True
+    assert placement_project(recipe('adapt'), None) is PlacementConfig().project
+    assert placement_project(recipe('both-worlds'), projected) is False
+    start = load_placement(default_world_model_path(), flag='--init')
+    assert placement_project(recipe('adapt'), start) is False
