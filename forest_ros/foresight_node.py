@@ -108,8 +108,7 @@ class ForesightNode(Node):
 
     # -- topic input -----------------------------------------------------------------------
     def part_callback(self, part: str, data: bytes) -> None:
-        """Decode and validate one message and file it under its stamp; never raises (an
-        optional part of the induct station that fails is filed as absent: online.serving)."""
+        """Decode and validate one message and file it under its stamp; never raises."""
         topic, received = TOPICS[part], time.time_ns()
         if not self.serving.takes(part):
             return
@@ -169,8 +168,8 @@ class ForesightNode(Node):
             response.results = [convert.result_msg(request.header, request.stow_id, a.result,
                                                    self.engine.name, a.fallback) for a in answers]
             note = item_fallback(answers[0].result)   # one item for every candidate
-            response.success = True
-            response.message = f'{len(answers)} predictions' + (f'; {note}' if note else '')
+            response.success, response.message = True, '; '.join(
+                [f'{len(answers)} predictions'] + ([note] if note else []))
             self.serving.latency.add((time.perf_counter() - start) * 1e3)
         response.latency_ms = (time.perf_counter() - start) * 1e3
         return response

@@ -358,9 +358,8 @@ def item_from_station(induct_rgb: np.ndarray, *, side_rgb: np.ndarray | None = N
                             'induct_side_image')
             return StationItem(*_item_pair(mask, side_rgb, **size), source='side')
         except InvalidInputError as exc:
-            text = str(exc).replace('induct_rgb: ', '')
-            warnings.append(f'induct_side_image: {text}; the top view is used'.replace(
-                'induct_side_image: induct_side_image: ', 'induct_side_image: '))
+            text = str(exc).split(': ', 1)[-1]   # its own field name goes: the side image's
+            warnings.append(f'induct_side_image: {text}; the top view is used')
     _check_scales(induct_px_per_m, bin_width_m, bin_height_m)
     top = check_induct(induct_rgb, threshold)
     check_item_fits(top, induct_px_per_m, bin_width_m, bin_height_m, 'induct_image')

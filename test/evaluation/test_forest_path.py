@@ -113,8 +113,8 @@ def test_the_node_the_evaluation_and_the_planner_read_one_item(engine):
                               resolution=r, side_rgb=e.induct_side_rgb,
                               dimensions=e.dimensions)
         assert prepared.source == 'side'
-        # exact: one function (stage1.build.read_station) on the same inputs
-        assert np.array_equal(prepared.item, sample.induct_item), e.stow_id
-        assert np.array_equal(planned.item, sample.induct_item), e.stow_id
+        # one function (stage1.build.read_station) on the same inputs
+        assert np.array_equal(prepared.item, sample.induct_item), e.stow_id  # exact: the same
+        assert np.array_equal(planned.item, sample.induct_item), e.stow_id   # exact: the same
         checked += 1
     assert checked >= 4

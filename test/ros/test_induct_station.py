@@ -145,13 +145,14 @@ def test_an_old_style_request_is_answered_as_before(ros_context, world_checkpoin
         got = answer.results[0]
         labels = convert.image_to_array(got.label_image, field='label_image',
                                         encodings=('mono16',))
-        # exact: one computation (the same engine object, inputs, seed and threads in this
-        # process); the request's new fields must not change it
-        assert np.array_equal(labels, expected.label_image)
+        # one computation (the same engine object, inputs, seed and threads in this process);
+        # the request's new fields must not change it
+        assert np.array_equal(labels, expected.label_image)  # exact: one computation
         masks = [convert.image_to_array(m, field='slot', encodings=('mono8',)) > 0
                  for m in got.slot_masks]
         assert len(masks) == len(expected.slot_masks)
-        assert all(np.array_equal(a, b) for a, b in zip(masks, expected.slot_masks))
+        assert all(np.array_equal(a, b)  # exact: one computation
+                   for a, b in zip(masks, expected.slot_masks))
     finally:
         collector.close()
         executor.shutdown()

@@ -6,12 +6,12 @@ from itertools import islice
 import math
 from pathlib import Path
 
+from bag_edits import write_altered
 import numpy as np
 import pytest
 
-from forest_model.bag import BagWriter, iter_events
-from forest_model.bag.schema import TOPICS, event_to_messages
-from forest_model.bag.typestore import forest_typestore
+from forest_model.bag import iter_events
+from forest_model.bag.schema import TOPICS
 from forest_model.errors import InvalidInputError
 from forest_model.sim import SimConfig, generate_events
 from forest_model.sim.bullet.cell import INDUCT_PX_PER_M as BULLET_PX
@@ -117,10 +117,7 @@ def test_face_from_top_takes_the_edge_the_top_view_does_not_show():
 
 
 def test_side_view_and_dimensions_survive_a_bag(bullet_events, tmp_path):
-    with BagWriter(tmp_path / 'b') as w:
-        for e in bullet_events:
-            w.write_event(e)
-    back = list(iter_events(tmp_path / 'b'))
+    back = list(iter_events(write_altered(tmp_path / 'b', bullet_events, lambda *_: None)))
     assert len(back) == len(bullet_events)
     for a, b in zip(bullet_events, back):
         assert np.array_equal(a.induct_side_rgb, b.induct_side_rgb)
@@ -139,14 +136,12 @@ def test_bags_from_before_read_unchanged():
 
 
 def test_an_implausible_catalogue_record_costs_only_itself(bullet_events, tmp_path):
-    store = forest_typestore()
     e = next(x for x in bullet_events if x.dimensions is not None)
-    with BagWriter(tmp_path / 'b') as w:
-        for topic, msgtype, msg, t in event_to_messages(store, e):
-            if topic == TOPICS['dimensions'].name:
-                msg.height_m = float('nan')
-            w.write_raw(topic, msgtype, store.serialize_cdr(msg, msgtype), t)
-    (back,) = list(iter_events(tmp_path / 'b'))
+
+    def nan_height(_, topic, msg):
+        if topic == TOPICS['dimensions'].name:
+            msg.height_m = float('nan')
+    (back,) = list(iter_events(write_altered(tmp_path / 'b', [e], nan_height)))
     assert back.dimensions is None and 'height_m' in back.extras['dropped'][0]
     assert np.array_equal(back.induct_side_rgb, e.induct_side_rgb)
     assert isinstance(e.dimensions, ItemDimensions)

@@ -41,8 +41,9 @@ def test_setup_and_steps_are_what_train_world_runs(tiny_run, tmp_path):
     saved = torch.load(tmp_path / 'w.pt', weights_only=True)
     for name in ('model', 'ema'):
         state = getattr(run, name).state_dict()
-        # exact: the weights of one identical computation (the same steps, seed and process)
-        assert all(torch.equal(saved[name][k], state[k]) for k in state), name
+        same = all(torch.equal(saved[name][k], state[k])  # exact: one identical computation
+                   for k in state)                          # (the same steps, seed, process)
+        assert same, name
     # the batch stream continues from a resumed run's step
     resumed = setup_training(rec.with_('world', iters=6), seed=rec.seed, resume=saved)
     assert resumed.start == 4 and resumed.iters == 6
